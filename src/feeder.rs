@@ -1,0 +1,1 @@
+//! IEEE 33-bus feeder model (in progress).

@@ -1,0 +1,1 @@
+//! Rerun recorder (in progress).
