@@ -1,0 +1,349 @@
+//! The `gridpoll` command line (clap). A thin layer: parse arguments, load the
+//! scenario, call the library, print. Exit codes: 0 success, 2 bad input
+//! (scenario file, arguments, a search too large to run), 1 anything else.
+
+use crate::experiment;
+use crate::report::{self, Timing};
+use crate::scenario::Scenario;
+use crate::schedule::{ScheduleError, SchedulerOptions};
+use crate::simulate::SimConfig;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::Write;
+use std::path::PathBuf;
+
+/// Sensor scheduling for voltage regulation: Kalman filter + LQR over a shared
+/// channel, with round-robin, greedy, sliding-window and exhaustive schedules.
+#[derive(Parser, Debug)]
+#[command(name = "gridpoll", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Validate a scenario and summarise it.
+    Check {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Plan a schedule and print its sequence and Σ trace(P_k).
+    Schedule {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Strategy: round-robin, greedy, sliding, sliding-dN, brute-force.
+        #[arg(long)]
+        scheduler: String,
+        #[command(flatten)]
+        plan: PlanArgs,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Plan a schedule and simulate the closed loop (Monte Carlo).
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Strategy: round-robin, greedy, sliding, sliding-dN, brute-force.
+        #[arg(long)]
+        scheduler: String,
+        #[command(flatten)]
+        plan: PlanArgs,
+        #[command(flatten)]
+        sim: SimArgs,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Plan and simulate several strategies side by side (paired comparison).
+    Compare {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Comma-separated strategies (default: the scenario's `schedule.compare`).
+        #[arg(long, value_delimiter = ',')]
+        schedulers: Option<Vec<String>>,
+        #[command(flatten)]
+        plan: PlanArgs,
+        #[command(flatten)]
+        sim: SimArgs,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Table)]
+        format: Format,
+    },
+}
+
+#[derive(Args, Debug)]
+struct PlanArgs {
+    /// Window d for `sliding` (default: the scenario's `schedule.window`).
+    #[arg(long)]
+    window: Option<usize>,
+    /// Limit on tree nodes for exhaustive searches.
+    #[arg(long, default_value_t = 20_000_000)]
+    max_nodes: u64,
+    /// Report `seconds` as null, so output is byte-identical across runs.
+    #[arg(long)]
+    no_timing: bool,
+}
+
+#[derive(Args, Debug)]
+struct SimArgs {
+    /// Monte Carlo runs (default: the scenario's `simulation.runs`).
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Seed of the common random numbers (default: the scenario's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads (default: all cores); results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
+enum Format {
+    Table,
+    Json,
+    Csv,
+}
+
+/// A failure with its exit code.
+#[derive(Debug)]
+pub struct Failure {
+    /// Process exit code.
+    pub code: i32,
+    /// One-line message.
+    pub message: String,
+}
+
+impl Failure {
+    fn input(message: impl Into<String>) -> Failure {
+        Failure {
+            code: 2,
+            message: message.into(),
+        }
+    }
+    fn other(message: impl Into<String>) -> Failure {
+        Failure {
+            code: 1,
+            message: message.into(),
+        }
+    }
+}
+
+impl From<ScheduleError> for Failure {
+    fn from(e: ScheduleError) -> Failure {
+        match e {
+            ScheduleError::TooLarge(_) | ScheduleError::Unknown(_) => {
+                Failure::input(format!("gridpoll: {e}"))
+            }
+            ScheduleError::Failed(_) => Failure::other(format!("gridpoll: {e}")),
+        }
+    }
+}
+
+fn load(path: &PathBuf) -> Result<Scenario, Failure> {
+    Scenario::load(path).map_err(|e| Failure::input(e.to_string()))
+}
+
+fn options(s: &Scenario, plan: &PlanArgs) -> Result<SchedulerOptions, Failure> {
+    let window = plan.window.unwrap_or(s.window);
+    if window == 0 {
+        return Err(Failure::input("gridpoll: --window must be at least 1"));
+    }
+    Ok(SchedulerOptions {
+        window,
+        max_nodes: plan.max_nodes,
+    })
+}
+
+fn sim_config(s: &Scenario, sim: &SimArgs) -> Result<SimConfig, Failure> {
+    let runs = sim.runs.unwrap_or(s.runs);
+    if runs == 0 {
+        return Err(Failure::input("gridpoll: --runs must be at least 1"));
+    }
+    if let Some(t) = sim.threads {
+        // Only the first call can set the global pool; later calls are no-ops.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(t.max(1))
+            .build_global();
+    }
+    Ok(SimConfig {
+        runs,
+        seed: sim.seed.unwrap_or(s.seed),
+        keep_example: false,
+        keep_bands: false,
+    })
+}
+
+fn emit(text: &str) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|_| out.flush())
+        .map_err(|e| Failure::other(format!("gridpoll: cannot write output: {e}")))
+}
+
+fn json_text(v: &serde_json::Value) -> String {
+    let mut s = serde_json::to_string_pretty(v).expect("JSON values always serialise");
+    s.push('\n');
+    s
+}
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> Result<(), Failure> {
+    match cli.command {
+        Command::Check { scenario, json } => {
+            let s = load(&scenario)?;
+            s.problem()
+                .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
+            if json {
+                emit(&json_text(&report::check_json(&s)))
+            } else {
+                emit(&report::check_text(&s))
+            }
+        }
+        Command::Schedule {
+            scenario,
+            scheduler,
+            plan,
+            json,
+        } => {
+            let s = load(&scenario)?;
+            let problem = s
+                .problem()
+                .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
+            let opts = options(&s, &plan)?;
+            let planned = experiment::plan(&problem, &scheduler, &opts)?;
+            let timing = Timing(!plan.no_timing);
+            if json {
+                emit(&json_text(&serde_json::Value::Object(
+                    report::schedule_json(&problem, &planned, timing),
+                )))
+            } else {
+                let alloc = planned.schedule.allocation(problem.n_sensors());
+                let mut text = format!(
+                    "{} on {} (K = {}):\n  sequence: {}\n  allocation: {}\n  Σ trace(P_k) = {:.6}\n",
+                    planned.schedule.scheduler,
+                    s.name,
+                    problem.horizon(),
+                    report::sequence_text(&planned.schedule.slots),
+                    alloc
+                        .iter()
+                        .enumerate()
+                        .map(|(i, c)| format!("{} {c}", problem.model.sensors[i].name))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    planned.trace_cost
+                );
+                if problem.objective.label() != "trace" {
+                    text.push_str(&format!(
+                        "  {} objective = {:.6}\n",
+                        problem.objective.label(),
+                        planned.objective_cost
+                    ));
+                }
+                if let Some(lb) = planned.schedule.lower_bound {
+                    text.push_str(&format!("  certified lower bound = {lb:.6}\n"));
+                }
+                if timing.0 {
+                    text.push_str(&format!("  planned in {:.4} s\n", planned.seconds));
+                }
+                emit(&text)
+            }
+        }
+        Command::Run {
+            scenario,
+            scheduler,
+            plan,
+            sim,
+            json,
+        } => {
+            let s = load(&scenario)?;
+            let problem = s
+                .problem()
+                .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
+            let opts = options(&s, &plan)?;
+            let cfg = sim_config(&s, &sim)?;
+            let lqr = s
+                .lqr()
+                .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
+            let planned = experiment::plan(&problem, &scheduler, &opts)?;
+            let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
+            let result = experiment::simulate(&problem, &lqr, planned, &cfg);
+            bar.finish_and_clear();
+            let timing = Timing(!plan.no_timing);
+            if json {
+                emit(&json_text(&serde_json::Value::Object(report::run_json(
+                    &problem, &result, cfg.runs, cfg.seed, timing,
+                ))))
+            } else {
+                let m = result.mc.mean;
+                emit(&format!(
+                    "{} on {}: mean J = {:.4}  95% CI [{:.4}, {:.4}]  ({} runs, seed {})\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n",
+                    result.planned.schedule.scheduler,
+                    s.name,
+                    m.mean,
+                    m.lo,
+                    m.hi,
+                    cfg.runs,
+                    cfg.seed,
+                    result.planned.trace_cost,
+                    report::sequence_text(&result.planned.schedule.slots)
+                ))
+            }
+        }
+        Command::Compare {
+            scenario,
+            schedulers,
+            plan,
+            sim,
+            format,
+        } => {
+            let s = load(&scenario)?;
+            let problem = s
+                .problem()
+                .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
+            let opts = options(&s, &plan)?;
+            let cfg = sim_config(&s, &sim)?;
+            let lqr = s
+                .lqr()
+                .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
+            let names = schedulers.unwrap_or_else(|| s.compare.clone());
+            let bar = spinner(sim.quiet, "comparing");
+            let rows =
+                experiment::compare(&problem, &lqr, &names, &s.baseline, &opts, &cfg, |name| {
+                    bar.set_message(format!("{name}: planning and {} runs", cfg.runs));
+                })?;
+            bar.finish_and_clear();
+            let timing = Timing(!plan.no_timing);
+            let text = match format {
+                Format::Table => report::compare_table(&problem, &rows, cfg.runs, cfg.seed, timing),
+                Format::Json => json_text(&report::compare_json(
+                    &problem, &rows, cfg.runs, cfg.seed, timing,
+                )),
+                Format::Csv => report::compare_csv(&problem, &rows, cfg.runs, cfg.seed, timing),
+            };
+            emit(&text)
+        }
+    }
+}
+
+/// A spinner on stderr, drawn only on a terminal and never with `--quiet`.
+fn spinner(quiet: bool, msg: &str) -> ProgressBar {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr())
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("static template"),
+    );
+    bar.set_message(msg.to_string());
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    bar
+}

@@ -1,0 +1,146 @@
+//! Experiments: plan a schedule, evaluate it, simulate it, and compare several
+//! side by side with paired gains. The CLI and the tests both go through here;
+//! it names no concrete scheduler (names are resolved by `schedule::from_name`).
+
+use crate::lqr::FiniteLqr;
+use crate::model::Objective;
+use crate::problem::Problem;
+use crate::schedule::{self, Schedule, ScheduleError, SchedulerOptions};
+use crate::simulate::{self, McResult, SimConfig};
+use crate::stats::{self, Estimate};
+use std::time::Instant;
+
+/// A planned schedule with its exact covariance costs.
+#[derive(Clone, Debug)]
+pub struct Planned {
+    /// The schedule.
+    pub schedule: Schedule,
+    /// `Σ_k trace(P_k)` (Eq. trace), whatever the objective.
+    pub trace_cost: f64,
+    /// The scenario's objective `Σ_k trace(W_k P_k)`.
+    pub objective_cost: f64,
+    /// `P_1..P_K`.
+    pub covariances: Vec<Vec<f64>>,
+    /// Wall time of planning.
+    pub seconds: f64,
+}
+
+/// Plans with the named strategy and evaluates the result exactly.
+pub fn plan(
+    problem: &Problem,
+    name: &str,
+    opts: &SchedulerOptions,
+) -> Result<Planned, ScheduleError> {
+    let scheduler = schedule::from_name(name, opts)?;
+    let t = Instant::now();
+    let schedule = scheduler.schedule(problem)?;
+    let seconds = t.elapsed().as_secs_f64();
+    Ok(evaluate(problem, schedule, seconds))
+}
+
+/// Exact costs of a given schedule.
+pub fn evaluate(problem: &Problem, schedule: Schedule, seconds: f64) -> Planned {
+    let (covariances, objective_cost) = problem.evaluate(&schedule.slots);
+    let n = problem.n();
+    let trace_cost = match problem.objective {
+        Objective::Trace => objective_cost,
+        _ => covariances
+            .iter()
+            .enumerate()
+            .map(|(k, p)| Objective::Trace.slot_cost(k, p, n))
+            .sum(),
+    };
+    Planned {
+        schedule,
+        trace_cost,
+        objective_cost,
+        covariances,
+        seconds,
+    }
+}
+
+/// A planned and simulated schedule.
+#[derive(Clone, Debug)]
+pub struct Simulated {
+    /// The plan.
+    pub planned: Planned,
+    /// Its Monte Carlo.
+    pub mc: McResult,
+    /// Wall time of the Monte Carlo.
+    pub mc_seconds: f64,
+}
+
+/// Simulates a plan.
+pub fn simulate(
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    planned: Planned,
+    cfg: &SimConfig,
+) -> Simulated {
+    let t = Instant::now();
+    let mc = simulate::monte_carlo(problem, lqr, &planned.schedule.slots, cfg);
+    Simulated {
+        planned,
+        mc,
+        mc_seconds: t.elapsed().as_secs_f64(),
+    }
+}
+
+/// One row of a comparison.
+#[derive(Clone, Debug)]
+pub struct CompareRow {
+    /// The simulated schedule.
+    pub sim: Simulated,
+    /// Paired gain over the baseline, percent, with its CI.
+    pub gain_vs_baseline: Estimate,
+    /// Whether this row is the baseline.
+    pub is_baseline: bool,
+}
+
+/// Plans and simulates every named strategy under common random numbers and
+/// computes each one's paired gain over `baseline` (added first if absent).
+pub fn compare(
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    names: &[String],
+    baseline: &str,
+    opts: &SchedulerOptions,
+    cfg: &SimConfig,
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<CompareRow>, ScheduleError> {
+    // The user's order, duplicates (by label) dropped, baseline prepended
+    // when it was not named.
+    let base_label = schedule::from_name(baseline, opts)?.label();
+    let mut order: Vec<String> = Vec::new();
+    let mut labels: Vec<String> = Vec::new();
+    for name in names {
+        let label = schedule::from_name(name, opts)?.label();
+        if !labels.contains(&label) {
+            labels.push(label);
+            order.push(name.clone());
+        }
+    }
+    if !labels.contains(&base_label) {
+        order.insert(0, baseline.to_string());
+    }
+    let mut sims = Vec::with_capacity(order.len());
+    for name in &order {
+        progress(name);
+        let planned = plan(problem, name, opts)?;
+        sims.push(simulate(problem, lqr, planned, cfg));
+    }
+    let base_idx = sims
+        .iter()
+        .position(|s| s.planned.schedule.scheduler == base_label)
+        .expect("baseline was added");
+    let base_costs = sims[base_idx].mc.costs.clone();
+    Ok(sims
+        .into_iter()
+        .enumerate()
+        .map(|(i, sim)| CompareRow {
+            gain_vs_baseline: stats::paired_gain_pct(&sim.mc.costs, &base_costs),
+            is_baseline: i == base_idx,
+            sim,
+        })
+        .collect())
+}

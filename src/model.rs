@@ -1,0 +1,139 @@
+//! The linear model the paper linearises to (Eqs. sysDelta, measDelta, cost).
+//!
+//! [`Model`] is the validated, dimension-checked form of a scenario: the system
+//! `Δx_k = A Δx_{k-1} + B u_{k-1} + w`, `w ~ N(0, Q)`, the sensors
+//! `y_i = H_i Δx + v_i`, `v_i ~ N(0, R_i)`, the LQR weights `D`, `E`, the horizon
+//! `K` and the initial condition. Everything downstream (Kalman filter, LQR,
+//! schedulers, simulator) reads this type and never the raw scenario file.
+//!
+//! Sensors are stored twice: as given (`H`, `R`) and *whitened*
+//! (`H̃ = L⁻¹ H` with `R = L Lᵀ`), so a measurement of any dimension becomes
+//! `m_i` independent unit-variance scalar rows. The filter then processes rows one
+//! at a time, which is exactly the batch update in exact arithmetic, needs no
+//! matrix inverse, and lets one kernel serve every sensor shape.
+
+use nalgebra::{DMatrix, DVector};
+
+/// One sensor `S_i`: `y_i = H_i Δx + v_i`, `v_i ~ N(0, R_i)`.
+#[derive(Clone, Debug)]
+pub struct Sensor {
+    /// Label shown to users ("S1", "V18", ...).
+    pub name: String,
+    /// `H_i`, `m_i × n`.
+    pub h: DMatrix<f64>,
+    /// `R_i`, `m_i × m_i`, positive definite.
+    pub r: DMatrix<f64>,
+    /// Whitened rows `L⁻¹ H_i` (`R_i = L Lᵀ`), `m_i × n`.
+    pub h_white: DMatrix<f64>,
+    /// Cholesky factor `L` of `R_i`, used to colour simulated noise.
+    pub r_chol: DMatrix<f64>,
+}
+
+impl Sensor {
+    /// Builds a sensor, whitening `H` with the Cholesky factor of `R`.
+    /// Returns `None` when `R` is not positive definite.
+    pub fn new(name: impl Into<String>, h: DMatrix<f64>, r: DMatrix<f64>) -> Option<Sensor> {
+        let chol = r.clone().cholesky()?;
+        let l = chol.l();
+        let h_white = l.solve_lower_triangular(&h)?;
+        Some(Sensor {
+            name: name.into(),
+            h,
+            r,
+            h_white,
+            r_chol: l,
+        })
+    }
+
+    /// Measurement dimension `m_i`.
+    pub fn dim(&self) -> usize {
+        self.h.nrows()
+    }
+}
+
+/// The objective a schedule is judged by, slot by slot.
+#[derive(Clone, Debug)]
+pub enum Objective {
+    /// `Σ_k trace(P_k)` (Eq. trace).
+    Trace,
+    /// `Σ_k trace(W P_k)` with a constant positive semidefinite `W`.
+    Weighted(DMatrix<f64>),
+    /// `Σ_k trace(W_k P_k)` with one weight per slot `k = 1..K` (index `k-1`);
+    /// the LQG-aware objective uses `W_k = Γ_k` (see `lqr::lqg_weights`).
+    PerSlot(Vec<DMatrix<f64>>),
+}
+
+impl Objective {
+    /// Short name used in reports.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Objective::Trace => "trace",
+            Objective::Weighted(_) => "weighted",
+            Objective::PerSlot(_) => "lqg",
+        }
+    }
+
+    /// Cost of one slot: `trace(W_k P)` for the slot with 0-based index `slot`,
+    /// `P` column-major `n × n`.
+    #[inline]
+    pub fn slot_cost(&self, slot: usize, p: &[f64], n: usize) -> f64 {
+        match self {
+            Objective::Trace => (0..n).map(|i| p[i * n + i]).sum(),
+            Objective::Weighted(w) => frobenius_dot(w.as_slice(), p),
+            Objective::PerSlot(ws) => frobenius_dot(ws[slot].as_slice(), p),
+        }
+    }
+}
+
+/// `Σ_ij W_ij P_ij` = `trace(Wᵀ P)`; equals `trace(W P)` for symmetric `W`.
+#[inline]
+fn frobenius_dot(w: &[f64], p: &[f64]) -> f64 {
+    w.iter().zip(p).map(|(a, b)| a * b).sum()
+}
+
+/// The validated linear model of one scenario.
+#[derive(Clone, Debug)]
+pub struct Model {
+    /// `A`, `n × n`.
+    pub a: DMatrix<f64>,
+    /// `B`, `n × m`.
+    pub b: DMatrix<f64>,
+    /// Process noise covariance `Q`, `n × n`, positive semidefinite.
+    pub q: DMatrix<f64>,
+    /// State weight `D` of Eq. (cost).
+    pub d: DMatrix<f64>,
+    /// Input weight `E` of Eq. (cost), positive definite.
+    pub e: DMatrix<f64>,
+    /// The sensors `S_1 … S_N` (index 0 is `S1`).
+    pub sensors: Vec<Sensor>,
+    /// True initial deviation `Δx_0`.
+    pub x0: DVector<f64>,
+    /// Initial estimate `Δx̂_0`.
+    pub x0_hat: DVector<f64>,
+    /// Initial error covariance `P_0`.
+    pub p0: DMatrix<f64>,
+    /// Horizon `K` (slots `k = 1..K`).
+    pub horizon: usize,
+}
+
+impl Model {
+    /// State dimension `n`.
+    pub fn n(&self) -> usize {
+        self.a.nrows()
+    }
+    /// Input dimension `m`.
+    pub fn m(&self) -> usize {
+        self.b.ncols()
+    }
+    /// Number of sensors `N`.
+    pub fn n_sensors(&self) -> usize {
+        self.sensors.len()
+    }
+}
+
+/// Sensor number as users see it (`S1` is sensor 0 inside the code). The one
+/// place where 0-based indices become 1-based labels.
+#[inline]
+pub fn sensor_number(index: usize) -> usize {
+    index + 1
+}

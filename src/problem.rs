@@ -1,0 +1,192 @@
+//! The planning problem a scheduler solves: the model, the objective, the
+//! channel (how many sensors share a slot, which are available when) and the
+//! covariance step every strategy uses.
+//!
+//! A schedule `I = {i_1, …, i_K}` fixes the whole covariance sequence `P_k`
+//! (Eq. evolve) before any measurement arrives, so every scheduler works on
+//! covariances alone; [`Problem::step`] is the single place where one slot's
+//! predict + update is defined for all of them.
+
+use crate::kalman::{CovWorkspace, SensorRows};
+use crate::model::{Model, Objective};
+
+/// A selection for one slot: the sorted, distinct sensors (0-based) that report.
+pub type Selection = Vec<usize>;
+
+/// What every scheduler sees.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    /// The linear model.
+    pub model: Model,
+    /// Whitened sensor rows, flattened for the covariance kernel.
+    pub rows: SensorRows,
+    /// What a schedule is judged by.
+    pub objective: Objective,
+    /// Sensors reporting per slot (`s`, the paper's footnote; 1 in the paper).
+    pub slots_per_step: usize,
+    /// Round-robin polling order (0-based sensor indices), e.g. the paper's 2 3 1.
+    pub round_robin_order: Vec<usize>,
+    /// Per slot `k = 1..K` (index `k−1`), which sensors may be scheduled.
+    available: Vec<Vec<bool>>,
+    /// Distinct availability patterns and, for each, the admissible
+    /// selections in lexicographic order (so "first" means lowest sensor numbers).
+    choice_sets: Vec<Vec<Selection>>,
+    slot_pattern: Vec<usize>,
+}
+
+/// Why a problem could not be formed.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ProblemError {
+    /// At some slot fewer sensors are available than must report.
+    #[error("slot {slot}: only {available} sensor(s) available but slots_per_step = {needed}")]
+    TooFewSensors {
+        /// 1-based slot.
+        slot: usize,
+        /// Sensors available there.
+        available: usize,
+        /// Sensors per slot required.
+        needed: usize,
+    },
+}
+
+impl Problem {
+    /// Builds the problem; `available` is `K × N` (all true when `None`).
+    pub fn new(
+        model: Model,
+        objective: Objective,
+        slots_per_step: usize,
+        round_robin_order: Vec<usize>,
+        available: Option<Vec<Vec<bool>>>,
+    ) -> Result<Problem, ProblemError> {
+        let n_sensors = model.n_sensors();
+        let horizon = model.horizon;
+        let available = available.unwrap_or_else(|| vec![vec![true; n_sensors]; horizon]);
+        let mut patterns: Vec<Vec<bool>> = Vec::new();
+        let mut choice_sets = Vec::new();
+        let mut slot_pattern = Vec::with_capacity(horizon);
+        for (k, avail) in available.iter().enumerate() {
+            let count = avail.iter().filter(|&&a| a).count();
+            if count < slots_per_step {
+                return Err(ProblemError::TooFewSensors {
+                    slot: k + 1,
+                    available: count,
+                    needed: slots_per_step,
+                });
+            }
+            let idx = match patterns.iter().position(|p| p == avail) {
+                Some(i) => i,
+                None => {
+                    patterns.push(avail.clone());
+                    let ids: Vec<usize> = (0..n_sensors).filter(|&i| avail[i]).collect();
+                    choice_sets.push(combinations(&ids, slots_per_step));
+                    patterns.len() - 1
+                }
+            };
+            slot_pattern.push(idx);
+        }
+        let rows = SensorRows::new(&model.sensors, model.n());
+        Ok(Problem {
+            model,
+            rows,
+            objective,
+            slots_per_step,
+            round_robin_order,
+            available,
+            choice_sets,
+            slot_pattern,
+        })
+    }
+
+    /// Horizon `K`.
+    pub fn horizon(&self) -> usize {
+        self.model.horizon
+    }
+
+    /// State dimension `n`.
+    pub fn n(&self) -> usize {
+        self.model.n()
+    }
+
+    /// Number of sensors `N`.
+    pub fn n_sensors(&self) -> usize {
+        self.model.n_sensors()
+    }
+
+    /// Whether sensor `i` may report at slot index `slot` (0-based).
+    pub fn is_available(&self, slot: usize, i: usize) -> bool {
+        self.available[slot][i]
+    }
+
+    /// Availability matrix, `K × N`.
+    pub fn availability(&self) -> &[Vec<bool>] {
+        &self.available
+    }
+
+    /// Admissible selections at slot index `slot`, lexicographic.
+    pub fn choices(&self, slot: usize) -> &[Selection] {
+        &self.choice_sets[self.slot_pattern[slot]]
+    }
+
+    /// One slot: `P_k = update(A P_{k−1} Aᵀ + Q)` with every sensor of `sel`,
+    /// written into `out`; returns the objective's slot cost `trace(W_k P_k)`.
+    pub fn step(
+        &self,
+        ws: &mut CovWorkspace,
+        slot: usize,
+        p_prev: &[f64],
+        sel: &[usize],
+        out: &mut [f64],
+    ) -> f64 {
+        ws.predict(&self.model.a, &self.model.q, p_prev, out);
+        for &i in sel {
+            for row in self.rows.of(i) {
+                ws.update_row(row, out, None);
+            }
+        }
+        self.objective.slot_cost(slot, out, self.n())
+    }
+
+    /// The covariances `P_1..P_K` of a schedule and its objective
+    /// `Σ_k trace(W_k P_k)`.
+    pub fn evaluate(&self, slots: &[Selection]) -> (Vec<Vec<f64>>, f64) {
+        let n = self.n();
+        let mut ws = CovWorkspace::new(n);
+        let mut p = self.model.p0.as_slice().to_vec();
+        let mut out = vec![0.0; n * n];
+        let mut total = 0.0;
+        let mut all = Vec::with_capacity(slots.len());
+        for (k, sel) in slots.iter().enumerate() {
+            total += self.step(&mut ws, k, &p, sel, &mut out);
+            std::mem::swap(&mut p, &mut out);
+            all.push(p.clone());
+        }
+        (all, total)
+    }
+
+    /// The objective of a schedule alone.
+    pub fn cost_of(&self, slots: &[Selection]) -> f64 {
+        self.evaluate(slots).1
+    }
+}
+
+/// All `s`-subsets of `ids` in lexicographic order.
+pub fn combinations(ids: &[usize], s: usize) -> Vec<Selection> {
+    let mut out = Vec::new();
+    let mut cur = Vec::with_capacity(s);
+    fn rec(ids: &[usize], s: usize, start: usize, cur: &mut Vec<usize>, out: &mut Vec<Selection>) {
+        if cur.len() == s {
+            out.push(cur.clone());
+            return;
+        }
+        for j in start..ids.len() {
+            if ids.len() - j < s - cur.len() {
+                break;
+            }
+            cur.push(ids[j]);
+            rec(ids, s, j + 1, cur, out);
+            cur.pop();
+        }
+    }
+    rec(ids, s, 0, &mut cur, &mut out);
+    out
+}

@@ -1,0 +1,553 @@
+//! Scenario files: TOML → validated [`Scenario`]. Every input error is born
+//! here, as one line `FILE: field.path: what is wrong (value)`.
+//!
+//! Matrices are row-major lists of rows (`A = [[1.03, 0, 0], …]`); sensors are
+//! numbered from 1 wherever a user writes or reads them. Unknown keys are
+//! errors (a misspelt key silently ignored would change a study).
+
+use crate::lqr;
+use crate::model::{Model, Objective, Sensor};
+use crate::problem::{Problem, ProblemError};
+use nalgebra::{DMatrix, DVector};
+use serde::Deserialize;
+use std::path::Path;
+
+/// Largest state dimension accepted (a covariance of n = 2000 is 32 MB).
+pub const MAX_STATE_DIM: usize = 2000;
+/// Longest horizon accepted.
+pub const MAX_HORIZON: u64 = 1_000_000;
+/// Most sensors accepted.
+pub const MAX_SENSORS: usize = 4096;
+
+/// A scenario input error: `FILE: field: message`.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+#[error("{file}: {field}: {message}")]
+pub struct ScenarioError {
+    /// The scenario file as the user named it.
+    pub file: String,
+    /// Dotted path of the offending field (`model.Q`, `sensors[2].R`).
+    pub field: String,
+    /// What is wrong, with the value where it helps.
+    pub message: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: String,
+    #[serde(default)]
+    description: String,
+    horizon: i64,
+    model: RawModel,
+    cost: RawCost,
+    sensors: Vec<RawSensor>,
+    #[serde(default)]
+    schedule: RawSchedule,
+    #[serde(default)]
+    simulation: RawSimulation,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+struct RawModel {
+    A: Vec<Vec<f64>>,
+    B: Vec<Vec<f64>>,
+    Q: Vec<Vec<f64>>,
+    x0: Vec<f64>,
+    x0_hat: Vec<f64>,
+    P0: Vec<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+struct RawCost {
+    D: Vec<Vec<f64>>,
+    E: Vec<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+struct RawSensor {
+    name: Option<String>,
+    H: Vec<Vec<f64>>,
+    R: Vec<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+struct RawSchedule {
+    #[serde(default = "default_objective")]
+    objective: String,
+    W: Option<Vec<Vec<f64>>>,
+    round_robin_order: Option<Vec<i64>>,
+    #[serde(default = "default_window")]
+    window: i64,
+    #[serde(default = "default_one")]
+    slots_per_step: i64,
+    compare: Option<Vec<String>>,
+    #[serde(default = "default_baseline")]
+    baseline: String,
+}
+
+impl Default for RawSchedule {
+    fn default() -> Self {
+        RawSchedule {
+            objective: default_objective(),
+            W: None,
+            round_robin_order: None,
+            window: default_window(),
+            slots_per_step: 1,
+            compare: None,
+            baseline: default_baseline(),
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSimulation {
+    #[serde(default = "default_runs")]
+    runs: i64,
+    #[serde(default = "default_one")]
+    seed: i64,
+}
+
+impl Default for RawSimulation {
+    fn default() -> Self {
+        RawSimulation {
+            runs: default_runs(),
+            seed: 1,
+        }
+    }
+}
+
+fn default_objective() -> String {
+    "trace".into()
+}
+fn default_window() -> i64 {
+    5
+}
+fn default_one() -> i64 {
+    1
+}
+fn default_baseline() -> String {
+    "round-robin".into()
+}
+fn default_runs() -> i64 {
+    1000
+}
+
+/// Which objective the scenario asks schedules to minimise.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ObjectiveSpec {
+    /// `Σ trace(P_k)`.
+    Trace,
+    /// `Σ trace(W P_k)`.
+    Weighted(DMatrix<f64>),
+    /// `Σ trace(Γ_k P_k)`, the LQG-aware weights.
+    Lqg,
+}
+
+/// A validated scenario.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    /// The file name as the user gave it (for messages).
+    pub file: String,
+    /// The TOML source.
+    pub source: String,
+    /// Short name.
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// The model.
+    pub model: Model,
+    /// The objective.
+    pub objective: ObjectiveSpec,
+    /// Sensors per slot `s`.
+    pub slots_per_step: usize,
+    /// Round-robin order, 0-based.
+    pub round_robin_order: Vec<usize>,
+    /// Default window `d`.
+    pub window: usize,
+    /// Default scheduler set for `compare`.
+    pub compare: Vec<String>,
+    /// Baseline for paired gains.
+    pub baseline: String,
+    /// Default Monte Carlo runs.
+    pub runs: usize,
+    /// Default seed.
+    pub seed: u64,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+            file: file.clone(),
+            field: "(file)".into(),
+            message: format!("cannot read: {e}"),
+        })?;
+        Scenario::parse(&file, &text)
+    }
+
+    /// Parses and validates scenario text; `file` names it in errors.
+    pub fn parse(file: &str, text: &str) -> Result<Scenario, ScenarioError> {
+        let err = |field: &str, message: String| ScenarioError {
+            file: file.to_string(),
+            field: field.to_string(),
+            message,
+        };
+        let de = toml::Deserializer::new(text);
+        let raw: RawScenario = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            let mut msg = inner.message().replace('\n', " ");
+            if let Some(span) = inner.span() {
+                let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+                msg = format!("{msg} (line {line})");
+            }
+            let field = if path == "." || path.is_empty() {
+                "(top level)".to_string()
+            } else {
+                path
+            };
+            err(&field, msg)
+        })?;
+        validate(file, text, raw)
+    }
+
+    /// The planning problem (objective weights resolved).
+    pub fn problem(&self) -> Result<Problem, ProblemError> {
+        let objective = match &self.objective {
+            ObjectiveSpec::Trace => Objective::Trace,
+            ObjectiveSpec::Weighted(w) => Objective::Weighted(w.clone()),
+            ObjectiveSpec::Lqg => {
+                let lqr = self.lqr().expect("validated: E positive definite");
+                Objective::PerSlot(lqr::lqg_weights(&self.model, &lqr))
+            }
+        };
+        Problem::new(
+            self.model.clone(),
+            objective,
+            self.slots_per_step,
+            self.round_robin_order.clone(),
+            None,
+        )
+    }
+
+    /// Finite-horizon LQR gains of the model.
+    pub fn lqr(&self) -> Result<lqr::FiniteLqr, lqr::RiccatiError> {
+        let m = &self.model;
+        lqr::finite_horizon(&m.a, &m.b, &m.d, &m.e, m.horizon)
+    }
+}
+
+fn validate(file: &str, text: &str, raw: RawScenario) -> Result<Scenario, ScenarioError> {
+    let err = |field: &str, message: String| ScenarioError {
+        file: file.to_string(),
+        field: field.to_string(),
+        message,
+    };
+    if raw.horizon < 1 {
+        return Err(err(
+            "horizon",
+            format!("must be at least 1 ({})", raw.horizon),
+        ));
+    }
+    if raw.horizon as u64 > MAX_HORIZON {
+        return Err(err(
+            "horizon",
+            format!("{} exceeds the limit of {MAX_HORIZON} slots", raw.horizon),
+        ));
+    }
+    let horizon = raw.horizon as usize;
+    let m = &raw.model;
+    let a = matrix(&err, "model.A", &m.A, None, None)?;
+    let n = a.nrows();
+    if n != a.ncols() {
+        return Err(err(
+            "model.A",
+            format!("must be square, is {}×{}", n, a.ncols()),
+        ));
+    }
+    let b = matrix(&err, "model.B", &m.B, Some(n), None)?;
+    let q = matrix(&err, "model.Q", &m.Q, Some(n), Some(n))?;
+    symmetric_psd(&err, "model.Q", &q, false)?;
+    let x0 = vector(&err, "model.x0", &m.x0, n)?;
+    let x0_hat = vector(&err, "model.x0_hat", &m.x0_hat, n)?;
+    let p0 = matrix(&err, "model.P0", &m.P0, Some(n), Some(n))?;
+    symmetric_psd(&err, "model.P0", &p0, false)?;
+    let d = matrix(&err, "cost.D", &raw.cost.D, Some(n), Some(n))?;
+    symmetric_psd(&err, "cost.D", &d, false)?;
+    let e = matrix(
+        &err,
+        "cost.E",
+        &raw.cost.E,
+        Some(b.ncols()),
+        Some(b.ncols()),
+    )?;
+    symmetric_psd(&err, "cost.E", &e, true)?;
+
+    if raw.sensors.is_empty() {
+        return Err(err(
+            "sensors",
+            "at least one [[sensors]] entry is required".into(),
+        ));
+    }
+    if raw.sensors.len() > MAX_SENSORS {
+        return Err(err(
+            "sensors",
+            format!(
+                "{} sensors exceed the limit of {MAX_SENSORS}",
+                raw.sensors.len()
+            ),
+        ));
+    }
+    let mut sensors = Vec::with_capacity(raw.sensors.len());
+    for (i, s) in raw.sensors.iter().enumerate() {
+        let field = |f: &str| format!("sensors[{i}].{f}");
+        let h = matrix(&err, &field("H"), &s.H, None, Some(n))?;
+        let r = matrix(&err, &field("R"), &s.R, Some(h.nrows()), Some(h.nrows()))?;
+        symmetric_psd(&err, &field("R"), &r, true)?;
+        let name = s.name.clone().unwrap_or_else(|| format!("S{}", i + 1));
+        let sensor = Sensor::new(name, h, r)
+            .ok_or_else(|| err(&field("R"), "must be positive definite".into()))?;
+        sensors.push(sensor);
+    }
+    let n_sensors = sensors.len();
+
+    let sch = &raw.schedule;
+    let objective = match sch.objective.as_str() {
+        "trace" => {
+            if sch.W.is_some() {
+                return Err(err(
+                    "schedule.W",
+                    "only used with objective = \"weighted\"".into(),
+                ));
+            }
+            ObjectiveSpec::Trace
+        }
+        "weighted" => {
+            let w = sch.W.as_ref().ok_or_else(|| {
+                err(
+                    "schedule.W",
+                    "objective = \"weighted\" needs W (n×n)".into(),
+                )
+            })?;
+            let w = matrix(&err, "schedule.W", w, Some(n), Some(n))?;
+            symmetric_psd(&err, "schedule.W", &w, false)?;
+            ObjectiveSpec::Weighted(w)
+        }
+        "lqg" => ObjectiveSpec::Lqg,
+        other => {
+            return Err(err(
+                "schedule.objective",
+                format!("must be \"trace\", \"weighted\" or \"lqg\" (\"{other}\")"),
+            ))
+        }
+    };
+    if sch.slots_per_step < 1 || sch.slots_per_step as usize > n_sensors {
+        return Err(err(
+            "schedule.slots_per_step",
+            format!(
+                "must be between 1 and the {n_sensors} sensors ({})",
+                sch.slots_per_step
+            ),
+        ));
+    }
+    if sch.window < 1 {
+        return Err(err(
+            "schedule.window",
+            format!("must be at least 1 ({})", sch.window),
+        ));
+    }
+    let order = match &sch.round_robin_order {
+        None => (0..n_sensors).collect(),
+        Some(o) => {
+            if o.is_empty() {
+                return Err(err(
+                    "schedule.round_robin_order",
+                    "must not be empty".into(),
+                ));
+            }
+            let mut out = Vec::with_capacity(o.len());
+            for &v in o {
+                if v < 1 || v as usize > n_sensors {
+                    return Err(err(
+                        "schedule.round_robin_order",
+                        format!("sensor {v} does not exist (sensors are 1..{n_sensors})"),
+                    ));
+                }
+                out.push(v as usize - 1);
+            }
+            let mut covered = vec![false; n_sensors];
+            out.iter().for_each(|&i| covered[i] = true);
+            if let Some(i) = covered.iter().position(|c| !c) {
+                return Err(err(
+                    "schedule.round_robin_order",
+                    format!("never polls sensor {} (every sensor must appear)", i + 1),
+                ));
+            }
+            out
+        }
+    };
+    let compare = sch
+        .compare
+        .clone()
+        .unwrap_or_else(|| vec!["round-robin".into(), "greedy".into(), "sliding".into()]);
+    let opts = crate::schedule::SchedulerOptions {
+        window: sch.window as usize,
+        ..Default::default()
+    };
+    for (i, name) in compare.iter().enumerate() {
+        crate::schedule::from_name(name, &opts)
+            .map_err(|e| err(&format!("schedule.compare[{i}]"), e.to_string()))?;
+    }
+    crate::schedule::from_name(&sch.baseline, &opts)
+        .map_err(|e| err("schedule.baseline", e.to_string()))?;
+    let sim = &raw.simulation;
+    if sim.runs < 1 || sim.runs > 100_000_000 {
+        return Err(err(
+            "simulation.runs",
+            format!("must be between 1 and 1e8 ({})", sim.runs),
+        ));
+    }
+    if sim.seed < 0 {
+        return Err(err(
+            "simulation.seed",
+            format!("must be non-negative ({})", sim.seed),
+        ));
+    }
+    if raw.name.trim().is_empty() {
+        return Err(err("name", "must not be empty".into()));
+    }
+
+    let model = Model {
+        a,
+        b,
+        q,
+        d,
+        e,
+        sensors,
+        x0,
+        x0_hat,
+        p0,
+        horizon,
+    };
+    Ok(Scenario {
+        file: file.to_string(),
+        source: text.to_string(),
+        name: raw.name,
+        description: raw.description,
+        model,
+        objective,
+        slots_per_step: sch.slots_per_step as usize,
+        round_robin_order: order,
+        window: sch.window as usize,
+        compare,
+        baseline: sch.baseline.clone(),
+        runs: sim.runs as usize,
+        seed: sim.seed as u64,
+    })
+}
+
+type ErrFn<'a> = dyn Fn(&str, String) -> ScenarioError + 'a;
+
+/// A row-major list of rows → matrix, checking shape and finiteness.
+fn matrix(
+    err: &ErrFn,
+    field: &str,
+    rows: &[Vec<f64>],
+    want_rows: Option<usize>,
+    want_cols: Option<usize>,
+) -> Result<DMatrix<f64>, ScenarioError> {
+    if rows.is_empty() || rows[0].is_empty() {
+        return Err(err(field, "must not be empty".into()));
+    }
+    let (r, c) = (rows.len(), rows[0].len());
+    if r > MAX_STATE_DIM || c > MAX_STATE_DIM {
+        return Err(err(
+            field,
+            format!("{r}×{c} exceeds the size limit of {MAX_STATE_DIM} (state dimension)"),
+        ));
+    }
+    for (i, row) in rows.iter().enumerate() {
+        if row.len() != c {
+            return Err(err(
+                field,
+                format!(
+                    "row {} has {} entries, row 1 has {c} (rows must have equal length)",
+                    i + 1,
+                    row.len()
+                ),
+            ));
+        }
+        if let Some((j, v)) = row.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(err(
+                field,
+                format!("entry ({}, {}) is not finite ({v})", i + 1, j + 1),
+            ));
+        }
+    }
+    if want_rows.is_some_and(|w| w != r) || want_cols.is_some_and(|w| w != c) {
+        let want = format!(
+            "{}×{}",
+            want_rows.map_or("?".to_string(), |v| v.to_string()),
+            want_cols.map_or("?".to_string(), |v| v.to_string())
+        );
+        return Err(err(field, format!("must be {want}, is {r}×{c}")));
+    }
+    Ok(DMatrix::from_fn(r, c, |i, j| rows[i][j]))
+}
+
+fn vector(err: &ErrFn, field: &str, v: &[f64], n: usize) -> Result<DVector<f64>, ScenarioError> {
+    if v.len() != n {
+        return Err(err(
+            field,
+            format!("must have {n} entries, has {}", v.len()),
+        ));
+    }
+    if let Some((j, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+        return Err(err(field, format!("entry {} is not finite ({x})", j + 1)));
+    }
+    Ok(DVector::from_column_slice(v))
+}
+
+/// Symmetric and positive semidefinite (or definite when `strict`), with a
+/// relative tolerance so that rounding in a file is not an error.
+fn symmetric_psd(
+    err: &ErrFn,
+    field: &str,
+    m: &DMatrix<f64>,
+    strict: bool,
+) -> Result<(), ScenarioError> {
+    let scale = m.amax().max(f64::MIN_POSITIVE);
+    let asym = (m - m.transpose()).amax();
+    if asym > 1e-9 * scale {
+        return Err(err(
+            field,
+            format!("must be symmetric (max |M − Mᵀ| = {asym:.3e})"),
+        ));
+    }
+    let eig = m.clone().symmetric_eigen();
+    let min = eig.eigenvalues.min();
+    if strict {
+        if min <= 1e-12 * scale {
+            return Err(err(
+                field,
+                format!("must be positive definite (smallest eigenvalue {min:.3e})"),
+            ));
+        }
+    } else if min < -1e-10 * scale {
+        return Err(err(
+            field,
+            format!("must be positive semidefinite (smallest eigenvalue {min:.3e})"),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,147 @@
+//! Sensor schedules: the [`Scheduler`] trait and one file per strategy.
+//!
+//! A strategy turns a [`Problem`] into a [`Schedule`] (the selection of every
+//! slot). The simulator and the reports only see the trait; the one place that
+//! names concrete strategies is [`from_name`], which maps the names users type
+//! (`round-robin`, `greedy`, `sliding`, `sliding-d5`, `brute-force`, …) to them.
+
+use crate::problem::{Problem, Selection};
+use serde_json::{Map, Value};
+
+pub mod brute_force;
+pub mod greedy;
+pub mod round_robin;
+pub mod sliding_window;
+
+/// A schedule and what its strategy knows about it.
+#[derive(Clone, Debug)]
+pub struct Schedule {
+    /// Label of the strategy that made it ("sliding-d5").
+    pub scheduler: String,
+    /// Selections for slots `k = 1..K` (index `k−1`), 0-based sensors.
+    pub slots: Vec<Selection>,
+    /// A certified lower bound on the objective of *every* schedule, when the
+    /// strategy proves one (relaxation, branch and bound).
+    pub lower_bound: Option<f64>,
+    /// Strategy-specific facts for `--json` (nodes expanded, weights, …).
+    pub info: Map<String, Value>,
+}
+
+impl Schedule {
+    /// A schedule with no bound and no extra facts.
+    pub fn plain(scheduler: impl Into<String>, slots: Vec<Selection>) -> Self {
+        Schedule {
+            scheduler: scheduler.into(),
+            slots,
+            lower_bound: None,
+            info: Map::new(),
+        }
+    }
+
+    /// Slots given to each sensor, in sensor order (the paper's Table I).
+    pub fn allocation(&self, n_sensors: usize) -> Vec<usize> {
+        let mut counts = vec![0; n_sensors];
+        for sel in &self.slots {
+            for &i in sel {
+                counts[i] += 1;
+            }
+        }
+        counts
+    }
+}
+
+/// Why a strategy could not produce a schedule.
+#[derive(Debug, thiserror::Error)]
+pub enum ScheduleError {
+    /// The search would exceed a size limit; the message carries the numbers.
+    #[error("{0}")]
+    TooLarge(String),
+    /// The name is not a known strategy.
+    #[error(
+        "unknown scheduler '{0}' (known: round-robin, greedy, sliding, sliding-dN, brute-force)"
+    )]
+    Unknown(String),
+    /// Anything else the strategy reports (e.g. a solver status).
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// One sensor-scheduling strategy.
+pub trait Scheduler: Send + Sync {
+    /// The label shown in reports, stable and entity-path safe ("sliding-d5").
+    fn label(&self) -> String;
+    /// Plans the whole horizon.
+    fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError>;
+}
+
+/// Options the CLI and scenarios pass to strategies.
+#[derive(Clone, Debug)]
+pub struct SchedulerOptions {
+    /// Window `d` for `sliding` without an explicit `-dN`.
+    pub window: usize,
+    /// Limit on covariance evaluations for exhaustive searches.
+    pub max_nodes: u64,
+}
+
+impl Default for SchedulerOptions {
+    fn default() -> Self {
+        SchedulerOptions {
+            window: 5,
+            max_nodes: 20_000_000,
+        }
+    }
+}
+
+/// Maps a user-facing name to a strategy.
+pub fn from_name(name: &str, opts: &SchedulerOptions) -> Result<Box<dyn Scheduler>, ScheduleError> {
+    let lower = name.trim().to_ascii_lowercase();
+    match lower.as_str() {
+        "round-robin" | "rr" => Ok(Box::new(round_robin::RoundRobin)),
+        "greedy" => Ok(Box::new(greedy::Greedy)),
+        "sliding" => Ok(Box::new(sliding_window::SlidingWindow::new(
+            opts.window,
+            opts.max_nodes,
+        )?)),
+        "brute-force" | "brute" => Ok(Box::new(brute_force::BruteForce {
+            max_nodes: opts.max_nodes,
+        })),
+        other => {
+            if let Some(d) = other
+                .strip_prefix("sliding-d")
+                .or_else(|| other.strip_prefix("sliding:"))
+            {
+                let d: usize = d
+                    .parse()
+                    .map_err(|_| ScheduleError::Unknown(name.to_string()))?;
+                return Ok(Box::new(sliding_window::SlidingWindow::new(
+                    d,
+                    opts.max_nodes,
+                )?));
+            }
+            Err(ScheduleError::Unknown(name.to_string()))
+        }
+    }
+}
+
+/// `base^exp` saturating at `u64::MAX`, for size checks that must not overflow.
+pub fn saturating_pow(base: u64, exp: u64) -> u64 {
+    let mut acc: u64 = 1;
+    for _ in 0..exp {
+        acc = acc.saturating_mul(base);
+        if acc == u64::MAX {
+            break;
+        }
+    }
+    acc
+}
+
+/// Formats a count like `3^40 = 1.2e19` for error messages.
+pub fn fmt_count(count: u64) -> String {
+    if count < 1_000_000 {
+        count.to_string()
+    } else if count == u64::MAX {
+        "more than 1.8e19".to_string()
+    } else {
+        format!("{:.1e}", count as f64)
+    }
+}

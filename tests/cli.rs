@@ -1,0 +1,429 @@
+//! The binary end to end: outputs, JSON keys, determinism, and every
+//! validation error as one line naming file and field, exit code 2, no panic.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn gridpoll(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args(args)
+        .current_dir(common::root())
+        .output()
+        .expect("binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn schedule_json_has_the_documented_keys() {
+    let o = gridpoll(&[
+        "schedule",
+        "scenarios/paper.toml",
+        "--scheduler",
+        "sliding",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for key in [
+        "scheduler",
+        "sequence",
+        "trace_cost",
+        "allocation",
+        "lower_bound",
+        "seconds",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(v["scheduler"], "sliding-d5");
+    let seq = v["sequence"].as_array().unwrap();
+    assert_eq!(seq.len(), 40);
+    assert!(
+        seq.iter().all(|s| (1..=3).contains(&s.as_u64().unwrap())),
+        "sensors from 1"
+    );
+    let alloc: u64 = v["allocation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_u64().unwrap())
+        .sum();
+    assert_eq!(alloc, 40);
+    assert!(v["lower_bound"].is_null());
+}
+
+#[test]
+fn run_and_compare_json_have_the_documented_keys() {
+    let o = gridpoll(&[
+        "run",
+        "scenarios/paper.toml",
+        "--scheduler",
+        "greedy",
+        "--runs",
+        "20",
+        "--seed",
+        "3",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for key in [
+        "scheduler",
+        "runs",
+        "seed",
+        "mean_cost",
+        "cost_ci95",
+        "trace_cost",
+        "seconds",
+    ] {
+        assert!(v.get(key).is_some(), "run: missing {key}");
+    }
+    assert_eq!(v["runs"], 20);
+    assert_eq!(v["seed"], 3);
+    let ci = v["cost_ci95"].as_array().unwrap();
+    let mean = v["mean_cost"].as_f64().unwrap();
+    assert!(ci[0].as_f64().unwrap() < mean && mean < ci[1].as_f64().unwrap());
+
+    let o = gridpoll(&[
+        "compare",
+        "scenarios/paper.toml",
+        "--runs",
+        "20",
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v.as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for r in rows {
+        for key in [
+            "scheduler",
+            "sequence",
+            "trace_cost",
+            "allocation",
+            "lower_bound",
+            "seconds",
+            "mean_cost",
+            "cost_ci95",
+            "gain_vs_baseline_pct",
+        ] {
+            assert!(r.get(key).is_some(), "compare: missing {key}");
+        }
+    }
+    assert_eq!(rows[0]["scheduler"], "round-robin");
+    assert_eq!(rows[0]["gain_vs_baseline_pct"], 0.0);
+}
+
+#[test]
+fn compare_table_and_csv() {
+    let o = gridpoll(&["compare", "scenarios/paper.toml", "--runs", "30"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = stdout(&o);
+    assert!(
+        t.contains("round-robin (baseline)")
+            && t.contains("sliding-d5")
+            && t.contains("gain vs baseline"),
+        "{t}"
+    );
+    let o = gridpoll(&[
+        "compare",
+        "scenarios/paper.toml",
+        "--runs",
+        "30",
+        "--format",
+        "csv",
+    ]);
+    let c = stdout(&o);
+    let lines: Vec<&str> = c.lines().collect();
+    assert_eq!(lines.len(), 4, "{c}");
+    let cols = lines[0].split(',').count();
+    assert!(lines.iter().all(|l| l.split(',').count() == cols));
+}
+
+#[test]
+fn output_is_byte_identical_across_thread_counts() {
+    let args = |t: &'static str| {
+        vec![
+            "compare",
+            "scenarios/paper.toml",
+            "--runs",
+            "300",
+            "--seed",
+            "9",
+            "--format",
+            "json",
+            "--no-timing",
+            "--threads",
+            t,
+        ]
+    };
+    let one = gridpoll(&args("1"));
+    let two = gridpoll(&args("2"));
+    let four = gridpoll(&args("4"));
+    assert!(one.status.success(), "{}", stderr(&one));
+    assert_eq!(one.stdout, two.stdout);
+    assert_eq!(one.stdout, four.stdout);
+    let csv1 = gridpoll(&[
+        "compare",
+        "scenarios/paper.toml",
+        "--runs",
+        "100",
+        "--format",
+        "csv",
+        "--no-timing",
+        "--threads",
+        "1",
+    ]);
+    let csv2 = gridpoll(&[
+        "compare",
+        "scenarios/paper.toml",
+        "--runs",
+        "100",
+        "--format",
+        "csv",
+        "--no-timing",
+        "--threads",
+        "2",
+    ]);
+    assert_eq!(csv1.stdout, csv2.stdout);
+}
+
+#[test]
+fn brute_force_on_the_paper_is_refused_with_the_numbers() {
+    let o = gridpoll(&[
+        "schedule",
+        "scenarios/paper.toml",
+        "--scheduler",
+        "brute-force",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("3^40") && e.contains("--window"), "{e}");
+    assert_eq!(e.trim().lines().count(), 1);
+}
+
+/// Writes the paper scenario with one substitution and checks the error line.
+fn bad(name: &str, from: &str, to: &str, field: &str, what: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(common::root().join("scenarios/paper.toml")).unwrap();
+    assert!(
+        text.contains(from),
+        "{name}: pattern {from:?} not in paper.toml"
+    );
+    let path = dir.path().join(format!("{name}.toml"));
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    let p = path.to_str().unwrap();
+    for cmd in ["check", "schedule"] {
+        let mut args = vec![cmd, p];
+        if cmd == "schedule" {
+            args.extend(["--scheduler", "greedy"]);
+        }
+        let o = gridpoll(&args);
+        assert_eq!(o.status.code(), Some(2), "{name}/{cmd}: {}", stderr(&o));
+        let e = stderr(&o);
+        let line = e.trim_end();
+        assert_eq!(line.lines().count(), 1, "{name}: one line, got {e:?}");
+        assert!(
+            line.starts_with(&format!("{p}: {field}: ")),
+            "{name}: {line}"
+        );
+        assert!(line.contains(what), "{name}: {line:?} should say {what:?}");
+        assert!(!e.contains("panicked"), "{name}");
+        assert!(o.stdout.is_empty(), "{name}: no partial output");
+    }
+}
+
+#[test]
+fn validation_errors_name_file_and_field() {
+    bad(
+        "dimA",
+        "[0.0, 0.0, 1.05]]",
+        "[0.0, 0.0, 1.05], [1.0, 2.0, 3.0]]",
+        "model.A",
+        "must be square",
+    );
+    bad(
+        "dimB",
+        "[0.2, 0.15, 0.8]]",
+        "[0.2, 0.15, 0.8], [0.0, 0.0, 0.0]]",
+        "model.B",
+        "must be 3×?",
+    );
+    bad(
+        "ragged",
+        "[0.0, 1.02, 0.0],",
+        "[0.0, 1.02],",
+        "model.A",
+        "row 2 has 2 entries",
+    );
+    bad(
+        "x0",
+        "x0 = [30.0, 10.0, 20.0]",
+        "x0 = [30.0, 10.0]",
+        "model.x0",
+        "must have 3 entries",
+    );
+    bad(
+        "qsym",
+        "Q = [[0.05, 0.0, 0.0],",
+        "Q = [[0.05, 0.01, 0.0],",
+        "model.Q",
+        "must be symmetric",
+    );
+    bad(
+        "qpsd",
+        "Q = [[0.05, 0.0, 0.0],",
+        "Q = [[-0.05, 0.0, 0.0],",
+        "model.Q",
+        "positive semidefinite",
+    );
+    bad(
+        "p0psd",
+        "P0 = [[1.0, 0.0, 0.0],",
+        "P0 = [[-1.0, 0.0, 0.0],",
+        "model.P0",
+        "positive semidefinite",
+    );
+    bad(
+        "rpd",
+        "R = [[2.0]]",
+        "R = [[0.0]]",
+        "sensors[2].R",
+        "positive definite",
+    );
+    bad(
+        "rdim",
+        "R = [[2.0]]",
+        "R = [[2.0, 0.0]]",
+        "sensors[2].R",
+        "must be 1×1",
+    );
+    bad(
+        "hdim",
+        "H = [[0.0, 0.0, 1.0]]",
+        "H = [[0.0, 1.0]]",
+        "sensors[2].H",
+        "must be ?×3",
+    );
+    bad(
+        "epd",
+        "E = [[5.0, 0.0, 0.0],",
+        "E = [[0.0, 0.0, 0.0],",
+        "cost.E",
+        "positive definite",
+    );
+    bad(
+        "horizon0",
+        "horizon = 40",
+        "horizon = 0",
+        "horizon",
+        "at least 1",
+    );
+    bad(
+        "horizon_huge",
+        "horizon = 40",
+        "horizon = 1000000000",
+        "horizon",
+        "exceeds the limit",
+    );
+    bad(
+        "unknown",
+        "horizon = 40",
+        "horizon = 40\nhorizn = 3",
+        "horizn",
+        "unknown field `horizn`",
+    );
+    bad(
+        "unknown_nested",
+        "slots_per_step = 1",
+        "slots_per_step = 1\nwindw = 2",
+        "schedule.windw",
+        "unknown field `windw`",
+    );
+    bad(
+        "nan",
+        "x0 = [30.0, 10.0, 20.0]",
+        "x0 = [nan, 10.0, 20.0]",
+        "model.x0",
+        "not finite",
+    );
+    bad(
+        "inf",
+        "[0.0, 1.02, 0.0],",
+        "[0.0, inf, 0.0],",
+        "model.A",
+        "not finite (inf)",
+    );
+    bad(
+        "type",
+        "horizon = 40",
+        "horizon = \"forty\"",
+        "horizon",
+        "invalid type",
+    );
+    bad(
+        "order",
+        "round_robin_order = [2, 3, 1]",
+        "round_robin_order = [2, 4, 1]",
+        "schedule.round_robin_order",
+        "sensor 4 does not exist",
+    );
+    bad(
+        "objective",
+        "objective = \"trace\"",
+        "objective = \"speed\"",
+        "schedule.objective",
+        "must be",
+    );
+    bad(
+        "sched",
+        "\"greedy\", \"sliding-d5\"",
+        "\"greedy\", \"slidin\"",
+        "schedule.compare[2]",
+        "unknown scheduler",
+    );
+    bad(
+        "sps",
+        "slots_per_step = 1",
+        "slots_per_step = 4",
+        "schedule.slots_per_step",
+        "between 1 and the 3 sensors",
+    );
+}
+
+#[test]
+fn missing_file_and_bad_syntax_are_one_line_errors() {
+    let o = gridpoll(&["check", "scenarios/does-not-exist.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).starts_with("scenarios/does-not-exist.toml: (file): cannot read"),
+        "{}",
+        stderr(&o)
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("broken.toml");
+    std::fs::write(&p, "name = \"x\"\nhorizon = [1,\n").unwrap();
+    let o = gridpoll(&["check", p.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
+    assert!(Path::new(&p).exists());
+}
+
+#[test]
+fn check_summarises_the_paper() {
+    let o = gridpoll(&["check", "scenarios/paper.toml"]);
+    assert!(o.status.success());
+    let t = stdout(&o);
+    assert!(
+        t.contains("n = 3") && t.contains("N = 3") && t.contains("K = 40"),
+        "{t}"
+    );
+}

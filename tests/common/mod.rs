@@ -1,0 +1,64 @@
+//! Shared helpers for the integration tests: random small problems from a
+//! seeded RNG and the paper scenario.
+#![allow(dead_code)]
+
+use gridpoll::model::{Model, Objective, Sensor};
+use gridpoll::problem::Problem;
+use gridpoll::scenario::Scenario;
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::path::PathBuf;
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn paper() -> Scenario {
+    Scenario::load(&root().join("scenarios/paper.toml")).expect("paper scenario is valid")
+}
+
+fn rand_mat(rng: &mut ChaCha8Rng, r: usize, c: usize, scale: f64) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| scale * (rng.random::<f64>() * 2.0 - 1.0))
+}
+
+fn rand_pd(rng: &mut ChaCha8Rng, n: usize, floor: f64) -> DMatrix<f64> {
+    let g = rand_mat(rng, n, n, 1.0);
+    &g * g.transpose() * 0.5 + DMatrix::identity(n, n) * floor
+}
+
+/// A random model with `n` states, `sensors` sensors (1–2 rows each, coupled
+/// noise), horizon `k`.
+pub fn random_model(seed: u64, n: usize, sensors: usize, k: usize) -> Model {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let a = rand_mat(&mut rng, n, n, 1.1);
+    let b = rand_mat(&mut rng, n, 2, 1.0);
+    let q = rand_pd(&mut rng, n, 0.05);
+    let p0 = rand_pd(&mut rng, n, 0.2);
+    let list = (0..sensors)
+        .map(|i| {
+            let m = 1 + (rng.random::<u32>() % 2) as usize;
+            let h = rand_mat(&mut rng, m, n, 1.0);
+            let r = rand_pd(&mut rng, m, 0.05);
+            Sensor::new(format!("S{}", i + 1), h, r).expect("PD by construction")
+        })
+        .collect();
+    Model {
+        a,
+        b,
+        q,
+        d: DMatrix::identity(n, n),
+        e: DMatrix::identity(2, 2),
+        sensors: list,
+        x0: DVector::from_element(n, 1.0),
+        x0_hat: DVector::zeros(n),
+        p0,
+        horizon: k,
+    }
+}
+
+pub fn random_problem(seed: u64, n: usize, sensors: usize, k: usize) -> Problem {
+    let model = random_model(seed, n, sensors, k);
+    let order = (0..sensors).collect();
+    Problem::new(model, Objective::Trace, 1, order, None).expect("one sensor per slot")
+}

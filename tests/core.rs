@@ -1,0 +1,258 @@
+//! The core loop against independent derivations: closed forms, the DARE
+//! steady state, brute force, a batch Kalman update, exact pairing.
+
+mod common;
+
+use common::{paper, random_model, random_problem};
+use gridpoll::experiment;
+use gridpoll::kalman::CovWorkspace;
+use gridpoll::lqr;
+use gridpoll::model::{Model, Objective, Sensor};
+use gridpoll::problem::Problem;
+use gridpoll::schedule::{self, SchedulerOptions};
+use gridpoll::simulate::SimConfig;
+use nalgebra::{DMatrix, DVector};
+
+fn opts(window: usize) -> SchedulerOptions {
+    SchedulerOptions {
+        window,
+        ..Default::default()
+    }
+}
+
+fn sched(problem: &Problem, name: &str, window: usize) -> Vec<Vec<usize>> {
+    schedule::from_name(name, &opts(window))
+        .expect("known")
+        .schedule(problem)
+        .expect("schedules")
+        .slots
+}
+
+#[test]
+fn scalar_filter_converges_to_the_closed_form_dare_fixed_point() {
+    let (a, h, q, r) = (1.05_f64, 1.0_f64, 0.01_f64, 2.0_f64);
+    let model = Model {
+        a: DMatrix::from_element(1, 1, a),
+        b: DMatrix::from_element(1, 1, 1.0),
+        q: DMatrix::from_element(1, 1, q),
+        d: DMatrix::from_element(1, 1, 1.0),
+        e: DMatrix::from_element(1, 1, 1.0),
+        sensors: vec![Sensor::new(
+            "S1",
+            DMatrix::from_element(1, 1, h),
+            DMatrix::from_element(1, 1, r),
+        )
+        .unwrap()],
+        x0: DVector::zeros(1),
+        x0_hat: DVector::zeros(1),
+        p0: DMatrix::from_element(1, 1, 50.0),
+        horizon: 400,
+    };
+    let problem = Problem::new(model, Objective::Trace, 1, vec![0], None).unwrap();
+    let (covs, _) = problem.evaluate(&vec![vec![0]; 400]);
+    // Posterior fixed point p = p⁻ r / (p⁻ + r), p⁻ from h²p² + (r − a²r − q h²)p − q r = 0.
+    let bq = r - a * a * r - q * h * h;
+    let prior = (-bq + (bq * bq + 4.0 * h * h * q * r).sqrt()) / (2.0 * h * h);
+    let post = prior * r / (h * h * prior + r);
+    assert!(
+        (covs[399][0] - post).abs() < 1e-12,
+        "{} vs {post}",
+        covs[399][0]
+    );
+    assert!(
+        (covs[0][0] - post).abs() > 1e-3,
+        "starts away from the fixed point"
+    );
+}
+
+#[test]
+fn matrix_filter_converges_to_kalman_dare() {
+    let model = random_model(7, 3, 1, 600);
+    let s = &model.sensors[0];
+    let (_, post) = lqr::kalman_dare(&model.a, &s.h, &model.q, &s.r).expect("detectable");
+    let problem = Problem::new(model, Objective::Trace, 1, vec![0], None).unwrap();
+    let (covs, _) = problem.evaluate(&vec![vec![0]; 600]);
+    let last = DMatrix::from_column_slice(3, 3, &covs[599]);
+    assert!(
+        (&last - &post).norm() < 1e-8 * post.norm(),
+        "{last} vs {post}"
+    );
+}
+
+#[test]
+fn joseph_row_updates_equal_the_batch_update_with_correlated_noise() {
+    // Independent formula: P⁺ = P − P Hᵀ (H P Hᵀ + R)⁻¹ H P with an explicit inverse.
+    let model = random_model(11, 3, 3, 1);
+    let mut ws = CovWorkspace::new(3);
+    for s in &model.sensors {
+        let p = &model.p0;
+        let mut got = p.as_slice().to_vec();
+        ws.update_rows(&s.h_white, &mut got);
+        let sm = &s.h * p * s.h.transpose() + &s.r;
+        let want = p - p * s.h.transpose() * sm.try_inverse().unwrap() * &s.h * p;
+        let got = DMatrix::from_column_slice(3, 3, &got);
+        assert!(
+            (&got - &want).norm() < 1e-12 * want.norm(),
+            "{got} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn sliding_with_full_window_equals_brute_force_and_greedy_equals_window_one() {
+    for seed in 0..60u64 {
+        let n = 1 + (seed % 3) as usize;
+        let sensors = 1 + ((seed / 3) % 3) as usize;
+        let k = 1 + (seed % 6) as usize;
+        let problem = random_problem(seed, n, sensors, k);
+        let brute = sched(&problem, "brute-force", 1);
+        let full = sched(&problem, "sliding", k);
+        assert_eq!(full, brute, "seed {seed}: d = K must be brute force");
+        let longer = sched(&problem, "sliding", k + 3);
+        assert_eq!(longer, brute, "seed {seed}: d > K is d = K");
+        assert_eq!(
+            sched(&problem, "greedy", 1),
+            sched(&problem, "sliding", 1),
+            "seed {seed}"
+        );
+        // Brute force is optimal: no other scheduler beats it.
+        let best = problem.cost_of(&brute);
+        for name in ["greedy", "round-robin", "sliding-d2", "sliding-d3"] {
+            let c = problem.cost_of(&sched(&problem, name, 1));
+            assert!(
+                c >= best - 1e-12 * best.abs(),
+                "seed {seed}: {name} {c} < brute {best}"
+            );
+        }
+    }
+}
+
+#[test]
+fn brute_force_is_the_true_minimum_over_an_independent_enumeration() {
+    let problem = random_problem(99, 2, 3, 5);
+    let mut best = f64::INFINITY;
+    for code in 0..3usize.pow(5) {
+        let seq: Vec<Vec<usize>> = (0..5)
+            .map(|k| vec![(code / 3usize.pow(4 - k)) % 3])
+            .collect();
+        best = best.min(problem.cost_of(&seq));
+    }
+    let bf = problem.cost_of(&sched(&problem, "brute-force", 1));
+    assert!((bf - best).abs() <= 1e-12 * best, "{bf} vs {best}");
+}
+
+#[test]
+fn sliding_window_reuses_the_previous_window() {
+    // First window builds Σ_{j≤d} N^j nodes, every full slide only N^d new
+    // leaves, the last d−1 slides none.
+    let problem = random_problem(3, 3, 3, 12);
+    let s = schedule::from_name("sliding-d4", &opts(4))
+        .unwrap()
+        .schedule(&problem)
+        .unwrap();
+    let evals = s.info["covariance_evaluations"].as_u64().unwrap();
+    let first: u64 = (1..=4).map(|j| 3u64.pow(j)).sum();
+    let slides = 12 - 4; // windows t = 1..8 that still see d slots ahead
+    assert_eq!(evals, first + slides as u64 * 81);
+}
+
+#[test]
+fn round_robin_on_the_paper_polls_2_3_1() {
+    let s = paper();
+    let problem = s.problem().unwrap();
+    let rr = sched(&problem, "round-robin", 1);
+    let want: Vec<Vec<usize>> = (0..40).map(|k| vec![[1, 2, 0][k % 3]]).collect();
+    assert_eq!(rr, want);
+}
+
+#[test]
+fn paper_schedules_are_deterministic_and_sliding_beats_round_robin() {
+    let s = paper();
+    let p1 = s.problem().unwrap();
+    let p2 = s.problem().unwrap();
+    let a = sched(&p1, "sliding-d5", 5);
+    assert_eq!(a, sched(&p2, "sliding-d5", 5));
+    let rr = p1.cost_of(&sched(&p1, "round-robin", 1));
+    assert!(
+        p1.cost_of(&a) < rr,
+        "the tree search must beat polling on Σ trace P"
+    );
+    assert!(p1.cost_of(&sched(&p1, "greedy", 1)) < rr);
+}
+
+#[test]
+fn a_scheduler_compared_with_itself_gains_exactly_zero() {
+    let s = paper();
+    let problem = s.problem().unwrap();
+    let lqr = s.lqr().unwrap();
+    let cfg = SimConfig {
+        runs: 64,
+        seed: 5,
+        keep_example: false,
+        keep_bands: false,
+    };
+    let names = vec!["greedy".to_string(), "round-robin".to_string()];
+    let rows =
+        experiment::compare(&problem, &lqr, &names, "greedy", &opts(5), &cfg, |_| {}).unwrap();
+    let me = rows.iter().find(|r| r.is_baseline).unwrap();
+    assert_eq!(me.sim.planned.schedule.scheduler, "greedy");
+    assert_eq!(me.gain_vs_baseline.mean, 0.0);
+    assert_eq!((me.gain_vs_baseline.lo, me.gain_vs_baseline.hi), (0.0, 0.0));
+    let other = rows.iter().find(|r| !r.is_baseline).unwrap();
+    assert!(
+        other.gain_vs_baseline.mean != 0.0,
+        "a different schedule must differ"
+    );
+}
+
+#[test]
+fn monte_carlo_mean_cost_matches_a_sample_mean_of_independent_runs() {
+    // The reported mean is the mean of the per-run costs, and runs differ.
+    let s = paper();
+    let problem = s.problem().unwrap();
+    let lqr = s.lqr().unwrap();
+    let slots = sched(&problem, "round-robin", 1);
+    let cfg = SimConfig {
+        runs: 50,
+        seed: 1,
+        keep_example: true,
+        keep_bands: true,
+    };
+    let r = gridpoll::simulate::monte_carlo(&problem, &lqr, &slots, &cfg);
+    let mean = r.costs.iter().sum::<f64>() / 50.0;
+    assert!((r.mean.mean - mean).abs() < 1e-9 * mean);
+    assert!(r.costs[0] != r.costs[1]);
+    let ex = r.example.unwrap();
+    assert_eq!(ex.state.len(), 41);
+    assert_eq!(ex.cumulative_cost.last().copied().unwrap(), r.costs[0]);
+    let bands = r.bands.unwrap();
+    assert!(bands.cost[39].1 <= bands.cost[39].0 && bands.cost[39].0 <= bands.cost[39].2);
+}
+
+#[test]
+fn all_sensors_every_slot_is_the_only_choice_when_s_equals_n() {
+    let model = random_model(5, 3, 3, 6);
+    let p = Problem::new(model, Objective::Trace, 3, vec![0, 1, 2], None).unwrap();
+    for name in ["round-robin", "greedy", "sliding-d3", "brute-force"] {
+        let slots = sched(&p, name, 3);
+        assert!(
+            slots.iter().all(|s| s == &vec![0, 1, 2]),
+            "{name}: {slots:?}"
+        );
+    }
+}
+
+#[test]
+fn brute_force_refuses_large_trees_with_the_numbers() {
+    let s = paper();
+    let problem = s.problem().unwrap();
+    let err = schedule::from_name("brute-force", &opts(5))
+        .unwrap()
+        .schedule(&problem)
+        .unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("3^40") && msg.contains("1.2e19") && msg.contains("--window"),
+        "{msg}"
+    );
+}
