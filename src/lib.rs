@@ -17,6 +17,7 @@ pub mod lqr;
 pub mod model;
 pub mod problem;
 pub mod record;
+pub mod relax;
 pub mod report;
 pub mod scenario;
 pub mod schedule;
