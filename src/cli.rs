@@ -84,6 +84,9 @@ struct PlanArgs {
     /// Limit on tree nodes for exhaustive searches.
     #[arg(long, default_value_t = 20_000_000)]
     max_nodes: u64,
+    /// Wall-clock limit for searches that can stop early (seconds).
+    #[arg(long)]
+    time_limit: Option<f64>,
     /// Report `seconds` as null, so output is byte-identical across runs.
     #[arg(long)]
     no_timing: bool,
@@ -156,9 +159,16 @@ fn options(s: &Scenario, plan: &PlanArgs) -> Result<SchedulerOptions, Failure> {
     if window == 0 {
         return Err(Failure::input("gridpoll: --window must be at least 1"));
     }
+    if plan.time_limit.is_some_and(|t| !(t > 0.0 && t.is_finite())) {
+        return Err(Failure::input(
+            "gridpoll: --time-limit must be a positive number of seconds",
+        ));
+    }
     Ok(SchedulerOptions {
         window,
         max_nodes: plan.max_nodes,
+        time_limit: plan.time_limit,
+        seed: s.seed,
     })
 }
 

@@ -81,6 +81,11 @@ pub struct SchedulerOptions {
     pub window: usize,
     /// Limit on covariance evaluations for exhaustive searches.
     pub max_nodes: u64,
+    /// Wall-clock limit in seconds for searches that can stop early
+    /// (branch and bound returns its incumbent and bound when it hits it).
+    pub time_limit: Option<f64>,
+    /// Seed for randomised strategies (e.g. randomised rounding).
+    pub seed: u64,
 }
 
 impl Default for SchedulerOptions {
@@ -88,6 +93,8 @@ impl Default for SchedulerOptions {
         SchedulerOptions {
             window: 5,
             max_nodes: 20_000_000,
+            time_limit: None,
+            seed: 1,
         }
     }
 }
