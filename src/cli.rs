@@ -4,7 +4,7 @@
 
 use crate::experiment;
 use crate::report::{self, Timing};
-use crate::scenario::Scenario;
+use crate::scenario::{ObjectiveSpec, Scenario};
 use crate::schedule::{ScheduleError, SchedulerOptions};
 use crate::simulate::SimConfig;
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -84,6 +84,10 @@ struct PlanArgs {
     /// Limit on tree nodes for exhaustive searches.
     #[arg(long, default_value_t = 20_000_000)]
     max_nodes: u64,
+    /// Objective the schedulers minimise: trace, weighted (needs the
+    /// scenario's W) or lqg (Γ_k weights); default: the scenario's.
+    #[arg(long)]
+    objective: Option<String>,
     /// Wall-clock limit for searches that can stop early (seconds).
     #[arg(long)]
     time_limit: Option<f64>,
@@ -152,6 +156,32 @@ impl From<ScheduleError> for Failure {
 
 fn load(path: &PathBuf) -> Result<Scenario, Failure> {
     Scenario::load(path).map_err(|e| Failure::input(e.to_string()))
+}
+
+/// The scenario's problem, with `--objective` applied.
+fn problem_of(s: &mut Scenario, plan: &PlanArgs) -> Result<crate::problem::Problem, Failure> {
+    if let Some(o) = &plan.objective {
+        s.objective = match o.as_str() {
+            "trace" => ObjectiveSpec::Trace,
+            "lqg" => ObjectiveSpec::Lqg,
+            "weighted" => match &s.objective {
+                ObjectiveSpec::Weighted(w) => ObjectiveSpec::Weighted(w.clone()),
+                _ => {
+                    return Err(Failure::input(format!(
+                        "gridpoll: --objective weighted needs schedule.W in {}",
+                        s.file
+                    )))
+                }
+            },
+            other => {
+                return Err(Failure::input(format!(
+                    "gridpoll: --objective must be trace, weighted or lqg ({other})"
+                )))
+            }
+        };
+    }
+    s.problem()
+        .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))
 }
 
 fn options(s: &Scenario, plan: &PlanArgs) -> Result<SchedulerOptions, Failure> {
@@ -223,10 +253,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             plan,
             json,
         } => {
-            let s = load(&scenario)?;
-            let problem = s
-                .problem()
-                .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
+            let mut s = load(&scenario)?;
+            let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let planned = experiment::plan(&problem, &scheduler, &opts)?;
             let timing = Timing(!plan.no_timing);
@@ -273,10 +301,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             sim,
             json,
         } => {
-            let s = load(&scenario)?;
-            let problem = s
-                .problem()
-                .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
+            let mut s = load(&scenario)?;
+            let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let cfg = sim_config(&s, &sim)?;
             let lqr = s
@@ -294,7 +320,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             } else {
                 let m = result.mc.mean;
                 emit(&format!(
-                    "{} on {}: mean J = {:.4}  95% CI [{:.4}, {:.4}]  ({} runs, seed {})\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n",
+                    "{} on {}: mean J = {:.4}  95% CI [{:.4}, {:.4}]  ({} runs, seed {})\n  exact E[J] = {:.4}\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n",
                     result.planned.schedule.scheduler,
                     s.name,
                     m.mean,
@@ -302,6 +328,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     m.hi,
                     cfg.runs,
                     cfg.seed,
+                    result.expected_cost,
                     result.planned.trace_cost,
                     report::sequence_text(&result.planned.schedule.slots)
                 ))
@@ -314,10 +341,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             sim,
             format,
         } => {
-            let s = load(&scenario)?;
-            let problem = s
-                .problem()
-                .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
+            let mut s = load(&scenario)?;
+            let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let cfg = sim_config(&s, &sim)?;
             let lqr = s

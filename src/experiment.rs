@@ -2,6 +2,7 @@
 //! side by side with paired gains. The CLI and the tests both go through here;
 //! it names no concrete scheduler (names are resolved by `schedule::from_name`).
 
+use crate::expected;
 use crate::lqr::FiniteLqr;
 use crate::model::Objective;
 use crate::problem::Problem;
@@ -68,6 +69,9 @@ pub struct Simulated {
     pub mc: McResult,
     /// Wall time of the Monte Carlo.
     pub mc_seconds: f64,
+    /// Exact `E[J]` by moment propagation (no sampling), same initial
+    /// condition as the Monte Carlo.
+    pub expected_cost: f64,
 }
 
 /// Simulates a plan.
@@ -79,10 +83,18 @@ pub fn simulate(
 ) -> Simulated {
     let t = Instant::now();
     let mc = simulate::monte_carlo(problem, lqr, &planned.schedule.slots, cfg);
+    let mc_seconds = t.elapsed().as_secs_f64();
+    let expected_cost = expected::expected_cost(
+        problem,
+        lqr,
+        &planned.schedule.slots,
+        expected::Prior::Fixed,
+    );
     Simulated {
         planned,
         mc,
-        mc_seconds: t.elapsed().as_secs_f64(),
+        mc_seconds,
+        expected_cost,
     }
 }
 
@@ -93,6 +105,8 @@ pub struct CompareRow {
     pub sim: Simulated,
     /// Paired gain over the baseline, percent, with its CI.
     pub gain_vs_baseline: Estimate,
+    /// Exact gain `100·(1 − E[J]/E[J_baseline])`, no sampling error.
+    pub exact_gain_vs_baseline: f64,
     /// Whether this row is the baseline.
     pub is_baseline: bool,
 }
@@ -134,11 +148,13 @@ pub fn compare(
         .position(|s| s.planned.schedule.scheduler == base_label)
         .expect("baseline was added");
     let base_costs = sims[base_idx].mc.costs.clone();
+    let base_exact = sims[base_idx].expected_cost;
     Ok(sims
         .into_iter()
         .enumerate()
         .map(|(i, sim)| CompareRow {
             gain_vs_baseline: stats::paired_gain_pct(&sim.mc.costs, &base_costs),
+            exact_gain_vs_baseline: 100.0 * (1.0 - sim.expected_cost / base_exact),
             is_baseline: i == base_idx,
             sim,
         })

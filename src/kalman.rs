@@ -93,6 +93,31 @@ impl CovWorkspace {
         }
     }
 
+    /// Joseph update with a *given* gain `k` (not necessarily optimal for `p`):
+    /// `P ← (I − k hᵀ) P (I − k hᵀ)ᵀ + k kᵀ`. This propagates the true error
+    /// moment when the filter's gain comes from another covariance.
+    pub fn update_row_with_gain(&mut self, h: &[f64], k: &[f64], p: &mut [f64]) {
+        let n = self.n;
+        for i in 0..n {
+            self.ph[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
+        }
+        // T = P − k (P h)ᵀ, then g = T h, P⁺ = T − g kᵀ + k kᵀ.
+        for c in 0..n {
+            for r in 0..n {
+                p[c * n + r] -= k[r] * self.ph[c];
+            }
+        }
+        for i in 0..n {
+            self.g[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
+        }
+        for c in 0..n {
+            for r in 0..n {
+                p[c * n + r] += -self.g[r] * k[c] + k[r] * k[c];
+            }
+        }
+        symmetrise(p, n);
+    }
+
     /// Updates `p` in place with every whitened row of `h_white` (`m × n`).
     pub fn update_rows(&mut self, h_white: &DMatrix<f64>, p: &mut [f64]) {
         let mut row = vec![0.0; self.n];

@@ -58,9 +58,16 @@ pub enum Objective {
     Trace,
     /// `Σ_k trace(W P_k)` with a constant positive semidefinite `W`.
     Weighted(DMatrix<f64>),
-    /// `Σ_k trace(W_k P_k)` with one weight per slot `k = 1..K` (index `k-1`);
-    /// the LQG-aware objective uses `W_k = Γ_k` (see `lqr::lqg_weights`).
+    /// `Σ_k trace(W_k P_k)` with one weight per slot `k = 1..K` (index `k-1`),
+    /// on the filter's own covariance; with `W_k = Γ_k` this is the
+    /// schedule-dependent part of `E[J]` when the prior is consistent.
     PerSlot(Vec<DMatrix<f64>>),
+    /// `Σ_k trace(Γ_k P̃_k)` on the *true* error second moment
+    /// `P̃_k = E[(Δx_k − Δx̂_k)(Δx_k − Δx̂_k)ᵀ]`, which differs from `P_k` when
+    /// `x̂_0`, `P_0` do not describe `Δx_0` (the paper's case). This is exactly
+    /// `E[J]` minus a schedule-independent constant for any prior (see
+    /// `lqr::lqg_weights`); the planning state carries both `P` and `P̃`.
+    Lqg(Vec<DMatrix<f64>>),
 }
 
 impl Objective {
@@ -69,18 +76,27 @@ impl Objective {
         match self {
             Objective::Trace => "trace",
             Objective::Weighted(_) => "weighted",
-            Objective::PerSlot(_) => "lqg",
+            Objective::PerSlot(_) => "per-slot",
+            Objective::Lqg(_) => "lqg",
         }
     }
 
+    /// Whether the objective reads the true error moment `P̃` (the planning
+    /// state is then `[P, P̃]`, `2n²` numbers).
+    pub fn needs_true_error(&self) -> bool {
+        matches!(self, Objective::Lqg(_))
+    }
+
     /// Cost of one slot: `trace(W_k P)` for the slot with 0-based index `slot`,
-    /// `P` column-major `n × n`.
+    /// `p` the planning state: `P` column-major `n × n`, followed by `P̃` for
+    /// [`Objective::Lqg`].
     #[inline]
     pub fn slot_cost(&self, slot: usize, p: &[f64], n: usize) -> f64 {
         match self {
             Objective::Trace => (0..n).map(|i| p[i * n + i]).sum(),
             Objective::Weighted(w) => frobenius_dot(w.as_slice(), p),
             Objective::PerSlot(ws) => frobenius_dot(ws[slot].as_slice(), p),
+            Objective::Lqg(ws) => frobenius_dot(ws[slot].as_slice(), &p[n * n..2 * n * n]),
         }
     }
 }

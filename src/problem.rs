@@ -127,8 +127,31 @@ impl Problem {
         &self.choice_sets[self.slot_pattern[slot]]
     }
 
+    /// Length of a planning state: `P` (`n²`), or `[P, P̃]` (`2n²`) when the
+    /// objective reads the true error moment.
+    pub fn state_len(&self) -> usize {
+        let nn = self.n() * self.n();
+        if self.objective.needs_true_error() {
+            2 * nn
+        } else {
+            nn
+        }
+    }
+
+    /// The planning state before slot 1: `P_0`, and for the true error moment
+    /// `P̃_0 = (Δx_0 − Δx̂_0)(Δx_0 − Δx̂_0)ᵀ` (the true `Δx_0` is fixed).
+    pub fn initial_state(&self) -> Vec<f64> {
+        let mut s = self.model.p0.as_slice().to_vec();
+        if self.objective.needs_true_error() {
+            let e = &self.model.x0 - &self.model.x0_hat;
+            s.extend_from_slice((&e * e.transpose()).as_slice());
+        }
+        s
+    }
+
     /// One slot: `P_k = update(A P_{k−1} Aᵀ + Q)` with every sensor of `sel`,
-    /// written into `out`; returns the objective's slot cost `trace(W_k P_k)`.
+    /// written into `out` (and `P̃_k` with the same gains when the state
+    /// carries it); returns the objective's slot cost `trace(W_k P_k)`.
     pub fn step(
         &self,
         ws: &mut CovWorkspace,
@@ -137,10 +160,24 @@ impl Problem {
         sel: &[usize],
         out: &mut [f64],
     ) -> f64 {
-        ws.predict(&self.model.a, &self.model.q, p_prev, out);
-        for &i in sel {
-            for row in self.rows.of(i) {
-                ws.update_row(row, out, None);
+        let nn = self.n() * self.n();
+        if self.objective.needs_true_error() {
+            let (p, pt) = out.split_at_mut(nn);
+            ws.predict(&self.model.a, &self.model.q, &p_prev[..nn], p);
+            ws.predict(&self.model.a, &self.model.q, &p_prev[nn..2 * nn], pt);
+            let mut gain = vec![0.0; self.n()];
+            for &i in sel {
+                for row in self.rows.of(i) {
+                    ws.update_row(row, p, Some(&mut gain));
+                    ws.update_row_with_gain(row, &gain, pt);
+                }
+            }
+        } else {
+            ws.predict(&self.model.a, &self.model.q, p_prev, out);
+            for &i in sel {
+                for row in self.rows.of(i) {
+                    ws.update_row(row, out, None);
+                }
             }
         }
         self.objective.slot_cost(slot, out, self.n())
@@ -151,14 +188,14 @@ impl Problem {
     pub fn evaluate(&self, slots: &[Selection]) -> (Vec<Vec<f64>>, f64) {
         let n = self.n();
         let mut ws = CovWorkspace::new(n);
-        let mut p = self.model.p0.as_slice().to_vec();
-        let mut out = vec![0.0; n * n];
+        let mut p = self.initial_state();
+        let mut out = vec![0.0; p.len()];
         let mut total = 0.0;
         let mut all = Vec::with_capacity(slots.len());
         for (k, sel) in slots.iter().enumerate() {
             total += self.step(&mut ws, k, &p, sel, &mut out);
             std::mem::swap(&mut p, &mut out);
-            all.push(p.clone());
+            all.push(p[..n * n].to_vec());
         }
         (all, total)
     }

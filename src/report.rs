@@ -99,6 +99,7 @@ pub fn run_json(
     o.insert("seed".into(), json!(seed));
     o.insert("mean_cost".into(), json!(s.mc.mean.mean));
     o.insert("cost_ci95".into(), ci(&s.mc.mean));
+    o.insert("expected_cost".into(), json!(s.expected_cost));
     o.insert("simulation_seconds".into(), timing.secs(s.mc_seconds));
     if timing.0 {
         o.insert("seconds".into(), json!(s.planned.seconds + s.mc_seconds));
@@ -124,6 +125,10 @@ pub fn compare_json(
                     json!(r.gain_vs_baseline.mean),
                 );
                 o.insert("gain_ci95".into(), ci(&r.gain_vs_baseline));
+                o.insert(
+                    "exact_gain_vs_baseline_pct".into(),
+                    json!(r.exact_gain_vs_baseline),
+                );
                 o.insert("baseline".into(), json!(r.is_baseline));
                 if let Some(lb) = lb {
                     o.insert("lower_bound".into(), json!(lb));
@@ -168,8 +173,10 @@ pub fn compare_table(
     head.extend([
         "mean J".to_string(),
         "95% CI".to_string(),
+        "E[J] exact".to_string(),
         "gain vs baseline".to_string(),
         "95% CI".to_string(),
+        "exact gain".to_string(),
         "allocation".to_string(),
     ]);
     if timing.0 {
@@ -197,8 +204,10 @@ pub fn compare_table(
         line.extend([
             format!("{:.2}", m.mean),
             format!("[{:.2}, {:.2}]", m.lo, m.hi),
+            format!("{:.2}", r.sim.expected_cost),
             format!("{:+.2} %", g.mean),
             format!("[{:+.2}, {:+.2}]", g.lo, g.hi),
+            format!("{:+.2} %", r.exact_gain_vs_baseline),
             p.schedule
                 .allocation(problem.n_sensors())
                 .iter()
@@ -214,7 +223,7 @@ pub fn compare_table(
     let mut out = align(&table);
     out.push_str(&format!(
         "\n{runs} closed-loop runs per scheduler, seed {seed}, common random numbers; \
-         gain = 1 − mean J / mean J(baseline), paired.\n"
+         gain = 1 − mean J / mean J(baseline), paired;\nE[J] exact and exact gain by moment propagation (no sampling).\n"
     ));
     if let Some(lb) = lb {
         out.push_str(&format!(
@@ -242,7 +251,7 @@ pub fn compare_csv(
     let lb = best_bound(rows);
     let mut out = String::from(
         "scheduler,objective,trace_cost,objective_cost,lower_bound,gap_pct,mean_cost,cost_ci95_lo,cost_ci95_hi,\
-         gain_vs_baseline_pct,gain_ci95_lo,gain_ci95_hi,runs,seed,allocation,sequence,seconds\n",
+         expected_cost,gain_vs_baseline_pct,gain_ci95_lo,gain_ci95_hi,exact_gain_vs_baseline_pct,runs,seed,allocation,sequence,seconds\n",
     );
     for r in rows {
         let p = &r.sim.planned;
@@ -250,7 +259,7 @@ pub fn compare_csv(
         let g = &r.gain_vs_baseline;
         let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
         out.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             p.schedule.scheduler,
             problem.objective.label(),
             p.trace_cost,
@@ -260,9 +269,11 @@ pub fn compare_csv(
             m.mean,
             m.lo,
             m.hi,
+            r.sim.expected_cost,
             g.mean,
             g.lo,
             g.hi,
+            r.exact_gain_vs_baseline,
             runs,
             seed,
             p.schedule

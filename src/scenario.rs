@@ -228,7 +228,7 @@ impl Scenario {
             ObjectiveSpec::Weighted(w) => Objective::Weighted(w.clone()),
             ObjectiveSpec::Lqg => {
                 let lqr = self.lqr().expect("validated: E positive definite");
-                Objective::PerSlot(lqr::lqg_weights(&self.model, &lqr))
+                Objective::Lqg(lqr::lqg_weights(&self.model, &lqr))
             }
         };
         Problem::new(

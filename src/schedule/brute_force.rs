@@ -40,8 +40,8 @@ impl Scheduler for BruteForce {
         let n = problem.n();
         let mut ws = CovWorkspace::new(n);
         // covs[j] = P after j slots on the current path; cum[j] its cost.
-        let mut covs = vec![vec![0.0; n * n]; horizon + 1];
-        covs[0].copy_from_slice(problem.model.p0.as_slice());
+        let mut covs = vec![vec![0.0; problem.state_len()]; horizon + 1];
+        covs[0].copy_from_slice(&problem.initial_state());
         let mut cum = vec![0.0; horizon + 1];
         let mut path = vec![0usize; horizon];
         let mut best_cost = f64::INFINITY;

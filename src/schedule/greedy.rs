@@ -18,9 +18,9 @@ impl Scheduler for Greedy {
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError> {
         let n = problem.n();
         let mut ws = CovWorkspace::new(n);
-        let mut p = problem.model.p0.as_slice().to_vec();
-        let mut cand = vec![0.0; n * n];
-        let mut best_p = vec![0.0; n * n];
+        let mut p = problem.initial_state();
+        let mut cand = vec![0.0; p.len()];
+        let mut best_p = vec![0.0; p.len()];
         let mut slots = Vec::with_capacity(problem.horizon());
         for k in 0..problem.horizon() {
             let mut best: Option<(f64, usize)> = None;

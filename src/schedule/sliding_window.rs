@@ -61,7 +61,8 @@ impl Scheduler for SlidingWindow {
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError> {
         let horizon = problem.horizon();
         let n = problem.n();
-        let nn = n * n;
+        // A node's planning state: P, or [P, P̃] for the true-error objective.
+        let nn = problem.state_len();
         let d = self.window.min(horizon);
         let c_max = (0..horizon)
             .map(|k| problem.choices(k).len())
@@ -83,7 +84,7 @@ impl Scheduler for SlidingWindow {
         }
 
         let mut ws = CovWorkspace::new(n);
-        let mut root = problem.model.p0.as_slice().to_vec();
+        let mut root = problem.initial_state();
         let mut levels: Vec<Level> = Vec::with_capacity(d);
         let mut cum: Vec<Vec<f64>> = vec![Vec::new(); d];
         let mut slots = Vec::with_capacity(horizon);
