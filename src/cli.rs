@@ -59,6 +59,15 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The reproduction study of the seed paper on its scenario: which unstated
+    /// settings reproduce the published sequence, Table I and the 40 % claim.
+    Reproduce {
+        /// The paper scenario (scenarios/paper.toml).
+        scenario: PathBuf,
+        /// Print JSON instead of a Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Plan and simulate several strategies side by side (paired comparison).
     Compare {
         /// Scenario file (TOML).
@@ -332,6 +341,21 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     result.planned.trace_cost,
                     report::sequence_text(&result.planned.schedule.slots)
                 ))
+            }
+        }
+        Command::Reproduce { scenario, json } => {
+            let s = load(&scenario)?;
+            if s.model.n_sensors() != 3 || s.model.horizon != 40 {
+                return Err(Failure::input(format!(
+                    "{}: sensors: the reproduction study needs the paper's 3 sensors and K = 40",
+                    s.file
+                )));
+            }
+            let rows = crate::reproduce::study(&s).map_err(|e| Failure::other(format!("gridpoll: {e}")))?;
+            if json {
+                emit(&json_text(&serde_json::to_value(&rows).expect("rows serialise")))
+            } else {
+                emit(&crate::reproduce::markdown(&rows))
             }
         }
         Command::Compare {

@@ -98,6 +98,37 @@ pub fn expected_cost(problem: &Problem, lqr: &FiniteLqr, slots: &[Selection], pr
     total
 }
 
+/// The cost of the noise-free loop (`w = v = 0`): the mean part of
+/// [`expected_cost`] with `Prior::Fixed`, i.e. `J` of the deterministic
+/// trajectory from `x0`, `x̂0` with the schedule's gains.
+pub fn noise_free_cost(problem: &Problem, lqr: &FiniteLqr, slots: &[Selection]) -> f64 {
+    let plan = FilterPlan::new(problem, slots);
+    let model = &problem.model;
+    let n = model.n();
+    let mut x = model.x0.clone();
+    let mut xh = model.x0_hat.clone();
+    let mut total = 0.0;
+    for k in 0..problem.horizon() {
+        let u = -(&lqr.l[k] * &xh);
+        total += (u.transpose() * &model.e * &u)[(0, 0)];
+        x = &model.a * &x + &model.b * &u;
+        xh = &model.a * &xh + &model.b * &u;
+        for (sensor, row, gain) in &plan.updates[k] {
+            let h = problem
+                .rows
+                .of(*sensor)
+                .nth(*row)
+                .expect("plan rows come from the same sensor rows");
+            let innov: f64 = h.iter().zip(x.iter().zip(xh.iter())).map(|(hi, (a, b))| hi * (a - b)).sum();
+            for (i, g) in gain.iter().enumerate() {
+                xh[i] += g * innov;
+            }
+        }
+        total += (x.transpose() * &model.d * &x)[(0, 0)];
+    }
+    total
+}
+
 /// `E[yᵀ W y] = trace(W Σ) + μᵀ W μ`.
 fn quad_moment(w: &DMatrix<f64>, mu: &DVector<f64>, sig: &DMatrix<f64>) -> f64 {
     (w.component_mul(sig)).sum() + (mu.transpose() * w * mu)[(0, 0)]

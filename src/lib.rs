@@ -19,6 +19,7 @@ pub mod problem;
 pub mod record;
 pub mod relax;
 pub mod report;
+pub mod reproduce;
 pub mod scenario;
 pub mod schedule;
 pub mod simulate;
