@@ -1,0 +1,633 @@
+//! Tests of the Rerun recorder through the library: record a synthetic compare
+//! (two schedulers + a relaxation, 3 sensors, K = 40), decode the `.rrd` with
+//! Rerun's own decoder and check what a viewer would read; and check that bad
+//! destinations fail at `open` and interrupted recordings leave nothing behind.
+//!
+//! `GRIDPOLL_DEMO_RRD=out.rrd cargo test --test record -- --ignored demo_recording`
+//! writes the same synthetic compare to `out.rrd` for a look in the viewer.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+
+use gridpoll::record::{
+    EpisodeTrace, MonteCarloBands, RecordError, Recorder, RecordingMeta, RelaxTrace,
+    SchedulerTrace, Sink,
+};
+use rerun::external::re_log_encoding::DecoderApp;
+use rerun::log::{Chunk, LogMsg};
+
+const K: usize = 40;
+const N_SENSORS: usize = 3;
+const N: usize = 3;
+
+// ---------------------------------------------------------------------------
+// Synthetic data: a diagonal Kalman filter where sensor i measures state i, so
+// the covariance stays diagonal and the numbers look like the real thing.
+
+const A: f64 = 0.97;
+const Q: [f64; N] = [0.04, 0.02, 0.01];
+const R: [f64; N_SENSORS] = [0.05, 0.08, 0.5];
+
+struct Lcg(u64);
+impl Lcg {
+    fn normal(&mut self) -> f64 {
+        // Sum of uniforms: plenty for a picture.
+        let mut s = 0.0;
+        for _ in 0..12 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            s += (self.0 >> 11) as f64 / (1u64 << 53) as f64;
+        }
+        s - 6.0
+    }
+}
+
+fn kalman_step(p: &mut [f64; N], sensors: &[usize]) {
+    for i in 0..N {
+        p[i] = A * A * p[i] + Q[i];
+    }
+    for &i in sensors {
+        p[i] = p[i] * R[i] / (p[i] + R[i]);
+    }
+}
+
+fn covariances(sequence: &[Vec<usize>]) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let mut p = [0.3; N];
+    let mut traces = Vec::new();
+    let mut covs = Vec::new();
+    for set in sequence {
+        kalman_step(&mut p, set);
+        traces.push(p.iter().sum());
+        let mut m = vec![0.0; N * N];
+        for i in 0..N {
+            m[i * N + i] = p[i];
+        }
+        // A small symmetric coupling so the matrix view is not trivially diagonal.
+        m[1] = 0.1 * (p[0] * p[1]).sqrt();
+        m[N] = m[1];
+        covs.push(m);
+    }
+    (traces, covs)
+}
+
+fn episode(sequence: &[Vec<usize>], covs: &[Vec<f64>], seed: u64) -> EpisodeTrace {
+    let mut rng = Lcg(seed);
+    let mut x = [0.6, -0.4, 0.3];
+    let mut state = vec![x.to_vec()];
+    let mut estimate = vec![x.iter().map(|v| v + 0.2 * rng.normal()).collect::<Vec<_>>()];
+    let mut control = Vec::new();
+    let mut cost = 0.0;
+    let mut cumulative_cost = Vec::new();
+    for k in 0..sequence.len() {
+        let xhat = estimate[k].clone();
+        let u = -0.5 * xhat.iter().sum::<f64>() / N as f64;
+        control.push(vec![u]);
+        for i in 0..N {
+            x[i] = A * x[i] + 0.3 * u + Q[i].sqrt() * rng.normal();
+        }
+        state.push(x.to_vec());
+        estimate.push(
+            (0..N)
+                .map(|i| x[i] + covs[k][i * N + i].sqrt() * rng.normal())
+                .collect(),
+        );
+        cost += x.iter().map(|v| v * v).sum::<f64>() + u * u;
+        cumulative_cost.push(cost);
+    }
+    EpisodeTrace {
+        state,
+        estimate,
+        control,
+        cumulative_cost,
+    }
+}
+
+fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn bands(sequence: &[Vec<usize>], covs: &[Vec<f64>]) -> MonteCarloBands {
+    let runs: Vec<EpisodeTrace> = (0..30).map(|r| episode(sequence, covs, 100 + r)).collect();
+    let col = |f: &dyn Fn(&EpisodeTrace) -> f64, q: Option<f64>| {
+        let vals: Vec<f64> = runs.iter().map(f).collect();
+        match q {
+            None => vals.iter().sum::<f64>() / vals.len() as f64,
+            Some(q) => percentile(vals, q),
+        }
+    };
+    let cost = |q| (0..sequence.len()).map(|k| col(&|e| e.cumulative_cost[k], q)).collect();
+    let state = |q| {
+        (0..=sequence.len())
+            .map(|k| (0..N).map(|i| col(&|e| e.state[k][i], q)).collect())
+            .collect()
+    };
+    MonteCarloBands {
+        runs: runs.len(),
+        cost_mean: cost(None),
+        cost_p05: cost(Some(0.05)),
+        cost_p95: cost(Some(0.95)),
+        state_mean: state(None),
+        state_p05: state(Some(0.05)),
+        state_p95: state(Some(0.95)),
+    }
+}
+
+fn scheduler(name: &str, sequence: Vec<Vec<usize>>) -> SchedulerTrace {
+    let (trace_p, covs) = covariances(&sequence);
+    SchedulerTrace {
+        name: name.to_owned(),
+        example: Some(episode(&sequence, &covs, 7)),
+        bands: Some(bands(&sequence, &covs)),
+        sequence,
+        trace_p,
+        covariances: covs,
+    }
+}
+
+fn round_robin() -> Vec<Vec<usize>> {
+    (0..K).map(|k| vec![k % N_SENSORS]).collect()
+}
+
+/// Greedy one-step: pick the sensor that leaves the smallest trace.
+fn greedy() -> Vec<Vec<usize>> {
+    let mut p = [0.3; N];
+    let mut seq = Vec::new();
+    for _ in 0..K {
+        let best = (0..N_SENSORS)
+            .min_by(|&a, &b| {
+                let t = |i: usize| {
+                    let mut q = p;
+                    kalman_step(&mut q, &[i]);
+                    q.iter().sum::<f64>()
+                };
+                t(a).total_cmp(&t(b))
+            })
+            .unwrap_or(0);
+        kalman_step(&mut p, &[best]);
+        seq.push(vec![best]);
+    }
+    seq
+}
+
+fn relaxation(greedy: &SchedulerTrace) -> RelaxTrace {
+    // Smooth weights that favour the greedy choice: a plausible heatmap.
+    let mut weights = vec![vec![0.0; K]; N_SENSORS];
+    for k in 0..K {
+        let chosen = greedy.sequence[k][0];
+        for (i, row) in weights.iter_mut().enumerate() {
+            row[k] = if i == chosen { 0.7 } else { 0.15 };
+        }
+    }
+    RelaxTrace {
+        weights,
+        lower_bound: 0.95 * greedy.trace_p.iter().sum::<f64>(),
+    }
+}
+
+fn meta() -> RecordingMeta {
+    RecordingMeta {
+        scenario_name: "synthetic-3bus".to_owned(),
+        scenario_text: "[feeder]\nbuses = 3\n\n[horizon]\nK = 40\n".to_owned(),
+        seed: 42,
+        version: "0.1.0-test".to_owned(),
+        sensor_names: (1..=N_SENSORS).map(|i| format!("S{i}")).collect(),
+    }
+}
+
+struct Compare {
+    schedulers: Vec<SchedulerTrace>,
+    relax: RelaxTrace,
+}
+
+fn compare() -> Compare {
+    let rr = scheduler("round-robin", round_robin());
+    let gr = scheduler("greedy", greedy());
+    let relax = relaxation(&gr);
+    Compare {
+        schedulers: vec![rr, gr],
+        relax,
+    }
+}
+
+fn record(path: &Path, data: &Compare) -> Result<(), RecordError> {
+    let mut rec = Recorder::open(Sink::File(path.to_path_buf()), false, &meta())?;
+    for s in &data.schedulers {
+        rec.log_scheduler(s)?;
+    }
+    rec.log_relaxation(&data.relax)?;
+    rec.finish()
+}
+
+// ---------------------------------------------------------------------------
+// Decoding
+
+#[derive(Default)]
+struct Decoded {
+    /// Every entity path with any recording data, without the leading '/'.
+    entities: BTreeSet<String>,
+    /// Scalar series: entity → (step, value), sorted by step.
+    scalars: BTreeMap<String, Vec<(i64, f64)>>,
+    /// StateChange texts: entity → (step, states).
+    states: BTreeMap<String, Vec<(i64, Vec<String>)>>,
+    /// Static text documents: entity → text.
+    texts: BTreeMap<String, String>,
+    /// Entities holding a Tensor.
+    tensors: BTreeSet<String>,
+    blueprint_chunks: usize,
+    activations: usize,
+}
+
+fn decode(path: &Path) -> Decoded {
+    let file = fs::File::open(path).expect("recording exists");
+    let mut out = Decoded::default();
+    let step = rerun::TimelineName::from_static_str("step");
+    let scalar_id = rerun::Scalars::descriptor_scalars().component;
+    let state_id = rerun::StateChange::descriptor_state().component;
+    let text_id = rerun::TextDocument::descriptor_text().component;
+    let tensor_id = rerun::Tensor::descriptor_data().component;
+    for msg in DecoderApp::decode_lazy(BufReader::new(file)) {
+        let msg = msg.expect("the file decodes");
+        match msg {
+            LogMsg::SetStoreInfo(_) => {}
+            LogMsg::BlueprintActivationCommand(_) => out.activations += 1,
+            LogMsg::ArrowMsg(store, arrow) => {
+                if store.kind() == rerun::StoreKind::Blueprint {
+                    out.blueprint_chunks += 1;
+                    continue;
+                }
+                let chunk = Chunk::from_arrow_msg(&arrow).expect("a valid chunk");
+                let entity = chunk.entity_path().to_string();
+                let entity = entity.trim_start_matches('/').to_owned();
+                if entity.starts_with("__") {
+                    continue; // recording properties
+                }
+                out.entities.insert(entity.clone());
+                let times: Vec<i64> = match chunk.timelines().get(&step) {
+                    Some(col) => col.times_raw().to_vec(),
+                    None => vec![-1; chunk.num_rows()],
+                };
+                for (t, vals) in times.iter().zip(chunk.iter_slices::<f64>(scalar_id)) {
+                    for v in vals {
+                        out.scalars.entry(entity.clone()).or_default().push((*t, *v));
+                    }
+                }
+                for (t, vals) in times.iter().zip(chunk.iter_slices::<String>(state_id)) {
+                    out.states
+                        .entry(entity.clone())
+                        .or_default()
+                        .push((*t, vals.iter().map(ToString::to_string).collect()));
+                }
+                for vals in chunk.iter_slices::<String>(text_id) {
+                    if let Some(v) = vals.first() {
+                        out.texts.insert(entity.clone(), v.to_string());
+                    }
+                }
+                if chunk.iter_component_indices(step, tensor_id).next().is_some()
+                    || chunk.components().get_array(tensor_id).is_some()
+                {
+                    out.tensors.insert(entity.clone());
+                }
+            }
+        }
+    }
+    for v in out.scalars.values_mut() {
+        v.sort_by_key(|(t, _)| *t);
+    }
+    for v in out.states.values_mut() {
+        v.sort_by_key(|(t, _)| *t);
+    }
+    out
+}
+
+fn steps_of(d: &Decoded, entity: &str) -> Vec<i64> {
+    d.scalars
+        .get(entity)
+        .unwrap_or_else(|| panic!("no scalar series at {entity}"))
+        .iter()
+        .map(|(t, _)| *t)
+        .collect()
+}
+
+fn range(from: i64, to: i64) -> Vec<i64> {
+    (from..=to).collect()
+}
+
+fn tempdir() -> tempfile::TempDir {
+    tempfile::tempdir().expect("a temp dir")
+}
+
+fn dir_entries(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = fs::read_dir(dir)
+        .expect("readable dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+// ---------------------------------------------------------------------------
+// Round trip
+
+#[test]
+fn recording_decodes_with_expected_entities_steps_and_selection() {
+    let dir = tempdir();
+    let path = dir.path().join("compare.rrd");
+    let data = compare();
+    record(&path, &data).expect("recording succeeds");
+    let d = decode(&path);
+    let k = K as i64;
+
+    for s in &data.schedulers {
+        let n = &s.name;
+        // Covariance series: one point per slot k = 1..K.
+        assert_eq!(steps_of(&d, &format!("{n}/covariance/trace")), range(1, k));
+        assert_eq!(steps_of(&d, &format!("{n}/covariance/trace_sum")), range(1, k));
+        let logged: Vec<f64> = d.scalars[&format!("{n}/covariance/trace")]
+            .iter()
+            .map(|(_, v)| *v)
+            .collect();
+        assert_eq!(logged, s.trace_p);
+        for i in 1..=N {
+            assert_eq!(steps_of(&d, &format!("{n}/covariance/var{i}")), range(1, k));
+            // The episode has the initial state too: k = 0..K.
+            assert_eq!(steps_of(&d, &format!("{n}/state/v{i}")), range(0, k));
+            assert_eq!(steps_of(&d, &format!("{n}/estimate/v{i}")), range(0, k));
+            assert_eq!(steps_of(&d, &format!("{n}/estimate/v{i}/upper")), range(1, k));
+            assert_eq!(steps_of(&d, &format!("{n}/estimate/v{i}/lower")), range(1, k));
+            for stat in ["mean", "p05", "p95"] {
+                assert_eq!(steps_of(&d, &format!("{n}/mc/state/v{i}/{stat}")), range(0, k));
+            }
+            // The band is ±2σ around the estimate.
+            let up = &d.scalars[&format!("{n}/estimate/v{i}/upper")];
+            let lo = &d.scalars[&format!("{n}/estimate/v{i}/lower")];
+            let sigma = s.covariances[0][(i - 1) * N + (i - 1)].sqrt();
+            assert!((up[0].1 - lo[0].1 - 4.0 * sigma).abs() < 1e-9);
+        }
+        assert_eq!(steps_of(&d, &format!("{n}/control/u1")), range(0, k - 1));
+        assert_eq!(steps_of(&d, &format!("{n}/cost/cumulative")), range(1, k));
+        for stat in ["mean", "p05", "p95"] {
+            assert_eq!(steps_of(&d, &format!("{n}/mc/cost/{stat}")), range(1, k));
+        }
+        assert!(d.tensors.contains(&format!("{n}/covariance/matrix")));
+        for e in ["allocation", "allocation/table", "selection/log"] {
+            assert!(d.entities.contains(&format!("{n}/{e}")), "missing {n}/{e}");
+        }
+
+        // The selection lane reads back as the input sequence, one state per slot.
+        let lane = &d.states[&format!("{n}/selection")];
+        assert_eq!(lane.iter().map(|(t, _)| *t).collect::<Vec<_>>(), range(1, k));
+        let read_back: Vec<Vec<usize>> = lane
+            .iter()
+            .map(|(_, st)| {
+                st[0]
+                    .split('+')
+                    .map(|name| {
+                        meta()
+                            .sensor_names
+                            .iter()
+                            .position(|x| x == name)
+                            .expect("a known sensor name")
+                    })
+                    .collect()
+            })
+            .collect();
+        assert_eq!(read_back, s.sequence);
+
+        // The per-sensor scatter marks exactly the slots where that sensor reports.
+        for i in 0..N_SENSORS {
+            let expect: Vec<i64> = s
+                .sequence
+                .iter()
+                .enumerate()
+                .filter(|(_, set)| set.contains(&i))
+                .map(|(k, _)| k as i64 + 1)
+                .collect();
+            let path = format!("{n}/selection/S{}", i + 1);
+            let got = d.scalars.get(&path).cloned().unwrap_or_default();
+            assert_eq!(got.iter().map(|(t, _)| *t).collect::<Vec<_>>(), expect);
+            assert!(got.iter().all(|(_, h)| *h == (i + 1) as f64));
+        }
+    }
+
+    // Relaxation.
+    assert!(d.tensors.contains("relaxed/weights"));
+    for i in 1..=N_SENSORS {
+        let w = &d.scalars[&format!("relaxed/weights/S{i}")];
+        assert_eq!(w.iter().map(|(t, _)| *t).collect::<Vec<_>>(), range(1, k));
+        assert_eq!(
+            w.iter().map(|(_, v)| *v).collect::<Vec<_>>(),
+            data.relax.weights[i - 1]
+        );
+    }
+    let lb = &d.scalars["relaxed/lower_bound"];
+    assert_eq!(lb.len(), K);
+    assert!(lb.iter().all(|(_, v)| *v == data.relax.lower_bound));
+    assert!(d.texts["relaxed/lower_bound"].contains(&data.relax.lower_bound.to_string()));
+
+    // Static metadata.
+    assert!(d.texts["meta/scenario"].contains("buses = 3"));
+    assert_eq!(d.texts["meta/seed"], "42");
+    assert_eq!(d.texts["meta/version"], "0.1.0-test");
+    assert!(d.texts["meta/summary"].contains("round-robin"));
+
+    // The dashboard travels with the data and is activated.
+    assert!(d.blueprint_chunks > 0, "no blueprint in the recording");
+    assert!(d.activations > 0, "blueprint never activated");
+
+    // Nothing but the final file remains.
+    assert_eq!(dir_entries(dir.path()), vec!["compare.rrd".to_owned()]);
+}
+
+// ---------------------------------------------------------------------------
+// Destinations
+
+#[test]
+fn missing_directory_fails_at_open() {
+    let dir = tempdir();
+    let path = dir.path().join("no/such/dir/out.rrd");
+    let err = Recorder::open(Sink::File(path.clone()), false, &meta())
+        .err()
+        .expect("open must fail");
+    assert!(matches!(err, RecordError::NoSuchDirectory { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(msg.contains(&path.display().to_string()), "{msg}");
+    assert!(msg.contains("does not exist"), "{msg}");
+}
+
+#[test]
+fn parent_that_is_a_file_fails_at_open() {
+    let dir = tempdir();
+    let file = dir.path().join("plain");
+    fs::write(&file, b"x").expect("write");
+    let err = Recorder::open(Sink::File(file.join("out.rrd")), false, &meta())
+        .err()
+        .expect("open must fail");
+    assert!(matches!(err, RecordError::ParentNotDirectory { .. }), "{err}");
+}
+
+#[test]
+fn directory_as_target_fails_at_open() {
+    let dir = tempdir();
+    let err = Recorder::open(Sink::File(dir.path().to_path_buf()), true, &meta())
+        .err()
+        .expect("open must fail");
+    assert!(matches!(err, RecordError::IsDirectory { .. }), "{err}");
+    assert!(err.to_string().contains("run.rrd"));
+}
+
+#[cfg(unix)]
+#[test]
+fn read_only_directory_fails_at_open() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let dir = tempdir();
+    let ro = dir.path().join("ro");
+    fs::create_dir(&ro).expect("mkdir");
+    fs::set_permissions(&ro, fs::Permissions::from_mode(0o555)).expect("chmod");
+    // Root ignores permission bits; then there is nothing to test here.
+    if fs::write(ro.join("probe"), b"").is_ok() {
+        eprintln!("skipped: running as a user that can write into a 0555 directory");
+        return;
+    }
+    let err = Recorder::open(Sink::File(ro.join("out.rrd")), false, &meta())
+        .err()
+        .expect("open must fail");
+    assert!(matches!(err, RecordError::NotWritable { .. }), "{err}");
+    assert!(err.to_string().contains(&ro.display().to_string()));
+    fs::set_permissions(&ro, fs::Permissions::from_mode(0o755)).expect("chmod back");
+}
+
+#[test]
+fn existing_file_is_refused_without_force_and_replaced_with_force() {
+    let dir = tempdir();
+    let path = dir.path().join("old.rrd");
+    fs::write(&path, b"precious").expect("write");
+    let err = Recorder::open(Sink::File(path.clone()), false, &meta())
+        .err()
+        .expect("open must refuse");
+    assert!(matches!(err, RecordError::AlreadyExists { .. }), "{err}");
+    assert!(err.to_string().contains("--force"));
+    assert_eq!(fs::read(&path).expect("read"), b"precious");
+    assert_eq!(dir_entries(dir.path()), vec!["old.rrd".to_owned()]);
+
+    let data = compare();
+    let mut rec = Recorder::open(Sink::File(path.clone()), true, &meta()).expect("forced open");
+    rec.log_scheduler(&data.schedulers[0]).expect("log");
+    // Until finish, the old file is untouched.
+    assert_eq!(fs::read(&path).expect("read"), b"precious");
+    rec.finish().expect("finish");
+    let d = decode(&path);
+    assert!(d.entities.contains("round-robin/covariance/trace"));
+    assert_eq!(dir_entries(dir.path()), vec!["old.rrd".to_owned()]);
+}
+
+#[test]
+fn dropped_recorder_leaves_no_file_and_no_temp_file() {
+    let dir = tempdir();
+    let path = dir.path().join("interrupted.rrd");
+    let data = compare();
+    {
+        let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).expect("open");
+        rec.log_scheduler(&data.schedulers[0]).expect("log");
+        // The temp file exists while recording, under another name.
+        assert!(!path.exists());
+        assert_eq!(dir_entries(dir.path()).len(), 1);
+    }
+    assert!(!path.exists());
+    assert!(dir_entries(dir.path()).is_empty(), "{:?}", dir_entries(dir.path()));
+}
+
+#[test]
+fn failed_log_then_drop_leaves_nothing() {
+    let dir = tempdir();
+    let path = dir.path().join("bad.rrd");
+    let mut bad = compare().schedulers.remove(0);
+    bad.sequence[3] = vec![7]; // no such sensor
+    let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).expect("open");
+    let err = rec.log_scheduler(&bad).err().expect("must reject");
+    assert!(matches!(err, RecordError::InvalidInput { .. }), "{err}");
+    assert!(err.to_string().contains("slot 4"), "{err}");
+    drop(rec);
+    assert!(dir_entries(dir.path()).is_empty());
+}
+
+#[test]
+fn inconsistent_inputs_are_errors_not_panics() {
+    let dir = tempdir();
+    let good = compare();
+    let cases: Vec<(&str, Box<dyn Fn(&mut SchedulerTrace)>)> = vec![
+        ("short trace", Box::new(|s| { s.trace_p.pop(); })),
+        ("non-square covariance", Box::new(|s| s.covariances[0].push(1.0))),
+        ("bad name", Box::new(|s| s.name = "a/b".to_owned())),
+        ("reserved name", Box::new(|s| s.name = "meta".to_owned())),
+        ("empty schedule", Box::new(|s| {
+            s.sequence.clear();
+            s.trace_p.clear();
+            s.covariances.clear();
+        })),
+        ("short episode", Box::new(|s| {
+            if let Some(e) = s.example.as_mut() {
+                e.state.pop();
+            }
+        })),
+        ("ragged bands", Box::new(|s| {
+            if let Some(b) = s.bands.as_mut() {
+                b.state_p95[5].pop();
+            }
+        })),
+    ];
+    for (what, spoil) in cases {
+        let mut rec = Recorder::open(Sink::File(dir.path().join("x.rrd")), false, &meta())
+            .expect("open");
+        let mut s = good.schedulers[0].clone();
+        spoil(&mut s);
+        let err = rec.log_scheduler(&s).err();
+        assert!(
+            matches!(err, Some(RecordError::InvalidInput { .. })),
+            "{what}: {err:?}"
+        );
+    }
+    let mut rec = Recorder::open(Sink::File(dir.path().join("x.rrd")), false, &meta()).expect("open");
+    rec.log_scheduler(&good.schedulers[0]).expect("first");
+    assert!(rec.log_scheduler(&good.schedulers[0]).is_err(), "duplicate name accepted");
+    let mut relax = good.relax.clone();
+    relax.weights.pop();
+    assert!(rec.log_relaxation(&relax).is_err(), "missing sensor row accepted");
+}
+
+#[test]
+fn connect_without_viewer_fails_fast() {
+    // A port that was just free: nothing listens there.
+    let port = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+        l.local_addr().expect("addr").port()
+    };
+    let t = std::time::Instant::now();
+    let err = Recorder::open(Sink::Connect(Some(format!("127.0.0.1:{port}"))), false, &meta())
+        .err()
+        .expect("open must fail");
+    assert!(matches!(err, RecordError::ViewerUnreachable { .. }), "{err}");
+    assert!(err.to_string().contains(&port.to_string()));
+    assert!(t.elapsed() < std::time::Duration::from_secs(10));
+
+    let err = Recorder::open(Sink::Connect(Some("http://[::1".to_owned())), false, &meta())
+        .err()
+        .expect("bad address");
+    assert!(matches!(err, RecordError::BadAddress { .. }), "{err}");
+}
+
+/// Writes the synthetic compare to `$GRIDPOLL_DEMO_RRD` (for the screenshot in viz/).
+#[test]
+#[ignore = "writes a demo file; run with GRIDPOLL_DEMO_RRD=path -- --ignored"]
+fn demo_recording() {
+    let path: PathBuf = std::env::var_os("GRIDPOLL_DEMO_RRD")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| std::env::temp_dir().join("gridpoll-demo.rrd"));
+    let _ = fs::remove_file(&path);
+    record(&path, &compare()).expect("demo recording");
+    eprintln!("wrote {}", path.display());
+}
