@@ -59,6 +59,7 @@
 //! | `<s>/selection/S{i}` | Scalars + SeriesPoints | slots where S{i} reports | height i: a per-sensor scatter |
 //! | `<s>/selection/log` | TextLog | 1..K | `slot k: S2 reports` |
 //! | `<s>/allocation` | BarChart | 1..K | slots per sensor so far (at step K: the paper's Table I) |
+//! | `<s>/allocation/S{i}` | BarChart (one bar, colour of S{i}) | 1..K | slots of S{i} so far |
 //! | `<s>/allocation/table` | TextDocument (markdown), static | – | slots and share per sensor |
 //! | `<s>/control/u{j}` | Scalars + SeriesLines | 0..K-1 | control input of the example episode |
 //! | `<s>/cost/cumulative` | Scalars + SeriesLines | 1..K | cumulative LQR cost of the example episode |
@@ -77,19 +78,30 @@ use std::net::{TcpStream, ToSocketAddrs as _};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use rerun::blueprint::components::{Corner2D, PanelState, PlayState, ViewFit};
 use rerun::blueprint::{
     BarChartView, Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Horizontal,
     SelectionPanel, StateTimelineView, Tabs, TensorView, TextDocumentView, TextLogView, TimePanel,
     TimeSeriesView, Vertical,
 };
+use rerun::external::re_sdk_types::blueprint::archetypes::{
+    PlotLegend, ScalarAxis, TensorScalarMapping, TensorViewFit,
+};
 use rerun::external::re_uri::RedapUri;
+use rerun::log::LogMsg;
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
 /// The timeline every temporal value is logged on: slot k.
 pub const TIMELINE: &str = "step";
 
+/// Application id of the recordings (the viewer groups recordings and layouts by it).
+const APP_ID: &str = "gridpoll";
+
 /// Viewer version that opens the recordings (the SDK is pinned to the same one).
 pub const VIEWER_VERSION: &str = "0.36.3";
+
+/// Width of an allocation bar (sensor numbers are 1 apart).
+const BAR_WIDTH: f64 = 0.8;
 
 /// Scheduler names that would collide with the recorder's own top-level entities.
 const RESERVED_NAMES: &[&str] = &["meta"];
@@ -178,13 +190,17 @@ pub enum RecordError {
     IsDirectory { path: PathBuf },
     #[error("{path} already exists; pass --force to overwrite it or choose another output path")]
     AlreadyExists { path: PathBuf },
-    #[error("cannot write in {dir} ({source}); check its permissions or choose another output path")]
+    #[error(
+        "cannot write in {dir} ({source}); check its permissions or choose another output path"
+    )]
     NotWritable {
         dir: PathBuf,
         #[source]
         source: std::io::Error,
     },
-    #[error("invalid viewer address {addr:?} ({reason}); use host:port or rerun+http://host:port/proxy")]
+    #[error(
+        "invalid viewer address {addr:?} ({reason}); use host:port or rerun+http://host:port/proxy"
+    )]
     BadAddress { addr: String, reason: String },
     #[error("no Rerun viewer is listening at {url} ({source}); start one with `rerun` (version {VIEWER_VERSION}) or record to a file instead")]
     ViewerUnreachable {
@@ -194,7 +210,9 @@ pub enum RecordError {
     },
     #[error("cannot record scheduler {scheduler:?}: {reason} (this is a bug in the caller, please report it)")]
     InvalidInput { scheduler: String, reason: String },
-    #[error("Rerun failed while recording to {dest}: {message}; the recording is incomplete, run again")]
+    #[error(
+        "Rerun failed while recording to {dest}: {message}; the recording is incomplete, run again"
+    )]
     Rerun { dest: String, message: String },
     #[error("could not finish the recording {dest}: {message}; nothing was written under that name, run again")]
     Flush { dest: String, message: String },
@@ -224,6 +242,7 @@ impl Dest {
 /// What `finish` needs to lay out the dashboard and the summary table.
 struct SchedulerSummary {
     name: String,
+    n_state: usize,
     n_control: usize,
     has_example: bool,
     has_bands: bool,
@@ -275,6 +294,10 @@ const STATE_PALETTE: [[u8; 3]; 8] = [
     [230, 100, 160],
     [120, 70, 20],
 ];
+
+/// The relaxed lower bound: light grey, visible on the viewer's dark background
+/// and distinct from every scheduler's colour.
+const BOUND_COLOR: [u8; 3] = [200, 200, 200];
 
 /// Schedulers in the overlay views.
 const SCHEDULER_PALETTE: [[u8; 3]; 6] = [
@@ -336,12 +359,12 @@ impl Recorder {
             Sink::Connect(addr) => {
                 let url = viewer_url(addr.as_deref())?;
                 probe_viewer(&url)?;
-                let rec = builder(meta)
-                    .connect_grpc_opts(url.clone())
-                    .map_err(|e| RecordError::Rerun {
+                let rec = builder(meta).connect_grpc_opts(url.clone()).map_err(|e| {
+                    RecordError::Rerun {
                         dest: url.clone(),
                         message: e.to_string(),
-                    })?;
+                    }
+                })?;
                 (Dest::Viewer { url }, rec)
             }
         };
@@ -384,7 +407,7 @@ impl Recorder {
 }
 
 fn builder(meta: &RecordingMeta) -> RecordingStreamBuilder {
-    let mut b = RecordingStreamBuilder::new("gridpoll").default_enabled(true);
+    let mut b = RecordingStreamBuilder::new(APP_ID).default_enabled(true);
     if !meta.scenario_name.is_empty() {
         b = b.recording_name(meta.scenario_name.clone());
     }
@@ -548,7 +571,14 @@ impl Recorder {
             .sensor_names
             .iter()
             .enumerate()
-            .map(|(i, s)| format!("`{s}` (entity `S{}`)", i + 1))
+            .map(|(i, s)| {
+                let entity = format!("S{}", i + 1);
+                if *s == entity {
+                    format!("`{s}`")
+                } else {
+                    format!("`{s}` (entity `{entity}`)")
+                }
+            })
             .collect::<Vec<_>>()
             .join(", ");
         let doc = format!(
@@ -579,9 +609,18 @@ fn invalid(name: &str, reason: impl Into<String>) -> RecordError {
     }
 }
 
-fn check_rows(name: &str, what: &str, rows: &[Vec<f64>], len: usize, width: usize) -> Result<(), RecordError> {
+fn check_rows(
+    name: &str,
+    what: &str,
+    rows: &[Vec<f64>],
+    len: usize,
+    width: usize,
+) -> Result<(), RecordError> {
     if rows.len() != len {
-        return Err(invalid(name, format!("{what} has {} rows, expected {len}", rows.len())));
+        return Err(invalid(
+            name,
+            format!("{what} has {} rows, expected {len}", rows.len()),
+        ));
     }
     if let Some((k, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != width) {
         return Err(invalid(
@@ -594,7 +633,10 @@ fn check_rows(name: &str, what: &str, rows: &[Vec<f64>], len: usize, width: usiz
 
 fn check_len(name: &str, what: &str, v: &[f64], len: usize) -> Result<(), RecordError> {
     if v.len() != len {
-        return Err(invalid(name, format!("{what} has {} values, expected {len}", v.len())));
+        return Err(invalid(
+            name,
+            format!("{what} has {} values, expected {len}", v.len()),
+        ));
     }
     Ok(())
 }
@@ -617,10 +659,16 @@ fn validate_scheduler(
         ));
     }
     if RESERVED_NAMES.contains(&name) {
-        return Err(invalid(name, "this name is reserved for the recording's metadata"));
+        return Err(invalid(
+            name,
+            "this name is reserved for the recording's metadata",
+        ));
     }
     if taken.iter().any(|s| s.name == name) {
-        return Err(invalid(name, "a scheduler with this name was already recorded"));
+        return Err(invalid(
+            name,
+            "a scheduler with this name was already recorded",
+        ));
     }
     let k_len = t.sequence.len();
     if k_len == 0 {
@@ -634,20 +682,29 @@ fn validate_scheduler(
     {
         return Err(invalid(
             name,
-            format!("slot {} uses sensor index {bad}, but only {n_sensors} sensor names were given", k + 1),
+            format!(
+                "slot {} uses sensor index {bad}, but only {n_sensors} sensor names were given",
+                k + 1
+            ),
         ));
     }
     check_len(name, "trace_p", &t.trace_p, k_len)?;
     if t.covariances.len() != k_len {
         return Err(invalid(
             name,
-            format!("covariances has {} matrices, expected {k_len}", t.covariances.len()),
+            format!(
+                "covariances has {} matrices, expected {k_len}",
+                t.covariances.len()
+            ),
         ));
     }
     let nn = t.covariances[0].len();
     let n = (nn as f64).sqrt().round() as usize;
     if n == 0 || n * n != nn {
-        return Err(invalid(name, format!("covariance has {nn} entries, not n*n")));
+        return Err(invalid(
+            name,
+            format!("covariance has {nn} entries, not n*n"),
+        ));
     }
     check_rows(name, "covariances", &t.covariances, k_len, nn)?;
     let mut m = 0;
@@ -848,6 +905,7 @@ impl Recorder {
 
         self.schedulers.push(SchedulerSummary {
             name: s.to_owned(),
+            n_state: n,
             n_control: m,
             has_example: trace.example.is_some(),
             has_bands: trace.bands.is_some(),
@@ -937,13 +995,31 @@ impl Recorder {
             self.rec()
                 .log(format!("{s}/selection/log"), &line)
                 .map_err(|e| self.err(e))?;
+            // Bars are drawn from their abscissa rightwards: shift by half a
+            // width so that bar i is centred on sensor number i.
+            let left: Vec<f64> = (1..=n_sensors)
+                .map(|i| i as f64 - BAR_WIDTH / 2.0)
+                .collect();
             self.rec()
                 .log(
                     format!("{s}/allocation"),
                     &rerun::BarChart::new(counts.as_slice())
-                        .with_abscissa((1..=n_sensors as i64).collect::<Vec<_>>().as_slice()),
+                        .with_abscissa(left.as_slice())
+                        .with_widths([BAR_WIDTH as f32]),
                 )
                 .map_err(|e| self.err(e))?;
+            // One chart per sensor as well, so each bar carries its sensor's colour.
+            for (i, c) in counts.iter().enumerate() {
+                self.rec()
+                    .log(
+                        format!("{s}/allocation/S{}", i + 1),
+                        &rerun::BarChart::new([*c].as_slice())
+                            .with_abscissa([left[i]].as_slice())
+                            .with_widths([BAR_WIDTH as f32])
+                            .with_color(rgb(sensor_color(i))),
+                    )
+                    .map_err(|e| self.err(e))?;
+            }
         }
         let total: i64 = counts.iter().sum::<i64>().max(1);
         let mut table = format!("### {s}: slots per sensor (K = {k_len})\n\n| sensor | slots | share |\n|---|---:|---:|\n");
@@ -988,7 +1064,8 @@ impl Recorder {
         self.rec()
             .log_static(
                 "relaxed/weights",
-                &rerun::Tensor::new(data).with_value_range(rerun::components::ValueRange::new(0.0, 1.0)),
+                &rerun::Tensor::new(data)
+                    .with_value_range(rerun::components::ValueRange::new(0.0, 1.0)),
             )
             .map_err(|e| self.err(e))?;
         for (i, row) in relax.weights.iter().enumerate() {
@@ -1004,7 +1081,7 @@ impl Recorder {
         self.styled_line(
             "relaxed/lower_bound",
             "relaxed lower bound on Σ trace P",
-            rgb([0, 0, 0]),
+            rgb(BOUND_COLOR),
             1.5,
             steps(1, k_len),
             vec![relax.lower_bound; k_len],
@@ -1032,16 +1109,7 @@ impl Recorder {
     /// renames the temporary file to the requested name.
     pub fn finish(mut self) -> Result<(), RecordError> {
         self.log_summary()?;
-        let blueprint = self.blueprint();
-        blueprint
-            .send(
-                self.rec(),
-                BlueprintActivation {
-                    make_active: true,
-                    make_default: true,
-                },
-            )
-            .map_err(|e| self.err(e))?;
+        self.send_blueprint()?;
 
         let rec = self.rec.take().expect("present until finish");
         let flushed = rec.flush_with_timeout(Duration::from_secs(60));
@@ -1079,7 +1147,7 @@ impl Recorder {
             .map(|i| self.sensor_label(i))
             .collect();
         md.push_str(&format!(
-            "| scheduler | Σ trace P | slots {} | episode cost | MC cost mean [p05, p95] |\n|---|---:|---:|---:|---:|\n",
+            "| scheduler | Σ trace P | slots {} | episode cost | MC cost: mean (5–95 %) |\n|---|---:|---:|---:|---:|\n",
             sensors.join("/")
         ));
         for s in &self.schedulers {
@@ -1089,14 +1157,22 @@ impl Recorder {
                 .map(usize::to_string)
                 .collect::<Vec<_>>()
                 .join("/");
-            let cost = s.final_cost.map_or("–".to_owned(), |c| format!("{c:.4}"));
-            let mc = s.mc_final.map_or("–".to_owned(), |(runs, m, lo, hi)| {
-                format!("{m:.4} [{lo:.4}, {hi:.4}] ({runs} runs)")
+            let cost = s.final_cost.map_or("–".to_owned(), |c| format!("{c:.3}"));
+            let mc = s.mc_final.map_or("–".to_owned(), |(_, m, lo, hi)| {
+                format!("{m:.3} ({lo:.3}–{hi:.3})")
             });
             md.push_str(&format!(
                 "| {} | {:.4} | {slots} | {cost} | {mc} |\n",
                 s.name, s.sum_trace
             ));
+        }
+        let runs: Vec<String> = self
+            .schedulers
+            .iter()
+            .filter_map(|s| s.mc_final.map(|(r, ..)| format!("{} {r}", s.name)))
+            .collect();
+        if !runs.is_empty() {
+            md.push_str(&format!("\nMonte Carlo runs: {}.\n", runs.join(", ")));
         }
         if let Some(r) = &self.relax {
             md.push_str(&format!(
@@ -1107,132 +1183,233 @@ impl Recorder {
         self.text_static("meta/summary", &md, true)
     }
 
-    fn blueprint(&self) -> Blueprint {
+    fn blueprint(&self) -> (Blueprint, Props) {
         let scheds = &self.schedulers;
+        let n_sensors = self.sensor_names.len();
+        let mut props = Props::new();
+        let legend_top_right = PlotLegend::new().with_corner(Corner2D::RightTop);
+        let series = |title: String, contents: Vec<String>, props: &mut Props| {
+            with_props(
+                TimeSeriesView::new(title).with_contents(contents),
+                props,
+                &[("PlotLegend", &legend_top_right)],
+            )
+        };
+        let sensor_axis = ScalarAxis::new()
+            .with_range(rerun::components::Range1D::new(0.5, n_sensors as f64 + 0.5));
+        let allocation_contents = |n: &str| -> Vec<String> {
+            (1..=n_sensors)
+                .map(|i| format!("/{n}/allocation/S{i}"))
+                .collect()
+        };
 
-        // Compare tab: one column per scheduler, plus the relaxation's column.
+        // Compare: one column per scheduler, then the relaxation and the summary.
         let mut columns: Vec<ContainerLike> = Vec::new();
         for s in scheds {
             let n = &s.name;
             let mut views: Vec<ContainerLike> = Vec::new();
+            let mut shares: Vec<f32> = Vec::new();
             if s.has_example {
-                views.push(
-                    TimeSeriesView::new(format!("{n} · voltages: true (thick), estimate ±2σ"))
-                        .with_contents([format!("/{n}/state/**"), format!("/{n}/estimate/**")])
-                        .into(),
-                );
+                views.push(series(
+                    format!("{n} · voltages: true (thick), estimate (thin)"),
+                    (1..=s.n_state)
+                        .flat_map(|i| [format!("/{n}/state/v{i}"), format!("/{n}/estimate/v{i}")])
+                        .collect(),
+                    &mut props,
+                ));
+                shares.push(3.0);
             }
-            views.push(
-                TimeSeriesView::new(format!("{n} · trace P_k"))
-                    .with_contents([format!("/{n}/covariance/trace")])
-                    .into(),
-            );
+            views.push(series(
+                format!("{n} · trace P_k (estimation error)"),
+                vec![format!("/{n}/covariance/trace")],
+                &mut props,
+            ));
+            shares.push(2.0);
             views.push(
                 StateTimelineView::new(format!("{n} · who reports in slot k"))
                     .with_contents([format!("/{n}/selection")])
                     .into(),
             );
-            views.push(
-                TimeSeriesView::new(format!("{n} · reporting sensor (height = sensor number)"))
-                    .with_contents([format!("/{n}/selection/S*")])
-                    .into(),
-            );
-            views.push(
+            shares.push(1.2);
+            views.push(with_props(
+                TimeSeriesView::new(format!("{n} · reporting sensor per slot"))
+                    .with_contents((1..=n_sensors).map(|i| format!("/{n}/selection/S{i}"))),
+                &mut props,
+                &[
+                    ("PlotLegend", &legend_top_right),
+                    ("ScalarAxis", &sensor_axis),
+                ],
+            ));
+            shares.push(1.8);
+            // The bars' colours and x positions already say which sensor they are;
+            // the legend would only repeat entity paths over the bars.
+            views.push(with_props(
                 BarChartView::new(format!("{n} · slots per sensor (x = sensor number)"))
-                    .with_contents([format!("/{n}/allocation")])
-                    .into(),
-            );
-            columns.push(Vertical::new(views).into());
+                    .with_contents(allocation_contents(n)),
+                &mut props,
+                &[("PlotLegend", &PlotLegend::new().with_visible(false))],
+            ));
+            shares.push(2.0);
+            columns.push(Vertical::new(views).with_row_shares(shares).into());
         }
         let mut side: Vec<ContainerLike> = Vec::new();
+        let mut side_shares: Vec<f32> = Vec::new();
         if self.relax.is_some() {
-            side.push(
-                TensorView::new("relaxed · weights π (rows S1.., columns slot k)")
-                    .with_contents(["/relaxed/weights"])
-                    .into(),
-            );
-            side.push(
-                TimeSeriesView::new("relaxed · weight per sensor")
-                    .with_contents(["/relaxed/weights/**"])
-                    .into(),
-            );
+            side.push(with_props(
+                TensorView::new(format!(
+                    "relaxed · weights π: rows S1 (top) … S{n_sensors}, columns slot k; 0 dark → 1 yellow"
+                ))
+                .with_contents(["/relaxed/weights"]),
+                &mut props,
+                &[
+                    ("TensorViewFit", &TensorViewFit::new().with_scaling(ViewFit::Fill)),
+                    (
+                        "TensorScalarMapping",
+                        &TensorScalarMapping::new().with_colormap(rerun::components::Colormap::Viridis),
+                    ),
+                ],
+            ));
+            side_shares.push(2.0);
+            side.push(series(
+                "relaxed · weight π_{i,k} per sensor".to_owned(),
+                vec!["/relaxed/weights/**".to_owned()],
+                &mut props,
+            ));
+            side_shares.push(2.0);
         }
         let mut bound_contents: Vec<String> = scheds
             .iter()
             .map(|s| format!("/{}/covariance/trace_sum", s.name))
             .collect();
-        if self.relax.is_some() {
+        let bound_title = if self.relax.is_some() {
             bound_contents.push("/relaxed/lower_bound".to_owned());
-        }
-        side.push(
-            TimeSeriesView::new("Σ trace P up to k vs relaxed lower bound")
-                .with_contents(bound_contents)
-                .into(),
-        );
+            "Σ_{j≤k} trace P_j vs relaxed lower bound (compare at k = K)"
+        } else {
+            "Σ_{j≤k} trace P_j"
+        };
+        side.push(with_props(
+            TimeSeriesView::new(bound_title).with_contents(bound_contents),
+            &mut props,
+            &[(
+                "PlotLegend",
+                &PlotLegend::new().with_corner(Corner2D::LeftTop),
+            )],
+        ));
+        side_shares.push(2.0);
         side.push(
             TextDocumentView::new("summary")
                 .with_contents(["/meta/summary"])
                 .into(),
         );
-        columns.push(Vertical::new(side).into());
+        side_shares.push(1.6);
+        columns.push(Vertical::new(side).with_row_shares(side_shares).into());
         let compare = Horizontal::new(columns).with_name("Compare");
 
-        // Monte Carlo tab.
+        // Estimation: each state with its ±2σ band, one row per state.
+        let n_state = scheds
+            .iter()
+            .filter(|s| s.has_example)
+            .map(|s| s.n_state)
+            .max()
+            .unwrap_or(0);
+        let est_cols: Vec<ContainerLike> = scheds
+            .iter()
+            .filter(|s| s.has_example)
+            .map(|s| {
+                let n = &s.name;
+                let rows: Vec<ContainerLike> = (1..=s.n_state)
+                    .map(|i| {
+                        series(
+                            format!("{n} · v{i}: true, estimate ±2σ"),
+                            vec![format!("/{n}/state/v{i}"), format!("/{n}/estimate/v{i}/**")],
+                            &mut props,
+                        )
+                    })
+                    .collect();
+                Vertical::new(rows).into()
+            })
+            .collect();
+
+        // Monte Carlo.
         let mc_cols: Vec<ContainerLike> = scheds
             .iter()
             .filter(|s| s.has_bands)
             .map(|s| {
                 let n = &s.name;
                 Vertical::new([
-                    TimeSeriesView::new(format!("{n} · Monte Carlo cumulative cost (mean, 5–95 %)"))
-                        .with_contents([format!("/{n}/mc/cost/**")])
-                        .into(),
-                    TimeSeriesView::new(format!("{n} · Monte Carlo voltages (mean, 5–95 %)"))
-                        .with_contents([format!("/{n}/mc/state/**")])
-                        .into(),
+                    series(
+                        format!("{n} · Monte Carlo cumulative cost: mean, 5 % and 95 %"),
+                        vec![format!("/{n}/mc/cost/**")],
+                        &mut props,
+                    ),
+                    series(
+                        format!("{n} · Monte Carlo voltages: mean, 5 % and 95 %"),
+                        vec![format!("/{n}/mc/state/**")],
+                        &mut props,
+                    ),
                 ])
                 .into()
             })
             .collect();
 
-        // Details tab.
+        // Details.
         let detail_cols: Vec<ContainerLike> = scheds
             .iter()
             .map(|s| {
                 let n = &s.name;
+                let top = Horizontal::new([
+                    with_props(
+                        TensorView::new(format!("{n} · P_k at the time cursor"))
+                            .with_contents([format!("/{n}/covariance/matrix")]),
+                        &mut props,
+                        &[
+                            (
+                                "TensorViewFit",
+                                &TensorViewFit::new().with_scaling(ViewFit::FillKeepAspectRatio),
+                            ),
+                            (
+                                "TensorScalarMapping",
+                                &TensorScalarMapping::new()
+                                    .with_colormap(rerun::components::Colormap::Viridis),
+                            ),
+                        ],
+                    ),
+                    TextDocumentView::new(format!("{n} · allocation"))
+                        .with_contents([format!("/{n}/allocation/table")])
+                        .into(),
+                ]);
                 let mut v: Vec<ContainerLike> = vec![
-                    TensorView::new(format!("{n} · P_k"))
-                        .with_contents([format!("/{n}/covariance/matrix")])
-                        .into(),
-                    TimeSeriesView::new(format!("{n} · variances P_k(i,i)"))
-                        .with_contents([format!("/{n}/covariance/var*")])
-                        .into(),
+                    top.into(),
+                    series(
+                        format!("{n} · variances P_k(i,i)"),
+                        (1..=s.n_state)
+                            .map(|i| format!("/{n}/covariance/var{i}"))
+                            .collect(),
+                        &mut props,
+                    ),
                 ];
                 if s.has_example {
                     if s.n_control > 0 {
-                        v.push(
-                            TimeSeriesView::new(format!("{n} · control u_k"))
-                                .with_contents([format!("/{n}/control/**")])
-                                .into(),
-                        );
+                        v.push(series(
+                            format!("{n} · control u_k"),
+                            vec![format!("/{n}/control/**")],
+                            &mut props,
+                        ));
                     }
-                    v.push(
-                        TimeSeriesView::new(format!("{n} · cumulative cost"))
-                            .with_contents([format!("/{n}/cost/**")])
-                            .into(),
-                    );
+                    v.push(series(
+                        format!("{n} · cumulative cost (example episode)"),
+                        vec![format!("/{n}/cost/**")],
+                        &mut props,
+                    ));
                 }
                 v.push(
                     TextLogView::new(format!("{n} · selection log"))
                         .with_contents([format!("/{n}/selection/log")])
                         .into(),
                 );
-                v.push(
-                    TextDocumentView::new(format!("{n} · allocation"))
-                        .with_contents([format!("/{n}/allocation/table")])
-                        .into(),
-                );
-                Vertical::new(v).into()
+                let mut shares = vec![1.0; v.len()];
+                shares[0] = 1.6;
+                Vertical::new(v).with_row_shares(shares).into()
             })
             .collect();
 
@@ -1247,6 +1424,9 @@ impl Recorder {
         .with_name("Scenario");
 
         let mut tabs: Vec<ContainerLike> = vec![compare.into()];
+        if n_state > 0 {
+            tabs.push(Horizontal::new(est_cols).with_name("Estimation").into());
+        }
         if !mc_cols.is_empty() {
             tabs.push(Horizontal::new(mc_cols).with_name("Monte Carlo").into());
         }
@@ -1255,22 +1435,100 @@ impl Recorder {
         }
         tabs.push(scenario.into());
 
-        Blueprint::new(Tabs::new(tabs))
+        let bp = Blueprint::new(Tabs::new(tabs))
             .with_auto_layout(false)
             .with_auto_views(false)
-            .with_blueprint_panel(BlueprintPanel::from_state(
-                rerun::blueprint::components::PanelState::Collapsed,
-            ))
-            .with_selection_panel(SelectionPanel::from_state(
-                rerun::blueprint::components::PanelState::Collapsed,
-            ))
+            .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
             .with_time_panel(
                 TimePanel::new()
                     .with_timeline(TIMELINE)
-                    .with_play_state(rerun::blueprint::components::PlayState::Following)
-                    .with_state(rerun::blueprint::components::PanelState::Collapsed),
-            )
+                    .with_play_state(PlayState::Following)
+                    .with_state(PanelState::Collapsed),
+            );
+        (bp, props)
     }
+
+    /// Sends the layout. The SDK's `Blueprint` cannot carry view properties (legend
+    /// corner, axis range, tensor fit), so its messages are captured in memory,
+    /// the properties are added to the same blueprint store, and everything is
+    /// forwarded to the recording with the activation last.
+    fn send_blueprint(&self) -> Result<(), RecordError> {
+        let (bp, props) = self.blueprint();
+        let (scratch, storage) = RecordingStreamBuilder::new(APP_ID)
+            .send_properties(false)
+            .memory()
+            .map_err(|e| self.err(e))?;
+        bp.send(
+            &scratch,
+            BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        )
+        .map_err(|e| self.err(e))?;
+        let mut activation = None;
+        let mut msgs = Vec::new();
+        for m in storage.take() {
+            match m {
+                LogMsg::BlueprintActivationCommand(_) => activation = Some(m),
+                _ if m.store_id().is_blueprint() => msgs.push(m),
+                _ => {}
+            }
+        }
+        drop(scratch);
+        let Some(bp_id) = msgs.first().map(|m| m.store_id().clone()) else {
+            return Err(self.err("the SDK produced an empty blueprint"));
+        };
+
+        let (prop_rec, prop_storage) = RecordingStreamBuilder::new(bp_id.application_id().clone())
+            .recording_id(bp_id.recording_id().clone())
+            .send_properties(false)
+            .blueprint()
+            .memory()
+            .map_err(|e| self.err(e))?;
+        prop_rec.set_time_sequence("blueprint", 0);
+        for (path, batches) in props {
+            prop_rec
+                .log_serialized_batches(path, false, batches)
+                .map_err(|e| self.err(e))?;
+        }
+        msgs.extend(
+            prop_storage
+                .take()
+                .into_iter()
+                .filter(|m| matches!(m, LogMsg::ArrowMsg(id, _) if *id == bp_id)),
+        );
+        drop(prop_rec);
+
+        for m in msgs {
+            self.rec().record_msg(m);
+        }
+        if let Some(a) = activation {
+            self.rec().record_msg(a);
+        }
+        Ok(())
+    }
+}
+
+/// View properties to add to the blueprint: (blueprint entity path, components).
+type Props = Vec<(String, Vec<rerun::SerializedComponentBatch>)>;
+
+fn with_props(
+    view: impl Into<ContainerLike>,
+    props: &mut Props,
+    archetypes: &[(&str, &dyn rerun::AsComponents)],
+) -> ContainerLike {
+    let c = view.into();
+    if let ContainerLike::View(v) = &c {
+        for (name, arch) in archetypes {
+            props.push((
+                format!("{}/{name}", v.blueprint_path()),
+                arch.as_serialized_batches(),
+            ));
+        }
+    }
+    c
 }
 
 impl Drop for Recorder {

@@ -120,7 +120,11 @@ fn bands(sequence: &[Vec<usize>], covs: &[Vec<f64>]) -> MonteCarloBands {
             Some(q) => percentile(vals, q),
         }
     };
-    let cost = |q| (0..sequence.len()).map(|k| col(&|e| e.cumulative_cost[k], q)).collect();
+    let cost = |q| {
+        (0..sequence.len())
+            .map(|k| col(&|e| e.cumulative_cost[k], q))
+            .collect()
+    };
     let state = |q| {
         (0..=sequence.len())
             .map(|k| (0..N).map(|i| col(&|e| e.state[k][i], q)).collect())
@@ -185,7 +189,7 @@ fn relaxation(greedy: &SchedulerTrace) -> RelaxTrace {
     }
     RelaxTrace {
         weights,
-        lower_bound: 0.95 * greedy.trace_p.iter().sum::<f64>(),
+        lower_bound: 0.0,
     }
 }
 
@@ -207,7 +211,13 @@ struct Compare {
 fn compare() -> Compare {
     let rr = scheduler("round-robin", round_robin());
     let gr = scheduler("greedy", greedy());
-    let relax = relaxation(&gr);
+    let mut relax = relaxation(&gr);
+    // A bound must sit below every schedule.
+    relax.lower_bound = 0.95
+        * [&rr, &gr]
+            .iter()
+            .map(|s| s.trace_p.iter().sum::<f64>())
+            .fold(f64::INFINITY, f64::min);
     Compare {
         schedulers: vec![rr, gr],
         relax,
@@ -240,6 +250,9 @@ struct Decoded {
     tensors: BTreeSet<String>,
     blueprint_chunks: usize,
     activations: usize,
+    /// Message index of the last blueprint chunk and of the first activation.
+    last_blueprint_msg: Option<usize>,
+    first_activation_msg: Option<usize>,
 }
 
 fn decode(path: &Path) -> Decoded {
@@ -250,14 +263,18 @@ fn decode(path: &Path) -> Decoded {
     let state_id = rerun::StateChange::descriptor_state().component;
     let text_id = rerun::TextDocument::descriptor_text().component;
     let tensor_id = rerun::Tensor::descriptor_data().component;
-    for msg in DecoderApp::decode_lazy(BufReader::new(file)) {
+    for (idx, msg) in DecoderApp::decode_lazy(BufReader::new(file)).enumerate() {
         let msg = msg.expect("the file decodes");
         match msg {
             LogMsg::SetStoreInfo(_) => {}
-            LogMsg::BlueprintActivationCommand(_) => out.activations += 1,
+            LogMsg::BlueprintActivationCommand(_) => {
+                out.activations += 1;
+                out.first_activation_msg.get_or_insert(idx);
+            }
             LogMsg::ArrowMsg(store, arrow) => {
                 if store.kind() == rerun::StoreKind::Blueprint {
                     out.blueprint_chunks += 1;
+                    out.last_blueprint_msg = Some(idx);
                     continue;
                 }
                 let chunk = Chunk::from_arrow_msg(&arrow).expect("a valid chunk");
@@ -273,7 +290,10 @@ fn decode(path: &Path) -> Decoded {
                 };
                 for (t, vals) in times.iter().zip(chunk.iter_slices::<f64>(scalar_id)) {
                     for v in vals {
-                        out.scalars.entry(entity.clone()).or_default().push((*t, *v));
+                        out.scalars
+                            .entry(entity.clone())
+                            .or_default()
+                            .push((*t, *v));
                     }
                 }
                 for (t, vals) in times.iter().zip(chunk.iter_slices::<String>(state_id)) {
@@ -287,7 +307,10 @@ fn decode(path: &Path) -> Decoded {
                         out.texts.insert(entity.clone(), v.to_string());
                     }
                 }
-                if chunk.iter_component_indices(step, tensor_id).next().is_some()
+                if chunk
+                    .iter_component_indices(step, tensor_id)
+                    .next()
+                    .is_some()
                     || chunk.components().get_array(tensor_id).is_some()
                 {
                     out.tensors.insert(entity.clone());
@@ -346,7 +369,10 @@ fn recording_decodes_with_expected_entities_steps_and_selection() {
         let n = &s.name;
         // Covariance series: one point per slot k = 1..K.
         assert_eq!(steps_of(&d, &format!("{n}/covariance/trace")), range(1, k));
-        assert_eq!(steps_of(&d, &format!("{n}/covariance/trace_sum")), range(1, k));
+        assert_eq!(
+            steps_of(&d, &format!("{n}/covariance/trace_sum")),
+            range(1, k)
+        );
         let logged: Vec<f64> = d.scalars[&format!("{n}/covariance/trace")]
             .iter()
             .map(|(_, v)| *v)
@@ -357,10 +383,19 @@ fn recording_decodes_with_expected_entities_steps_and_selection() {
             // The episode has the initial state too: k = 0..K.
             assert_eq!(steps_of(&d, &format!("{n}/state/v{i}")), range(0, k));
             assert_eq!(steps_of(&d, &format!("{n}/estimate/v{i}")), range(0, k));
-            assert_eq!(steps_of(&d, &format!("{n}/estimate/v{i}/upper")), range(1, k));
-            assert_eq!(steps_of(&d, &format!("{n}/estimate/v{i}/lower")), range(1, k));
+            assert_eq!(
+                steps_of(&d, &format!("{n}/estimate/v{i}/upper")),
+                range(1, k)
+            );
+            assert_eq!(
+                steps_of(&d, &format!("{n}/estimate/v{i}/lower")),
+                range(1, k)
+            );
             for stat in ["mean", "p05", "p95"] {
-                assert_eq!(steps_of(&d, &format!("{n}/mc/state/v{i}/{stat}")), range(0, k));
+                assert_eq!(
+                    steps_of(&d, &format!("{n}/mc/state/v{i}/{stat}")),
+                    range(0, k)
+                );
             }
             // The band is ±2σ around the estimate.
             let up = &d.scalars[&format!("{n}/estimate/v{i}/upper")];
@@ -380,7 +415,10 @@ fn recording_decodes_with_expected_entities_steps_and_selection() {
 
         // The selection lane reads back as the input sequence, one state per slot.
         let lane = &d.states[&format!("{n}/selection")];
-        assert_eq!(lane.iter().map(|(t, _)| *t).collect::<Vec<_>>(), range(1, k));
+        assert_eq!(
+            lane.iter().map(|(t, _)| *t).collect::<Vec<_>>(),
+            range(1, k)
+        );
         let read_back: Vec<Vec<usize>> = lane
             .iter()
             .map(|(_, st)| {
@@ -438,6 +476,8 @@ fn recording_decodes_with_expected_entities_steps_and_selection() {
     // The dashboard travels with the data and is activated.
     assert!(d.blueprint_chunks > 0, "no blueprint in the recording");
     assert!(d.activations > 0, "blueprint never activated");
+    // The viewer must not switch to a half-received layout.
+    assert!(d.last_blueprint_msg < d.first_activation_msg);
 
     // Nothing but the final file remains.
     assert_eq!(dir_entries(dir.path()), vec!["compare.rrd".to_owned()]);
@@ -467,7 +507,10 @@ fn parent_that_is_a_file_fails_at_open() {
     let err = Recorder::open(Sink::File(file.join("out.rrd")), false, &meta())
         .err()
         .expect("open must fail");
-    assert!(matches!(err, RecordError::ParentNotDirectory { .. }), "{err}");
+    assert!(
+        matches!(err, RecordError::ParentNotDirectory { .. }),
+        "{err}"
+    );
 }
 
 #[test]
@@ -538,7 +581,11 @@ fn dropped_recorder_leaves_no_file_and_no_temp_file() {
         assert_eq!(dir_entries(dir.path()).len(), 1);
     }
     assert!(!path.exists());
-    assert!(dir_entries(dir.path()).is_empty(), "{:?}", dir_entries(dir.path()));
+    assert!(
+        dir_entries(dir.path()).is_empty(),
+        "{:?}",
+        dir_entries(dir.path())
+    );
 }
 
 #[test]
@@ -548,41 +595,60 @@ fn failed_log_then_drop_leaves_nothing() {
     let mut bad = compare().schedulers.remove(0);
     bad.sequence[3] = vec![7]; // no such sensor
     let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).expect("open");
-    let err = rec.log_scheduler(&bad).err().expect("must reject");
+    let err = rec.log_scheduler(&bad).expect_err("must reject");
     assert!(matches!(err, RecordError::InvalidInput { .. }), "{err}");
     assert!(err.to_string().contains("slot 4"), "{err}");
     drop(rec);
     assert!(dir_entries(dir.path()).is_empty());
 }
 
+type Spoiler = Box<dyn Fn(&mut SchedulerTrace)>;
+
 #[test]
 fn inconsistent_inputs_are_errors_not_panics() {
     let dir = tempdir();
     let good = compare();
-    let cases: Vec<(&str, Box<dyn Fn(&mut SchedulerTrace)>)> = vec![
-        ("short trace", Box::new(|s| { s.trace_p.pop(); })),
-        ("non-square covariance", Box::new(|s| s.covariances[0].push(1.0))),
+    let cases: Vec<(&str, Spoiler)> = vec![
+        (
+            "short trace",
+            Box::new(|s| {
+                s.trace_p.pop();
+            }),
+        ),
+        (
+            "non-square covariance",
+            Box::new(|s| s.covariances[0].push(1.0)),
+        ),
         ("bad name", Box::new(|s| s.name = "a/b".to_owned())),
         ("reserved name", Box::new(|s| s.name = "meta".to_owned())),
-        ("empty schedule", Box::new(|s| {
-            s.sequence.clear();
-            s.trace_p.clear();
-            s.covariances.clear();
-        })),
-        ("short episode", Box::new(|s| {
-            if let Some(e) = s.example.as_mut() {
-                e.state.pop();
-            }
-        })),
-        ("ragged bands", Box::new(|s| {
-            if let Some(b) = s.bands.as_mut() {
-                b.state_p95[5].pop();
-            }
-        })),
+        (
+            "empty schedule",
+            Box::new(|s| {
+                s.sequence.clear();
+                s.trace_p.clear();
+                s.covariances.clear();
+            }),
+        ),
+        (
+            "short episode",
+            Box::new(|s| {
+                if let Some(e) = s.example.as_mut() {
+                    e.state.pop();
+                }
+            }),
+        ),
+        (
+            "ragged bands",
+            Box::new(|s| {
+                if let Some(b) = s.bands.as_mut() {
+                    b.state_p95[5].pop();
+                }
+            }),
+        ),
     ];
     for (what, spoil) in cases {
-        let mut rec = Recorder::open(Sink::File(dir.path().join("x.rrd")), false, &meta())
-            .expect("open");
+        let mut rec =
+            Recorder::open(Sink::File(dir.path().join("x.rrd")), false, &meta()).expect("open");
         let mut s = good.schedulers[0].clone();
         spoil(&mut s);
         let err = rec.log_scheduler(&s).err();
@@ -591,12 +657,19 @@ fn inconsistent_inputs_are_errors_not_panics() {
             "{what}: {err:?}"
         );
     }
-    let mut rec = Recorder::open(Sink::File(dir.path().join("x.rrd")), false, &meta()).expect("open");
+    let mut rec =
+        Recorder::open(Sink::File(dir.path().join("x.rrd")), false, &meta()).expect("open");
     rec.log_scheduler(&good.schedulers[0]).expect("first");
-    assert!(rec.log_scheduler(&good.schedulers[0]).is_err(), "duplicate name accepted");
+    assert!(
+        rec.log_scheduler(&good.schedulers[0]).is_err(),
+        "duplicate name accepted"
+    );
     let mut relax = good.relax.clone();
     relax.weights.pop();
-    assert!(rec.log_relaxation(&relax).is_err(), "missing sensor row accepted");
+    assert!(
+        rec.log_relaxation(&relax).is_err(),
+        "missing sensor row accepted"
+    );
 }
 
 #[test]
@@ -607,16 +680,27 @@ fn connect_without_viewer_fails_fast() {
         l.local_addr().expect("addr").port()
     };
     let t = std::time::Instant::now();
-    let err = Recorder::open(Sink::Connect(Some(format!("127.0.0.1:{port}"))), false, &meta())
-        .err()
-        .expect("open must fail");
-    assert!(matches!(err, RecordError::ViewerUnreachable { .. }), "{err}");
+    let err = Recorder::open(
+        Sink::Connect(Some(format!("127.0.0.1:{port}"))),
+        false,
+        &meta(),
+    )
+    .err()
+    .expect("open must fail");
+    assert!(
+        matches!(err, RecordError::ViewerUnreachable { .. }),
+        "{err}"
+    );
     assert!(err.to_string().contains(&port.to_string()));
     assert!(t.elapsed() < std::time::Duration::from_secs(10));
 
-    let err = Recorder::open(Sink::Connect(Some("http://[::1".to_owned())), false, &meta())
-        .err()
-        .expect("bad address");
+    let err = Recorder::open(
+        Sink::Connect(Some("http://[::1".to_owned())),
+        false,
+        &meta(),
+    )
+    .err()
+    .expect("bad address");
     assert!(matches!(err, RecordError::BadAddress { .. }), "{err}");
 }
 
