@@ -69,9 +69,10 @@
 //! | `relaxed/weights/S{i}` | Scalars + SeriesLines | 1..K | π_{i,k} |
 //! | `relaxed/lower_bound` | Scalars + SeriesLines (1..K), TextDocument (static) | 1..K | lower bound on Σ_k trace(P_k), constant |
 //!
-//! Colours: sensor S{i} has the same colour in the selection lane, scatter, weights
-//! and allocation table legend; state v{i} has the same colour in every voltage view
-//! (true, estimate, band, Monte Carlo).
+//! Colours: sensor S{i} has the same colour in the selection lane, scatter, text
+//! log, allocation bars and relaxed weights; state v{i} has the same colour in every
+//! voltage view (true, estimate, band, Monte Carlo). The layout is described in
+//! `viz/README.md`.
 
 use std::io::Write as _;
 use std::net::{TcpStream, ToSocketAddrs as _};

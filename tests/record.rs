@@ -178,14 +178,17 @@ fn greedy() -> Vec<Vec<usize>> {
     seq
 }
 
-fn relaxation(greedy: &SchedulerTrace) -> RelaxTrace {
-    // Smooth weights that favour the greedy choice: a plausible heatmap.
+fn relaxation() -> RelaxTrace {
+    // Smooth fractional weights summing to 1 per slot, as a relaxed solution looks:
+    // S3 (noisiest) fades out, S1 and S2 alternate slowly.
     let mut weights = vec![vec![0.0; K]; N_SENSORS];
     for k in 0..K {
-        let chosen = greedy.sequence[k][0];
-        for (i, row) in weights.iter_mut().enumerate() {
-            row[k] = if i == chosen { 0.7 } else { 0.15 };
-        }
+        let t = k as f64;
+        let s3 = 0.25 * (-t / 6.0).exp() + 0.05;
+        let s1 = (1.0 - s3) * (0.6 + 0.25 * (t / 5.0).sin());
+        weights[0][k] = s1;
+        weights[1][k] = 1.0 - s3 - s1;
+        weights[2][k] = s3;
     }
     RelaxTrace {
         weights,
@@ -211,7 +214,7 @@ struct Compare {
 fn compare() -> Compare {
     let rr = scheduler("round-robin", round_robin());
     let gr = scheduler("greedy", greedy());
-    let mut relax = relaxation(&gr);
+    let mut relax = relaxation();
     // A bound must sit below every schedule.
     relax.lower_bound = 0.95
         * [&rr, &gr]
