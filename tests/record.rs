@@ -181,17 +181,17 @@ fn greedy() -> Vec<Vec<usize>> {
 fn relaxation() -> RelaxTrace {
     // Smooth fractional weights summing to 1 per slot, as a relaxed solution looks:
     // S3 (noisiest) fades out, S1 and S2 alternate slowly.
-    let mut weights = vec![vec![0.0; K]; N_SENSORS];
-    for k in 0..K {
-        let t = k as f64;
-        let s3 = 0.25 * (-t / 6.0).exp() + 0.05;
-        let s1 = (1.0 - s3) * (0.6 + 0.25 * (t / 5.0).sin());
-        weights[0][k] = s1;
-        weights[1][k] = 1.0 - s3 - s1;
-        weights[2][k] = s3;
-    }
+    let s3: Vec<f64> = (0..K)
+        .map(|k| 0.25 * (-(k as f64) / 6.0).exp() + 0.05)
+        .collect();
+    let s1: Vec<f64> = s3
+        .iter()
+        .enumerate()
+        .map(|(k, w3)| (1.0 - w3) * (0.6 + 0.25 * (k as f64 / 5.0).sin()))
+        .collect();
+    let s2: Vec<f64> = s1.iter().zip(&s3).map(|(w1, w3)| 1.0 - w1 - w3).collect();
     RelaxTrace {
-        weights,
+        weights: vec![s1, s2, s3],
         lower_bound: 0.0,
     }
 }
