@@ -28,8 +28,10 @@
 //!
 //! A file recording is written to a hidden temporary file next to the target
 //! (`.NAME.partial-PID`) and renamed to the final name only by [`Recorder::finish`];
-//! a [`Recorder`] dropped without `finish` deletes the temporary file, so an
-//! interrupted run never leaves a truncated recording under the requested name.
+//! a [`Recorder`] dropped without `finish` (an error, a panic unwinding) deletes the
+//! temporary file, so an interrupted run never leaves a truncated recording under
+//! the requested name. (A process killed outright runs no destructor: then only the
+//! hidden partial file can remain, never a half-written `NAME`.)
 //!
 //! `Sink::Connect(None)` streams to `rerun+http://127.0.0.1:9876/proxy` (the default
 //! of `rerun`); `Some("host:port")` or a full `rerun+http://…/proxy` URL picks
@@ -358,7 +360,7 @@ impl Recorder {
                 (dest, rec)
             }
             Sink::Connect(addr) => {
-                let url = viewer_url(addr.as_deref())?;
+                let url = viewer_url(addr.as_deref());
                 probe_viewer(&url)?;
                 let rec = builder(meta).connect_grpc_opts(url.clone()).map_err(|e| {
                     RecordError::Rerun {
@@ -408,7 +410,10 @@ impl Recorder {
 }
 
 fn builder(meta: &RecordingMeta) -> RecordingStreamBuilder {
-    let mut b = RecordingStreamBuilder::new(APP_ID).default_enabled(true);
+    let mut b = RecordingStreamBuilder::new(APP_ID)
+        // Asked-for recordings ignore a stray `RERUN=off`, which would otherwise
+        // leave an empty file under the requested name.
+        .enabled(true);
     if !meta.scenario_name.is_empty() {
         b = b.recording_name(meta.scenario_name.clone());
     }
@@ -468,13 +473,12 @@ fn prepare_file(path: &Path, force: bool) -> Result<PathBuf, RecordError> {
     Ok(tmp)
 }
 
-fn viewer_url(addr: Option<&str>) -> Result<String, RecordError> {
-    let url = match addr.map(str::trim) {
+fn viewer_url(addr: Option<&str>) -> String {
+    match addr.map(str::trim) {
         None | Some("") => rerun::DEFAULT_CONNECT_URL.to_owned(),
         Some(a) if a.contains("://") => a.to_owned(),
         Some(a) => format!("rerun+http://{a}/proxy"),
-    };
-    Ok(url)
+    }
 }
 
 fn probe_viewer(url: &str) -> Result<(), RecordError> {
@@ -1457,6 +1461,7 @@ impl Recorder {
     fn send_blueprint(&self) -> Result<(), RecordError> {
         let (bp, props) = self.blueprint();
         let (scratch, storage) = RecordingStreamBuilder::new(APP_ID)
+            .enabled(true)
             .send_properties(false)
             .memory()
             .map_err(|e| self.err(e))?;
@@ -1484,6 +1489,7 @@ impl Recorder {
 
         let (prop_rec, prop_storage) = RecordingStreamBuilder::new(bp_id.application_id().clone())
             .recording_id(bp_id.recording_id().clone())
+            .enabled(true)
             .send_properties(false)
             .blueprint()
             .memory()
