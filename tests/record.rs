@@ -718,3 +718,18 @@ fn demo_recording() {
     record(&path, &compare()).expect("demo recording");
     eprintln!("wrote {}", path.display());
 }
+
+/// Streams the synthetic compare to a running viewer (`$GRIDPOLL_DEMO_CONNECT`,
+/// e.g. `127.0.0.1:9876`).
+#[test]
+#[ignore = "needs a running viewer; run with GRIDPOLL_DEMO_CONNECT=host:port -- --ignored"]
+fn demo_connect() {
+    let addr = std::env::var("GRIDPOLL_DEMO_CONNECT").ok();
+    let data = compare();
+    let mut rec = Recorder::open(Sink::Connect(addr), false, &meta()).expect("a viewer listens");
+    for s in &data.schedulers {
+        rec.log_scheduler(s).expect("log");
+    }
+    rec.log_relaxation(&data.relax).expect("relax");
+    rec.finish().expect("finish");
+}
