@@ -40,6 +40,8 @@ enum Command {
         scheduler: String,
         #[command(flatten)]
         plan: PlanArgs,
+        #[command(flatten)]
+        rec: RecordArgs,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -55,6 +57,8 @@ enum Command {
         plan: PlanArgs,
         #[command(flatten)]
         sim: SimArgs,
+        #[command(flatten)]
+        rec: RecordArgs,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -79,6 +83,8 @@ enum Command {
         plan: PlanArgs,
         #[command(flatten)]
         sim: SimArgs,
+        #[command(flatten)]
+        rec: RecordArgs,
         /// Output format.
         #[arg(long, value_enum, default_value_t = Format::Table)]
         format: Format,
@@ -103,6 +109,53 @@ struct PlanArgs {
     /// Report `seconds` as null, so output is byte-identical across runs.
     #[arg(long)]
     no_timing: bool,
+}
+
+#[derive(Args, Debug)]
+struct RecordArgs {
+    /// Save a Rerun recording (.rrd) of the run.
+    #[arg(long, value_name = "FILE.rrd")]
+    record: Option<PathBuf>,
+    /// Stream to a running Rerun viewer instead (default address 127.0.0.1:9876).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "", conflicts_with = "record")]
+    connect: Option<String>,
+    /// Overwrite an existing recording.
+    #[arg(long)]
+    force: bool,
+}
+
+impl RecordArgs {
+    /// Opens the recorder before any work, so a bad path fails fast.
+    fn open(&self, s: &Scenario, seed: u64) -> Result<Option<crate::record::Recorder>, Failure> {
+        use crate::record::{Recorder, RecordingMeta, Sink};
+        let sink = match (&self.record, &self.connect) {
+            (Some(p), _) => Sink::File(p.clone()),
+            (None, Some(a)) => Sink::Connect((!a.is_empty()).then(|| a.clone())),
+            (None, None) => return Ok(None),
+        };
+        if let Sink::File(p) = &sink {
+            if std::fs::canonicalize(p).ok() == std::fs::canonicalize(&s.file).ok() && p.exists() {
+                return Err(Failure::input(format!(
+                    "gridpoll: --record {} would overwrite the scenario itself",
+                    p.display()
+                )));
+            }
+        }
+        let meta = RecordingMeta {
+            scenario_name: s.name.clone(),
+            scenario_text: s.source.clone(),
+            seed,
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            sensor_names: s.model.sensors.iter().map(|x| x.name.clone()).collect(),
+        };
+        Recorder::open(sink, self.force, &meta)
+            .map(Some)
+            .map_err(|e| Failure::input(format!("gridpoll: {e}")))
+    }
+}
+
+fn record_err(e: crate::record::RecordError) -> Failure {
+    Failure::other(format!("gridpoll: {e}"))
 }
 
 #[derive(Args, Debug)]
@@ -260,12 +313,24 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             scenario,
             scheduler,
             plan,
+            rec,
             json,
         } => {
             let mut s = load(&scenario)?;
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
+            let mut recorder = rec.open(&s, s.seed)?;
             let planned = experiment::plan(&problem, &scheduler, &opts)?;
+            if let Some(r) = recorder.as_mut() {
+                r.log_scheduler(&experiment::trace_of(&problem, &planned, None))
+                    .map_err(record_err)?;
+                if let Some(rt) = experiment::relax_trace_of(&planned) {
+                    r.log_relaxation(&rt).map_err(record_err)?;
+                }
+            }
+            if let Some(r) = recorder {
+                r.finish().map_err(record_err)?;
+            }
             let timing = Timing(!plan.no_timing);
             if json {
                 emit(&json_text(&serde_json::Value::Object(
@@ -308,12 +373,16 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             scheduler,
             plan,
             sim,
+            rec,
             json,
         } => {
             let mut s = load(&scenario)?;
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
-            let cfg = sim_config(&s, &sim)?;
+            let mut cfg = sim_config(&s, &sim)?;
+            let mut recorder = rec.open(&s, cfg.seed)?;
+            cfg.keep_example = recorder.is_some();
+            cfg.keep_bands = recorder.is_some();
             let lqr = s
                 .lqr()
                 .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
@@ -321,6 +390,18 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
             let result = experiment::simulate(&problem, &lqr, planned, &cfg);
             bar.finish_and_clear();
+            if let Some(mut r) = recorder.take() {
+                r.log_scheduler(&experiment::trace_of(
+                    &problem,
+                    &result.planned,
+                    Some(&result.mc),
+                ))
+                .map_err(record_err)?;
+                if let Some(rt) = experiment::relax_trace_of(&result.planned) {
+                    r.log_relaxation(&rt).map_err(record_err)?;
+                }
+                r.finish().map_err(record_err)?;
+            }
             let timing = Timing(!plan.no_timing);
             if json {
                 emit(&json_text(&serde_json::Value::Object(report::run_json(
@@ -351,9 +432,12 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     s.file
                 )));
             }
-            let rows = crate::reproduce::study(&s).map_err(|e| Failure::other(format!("gridpoll: {e}")))?;
+            let rows = crate::reproduce::study(&s)
+                .map_err(|e| Failure::other(format!("gridpoll: {e}")))?;
             if json {
-                emit(&json_text(&serde_json::to_value(&rows).expect("rows serialise")))
+                emit(&json_text(
+                    &serde_json::to_value(&rows).expect("rows serialise"),
+                ))
             } else {
                 emit(&crate::reproduce::markdown(&rows))
             }
@@ -363,12 +447,16 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             schedulers,
             plan,
             sim,
+            rec,
             format,
         } => {
             let mut s = load(&scenario)?;
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
-            let cfg = sim_config(&s, &sim)?;
+            let mut cfg = sim_config(&s, &sim)?;
+            let recorder = rec.open(&s, cfg.seed)?;
+            cfg.keep_example = recorder.is_some();
+            cfg.keep_bands = recorder.is_some();
             let lqr = s
                 .lqr()
                 .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
@@ -379,6 +467,20 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     bar.set_message(format!("{name}: planning and {} runs", cfg.runs));
                 })?;
             bar.finish_and_clear();
+            if let Some(mut r) = recorder {
+                for row in &rows {
+                    let p = &row.sim.planned;
+                    r.log_scheduler(&experiment::trace_of(&problem, p, Some(&row.sim.mc)))
+                        .map_err(record_err)?;
+                }
+                if let Some(rt) = rows
+                    .iter()
+                    .find_map(|row| experiment::relax_trace_of(&row.sim.planned))
+                {
+                    r.log_relaxation(&rt).map_err(record_err)?;
+                }
+                r.finish().map_err(record_err)?;
+            }
             let timing = Timing(!plan.no_timing);
             let text = match format {
                 Format::Table => report::compare_table(&problem, &rows, cfg.runs, cfg.seed, timing),

@@ -104,7 +104,6 @@ pub fn expected_cost(problem: &Problem, lqr: &FiniteLqr, slots: &[Selection], pr
 pub fn noise_free_cost(problem: &Problem, lqr: &FiniteLqr, slots: &[Selection]) -> f64 {
     let plan = FilterPlan::new(problem, slots);
     let model = &problem.model;
-    let n = model.n();
     let mut x = model.x0.clone();
     let mut xh = model.x0_hat.clone();
     let mut total = 0.0;
@@ -119,7 +118,11 @@ pub fn noise_free_cost(problem: &Problem, lqr: &FiniteLqr, slots: &[Selection]) 
                 .of(*sensor)
                 .nth(*row)
                 .expect("plan rows come from the same sensor rows");
-            let innov: f64 = h.iter().zip(x.iter().zip(xh.iter())).map(|(hi, (a, b))| hi * (a - b)).sum();
+            let innov: f64 = h
+                .iter()
+                .zip(x.iter().zip(xh.iter()))
+                .map(|(hi, (a, b))| hi * (a - b))
+                .sum();
             for (i, g) in gain.iter().enumerate() {
                 xh[i] += g * innov;
             }

@@ -160,3 +160,72 @@ pub fn compare(
         })
         .collect())
 }
+
+/// The recorder's view of a planned (and possibly simulated) schedule.
+pub fn trace_of(
+    problem: &Problem,
+    planned: &Planned,
+    sim: Option<&McResult>,
+) -> crate::record::SchedulerTrace {
+    use crate::record::{EpisodeTrace, MonteCarloBands, SchedulerTrace};
+    let n = problem.n();
+    let example = sim.and_then(|m| m.example.as_ref()).map(|e| EpisodeTrace {
+        state: e.state.clone(),
+        estimate: e.estimate.clone(),
+        control: e.control.clone(),
+        cumulative_cost: e.cumulative_cost.clone(),
+    });
+    let bands = sim.and_then(|m| {
+        m.bands.as_ref().map(|b| MonteCarloBands {
+            runs: m.costs.len(),
+            cost_mean: b.cost.iter().map(|c| c.0).collect(),
+            cost_p05: b.cost.iter().map(|c| c.1).collect(),
+            cost_p95: b.cost.iter().map(|c| c.2).collect(),
+            state_mean: b
+                .state
+                .iter()
+                .map(|s| s.iter().map(|c| c.0).collect())
+                .collect(),
+            state_p05: b
+                .state
+                .iter()
+                .map(|s| s.iter().map(|c| c.1).collect())
+                .collect(),
+            state_p95: b
+                .state
+                .iter()
+                .map(|s| s.iter().map(|c| c.2).collect())
+                .collect(),
+        })
+    });
+    SchedulerTrace {
+        name: planned.schedule.scheduler.clone(),
+        sequence: planned.schedule.slots.clone(),
+        trace_p: planned
+            .covariances
+            .iter()
+            .enumerate()
+            .map(|(k, p)| Objective::Trace.slot_cost(k, p, n))
+            .collect(),
+        covariances: planned.covariances.clone(),
+        example,
+        bands,
+    }
+}
+
+/// The relaxation's weights and bound, when a schedule carries them.
+pub fn relax_trace_of(planned: &Planned) -> Option<crate::record::RelaxTrace> {
+    let lb = planned.schedule.lower_bound?;
+    let rows = planned.schedule.info.get("relaxed_weights")?.as_array()?;
+    let weights = rows
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .map(|v| v.iter().filter_map(|x| x.as_f64()).collect())
+        })
+        .collect::<Option<Vec<Vec<f64>>>>()?;
+    Some(crate::record::RelaxTrace {
+        weights,
+        lower_bound: lb,
+    })
+}

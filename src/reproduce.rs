@@ -74,7 +74,13 @@ fn sliding_terminal(problem: &Problem, d: usize) -> Vec<Selection> {
             let mut last = 0.0;
             for j in 0..w {
                 let choice = (code / c.pow((w - 1 - j) as u32)) % c;
-                last = problem.step(&mut ws, t + j, &p, &problem.choices(t + j)[choice], &mut next);
+                last = problem.step(
+                    &mut ws,
+                    t + j,
+                    &p,
+                    &problem.choices(t + j)[choice],
+                    &mut next,
+                );
                 std::mem::swap(&mut p, &mut next);
             }
             if last < best.0 {
@@ -101,7 +107,10 @@ fn literal_lqr(s: &Scenario, base: &FiniteLqr) -> FiniteLqr {
             sm.cholesky().expect("E positive definite").solve(&rhs)
         })
         .collect();
-    FiniteLqr { m: base.m.clone(), l }
+    FiniteLqr {
+        m: base.m.clone(),
+        l,
+    }
 }
 
 /// Runs the study on the paper scenario `s`.
@@ -143,8 +152,15 @@ pub fn study(s: &Scenario) -> Result<Vec<Row>, String> {
                 } else {
                     sliding_terminal(&problem, window)
                 };
-                let numbers: Vec<usize> = slots.iter().map(|x| crate::model::sensor_number(x[0])).collect();
-                let matches = numbers.iter().zip(PAPER_SEQUENCE.iter()).filter(|(a, b)| a == b).count();
+                let numbers: Vec<usize> = slots
+                    .iter()
+                    .map(|x| crate::model::sensor_number(x[0]))
+                    .collect();
+                let matches = numbers
+                    .iter()
+                    .zip(PAPER_SEQUENCE.iter())
+                    .filter(|(a, b)| a == b)
+                    .count();
                 let mut allocation = vec![0; problem.n_sensors()];
                 slots.iter().for_each(|x| allocation[x[0]] += 1);
                 rows.push(Row {
@@ -179,7 +195,11 @@ pub fn markdown(rows: &[Row]) -> String {
             r.window,
             r.window_objective,
             r.sequence_matches,
-            r.allocation.iter().map(|a| a.to_string()).collect::<Vec<_>>().join("/"),
+            r.allocation
+                .iter()
+                .map(|a| a.to_string())
+                .collect::<Vec<_>>()
+                .join("/"),
             r.trace_cost,
             r.gain_pct,
             r.gain_literal_lqr_pct,

@@ -733,3 +733,76 @@ fn demo_connect() {
     rec.log_relaxation(&data.relax).expect("relax");
     rec.finish().expect("finish");
 }
+
+/// Through the binary: `compare --record` on the paper scenario, decoded back.
+/// The selection lane of each scheduler equals the library's schedule.
+#[test]
+fn paper_compare_recording_matches_the_library_schedules() {
+    use gridpoll::schedule::{from_name, SchedulerOptions};
+    let dir = tempdir();
+    let path = dir.path().join("paper.rrd");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "compare",
+            "scenarios/paper.toml",
+            "--runs",
+            "20",
+            "--quiet",
+            "--record",
+        ])
+        .arg(&path)
+        .current_dir(root)
+        .output()
+        .expect("binary runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let d = decode(&path);
+    let scenario = gridpoll::scenario::Scenario::load(&root.join("scenarios/paper.toml")).unwrap();
+    let problem = scenario.problem().unwrap();
+    let opts = SchedulerOptions {
+        window: 5,
+        ..Default::default()
+    };
+    for name in ["round-robin", "greedy", "sliding-d5"] {
+        let slots = from_name(name, &opts)
+            .unwrap()
+            .schedule(&problem)
+            .unwrap()
+            .slots;
+        assert_eq!(
+            steps_of(&d, &format!("{name}/covariance/trace")),
+            range(1, 40)
+        );
+        assert_eq!(steps_of(&d, &format!("{name}/state/v1")), range(0, 40));
+        let lane = &d.states[&format!("{name}/selection")];
+        assert_eq!(lane.len(), 40, "{name}");
+        for ((step, states), sel) in lane.iter().zip(&slots) {
+            let want = format!("S{}", sel[0] + 1);
+            assert!(
+                states.iter().any(|s| s == &want),
+                "{name} step {step}: {states:?} vs {want}"
+            );
+        }
+    }
+    // An existing file is not overwritten without --force, before any work.
+    let again = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "compare",
+            "scenarios/paper.toml",
+            "--runs",
+            "20",
+            "--quiet",
+            "--record",
+        ])
+        .arg(&path)
+        .current_dir(root)
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(2));
+    assert!(again.stdout.is_empty(), "no output when refused");
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+}

@@ -21,7 +21,11 @@ fn check_outcome(text: &str) {
         Ok(s) => {
             // Accepted files must also plan without panicking.
             if let Ok(p) = s.problem() {
-                let opts = SchedulerOptions { window: 2, max_nodes: 100_000, ..Default::default() };
+                let opts = SchedulerOptions {
+                    window: 2,
+                    max_nodes: 100_000,
+                    ..Default::default()
+                };
                 for name in ["round-robin", "greedy"] {
                     let _ = schedule::from_name(name, &opts).unwrap().schedule(&p);
                 }
@@ -96,14 +100,24 @@ fn hostile_sizes_are_refused_up_front_with_the_numbers() {
     // N^d = 3^32 ≈ 1.9e15 window leaves.
     let s = common::paper();
     let p = s.problem().unwrap();
-    let opts = SchedulerOptions { window: 32, ..Default::default() };
-    let e = schedule::from_name("sliding", &opts).unwrap().schedule(&p).unwrap_err().to_string();
+    let opts = SchedulerOptions {
+        window: 32,
+        ..Default::default()
+    };
+    let e = schedule::from_name("sliding", &opts)
+        .unwrap()
+        .schedule(&p)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("3^32") && e.contains("1.9e15"), "{e}");
     // n = 10^4: a 10^4 × 10^4 A is refused by size before anything is allocated for it.
     let row = format!("[{}]", vec!["0"; 10_000].join(","));
     let text = paper_text().replacen("A = [[1.03, 0.0, 0.0],", &format!("A = [{row},"), 1);
     let e = Scenario::parse("wide.toml", &text).unwrap_err().to_string();
-    assert!(e.contains("model.A") && e.contains("exceeds the size limit"), "{e}");
+    assert!(
+        e.contains("model.A") && e.contains("exceeds the size limit"),
+        "{e}"
+    );
 }
 
 fn ill_conditioned_model(horizon: usize) -> Model {
@@ -130,9 +144,18 @@ fn ill_conditioned_model(horizon: usize) -> Model {
 fn assert_spd_everywhere(covs: &[Vec<f64>]) {
     for (k, p) in covs.iter().enumerate() {
         let m = DMatrix::from_column_slice(3, 3, p);
-        assert_eq!(m, m.transpose(), "slot {}: P must be exactly symmetric", k + 1);
+        assert_eq!(
+            m,
+            m.transpose(),
+            "slot {}: P must be exactly symmetric",
+            k + 1
+        );
         assert!(m.iter().all(|v| v.is_finite()), "slot {}", k + 1);
-        assert!(m.clone().cholesky().is_some(), "slot {}: P must be positive definite: {m}", k + 1);
+        assert!(
+            m.clone().cholesky().is_some(),
+            "slot {}: P must be positive definite: {m}",
+            k + 1
+        );
     }
 }
 
@@ -143,18 +166,28 @@ fn ten_thousand_slots_stay_positive_definite_and_reach_the_dare() {
     let mut s = common::paper();
     s.model.horizon = K;
     let p = s.problem().unwrap();
-    let rr = schedule::from_name("round-robin", &SchedulerOptions::default()).unwrap().schedule(&p).unwrap();
+    let rr = schedule::from_name("round-robin", &SchedulerOptions::default())
+        .unwrap()
+        .schedule(&p)
+        .unwrap();
     let (covs, _) = p.evaluate(&rr.slots);
     assert_spd_everywhere(&covs);
     // Period-3 steady state: P_k and P_{k+3} agree at the end.
-    let d: f64 = covs[K - 1].iter().zip(&covs[K - 4]).map(|(a, b)| (a - b).abs()).sum();
+    let d: f64 = covs[K - 1]
+        .iter()
+        .zip(&covs[K - 4])
+        .map(|(a, b)| (a - b).abs())
+        .sum();
     assert!(d < 1e-12, "periodic steady state, {d}");
 
     // Ill-conditioned sensors, greedy over 10^4 slots, then a constant
     // schedule, which must converge to kalman_dare for that sensor.
     let model = ill_conditioned_model(K);
     let problem = Problem::new(model.clone(), Objective::Trace, 1, vec![0, 1, 2], None).unwrap();
-    let g = schedule::from_name("greedy", &SchedulerOptions::default()).unwrap().schedule(&problem).unwrap();
+    let g = schedule::from_name("greedy", &SchedulerOptions::default())
+        .unwrap()
+        .schedule(&problem)
+        .unwrap();
     assert_spd_everywhere(&problem.evaluate(&g.slots).0);
     for i in 0..3 {
         let (covs, _) = problem.evaluate(&vec![vec![i]; K]);
@@ -162,6 +195,9 @@ fn ten_thousand_slots_stay_positive_definite_and_reach_the_dare() {
         let sensor = &model.sensors[i];
         let (_, post) = lqr::kalman_dare(&model.a, &sensor.h, &model.q, &sensor.r).unwrap();
         let last = DMatrix::from_column_slice(3, 3, &covs[K - 1]);
-        assert!((&last - &post).norm() <= 1e-7 * post.norm(), "sensor {i}: {last} vs {post}");
+        assert!(
+            (&last - &post).norm() <= 1e-7 * post.norm(),
+            "sensor {i}: {last} vs {post}"
+        );
     }
 }
