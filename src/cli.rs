@@ -72,6 +72,21 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write the paper-style figures (PNG) of a comparison into a directory.
+    Report {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+        /// Comma-separated strategies (default: the scenario's `schedule.compare`).
+        #[arg(long, value_delimiter = ',')]
+        schedulers: Option<Vec<String>>,
+        #[command(flatten)]
+        plan: PlanArgs,
+        #[command(flatten)]
+        sim: SimArgs,
+    },
     /// Plan and simulate several strategies side by side (paired comparison).
     Compare {
         /// Scenario file (TOML).
@@ -423,6 +438,39 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     report::sequence_text(&result.planned.schedule.slots)
                 ))
             }
+        }
+        Command::Report {
+            scenario,
+            out,
+            schedulers,
+            plan,
+            sim,
+        } => {
+            let mut s = load(&scenario)?;
+            let problem = problem_of(&mut s, &plan)?;
+            let opts = options(&s, &plan)?;
+            let mut cfg = sim_config(&s, &sim)?;
+            cfg.keep_example = true;
+            cfg.keep_bands = true;
+            let lqr = s
+                .lqr()
+                .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
+            let names = schedulers.unwrap_or_else(|| s.compare.clone());
+            let bar = spinner(sim.quiet, "report");
+            let rows =
+                experiment::compare(&problem, &lqr, &names, &s.baseline, &opts, &cfg, |name| {
+                    bar.set_message(format!("{name}: planning and {} runs", cfg.runs));
+                })?;
+            bar.finish_and_clear();
+            let set = experiment::figures_of(&s, &problem, &rows, &cfg);
+            let files = crate::plot::write_figures(&set, &out)
+                .map_err(|e| Failure::other(format!("gridpoll: {e}")))?;
+            emit(
+                &files
+                    .iter()
+                    .map(|f| format!("{}\n", f.display()))
+                    .collect::<String>(),
+            )
         }
         Command::Reproduce { scenario, json } => {
             let s = load(&scenario)?;

@@ -229,3 +229,73 @@ pub fn relax_trace_of(planned: &Planned) -> Option<crate::record::RelaxTrace> {
         lower_bound: lb,
     })
 }
+
+/// The figures' view of a compare (`gridpoll report`).
+pub fn figures_of(
+    scenario: &crate::scenario::Scenario,
+    problem: &Problem,
+    rows: &[CompareRow],
+    cfg: &SimConfig,
+) -> crate::plot::FigureSet {
+    use crate::plot::{Band, FigureSet, SchedulerFigureData};
+    let n = problem.n();
+    let schedulers = rows
+        .iter()
+        .map(|r| {
+            let p = &r.sim.planned;
+            let ex = r.sim.mc.example.clone().unwrap_or_default();
+            let bands = r.sim.mc.bands.clone().unwrap_or_default();
+            let x: Vec<f64> = (1..=problem.horizon()).map(|k| k as f64).collect();
+            SchedulerFigureData {
+                name: p.schedule.scheduler.clone(),
+                state: ex.state,
+                estimate: ex.estimate,
+                variance: p
+                    .covariances
+                    .iter()
+                    .map(|c| (0..n).map(|i| c[i * n + i]).collect())
+                    .collect(),
+                trace_p: p
+                    .covariances
+                    .iter()
+                    .enumerate()
+                    .map(|(k, c)| Objective::Trace.slot_cost(k, c, n))
+                    .collect(),
+                cost_band: Band {
+                    label: p.schedule.scheduler.clone(),
+                    x,
+                    mean: bands.cost.iter().map(|c| c.0).collect(),
+                    lo: bands.cost.iter().map(|c| c.1).collect(),
+                    hi: bands.cost.iter().map(|c| c.2).collect(),
+                },
+                error_rms: bands.error_rms,
+                sequence: p
+                    .schedule
+                    .slots
+                    .iter()
+                    .map(|s| s.iter().map(|&i| crate::model::sensor_number(i)).collect())
+                    .collect(),
+                allocation: p.schedule.allocation(problem.n_sensors()),
+            }
+        })
+        .collect();
+    FigureSet {
+        scenario: scenario.name.clone(),
+        sensor_names: scenario
+            .model
+            .sensors
+            .iter()
+            .map(|s| s.name.clone())
+            .collect(),
+        state_names: (1..=n).map(|i| format!("V{i}")).collect(),
+        unit: "scenario units".into(),
+        transition_state: None,
+        schedulers,
+        relaxed_weights: rows
+            .iter()
+            .find_map(|r| relax_trace_of(&r.sim.planned))
+            .map(|t| t.weights),
+        runs: cfg.runs,
+        seed: cfg.seed,
+    }
+}

@@ -15,6 +15,7 @@ pub mod feeder;
 pub mod kalman;
 pub mod lqr;
 pub mod model;
+pub mod plot;
 pub mod problem;
 pub mod record;
 pub mod relax;

@@ -94,6 +94,8 @@ pub struct Bands {
     pub cost: Vec<(f64, f64, f64)>,
     /// State `k = 0..K`, per component: (mean, 5 %, 95 %).
     pub state: Vec<Vec<(f64, f64, f64)>>,
+    /// Root-mean-square estimation error `Δx − Δx̂` per component, `k = 0..K`.
+    pub error_rms: Vec<Vec<f64>>,
 }
 
 /// The Monte Carlo result of one schedule.
@@ -192,7 +194,24 @@ fn bands_of(eps: &[&Episode], horizon: usize, n: usize) -> Bands {
                 .collect()
         })
         .collect();
-    Bands { cost, state }
+    let error_rms = (0..=horizon)
+        .map(|k| {
+            (0..n)
+                .map(|i| {
+                    let ss: f64 = eps
+                        .iter()
+                        .map(|e| (e.state[k][i] - e.estimate[k][i]).powi(2))
+                        .sum();
+                    (ss / eps.len().max(1) as f64).sqrt()
+                })
+                .collect()
+        })
+        .collect();
+    Bands {
+        cost,
+        state,
+        error_rms,
+    }
 }
 
 /// One episode; returns its cost `J` and, when `keep`, the trajectory.
