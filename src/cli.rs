@@ -231,7 +231,7 @@ impl From<ScheduleError> for Failure {
     }
 }
 
-fn load(path: &PathBuf) -> Result<Scenario, Failure> {
+fn load(path: &std::path::Path) -> Result<Scenario, Failure> {
     Scenario::load(path).map_err(|e| Failure::input(e.to_string()))
 }
 

@@ -87,8 +87,8 @@ impl CovWorkspace {
         }
         symmetrise(p, n);
         if let Some(k) = gain {
-            for i in 0..n {
-                k[i] = self.ph[i] * inv_s;
+            for (ki, phi) in k.iter_mut().zip(&self.ph) {
+                *ki = phi * inv_s;
             }
         }
     }

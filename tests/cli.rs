@@ -432,12 +432,31 @@ fn check_summarises_the_paper() {
 fn report_writes_the_paper_figures_as_png() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("figs");
-    let o = gridpoll(&["report", "scenarios/paper.toml", "--runs", "40", "--quiet", "--out", out.to_str().unwrap()]);
+    let o = gridpoll(&[
+        "report",
+        "scenarios/paper.toml",
+        "--runs",
+        "40",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for f in ["fig3_voltages", "fig4_cost", "fig5_estimation_error", "fig6_transition", "allocation", "selection"] {
-        let bytes = std::fs::read(out.join(format!("{f}.png"))).unwrap_or_else(|_| panic!("{f}.png written"));
+    for f in [
+        "fig3_voltages",
+        "fig4_cost",
+        "fig5_estimation_error",
+        "fig6_transition",
+        "allocation",
+        "selection",
+    ] {
+        let bytes = std::fs::read(out.join(format!("{f}.png")))
+            .unwrap_or_else(|_| panic!("{f}.png written"));
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f}");
-        assert!(bytes.len() > 10_000, "{f}: a real figure, not an empty canvas");
+        assert!(
+            bytes.len() > 10_000,
+            "{f}: a real figure, not an empty canvas"
+        );
     }
     let listed = stdout(&o);
     assert_eq!(listed.lines().count(), 6, "{listed}");

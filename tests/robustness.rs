@@ -67,7 +67,7 @@ proptest! {
         let mut count = 0;
         let mut out = String::new();
         let mut done = false;
-        for tok in text.split_inclusive(|c: char| c == ',' || c == ']' || c == '[' || c == ' ' || c == '\n') {
+        for tok in text.split_inclusive([',', ']', '[', ' ', '\n']) {
             let trimmed = tok.trim_end_matches([',', ']', '[', ' ', '\n']);
             if !done && !trimmed.is_empty() && trimmed.parse::<f64>().is_ok() {
                 if count == which {
