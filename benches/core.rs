@@ -104,5 +104,48 @@ fn monte_carlo_1e5(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, covariance_step, sliding, monte_carlo_1e5);
+/// Exact E[J] by moment propagation against 10^4 Monte Carlo runs, n = 3 and n = 32.
+fn exact_vs_sampled(c: &mut Criterion) {
+    for file in ["paper.toml", "ieee33.toml"] {
+        let s = scenario(file);
+        let p = s.problem().expect("problem");
+        let lqr = s.lqr().expect("lqr");
+        let slots = from_name("round-robin", &SchedulerOptions::default())
+            .expect("known")
+            .schedule(&p)
+            .expect("plans")
+            .slots;
+        let n = p.n();
+        let mut g = c.benchmark_group(format!("expected cost n={n}"));
+        g.sample_size(10);
+        g.bench_function("exact moments", |b| {
+            b.iter(|| {
+                gridpoll::expected::expected_cost(
+                    &p,
+                    &lqr,
+                    &slots,
+                    gridpoll::expected::Prior::Fixed,
+                )
+            })
+        });
+        let cfg = SimConfig {
+            runs: 10_000,
+            seed: 1,
+            keep_example: false,
+            keep_bands: false,
+        };
+        g.bench_function("1e4 Monte Carlo runs", |b| {
+            b.iter(|| monte_carlo(&p, &lqr, &slots, &cfg))
+        });
+        g.finish();
+    }
+}
+
+criterion_group!(
+    benches,
+    covariance_step,
+    sliding,
+    monte_carlo_1e5,
+    exact_vs_sampled
+);
 criterion_main!(benches);

@@ -72,6 +72,8 @@ pub struct Simulated {
     /// Exact `E[J]` by moment propagation (no sampling), same initial
     /// condition as the Monte Carlo.
     pub expected_cost: f64,
+    /// Wall time of the exact expected cost.
+    pub expected_seconds: f64,
 }
 
 /// Simulates a plan.
@@ -84,17 +86,20 @@ pub fn simulate(
     let t = Instant::now();
     let mc = simulate::monte_carlo(problem, lqr, &planned.schedule.slots, cfg);
     let mc_seconds = t.elapsed().as_secs_f64();
+    let t = Instant::now();
     let expected_cost = expected::expected_cost(
         problem,
         lqr,
         &planned.schedule.slots,
         expected::Prior::Fixed,
     );
+    let expected_seconds = t.elapsed().as_secs_f64();
     Simulated {
         planned,
         mc,
         mc_seconds,
         expected_cost,
+        expected_seconds,
     }
 }
 

@@ -101,6 +101,10 @@ pub fn run_json(
     o.insert("cost_ci95".into(), ci(&s.mc.mean));
     o.insert("expected_cost".into(), json!(s.expected_cost));
     o.insert("simulation_seconds".into(), timing.secs(s.mc_seconds));
+    o.insert(
+        "expected_cost_seconds".into(),
+        timing.secs(s.expected_seconds),
+    );
     if timing.0 {
         o.insert("seconds".into(), json!(s.planned.seconds + s.mc_seconds));
     }
