@@ -10,6 +10,9 @@ use serde_json::{Map, Value};
 
 pub mod brute_force;
 pub mod greedy;
+// --- optimal (branch and bound, issue 5) ---
+pub mod optimal;
+// --- end optimal ---
 pub mod round_robin;
 pub mod sliding_window;
 
@@ -58,7 +61,7 @@ pub enum ScheduleError {
     TooLarge(String),
     /// The name is not a known strategy.
     #[error(
-        "unknown scheduler '{0}' (known: round-robin, greedy, sliding, sliding-dN, brute-force)"
+        "unknown scheduler '{0}' (known: round-robin, greedy, sliding, sliding-dN, brute-force, optimal)"
     )]
     Unknown(String),
     /// Anything else the strategy reports (e.g. a solver status).
@@ -112,6 +115,12 @@ pub fn from_name(name: &str, opts: &SchedulerOptions) -> Result<Box<dyn Schedule
         "brute-force" | "brute" => Ok(Box::new(brute_force::BruteForce {
             max_nodes: opts.max_nodes,
         })),
+        // --- optimal (branch and bound, issue 5) ---
+        "optimal" | "branch-and-bound" | "bnb" => Ok(Box::new(optimal::Optimal::new(
+            opts.max_nodes,
+            opts.time_limit,
+        ))),
+        // --- end optimal ---
         other => {
             if let Some(d) = other
                 .strip_prefix("sliding-d")

@@ -62,3 +62,26 @@ pub fn random_problem(seed: u64, n: usize, sensors: usize, k: usize) -> Problem 
     let order = (0..sensors).collect();
     Problem::new(model, Objective::Trace, 1, order, None).expect("one sensor per slot")
 }
+
+/// A random model as [`random_model`] with any objective, `s` sensors per
+/// slot and an optional availability matrix.
+pub fn random_problem_with(
+    seed: u64,
+    n: usize,
+    sensors: usize,
+    k: usize,
+    objective: Objective,
+    slots_per_step: usize,
+    available: Option<Vec<Vec<bool>>>,
+) -> Problem {
+    let model = random_model(seed, n, sensors, k);
+    let order = (0..sensors).collect();
+    Problem::new(model, objective, slots_per_step, order, available).expect("valid problem")
+}
+
+/// A random positive semidefinite `n × n` weight of rank `rank`.
+pub fn random_psd(seed: u64, n: usize, rank: usize) -> DMatrix<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let g = rand_mat(&mut rng, n, rank, 1.0);
+    &g * g.transpose()
+}

@@ -1,0 +1,670 @@
+//! The branch-and-bound scheduler (`optimal`) against brute force, rule by
+//! rule, and its certificates: bounds never above the true remaining
+//! optimum, hand-built dominance cases, limit-stopped searches.
+
+mod common;
+
+use common::{paper, random_problem, random_problem_with, random_psd};
+use gridpoll::kalman::CovWorkspace;
+use gridpoll::model::Objective;
+use gridpoll::problem::Problem;
+use gridpoll::schedule::brute_force::BruteForce;
+use gridpoll::schedule::optimal::bounds::{self, EnvelopeScratch, LookaheadScratch};
+use gridpoll::schedule::optimal::dominance::{self, Candidate};
+use gridpoll::schedule::optimal::{Optimal, Rules};
+use gridpoll::schedule::{self, Schedule, Scheduler, SchedulerOptions};
+use nalgebra::DMatrix;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn brute(problem: &Problem) -> (Schedule, f64) {
+    let s = BruteForce {
+        max_nodes: u64::MAX,
+    }
+    .schedule(problem)
+    .expect("small tree");
+    let c = problem.cost_of(&s.slots);
+    (s, c)
+}
+
+fn optimal(problem: &Problem, rules: Rules) -> (Schedule, f64) {
+    let s = Optimal::new(u64::MAX, None)
+        .with_rules(rules)
+        .schedule(problem)
+        .expect("search runs");
+    let c = problem.cost_of(&s.slots);
+    (s, c)
+}
+
+/// Each rule alone (with the incumbent it needs), none, and all together.
+fn rule_sets() -> Vec<(&'static str, Rules)> {
+    let base = Rules::none();
+    let with_inc = Rules {
+        seed_incumbent: true,
+        ..Rules::none()
+    };
+    vec![
+        ("none", base.clone()),
+        (
+            "incumbent+dives",
+            Rules {
+                dives: true,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "prefix",
+            Rules {
+                prefix: true,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "all_sensors",
+            Rules {
+                all_sensors: true,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "per_slot",
+            Rules {
+                per_slot: true,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "table",
+            Rules {
+                table: true,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "table_d2",
+            Rules {
+                table: true,
+                table_window: 2,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "lookahead",
+            Rules {
+                lookahead: 2,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "dominance",
+            Rules {
+                dominance: true,
+                ..base.clone()
+            },
+        ),
+        (
+            "dominance+incumbent",
+            Rules {
+                dominance: true,
+                ..with_inc.clone()
+            },
+        ),
+        ("all", Rules::default()),
+    ]
+}
+
+fn assert_same(problem: &Problem, label: &str) {
+    let (b, bc) = brute(problem);
+    for (name, rules) in rule_sets() {
+        let (o, oc) = optimal(problem, rules);
+        assert_eq!(o.slots, b.slots, "{label}, rules {name}: sequence differs");
+        assert_eq!(
+            oc.to_bits(),
+            bc.to_bits(),
+            "{label}, rules {name}: cost differs"
+        );
+        assert_eq!(o.info["optimal"], true, "{label}, rules {name}");
+        assert_eq!(o.lower_bound, Some(oc), "{label}, rules {name}");
+    }
+}
+
+#[test]
+fn equals_brute_force_on_random_coupled_problems_with_every_rule() {
+    for seed in 0..24u64 {
+        let n = 1 + (seed % 3) as usize;
+        let sensors = 2 + (seed % 2) as usize;
+        let k = 4 + (seed % 4) as usize;
+        let p = random_problem(1000 + seed, n, sensors, k);
+        assert_same(&p, &format!("seed {seed} n {n} N {sensors} K {k}"));
+    }
+}
+
+#[test]
+fn equals_brute_force_with_weighted_and_per_slot_objectives() {
+    for seed in 0..8u64 {
+        let n = 2 + (seed % 2) as usize;
+        let k = 5 + (seed % 3) as usize;
+        let w = random_psd(seed, n, 1 + (seed % 2) as usize);
+        let p = random_problem_with(2000 + seed, n, 3, k, Objective::Weighted(w), 1, None);
+        assert_same(&p, &format!("weighted seed {seed}"));
+        // Per-slot weights, the last one zero as in the LQG weights.
+        let mut ws: Vec<DMatrix<f64>> = (0..k)
+            .map(|j| random_psd(seed * 31 + j as u64, n, n))
+            .collect();
+        ws[k - 1] = DMatrix::zeros(n, n);
+        let p = random_problem_with(3000 + seed, n, 3, k, Objective::PerSlot(ws), 1, None);
+        assert_same(&p, &format!("per-slot seed {seed}"));
+    }
+}
+
+#[test]
+fn equals_brute_force_with_two_sensors_per_slot_and_outages() {
+    for seed in 0..8u64 {
+        let k = 4 + (seed % 4) as usize;
+        let p = random_problem_with(4000 + seed, 3, 3, k, Objective::Trace, 2, None);
+        assert_same(&p, &format!("s = 2 seed {seed}"));
+        // Outages: sensor (slot mod 3) is down every third slot.
+        let avail: Vec<Vec<bool>> = (0..k)
+            .map(|j| (0..3).map(|i| j % 3 != 0 || i != j % 3).collect())
+            .collect();
+        let p = random_problem_with(
+            5000 + seed,
+            2,
+            3,
+            k,
+            Objective::Trace,
+            1,
+            Some(avail.clone()),
+        );
+        assert_same(&p, &format!("outage seed {seed}"));
+        let avail2: Vec<Vec<bool>> = (0..k)
+            .map(|j| (0..4).map(|i| i != j % 4).collect())
+            .collect();
+        let p = random_problem_with(6000 + seed, 2, 4, k, Objective::Trace, 2, Some(avail2));
+        assert_same(&p, &format!("s = 2 with outages seed {seed}"));
+    }
+}
+
+#[test]
+fn an_indefinite_weight_disables_the_rules_and_stays_exact() {
+    let n = 2;
+    let w = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -0.5]);
+    let p = random_problem_with(7000, n, 3, 5, Objective::Weighted(w), 1, None);
+    let (b, _) = brute(&p);
+    let (o, _) = optimal(&p, Rules::default());
+    assert_eq!(o.slots, b.slots);
+    assert_eq!(o.info["monotone_objective"], false);
+}
+
+#[test]
+fn paper_scenario_with_a_short_horizon_equals_brute_force() {
+    for k in [6, 9] {
+        let mut sc = paper();
+        sc.model.horizon = k;
+        let p = sc.problem().expect("valid");
+        assert_same(&p, &format!("paper K = {k}"));
+    }
+}
+
+#[test]
+fn optimal_is_registered_and_beats_or_ties_every_heuristic() {
+    let opts = SchedulerOptions::default();
+    let mut sc = paper();
+    sc.model.horizon = 12;
+    let p = sc.problem().expect("valid");
+    let s = schedule::from_name("optimal", &opts)
+        .expect("registered")
+        .schedule(&p)
+        .expect("solves");
+    let c = p.cost_of(&s.slots);
+    for name in ["round-robin", "greedy", "sliding-d3", "sliding-d5"] {
+        let h = schedule::from_name(name, &opts)
+            .expect("known")
+            .schedule(&p)
+            .expect("runs");
+        assert!(c <= p.cost_of(&h.slots), "{name} beats optimal");
+    }
+    assert_eq!(s.info["optimal"], true);
+    assert_eq!(s.info["stopped_by"], serde_json::Value::Null);
+}
+
+/// The optimal cost of slots `depth..K` from covariance `p`, by exhaustion.
+fn remaining_optimum(problem: &Problem, ws: &mut CovWorkspace, depth: usize, p: &[f64]) -> f64 {
+    if depth == problem.horizon() {
+        return 0.0;
+    }
+    let mut out = vec![0.0; p.len()];
+    let mut best = f64::INFINITY;
+    for sel in problem.choices(depth) {
+        let c = problem.step(ws, depth, p, sel, &mut out);
+        let rest = remaining_optimum(problem, ws, depth + 1, &out.clone());
+        best = best.min(c + rest);
+    }
+    best
+}
+
+#[test]
+fn every_bound_is_at_most_the_true_remaining_optimum_from_random_nodes() {
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    let mut checked = 0;
+    for seed in 0..20u64 {
+        let n = 1 + (seed % 3) as usize;
+        let k = 6;
+        let objective = match seed % 3 {
+            0 => Objective::Trace,
+            1 => Objective::Weighted(random_psd(seed, n, 1)),
+            _ => Objective::PerSlot(
+                (0..k)
+                    .map(|j| random_psd(seed + 7 * j as u64, n, n))
+                    .collect(),
+            ),
+        };
+        let s = 1 + (seed % 2) as usize;
+        let p = random_problem_with(8000 + seed, n, 3, k, objective, s, None);
+        let all = bounds::all_available(&p);
+        let table = bounds::depth_table(&p, &all, 2);
+        let table3 = bounds::depth_table(&p, &all, 3);
+        let mut ws = CovWorkspace::new(n);
+        let (full, _) = brute(&p);
+        let opt_total = p.cost_of(&full.slots);
+        assert!(
+            table[0] <= opt_total * (1.0 + 1e-12),
+            "G_0 above the optimum"
+        );
+        for _ in 0..6 {
+            // A random prefix of random length.
+            let depth = rng.random_range(0..k);
+            let mut cov = p.model.p0.as_slice().to_vec();
+            let mut out = cov.clone();
+            for j in 0..depth {
+                let ch = p.choices(j);
+                let sel = &ch[rng.random_range(0..ch.len())];
+                p.step(&mut ws, j, &cov, sel, &mut out);
+                std::mem::swap(&mut cov, &mut out);
+            }
+            let truth = remaining_optimum(&p, &mut ws, depth, &cov);
+            let tol = 1e-12 * (1.0 + truth.abs());
+            let mut es = EnvelopeScratch::new(n);
+            for tab in [None, Some(table.as_slice()), Some(table3.as_slice())] {
+                let e = bounds::envelope_bounds(
+                    &p,
+                    &mut ws,
+                    &mut es,
+                    &all,
+                    tab,
+                    depth,
+                    &cov,
+                    true,
+                    f64::INFINITY,
+                );
+                assert!(
+                    e.all_sensors <= truth + tol,
+                    "all-sensors {} > {truth}",
+                    e.all_sensors
+                );
+                assert!(
+                    e.per_slot <= truth + tol,
+                    "per-slot {} > {truth}",
+                    e.per_slot
+                );
+                assert!(
+                    e.per_slot + tol >= e.all_sensors,
+                    "per-slot weaker than all-sensors"
+                );
+            }
+            assert!(
+                table[depth] <= truth + tol,
+                "G_t {} > {truth}",
+                table[depth]
+            );
+            assert!(
+                table3[depth] <= truth + tol,
+                "G_t (d=3) {} > {truth}",
+                table3[depth]
+            );
+            for d in 1..4 {
+                let mut ls = LookaheadScratch::new(n, d);
+                for tab in [None, Some(table.as_slice())] {
+                    let v = bounds::lookahead_bound(
+                        &p,
+                        &mut ws,
+                        &mut ls,
+                        tab,
+                        depth,
+                        &cov,
+                        d,
+                        f64::INFINITY,
+                    );
+                    assert!(v <= truth + tol, "look-ahead {d}: {v} > {truth}");
+                    // With a cut-off the value is still a valid bound.
+                    let v = bounds::lookahead_bound(
+                        &p,
+                        &mut ws,
+                        &mut ls,
+                        tab,
+                        depth,
+                        &cov,
+                        d,
+                        0.5 * truth,
+                    );
+                    assert!(v <= truth + tol, "cut look-ahead {d}: {v} > {truth}");
+                }
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 120);
+}
+
+#[test]
+fn the_bounds_are_tight_where_they_must_be() {
+    // One slot left: the per-slot and one-step look-ahead bounds are exact.
+    let p = random_problem(42, 2, 3, 4);
+    let mut ws = CovWorkspace::new(2);
+    let all = bounds::all_available(&p);
+    let (full, _) = brute(&p);
+    let (covs, _) = p.evaluate(&full.slots);
+    let truth = remaining_optimum(&p, &mut ws, 3, &covs[2]);
+    let mut es = EnvelopeScratch::new(2);
+    let e = bounds::envelope_bounds(
+        &p,
+        &mut ws,
+        &mut es,
+        &all,
+        None,
+        3,
+        &covs[2],
+        true,
+        f64::INFINITY,
+    );
+    assert_eq!(e.per_slot, truth);
+    let mut ls = LookaheadScratch::new(2, 4);
+    let v = bounds::lookahead_bound(
+        &p,
+        &mut ws,
+        &mut ls,
+        None,
+        0,
+        p.model.p0.as_slice(),
+        4,
+        f64::INFINITY,
+    );
+    assert_eq!(
+        v,
+        p.cost_of(&full.slots),
+        "a full-depth look-ahead is brute force"
+    );
+}
+
+fn diag(v: &[f64]) -> Vec<f64> {
+    let n = v.len();
+    let mut m = vec![0.0; n * n];
+    for i in 0..n {
+        m[i * n + i] = v[i];
+    }
+    m
+}
+
+#[test]
+fn preceq_by_hand() {
+    let mut s = Vec::new();
+    let a = diag(&[1.0, 2.0, 3.0]);
+    let b = diag(&[1.5, 2.0, 3.5]);
+    assert!(
+        dominance::preceq(&a, &b, 3, &mut s),
+        "componentwise below, one equal"
+    );
+    assert!(!dominance::preceq(&b, &a, 3, &mut s));
+    assert!(dominance::preceq(&a, &a, 3, &mut s), "equal matrices");
+    // Indefinite difference: below on the diagonal, not in the PSD order.
+    let c = vec![2.0, 1.5, 1.5, 2.0];
+    let d = vec![1.0, 0.0, 0.0, 1.0];
+    assert!(
+        !dominance::preceq(&d, &c, 2, &mut s),
+        "diag below but C − D indefinite"
+    );
+    let e = vec![2.0, 0.5, 0.5, 2.0];
+    assert!(
+        dominance::preceq(&d, &e, 2, &mut s),
+        "E − D = [[1,.5],[.5,1]] ≻ 0"
+    );
+    // A difference that is PSD but singular on rows that differ: not certified.
+    let f = vec![2.0, 1.0, 1.0, 2.0];
+    assert!(
+        !dominance::preceq(&d, &f, 2, &mut s),
+        "F − D = [[1,1],[1,1]] singular: in doubt"
+    );
+    // A tiny negative direction is never accepted.
+    let g = diag(&[1.0, 2.0 - 1e-14]);
+    let h = diag(&[1.0, 2.0]);
+    assert!(!dominance::preceq(&h, &g, 2, &mut s));
+    // Scaled: diag(1, 2) ⪯ 1.1 · diag(0.95, 2).
+    let k = diag(&[0.95, 2.0]);
+    assert!(!dominance::preceq(&h, &k, 2, &mut s));
+    assert!(dominance::preceq_scaled(&h, &k, 1.1, 2, &mut s));
+    assert!(!dominance::preceq_scaled(&h, &k, 1.05, 2, &mut s));
+}
+
+#[test]
+fn dominance_rules_by_hand() {
+    let mut s = Vec::new();
+    let lo = diag(&[1.0, 1.0]);
+    let hi = diag(&[1.0, 2.0]);
+    let tau = 1e-9;
+    // Clear margin, a below b: prune regardless of order.
+    assert!(dominance::dominates(
+        cand(&lo, 1.0),
+        5,
+        cand(&hi, 2.0),
+        1,
+        2,
+        tau,
+        f64::INFINITY,
+        &mut s
+    ));
+    // Equal cost, a below b but not identical, a earlier: no prune (float tie risk).
+    assert!(!dominance::dominates(
+        cand(&lo, 1.0),
+        0,
+        cand(&hi, 1.0),
+        1,
+        2,
+        tau,
+        f64::INFINITY,
+        &mut s
+    ));
+    // Identical covariance and cost: only the lexicographically earlier node wins.
+    assert!(dominance::dominates(
+        cand(&lo, 1.0),
+        0,
+        cand(&lo, 1.0),
+        1,
+        2,
+        tau,
+        f64::INFINITY,
+        &mut s
+    ));
+    assert!(!dominance::dominates(
+        cand(&lo, 1.0),
+        1,
+        cand(&lo, 1.0),
+        0,
+        2,
+        tau,
+        f64::INFINITY,
+        &mut s
+    ));
+    // Identical covariance, a cheaper by less than the margin but later: keep b.
+    assert!(!dominance::dominates(
+        cand(&lo, 1.0),
+        1,
+        cand(&lo, 1.0 + 1e-12),
+        0,
+        2,
+        tau,
+        f64::INFINITY,
+        &mut s
+    ));
+    // Cheaper a with a larger covariance never dominates without an incumbent.
+    assert!(!dominance::dominates(
+        cand(&hi, 1.0),
+        0,
+        cand(&lo, 2.0),
+        1,
+        2,
+        tau,
+        f64::INFINITY,
+        &mut s
+    ));
+    // Relative rule: a is 1 % larger in one variance, cheaper by 0.5; with
+    // at most U = 10 left for b, β = 0.05 ≥ 1 % suffices.
+    let a = diag(&[1.01, 1.0]);
+    assert!(dominance::dominates(
+        cand(&a, 1.0),
+        0,
+        cand(&lo, 1.5),
+        1,
+        2,
+        tau,
+        11.5,
+        &mut s
+    ));
+    // …but not when b may still have 100 to go (β = 0.005 < 1 %).
+    assert!(!dominance::dominates(
+        cand(&a, 1.0),
+        0,
+        cand(&lo, 1.5),
+        1,
+        2,
+        tau,
+        101.5,
+        &mut s
+    ));
+}
+
+fn cand(cov: &[f64], cost: f64) -> Candidate<'_> {
+    Candidate { cov, cost }
+}
+
+/// A brute-force check of the relative rule's premise: `P_a ⪯ (1+β)P_b`
+/// survives every step, so every completion from `a` costs at most `1+β`
+/// times the one from `b`.
+#[test]
+fn relative_order_survives_every_schedule() {
+    let p = random_problem(77, 3, 3, 6);
+    let mut ws = CovWorkspace::new(3);
+    let pb = p.model.p0.as_slice().to_vec();
+    // P_a = 1.2 P_b − a PSD rank-one piece, so P_a ⪯ 1.2 P_b but not ⪯ P_b.
+    let v = [0.3, -0.2, 0.1];
+    let mut pa = pb.iter().map(|x| 1.2 * x).collect::<Vec<_>>();
+    for i in 0..3 {
+        for j in 0..3 {
+            pa[j * 3 + i] -= v[i] * v[j];
+        }
+    }
+    let mut s = Vec::new();
+    // 1.2 P_b − P_a is singular (rank one): the safe test declines it…
+    assert!(!dominance::preceq_scaled(&pa, &pb, 1.2, 3, &mut s));
+    // …and certifies any larger scale.
+    assert!(dominance::preceq_scaled(&pa, &pb, 1.25, 3, &mut s));
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for _ in 0..50 {
+        let slots: Vec<Vec<usize>> = (0..6)
+            .map(|j| p.choices(j)[rng.random_range(0..p.choices(j).len())].clone())
+            .collect();
+        let (mut a, mut b) = (pa.clone(), pb.clone());
+        let (mut oa, mut ob) = (a.clone(), b.clone());
+        let (mut ca, mut cb) = (0.0, 0.0);
+        for (j, sel) in slots.iter().enumerate() {
+            ca += p.step(&mut ws, j, &a, sel, &mut oa);
+            cb += p.step(&mut ws, j, &b, sel, &mut ob);
+            std::mem::swap(&mut a, &mut oa);
+            std::mem::swap(&mut b, &mut ob);
+            assert!(dominance::preceq_scaled(&a, &b, 1.25, 3, &mut s));
+        }
+        assert!(ca <= 1.2 * cb * (1.0 + 1e-12));
+    }
+}
+
+#[test]
+fn a_limit_stopped_search_brackets_the_optimum_and_never_claims_it() {
+    for seed in 0..6u64 {
+        let p = random_problem(9000 + seed, 3, 3, 7);
+        let (_, opt) = brute(&p);
+        for max_nodes in [0u64, 3, 20] {
+            let s = Optimal::new(max_nodes, None)
+                .schedule(&p)
+                .expect("returns the incumbent");
+            let inc = p.cost_of(&s.slots);
+            let lb = s.lower_bound.expect("a bound is always reported");
+            assert!(lb <= opt * (1.0 + 1e-12), "bound {lb} above optimum {opt}");
+            assert!(
+                opt <= inc * (1.0 + 1e-12),
+                "incumbent {inc} below optimum {opt}"
+            );
+            if s.info["optimal"] == true {
+                assert_eq!(inc, opt);
+            } else {
+                assert_eq!(s.info["stopped_by"], "max_nodes");
+                let gap = s.info["gap_pct"].as_f64().expect("number");
+                assert!((gap - 100.0 * (inc - lb) / inc).abs() < 1e-9);
+            }
+        }
+        // Weak rules and a tiny limit: certainly stopped.
+        let s = Optimal::new(5, None)
+            .with_rules(Rules {
+                seed_incumbent: true,
+                ..Rules::none()
+            })
+            .schedule(&p)
+            .expect("returns the incumbent");
+        assert_eq!(s.info["optimal"], false);
+        assert_eq!(s.info["stopped_by"], "max_nodes");
+        let lb = s.lower_bound.expect("bound");
+        assert!(lb <= opt && opt <= p.cost_of(&s.slots));
+        let s = Optimal::new(u64::MAX, Some(0.0))
+            .with_rules(Rules {
+                seed_incumbent: true,
+                ..Rules::none()
+            })
+            .schedule(&p)
+            .expect("returns the incumbent");
+        assert_eq!(s.info["optimal"], false);
+        assert_eq!(s.info["stopped_by"], "time_limit");
+    }
+}
+
+#[test]
+fn an_external_node_bound_is_used_and_counted() {
+    use gridpoll::schedule::optimal::bounds::NodeBound;
+    use std::sync::Arc;
+    /// The exact remaining optimum: the strongest valid bound.
+    struct Oracle;
+    impl NodeBound for Oracle {
+        fn name(&self) -> &str {
+            "oracle"
+        }
+        fn remaining(&self, problem: &Problem, depth: usize, p: &[f64]) -> Option<f64> {
+            let mut ws = CovWorkspace::new(problem.n());
+            // Slightly below, so ties are never cut.
+            Some(remaining_optimum(problem, &mut ws, depth, p) * (1.0 - 1e-6))
+        }
+    }
+    let p = random_problem(11, 2, 3, 6);
+    let (b, _) = brute(&p);
+    let s = Optimal::new(u64::MAX, None)
+        .with_rules(Rules {
+            seed_incumbent: true,
+            ..Rules::none()
+        })
+        .with_bound(Arc::new(Oracle))
+        .schedule(&p)
+        .expect("solves");
+    assert_eq!(s.slots, b.slots);
+    assert!(
+        s.info["nodes_pruned_bound_oracle"]
+            .as_u64()
+            .expect("counted")
+            > 0
+    );
+}
