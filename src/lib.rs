@@ -23,3 +23,4 @@ pub mod scenario;
 pub mod schedule;
 pub mod simulate;
 pub mod stats;
+pub mod study;

@@ -668,3 +668,65 @@ fn an_external_node_bound_is_used_and_counted() {
             > 0
     );
 }
+
+#[test]
+fn the_study_lists_every_scheduler_with_gaps_to_the_optimum_and_skips_refusals() {
+    use gridpoll::study;
+    let mut sc = paper();
+    sc.model.horizon = 10;
+    let p = sc.problem().expect("valid");
+    let mut names = study::default_schedulers();
+    names.push("brute-force".into());
+    names.push("no-such-scheduler".into());
+    let opts = SchedulerOptions {
+        max_nodes: 1000,
+        ..Default::default()
+    };
+    let st = study::run(&p, &names, &opts);
+    assert_eq!(st.rows.len(), names.len());
+    assert_eq!(st.reference_kind, "optimum");
+    let opt = st
+        .rows
+        .iter()
+        .find(|r| r.scheduler == "optimal")
+        .expect("row");
+    assert!(opt.proven);
+    assert_eq!(opt.gap_pct, Some(0.0));
+    for r in &st.rows {
+        if let Some(g) = r.gap_pct {
+            assert!(g >= -1e-9, "{} below the optimum", r.scheduler);
+        }
+    }
+    let bf = st
+        .rows
+        .iter()
+        .find(|r| r.scheduler == "brute-force")
+        .expect("row");
+    assert!(
+        bf.skipped.as_deref().is_some_and(|m| m.contains("exceed")),
+        "{:?}",
+        bf.skipped
+    );
+    let unknown = st
+        .rows
+        .iter()
+        .find(|r| r.scheduler == "no-such-scheduler")
+        .expect("row");
+    assert!(unknown.skipped.is_some() && unknown.cost.is_none());
+}
+
+/// The floor of issue 5; run in release:
+/// `cargo test --release --test optimal paper_k40 -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn paper_k40_is_solved_to_proven_optimality() {
+    let sc = paper();
+    let p = sc.problem().expect("valid");
+    let s = Optimal::new(u64::MAX, Some(1800.0))
+        .schedule(&p)
+        .expect("runs");
+    let seq: Vec<String> = s.slots.iter().map(|sel| (sel[0] + 1).to_string()).collect();
+    eprintln!("sequence: {}", seq.join(" "));
+    eprintln!("{}", serde_json::to_string_pretty(&s.info).expect("json"));
+    assert_eq!(s.info["optimal"], true);
+}
