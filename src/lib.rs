@@ -25,3 +25,4 @@ pub mod scenario;
 pub mod schedule;
 pub mod simulate;
 pub mod stats;
+pub mod study;
