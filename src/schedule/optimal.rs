@@ -272,6 +272,8 @@ fn objective_is_monotone(problem: &Problem) -> bool {
         Objective::Trace => true,
         Objective::Weighted(w) => psd(w),
         Objective::PerSlot(ws) => ws.iter().all(psd),
+        // Refused before the search (see `schedule`); never reached.
+        Objective::Lqg(_) => false,
     }
 }
 
@@ -291,6 +293,16 @@ impl Scheduler for Optimal {
     }
 
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError> {
+        if problem.objective.needs_true_error() {
+            // The planning state is then [P, P̃]; P̃ follows the filter's gains
+            // and is not monotone in P, so neither the bounds nor dominance
+            // below are valid for it.
+            return Err(ScheduleError::TooLarge(
+                "optimal: the lqg objective (true error moment) has no valid pruning bound here; \
+                 use --scheduler sliding-dN or brute-force, or --objective trace"
+                    .into(),
+            ));
+        }
         let start = Instant::now();
         let horizon = problem.horizon();
         let n = problem.n();
