@@ -72,6 +72,20 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Scaling study: round-robin, greedy, sliding d = 1…8, relaxed and optimal
+    /// against the proven optimum (or the best bound): cost, gap, time.
+    Study {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Comma-separated strategies (default: the full study set).
+        #[arg(long, value_delimiter = ',')]
+        schedulers: Option<Vec<String>>,
+        #[command(flatten)]
+        plan: PlanArgs,
+        /// Print JSON instead of a Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Write the paper-style figures (PNG) of a comparison into a directory.
     Report {
         /// Scenario file (TOML).
@@ -471,6 +485,62 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     .map(|f| format!("{}\n", f.display()))
                     .collect::<String>(),
             )
+        }
+        Command::Study {
+            scenario,
+            schedulers,
+            plan,
+            json,
+        } => {
+            let mut s = load(&scenario)?;
+            let problem = problem_of(&mut s, &plan)?;
+            let opts = options(&s, &plan)?;
+            let names = schedulers.unwrap_or_else(crate::study::default_schedulers);
+            let study = crate::study::run(&problem, &names, &opts);
+            let timing = Timing(!plan.no_timing);
+            if json {
+                let rows: Vec<serde_json::Value> = study
+                    .rows
+                    .iter()
+                    .map(|r| {
+                        serde_json::json!({
+                            "scheduler": r.scheduler, "cost": r.cost, "gap_pct": r.gap_pct,
+                            "seconds": if timing.0 { serde_json::json!(r.seconds) } else { serde_json::Value::Null },
+                            "proven": r.proven, "lower_bound": r.lower_bound, "skipped": r.skipped,
+                        })
+                    })
+                    .collect();
+                emit(&json_text(&serde_json::json!({
+                    "scenario": s.name, "objective": problem.objective.label(),
+                    "reference": study.reference, "reference_kind": study.reference_kind, "rows": rows,
+                })))
+            } else {
+                let mut t = format!(
+                    "Scaling study on '{}' (objective {}, K = {}); reference: {} {}\n\n\
+                     | scheduler | cost | gap to reference | seconds | proven optimal | note |\n|---|---|---|---|---|---|\n",
+                    s.name,
+                    problem.objective.label(),
+                    problem.horizon(),
+                    study.reference_kind,
+                    study.reference.map_or("none".to_string(), |v| format!("{v:.6}")),
+                );
+                for r in &study.rows {
+                    t.push_str(&format!(
+                        "| {} | {} | {} | {} | {} | {} |\n",
+                        r.scheduler,
+                        r.cost.map_or("-".into(), |c| format!("{c:.6}")),
+                        r.gap_pct.map_or("-".into(), |g| format!("{g:.3} %")),
+                        if timing.0 {
+                            format!("{:.4}", r.seconds)
+                        } else {
+                            "-".into()
+                        },
+                        if r.proven { "yes" } else { "" },
+                        r.skipped.clone().unwrap_or_default()
+                    ));
+                }
+                emit(&t)
+            }
         }
         Command::Reproduce { scenario, json } => {
             let s = load(&scenario)?;
