@@ -466,16 +466,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let mut cfg = sim_config(&s, &sim)?;
             cfg.keep_example = true;
             cfg.keep_bands = true;
-            let lqr = s
-                .lqr()
-                .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
-            let names = schedulers.unwrap_or_else(|| s.compare.clone());
-            let bar = spinner(sim.quiet, "report");
-            let rows =
-                experiment::compare(&problem, &lqr, &names, &s.baseline, &opts, &cfg, |name| {
-                    bar.set_message(format!("{name}: planning and {} runs", cfg.runs));
-                })?;
-            bar.finish_and_clear();
+            let rows = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
             let set = experiment::figures_of(&s, &problem, &rows, &cfg);
             let files = crate::plot::write_figures(&set, &out)
                 .map_err(|e| Failure::other(format!("gridpoll: {e}")))?;
@@ -575,16 +566,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let recorder = rec.open(&s, cfg.seed)?;
             cfg.keep_example = recorder.is_some();
             cfg.keep_bands = recorder.is_some();
-            let lqr = s
-                .lqr()
-                .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
-            let names = schedulers.unwrap_or_else(|| s.compare.clone());
-            let bar = spinner(sim.quiet, "comparing");
-            let rows =
-                experiment::compare(&problem, &lqr, &names, &s.baseline, &opts, &cfg, |name| {
-                    bar.set_message(format!("{name}: planning and {} runs", cfg.runs));
-                })?;
-            bar.finish_and_clear();
+            let rows = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
             if let Some(mut r) = recorder {
                 for row in &rows {
                     let p = &row.sim.planned;
@@ -610,6 +592,28 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             emit(&text)
         }
     }
+}
+
+/// Plans and simulates the named strategies (default: the scenario's
+/// `schedule.compare`) with a progress spinner; shared by compare and report.
+fn compare_rows(
+    s: &Scenario,
+    problem: &crate::problem::Problem,
+    schedulers: Option<Vec<String>>,
+    opts: &SchedulerOptions,
+    cfg: &SimConfig,
+    quiet: bool,
+) -> Result<Vec<experiment::CompareRow>, Failure> {
+    let lqr = s
+        .lqr()
+        .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
+    let names = schedulers.unwrap_or_else(|| s.compare.clone());
+    let bar = spinner(quiet, "comparing");
+    let rows = experiment::compare(problem, &lqr, &names, &s.baseline, opts, cfg, |name| {
+        bar.set_message(format!("{name}: planning and {} runs", cfg.runs));
+    })?;
+    bar.finish_and_clear();
+    Ok(rows)
 }
 
 /// A spinner on stderr, drawn only on a terminal and never with `--quiet`.
