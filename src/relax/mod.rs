@@ -3,3 +3,17 @@
 //! Clarabel's PSD cone links against (`lapack/`).
 
 pub mod lapack;
+
+// --- relaxed convex schedule (issue 3, branch `relax`) ---
+//
+// `sdp` builds and solves the relaxation, `certify` turns its dual into a
+// safe lower bound, `svec` holds Clarabel's packed-triangle convention,
+// `rounding` turns relaxed weights into a sequence and `polish` improves a
+// sequence by exact-cost local search. The schedulers using them live in
+// `crate::schedule::relaxed`.
+pub mod certify;
+mod error;
+pub mod svec;
+
+pub use error::RelaxError;
+// --- end relaxed convex schedule ---
