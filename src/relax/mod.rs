@@ -13,6 +13,7 @@ pub mod lapack;
 // `crate::schedule::relaxed`.
 pub mod certify;
 mod error;
+pub mod sdp;
 pub mod svec;
 
 pub use error::RelaxError;
