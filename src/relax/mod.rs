@@ -13,6 +13,8 @@ pub mod lapack;
 // `crate::schedule::relaxed`.
 pub mod certify;
 mod error;
+pub mod polish;
+pub mod rounding;
 pub mod sdp;
 pub mod svec;
 

@@ -1,0 +1,98 @@
+//! Randomised rounding: the weights read as marginals `P(i reports at k)`.
+//!
+//! Each sample draws every slot independently with inclusion probabilities
+//! `π_{·,k}` by systematic (Madow) sampling — cumulate the weights on
+//! `[0, s)`, draw `u ∈ [0, 1)`, take the sensors whose intervals contain
+//! `u, u + 1, …, u + s − 1`; since every `π ≤ 1` this yields `s` distinct
+//! sensors with exactly those marginals (for `s = 1`, inverse-CDF sampling).
+//! The best of `M` samples by exact cost is kept. The generator is a
+//! `ChaCha8Rng` seeded with `SchedulerOptions::seed`, so the result is
+//! deterministic for a given seed.
+
+use super::top_s;
+use crate::problem::{Problem, Selection};
+use crate::relax::sdp::Relaxation;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// One slot: `s` distinct available sensors with marginals ≈ `w`.
+pub fn sample_slot(problem: &Problem, slot: usize, w: &[f64], u: f64) -> Selection {
+    let s = problem.slots_per_step;
+    let ids: Vec<usize> = (0..problem.n_sensors())
+        .filter(|&i| problem.is_available(slot, i))
+        .collect();
+    let total: f64 = ids.iter().map(|&i| w[i].max(0.0)).sum();
+    let mut sel = Selection::with_capacity(s);
+    if total > 0.0 {
+        // Rescale to sum s exactly, so solver round-off cannot lose a point.
+        let scale = s as f64 / total;
+        let mut lo = 0.0;
+        let mut next = u;
+        for &i in &ids {
+            let hi = lo + (w[i].max(0.0) * scale).min(1.0);
+            if next < hi && sel.len() < s {
+                sel.push(i);
+                next += 1.0;
+            }
+            lo = hi;
+        }
+    }
+    if sel.len() < s {
+        // Round-off left a point beyond the last interval: fill with the
+        // largest remaining weights.
+        let rest: Vec<f64> = (0..problem.n_sensors())
+            .map(|i| {
+                if sel.contains(&i) {
+                    f64::NEG_INFINITY
+                } else {
+                    w[i]
+                }
+            })
+            .collect();
+        let extra = top_s(problem, slot, &rest);
+        for i in extra {
+            if sel.len() < s && !sel.contains(&i) {
+                sel.push(i);
+            }
+        }
+    }
+    sel.sort_unstable();
+    sel
+}
+
+/// Best of `samples` sampled schedules for slots `first_slot..K` by exact
+/// cost from the relaxation's starting covariance.
+pub fn round(problem: &Problem, relax: &Relaxation, samples: usize, seed: u64) -> Vec<Selection> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let weights: Vec<Vec<f64>> = (relax.first_slot..problem.horizon())
+        .map(|k| relax.slot_weights(k))
+        .collect();
+    let mut best: Option<(f64, Vec<Selection>)> = None;
+    for _ in 0..samples.max(1) {
+        let cand: Vec<Selection> = weights
+            .iter()
+            .enumerate()
+            .map(|(j, w)| sample_slot(problem, relax.first_slot + j, w, rng.random::<f64>()))
+            .collect();
+        let cost = tail_cost(problem, relax, &cand);
+        // Strictly less: the first of equal samples is kept.
+        if best.as_ref().is_none_or(|(b, _)| cost < *b) {
+            best = Some((cost, cand));
+        }
+    }
+    best.expect("at least one sample").1
+}
+
+/// Exact cost of `tail` run from the relaxation's starting covariance.
+fn tail_cost(problem: &Problem, relax: &Relaxation, tail: &[Selection]) -> f64 {
+    let n = problem.n();
+    let mut ws = crate::kalman::CovWorkspace::new(n);
+    let mut p = relax.start_covariance().as_slice().to_vec();
+    let mut next = vec![0.0; n * n];
+    let mut total = 0.0;
+    for (j, sel) in tail.iter().enumerate() {
+        total += problem.step(&mut ws, relax.first_slot + j, &p, sel, &mut next);
+        std::mem::swap(&mut p, &mut next);
+    }
+    total
+}
