@@ -10,6 +10,7 @@ use serde_json::{Map, Value};
 
 pub mod brute_force;
 pub mod greedy;
+pub mod relaxed; // relaxed convex schedule (issue 3)
 pub mod round_robin;
 pub mod sliding_window;
 
@@ -58,7 +59,8 @@ pub enum ScheduleError {
     TooLarge(String),
     /// The name is not a known strategy.
     #[error(
-        "unknown scheduler '{0}' (known: round-robin, greedy, sliding, sliding-dN, brute-force)"
+        "unknown scheduler '{0}' (known: round-robin, greedy, sliding, sliding-dN, brute-force, \
+         relaxed, relaxed-{{argmax|sigma-delta|random|receding|best}}[-polish], relaxed-polish)"
     )]
     Unknown(String),
     /// Anything else the strategy reports (e.g. a solver status).
@@ -112,6 +114,11 @@ pub fn from_name(name: &str, opts: &SchedulerOptions) -> Result<Box<dyn Schedule
         "brute-force" | "brute" => Ok(Box::new(brute_force::BruteForce {
             max_nodes: opts.max_nodes,
         })),
+        // --- relaxed convex schedule (issue 3): relaxed, relaxed-* ---
+        other if other == "relaxed" || other.starts_with("relaxed-") => {
+            relaxed::from_name(other, opts)
+        }
+        // --- end relaxed ---
         other => {
             if let Some(d) = other
                 .strip_prefix("sliding-d")
