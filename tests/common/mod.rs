@@ -62,3 +62,51 @@ pub fn random_problem(seed: u64, n: usize, sensors: usize, k: usize) -> Problem 
     let order = (0..sensors).collect();
     Problem::new(model, Objective::Trace, 1, order, None).expect("one sensor per slot")
 }
+
+/// A random problem from [`random_model`] with a chosen objective, sensors
+/// per slot and availability (`None`: all available).
+pub fn random_problem_with(
+    seed: u64,
+    n: usize,
+    sensors: usize,
+    k: usize,
+    objective: Objective,
+    slots_per_step: usize,
+    available: Option<Vec<Vec<bool>>>,
+) -> Problem {
+    let model = random_model(seed, n, sensors, k);
+    let order = (0..sensors).collect();
+    Problem::new(model, objective, slots_per_step, order, available).expect("valid problem")
+}
+
+/// A random `n × n` positive semidefinite matrix of rank `rank` (≤ n).
+pub fn random_psd_of_rank(seed: u64, n: usize, rank: usize) -> DMatrix<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let g = rand_mat(&mut rng, n, rank, 1.0);
+    &g * g.transpose()
+}
+
+/// Like [`random_model`] but with `A = a·I + c·G/σ_max(G)` for a random `G`,
+/// so `‖A‖₂ ≤ a + c` (the paper's growth rates are 1.02–1.05): long horizons
+/// stay well scaled, as benchmarks at `K = 40` need.
+pub fn random_model_scaled(seed: u64, n: usize, sensors: usize, k: usize, a: f64, c: f64) -> Model {
+    let mut model = random_model(seed, n, sensors, k);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    let g = rand_mat(&mut rng, n, n, 1.0);
+    let smax = g
+        .singular_values()
+        .iter()
+        .copied()
+        .fold(0.0f64, f64::max)
+        .max(f64::MIN_POSITIVE);
+    model.a = DMatrix::identity(n, n) * a + g * (c / smax);
+    model
+}
+
+/// A trace-objective problem on [`random_model_scaled`] with `a = 0.95`,
+/// `c = 0.08` (`‖A‖ ≤ 1.03`), one sensor per slot.
+pub fn random_problem_scaled(seed: u64, n: usize, sensors: usize, k: usize) -> Problem {
+    let model = random_model_scaled(seed, n, sensors, k, 0.95, 0.08);
+    let order = (0..sensors).collect();
+    Problem::new(model, Objective::Trace, 1, order, None).expect("one sensor per slot")
+}

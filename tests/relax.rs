@@ -1,0 +1,463 @@
+//! The relaxed convex schedule through the library: the certified bound
+//! against brute force on random small systems (trace, weighted, per-slot
+//! objectives, outages, several sensors per slot), tightness with fixed 0/1
+//! weights, the roundings' admissibility and determinism, the polish's local
+//! optimality, the singular-Q error, and the paper-scenario floor.
+//!
+//! Nothing here compares against numbers produced by this code: references
+//! are brute force, `Problem::cost_of`, or independent re-enumerations.
+
+mod common;
+
+use gridpoll::model::Objective;
+use gridpoll::problem::{Problem, Selection};
+use gridpoll::relax::polish::polish;
+use gridpoll::relax::sdp::{self, RelaxSpec, SolveSettings};
+use gridpoll::schedule::{from_name, Schedule, ScheduleError, SchedulerOptions};
+use nalgebra::DMatrix;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Every relaxed variant whose cost is checked against brute force.
+const RELAXED: &[&str] = &[
+    "relaxed",
+    "relaxed-argmax",
+    "relaxed-sigma-delta",
+    "relaxed-random",
+    "relaxed-best",
+    "relaxed-polish",
+    "relaxed-sigma-delta-polish",
+];
+
+fn run(problem: &Problem, name: &str) -> Schedule {
+    from_name(name, &SchedulerOptions::default())
+        .and_then(|s| s.schedule(problem))
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn cost(problem: &Problem, s: &Schedule) -> f64 {
+    problem.cost_of(&s.slots)
+}
+
+/// Relative slack for comparing two exact evaluations of covariances.
+fn tol(x: f64) -> f64 {
+    1e-9 * x.abs().max(1e-12)
+}
+
+/// Every selection has `s` distinct sorted sensors, all available.
+fn assert_admissible(problem: &Problem, slots: &[Selection], who: &str) {
+    assert_eq!(slots.len(), problem.horizon(), "{who}: horizon");
+    for (k, sel) in slots.iter().enumerate() {
+        assert_eq!(sel.len(), problem.slots_per_step, "{who}: slot {k} {sel:?}");
+        assert!(
+            sel.windows(2).all(|w| w[0] < w[1]),
+            "{who}: slot {k} {sel:?}"
+        );
+        for &i in sel {
+            assert!(problem.is_available(k, i), "{who}: S{} at slot {k}", i + 1);
+        }
+    }
+}
+
+/// LB ≤ brute-force optimum ≤ cost of every scheduler, and every schedule
+/// admissible; returns (LB, optimum).
+fn check_sandwich(problem: &Problem, what: &str) -> (f64, f64) {
+    let opt = cost(problem, &run(problem, "brute-force"));
+    let mut lb: Option<f64> = None;
+    for name in RELAXED
+        .iter()
+        .chain(&["round-robin", "greedy", "sliding-d2"])
+    {
+        let s = run(problem, name);
+        assert_admissible(problem, &s.slots, name);
+        let c = cost(problem, &s);
+        assert!(opt <= c + tol(c), "{what}: brute force {opt} > {name} {c}");
+        if let Some(b) = s.lower_bound {
+            assert!(
+                b <= opt + tol(opt),
+                "{what}: {name} bound {b} > optimum {opt}"
+            );
+            // Every relaxed variant solves the same SDP.
+            if let Some(prev) = lb {
+                assert!(
+                    (b - prev).abs() <= 1e-9 * opt.max(1.0),
+                    "{what}: {b} vs {prev}"
+                );
+            }
+            lb = Some(b);
+        }
+    }
+    (lb.expect("relaxed schedules carry a bound"), opt)
+}
+
+#[test]
+fn bound_is_below_brute_force_which_is_below_every_scheduler_on_random_systems() {
+    let mut tight = 0;
+    let mut cases = 0;
+    for seed in 0..24u64 {
+        let n = 1 + (seed % 3) as usize;
+        let sensors = 1 + ((seed / 3) % 3) as usize;
+        let k = 1 + ((seed * 7) % 6) as usize;
+        let p = common::random_problem(500 + seed, n, sensors, k);
+        let (lb, opt) = check_sandwich(&p, &format!("seed {seed} n {n} N {sensors} K {k}"));
+        cases += 1;
+        if (opt - lb) <= 1e-6 * opt {
+            tight += 1;
+        }
+    }
+    // Not all tight: the relaxation is a real relaxation on these systems.
+    assert!(tight < cases, "every bound was tight — suspicious");
+}
+
+#[test]
+fn with_one_sensor_the_bound_equals_the_cost() {
+    for seed in 0..6u64 {
+        let n = 1 + (seed % 3) as usize;
+        let p = common::random_problem(900 + seed, n, 1, 6);
+        let s = run(&p, "relaxed");
+        let c = cost(&p, &s);
+        let lb = s.lower_bound.expect("bound");
+        assert!(lb <= c + tol(c), "seed {seed}: {lb} > {c}");
+        assert!((c - lb) <= 1e-6 * c, "seed {seed}: bound {lb} vs cost {c}");
+    }
+}
+
+/// A random admissible schedule.
+fn random_schedule(problem: &Problem, seed: u64) -> Vec<Selection> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..problem.horizon())
+        .map(|k| {
+            let ch = problem.choices(k);
+            ch[(rng.random::<u32>() as usize) % ch.len()].clone()
+        })
+        .collect()
+}
+
+/// Fixes the weights to `slots` — folded into the constants, and again as
+/// variables pinned by equality rows, so both paths of the formulation are
+/// checked against the exact cost.
+fn fixed_relaxation_matches_cost(problem: &Problem, slots: &[Selection], what: &str) {
+    for keep in [false, true] {
+        let mut spec = RelaxSpec::whole(problem);
+        spec.keep_fixed_as_variables = keep;
+        for (k, sel) in slots.iter().enumerate() {
+            spec.fix(k, sel).expect("slot in range");
+        }
+        fixed_spec_matches_cost(
+            problem,
+            &spec,
+            slots,
+            &format!("{what}, pinned vars {keep}"),
+        );
+    }
+}
+
+fn fixed_spec_matches_cost(problem: &Problem, spec: &RelaxSpec, slots: &[Selection], what: &str) {
+    let r = sdp::solve(problem, spec, &SolveSettings::default()).expect("solved");
+    let exact = problem.cost_of(slots);
+    assert!(
+        (r.primal_objective - exact).abs() <= 1e-6 * exact.max(1e-9),
+        "{what}: relaxed {} vs exact {exact}",
+        r.primal_objective
+    );
+    let cert = r.certified_bound(problem, slots).expect("certificate");
+    assert!(
+        cert.bound <= exact + tol(exact),
+        "{what}: bound {} > {exact}",
+        cert.bound
+    );
+    assert!(
+        exact - cert.bound <= 1e-6 * exact.max(1e-9),
+        "{what}: bound {} far below {exact}",
+        cert.bound
+    );
+    // The fixed weights are reported as given.
+    for (k, sel) in slots.iter().enumerate() {
+        for i in 0..problem.n_sensors() {
+            let want = if sel.contains(&i) { 1.0 } else { 0.0 };
+            assert_eq!(r.weights[i][k], want, "{what}: weight S{} slot {k}", i + 1);
+        }
+    }
+}
+
+#[test]
+fn fixing_the_weights_to_a_schedule_reproduces_its_exact_cost() {
+    for seed in 0..8u64 {
+        let n = 1 + (seed % 3) as usize;
+        let p = common::random_problem(1300 + seed, n, 3, 6);
+        let slots = random_schedule(&p, seed);
+        fixed_relaxation_matches_cost(&p, &slots, &format!("trace seed {seed}"));
+    }
+    // Weighted with a singular W, and per-slot weights ending in W_K = 0 (as
+    // the LQG weights do): the factored epigraph stays tight.
+    for seed in 0..4u64 {
+        let w = common::random_psd_of_rank(seed, 3, 2);
+        let p = common::random_problem_with(1400 + seed, 3, 3, 5, Objective::Weighted(w), 1, None);
+        fixed_relaxation_matches_cost(&p, &random_schedule(&p, seed), "weighted rank 2");
+        let mut ws: Vec<DMatrix<f64>> = (0..5)
+            .map(|k| common::random_psd_of_rank(10 * seed + k, 3, 3))
+            .collect();
+        ws[4] = DMatrix::zeros(3, 3);
+        let p = common::random_problem_with(1500 + seed, 3, 3, 5, Objective::PerSlot(ws), 1, None);
+        fixed_relaxation_matches_cost(&p, &random_schedule(&p, seed), "per-slot");
+    }
+}
+
+/// A sensor that sees everything precisely and one that sees nothing: the
+/// relaxation, with its weights free, must put all weight on the first
+/// (any weight on the useless one is information lost), so the bound equals
+/// the cost of always polling it — through the free-weight path.
+#[test]
+fn a_dominant_sensor_takes_all_the_free_weight_and_the_bound_is_tight() {
+    use gridpoll::model::Sensor;
+    for seed in 0..4u64 {
+        let n = 1 + (seed % 3) as usize;
+        let mut model = common::random_model(2500 + seed, n, 1, 5);
+        model.sensors = vec![
+            Sensor::new("blind", DMatrix::zeros(1, n), DMatrix::identity(1, 1)).expect("PD R"),
+            Sensor::new(
+                "all",
+                DMatrix::identity(n, n),
+                DMatrix::identity(n, n) * 0.3,
+            )
+            .expect("PD R"),
+        ];
+        let p = Problem::new(model, Objective::Trace, 1, vec![0, 1], None).expect("problem");
+        let always = vec![vec![1usize]; 5];
+        let s = run(&p, "relaxed-argmax");
+        let exact = p.cost_of(&always);
+        let lb = s.lower_bound.expect("bound");
+        assert!(lb <= exact + tol(exact));
+        assert!(
+            exact - lb <= 1e-6 * exact,
+            "seed {seed}: bound {lb} vs {exact}"
+        );
+        assert_eq!(s.slots, always);
+        let w = s.info["relaxed_weights"].as_array().expect("array");
+        let all = w[1].as_array().expect("sensor row");
+        for (k, v) in all.iter().enumerate() {
+            assert!(v.as_f64().expect("number") > 1.0 - 1e-6, "slot {k}");
+        }
+    }
+}
+
+#[test]
+fn weighted_and_per_slot_objectives_keep_the_bound_below_the_optimum() {
+    for seed in 0..5u64 {
+        let rank = 1 + (seed % 3) as usize;
+        let w = common::random_psd_of_rank(70 + seed, 3, rank);
+        let p = common::random_problem_with(1600 + seed, 3, 3, 5, Objective::Weighted(w), 1, None);
+        check_sandwich(&p, &format!("weighted rank {rank} seed {seed}"));
+        let ws: Vec<DMatrix<f64>> = (0..5)
+            .map(|k| {
+                if k == 4 {
+                    DMatrix::zeros(3, 3)
+                } else {
+                    common::random_psd_of_rank(80 + 10 * seed + k, 3, 1 + (k as usize % 3))
+                }
+            })
+            .collect();
+        let p = common::random_problem_with(1700 + seed, 3, 3, 5, Objective::PerSlot(ws), 1, None);
+        check_sandwich(&p, &format!("per-slot seed {seed}"));
+    }
+}
+
+#[test]
+fn an_indefinite_weight_is_refused() {
+    let mut w = DMatrix::identity(2, 2);
+    w[(1, 1)] = -0.5;
+    let p = common::random_problem_with(1, 2, 2, 3, Objective::Weighted(w), 1, None);
+    let err = from_name("relaxed", &SchedulerOptions::default())
+        .and_then(|s| s.schedule(&p))
+        .expect_err("must fail");
+    assert!(err.to_string().contains("positive semidefinite"), "{err}");
+}
+
+#[test]
+fn unavailable_sensors_get_zero_weight_and_are_never_scheduled() {
+    for seed in 0..4u64 {
+        let k = 6;
+        // S2 out in slots 2–4, S1 out in slot 6.
+        let mut avail = vec![vec![true; 3]; k];
+        for row in avail.iter_mut().take(4).skip(1) {
+            row[1] = false;
+        }
+        avail[5][0] = false;
+        let p = common::random_problem_with(
+            1800 + seed,
+            2,
+            3,
+            k,
+            Objective::Trace,
+            1,
+            Some(avail.clone()),
+        );
+        check_sandwich(&p, &format!("outage seed {seed}"));
+        let s = run(&p, "relaxed");
+        let w = s.info["relaxed_weights"].as_array().expect("array");
+        for (slot, row) in avail.iter().enumerate() {
+            for (i, &ok) in row.iter().enumerate() {
+                let v = w[i][slot].as_f64().expect("number");
+                if !ok {
+                    assert_eq!(v, 0.0, "S{} slot {slot}", i + 1);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn several_sensors_per_slot_round_to_subsets() {
+    for seed in 0..4u64 {
+        let p = common::random_problem_with(1900 + seed, 3, 3, 5, Objective::Trace, 2, None);
+        check_sandwich(&p, &format!("s = 2 seed {seed}"));
+        let s = run(&p, "relaxed-sigma-delta");
+        let w = s.info["relaxed_weights"].as_array().expect("array");
+        for k in 0..p.horizon() {
+            let sum: f64 = w.iter().map(|row| row[k].as_f64().expect("number")).sum();
+            assert!((sum - 2.0).abs() < 1e-6, "slot {k}: weights sum to {sum}");
+        }
+    }
+    // s = 2 of 4 with an outage leaving exactly two: the slot is forced.
+    let mut avail = vec![vec![true; 4]; 4];
+    avail[2] = vec![true, false, true, false];
+    let p = common::random_problem_with(2000, 2, 4, 4, Objective::Trace, 2, Some(avail));
+    check_sandwich(&p, "s = 2 of 4 with outage");
+    assert_eq!(run(&p, "relaxed-random").slots[2], vec![0, 2]);
+}
+
+#[test]
+fn a_singular_or_ill_conditioned_q_gives_the_clear_error() {
+    let mut model = common::random_model(3, 3, 2, 4);
+    model.q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![0.1, 0.0, 0.2]));
+    let p = Problem::new(model.clone(), Objective::Trace, 1, vec![0, 1], None).expect("problem");
+    let msg = match from_name("relaxed", &SchedulerOptions::default()).and_then(|s| s.schedule(&p))
+    {
+        Err(ScheduleError::Failed(m)) => m,
+        other => panic!("expected Failed, got {other:?}"),
+    };
+    assert!(msg.contains("positive definite process noise Q"), "{msg}");
+    assert!(
+        msg.contains("not be a lower bound") || msg.contains("not a lower bound"),
+        "{msg}"
+    );
+    // Brute force still works on the same problem: the error is the relaxation's.
+    run(&p, "brute-force");
+    model.q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 1e-10, 1.0]));
+    let p = Problem::new(model, Objective::Trace, 1, vec![0, 1], None).expect("problem");
+    let err = from_name("relaxed", &SchedulerOptions::default())
+        .and_then(|s| s.schedule(&p))
+        .expect_err("must fail");
+    assert!(err.to_string().contains("condition number"), "{err}");
+}
+
+#[test]
+fn randomised_rounding_is_deterministic_for_a_seed() {
+    let p = common::random_problem(2100, 3, 3, 6);
+    let a = run(&p, "relaxed-random");
+    let b = run(&p, "relaxed-random");
+    assert_eq!(a.slots, b.slots);
+    let opts = SchedulerOptions {
+        seed: 99,
+        ..SchedulerOptions::default()
+    };
+    let c = from_name("relaxed-random", &opts)
+        .and_then(|s| s.schedule(&p))
+        .expect("schedule");
+    let d = from_name("relaxed-random", &opts)
+        .and_then(|s| s.schedule(&p))
+        .expect("schedule");
+    assert_eq!(c.slots, d.slots);
+}
+
+#[test]
+fn receding_rounding_is_admissible_and_above_the_bound() {
+    let mut avail = vec![vec![true; 3]; 4];
+    avail[1][2] = false;
+    let p = common::random_problem_with(2200, 2, 3, 4, Objective::Trace, 1, Some(avail));
+    let (lb, opt) = check_sandwich(&p, "receding problem");
+    for name in ["relaxed-receding", "relaxed-receding-polish"] {
+        let s = run(&p, name);
+        assert_admissible(&p, &s.slots, name);
+        let c = cost(&p, &s);
+        assert!(opt <= c + tol(c));
+        assert!((s.lower_bound.expect("bound") - lb).abs() <= 1e-9 * opt);
+        assert_eq!(s.info["receding_solves"], 3);
+    }
+}
+
+#[test]
+fn polish_never_raises_the_cost_and_stops_at_a_local_optimum() {
+    for seed in 0..6u64 {
+        let p = common::random_problem(2300 + seed, 3, 3, 6);
+        let start = random_schedule(&p, 7 + seed);
+        let start_cost = p.cost_of(&start);
+        let out = polish(&p, start.clone(), 100);
+        assert_admissible(&p, &out.slots, "polish");
+        assert!((out.cost - p.cost_of(&out.slots)).abs() <= tol(out.cost));
+        assert!(out.cost <= start_cost + tol(start_cost));
+        assert!((out.start_cost - start_cost).abs() <= tol(start_cost));
+        assert!(out.passes < 100, "did not converge");
+        // No single replacement or swap improves it (re-enumerated here).
+        let base = out.cost;
+        for k in 0..p.horizon() {
+            for c in p.choices(k) {
+                let mut alt = out.slots.clone();
+                alt[k] = c.clone();
+                assert!(p.cost_of(&alt) >= base - 1e-9 * base, "replace at {k}");
+            }
+            for l in k + 1..p.horizon() {
+                let mut alt = out.slots.clone();
+                alt.swap(k, l);
+                assert!(p.cost_of(&alt) >= base - 1e-9 * base, "swap {k} {l}");
+            }
+        }
+    }
+}
+
+#[test]
+fn every_relaxed_schedule_reports_the_documented_info() {
+    let p = common::random_problem(2400, 2, 3, 5);
+    for name in RELAXED.iter().chain(&["relaxed-receding"]) {
+        let sched = from_name(name, &SchedulerOptions::default()).expect("known name");
+        let label = sched.label();
+        assert!(
+            label.chars().all(|c| c.is_ascii_alphanumeric() || c == '-'),
+            "label {label} is not entity-path safe"
+        );
+        let s = sched.schedule(&p).expect("schedule");
+        assert_eq!(s.scheduler, label);
+        assert!(s.lower_bound.is_some());
+        for key in [
+            "relaxed_weights",
+            "rounding",
+            "solver_status",
+            "solver_iterations",
+            "solve_seconds",
+            "relaxed_objective",
+        ] {
+            assert!(s.info.contains_key(key), "{name}: no {key}");
+        }
+        assert_eq!(s.info["solver_status"], "Solved");
+        let w = s.info["relaxed_weights"].as_array().expect("array");
+        assert_eq!(w.len(), 3, "sensor rows");
+        assert!(w.iter().all(|r| r.as_array().map(|r| r.len()) == Some(5)));
+    }
+    assert!(matches!(
+        from_name("relaxed-nonsense", &SchedulerOptions::default()),
+        Err(ScheduleError::Unknown(_))
+    ));
+}
+
+#[test]
+fn paper_relaxed_schedule_is_no_worse_than_sliding_d5_and_the_bound_is_below_both() {
+    let p = common::paper().problem().expect("paper problem");
+    assert_eq!(p.horizon(), 40);
+    let relaxed = run(&p, "relaxed");
+    let sliding = run(&p, "sliding-d5");
+    let (cr, cs) = (cost(&p, &relaxed), cost(&p, &sliding));
+    let lb = relaxed.lower_bound.expect("bound");
+    assert!(cr <= cs + tol(cs), "relaxed {cr} > sliding-d5 {cs}");
+    assert!(lb < cr && lb < cs, "bound {lb} vs {cr}, {cs}");
+    assert_admissible(&p, &relaxed.slots, "relaxed");
+}
