@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{paper, random_problem, random_problem_with, random_psd};
+use common::{paper, random_problem, random_problem_with, random_psd_of_rank};
 use gridpoll::kalman::CovWorkspace;
 use gridpoll::model::Objective;
 use gridpoll::problem::Problem;
@@ -144,12 +144,12 @@ fn equals_brute_force_with_weighted_and_per_slot_objectives() {
     for seed in 0..8u64 {
         let n = 2 + (seed % 2) as usize;
         let k = 5 + (seed % 3) as usize;
-        let w = random_psd(seed, n, 1 + (seed % 2) as usize);
+        let w = random_psd_of_rank(seed, n, 1 + (seed % 2) as usize);
         let p = random_problem_with(2000 + seed, n, 3, k, Objective::Weighted(w), 1, None);
         assert_same(&p, &format!("weighted seed {seed}"));
         // Per-slot weights, the last one zero as in the LQG weights.
         let mut ws: Vec<DMatrix<f64>> = (0..k)
-            .map(|j| random_psd(seed * 31 + j as u64, n, n))
+            .map(|j| random_psd_of_rank(seed * 31 + j as u64, n, n))
             .collect();
         ws[k - 1] = DMatrix::zeros(n, n);
         let p = random_problem_with(3000 + seed, n, 3, k, Objective::PerSlot(ws), 1, None);
@@ -252,10 +252,10 @@ fn every_bound_is_at_most_the_true_remaining_optimum_from_random_nodes() {
         let k = 6;
         let objective = match seed % 3 {
             0 => Objective::Trace,
-            1 => Objective::Weighted(random_psd(seed, n, 1)),
+            1 => Objective::Weighted(random_psd_of_rank(seed, n, 1)),
             _ => Objective::PerSlot(
                 (0..k)
-                    .map(|j| random_psd(seed + 7 * j as u64, n, n))
+                    .map(|j| random_psd_of_rank(seed + 7 * j as u64, n, n))
                     .collect(),
             ),
         };
