@@ -1985,64 +1985,14 @@ mod tests {
 
     #[test]
     fn scenario_has_exactly_the_gridpoll_keys() {
-        // The scenario format as gridpoll reads it: serde with
-        // deny_unknown_fields and matrices as Vec<Vec<f64>> (so the integer
-        // entries of H must be accepted as floats).
-        #![allow(non_snake_case, dead_code)]
-        #[derive(serde::Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct Scenario {
-            name: String,
-            description: String,
-            horizon: i64,
-            model: Model,
-            cost: Cost,
-            sensors: Vec<Sensor>,
-            schedule: Schedule,
-            simulation: Simulation,
-        }
-        #[derive(serde::Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct Model {
-            A: Vec<Vec<f64>>,
-            B: Vec<Vec<f64>>,
-            Q: Vec<Vec<f64>>,
-            x0: Vec<f64>,
-            x0_hat: Vec<f64>,
-            P0: Vec<Vec<f64>>,
-        }
-        #[derive(serde::Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct Cost {
-            D: Vec<Vec<f64>>,
-            E: Vec<Vec<f64>>,
-        }
-        #[derive(serde::Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct Sensor {
-            name: String,
-            H: Vec<Vec<f64>>,
-            R: Vec<Vec<f64>>,
-        }
-        #[derive(serde::Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct Schedule {
-            objective: String,
-            round_robin_order: Vec<i64>,
-            window: i64,
-            slots_per_step: i64,
-            compare: Vec<String>,
-            baseline: String,
-        }
-        #[derive(serde::Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct Simulation {
-            runs: i64,
-            seed: i64,
-        }
+        // Through gridpoll's own parser and validation (unknown keys are
+        // errors there), not a copy of its schema.
         let text = ieee33_scenario(&data_dir(), &FeederOptions::default()).expect("scenario");
-        let s: Scenario = toml::from_str(&text).expect("strict serde view");
-        assert_eq!(s.sensors[0].H[0].len(), 32);
-        assert_eq!(s.model.A.len(), 32);
+        let s = crate::scenario::Scenario::parse("ieee33.toml", &text)
+            .expect("a valid gridpoll scenario");
+        assert_eq!(s.model.n(), 32);
+        assert_eq!(s.model.sensors[0].h.ncols(), 32);
+        assert_eq!(s.model.n_sensors(), 8);
+        s.problem().expect("plannable");
     }
 }
