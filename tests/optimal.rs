@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{paper, random_problem, random_problem_with, random_psd};
+use common::{paper, random_diagonal_problem, random_problem, random_problem_with, random_psd};
 use gridpoll::kalman::CovWorkspace;
 use gridpoll::model::Objective;
 use gridpoll::problem::Problem;
@@ -109,7 +109,16 @@ fn rule_sets() -> Vec<(&'static str, Rules)> {
                 ..with_inc.clone()
             },
         ),
-        ("all", Rules::default()),
+        ("default", Rules::default()),
+        (
+            "everything",
+            Rules {
+                all_sensors: true,
+                per_slot: true,
+                lookahead: 3,
+                ..Rules::default()
+            },
+        ),
     ]
 }
 
@@ -136,6 +145,15 @@ fn equals_brute_force_on_random_coupled_problems_with_every_rule() {
         let k = 4 + (seed % 4) as usize;
         let p = random_problem(1000 + seed, n, sensors, k);
         assert_same(&p, &format!("seed {seed} n {n} N {sensors} K {k}"));
+    }
+}
+
+#[test]
+fn equals_brute_force_on_decoupled_problems_where_nodes_nearly_tie() {
+    for seed in 0..30u64 {
+        let k = 6 + (seed % 3) as usize;
+        let p = random_diagonal_problem(10_000 + seed, 3, k);
+        assert_same(&p, &format!("diagonal seed {seed} K {k}"));
     }
 }
 
@@ -742,21 +760,64 @@ fn paper_rule_comparison() {
         .unwrap_or_else(|| vec![16, 20]);
     let sets: Vec<(&str, Rules)> = vec![
         ("default", Rules::default()),
-        ("no per-slot/all-sensors", Rules { per_slot: false, all_sensors: false, ..Rules::default() }),
-        ("look-ahead 5", Rules { per_slot: false, all_sensors: false, lookahead: 5, ..Rules::default() }),
-        ("no look-ahead", Rules { lookahead: 0, ..Rules::default() }),
-        ("no dominance", Rules { dominance: false, ..Rules::default() }),
+        (
+            "no per-slot/all-sensors",
+            Rules {
+                per_slot: false,
+                all_sensors: false,
+                ..Rules::default()
+            },
+        ),
+        (
+            "look-ahead 5",
+            Rules {
+                per_slot: false,
+                all_sensors: false,
+                lookahead: 5,
+                ..Rules::default()
+            },
+        ),
+        (
+            "no look-ahead",
+            Rules {
+                lookahead: 0,
+                ..Rules::default()
+            },
+        ),
+        (
+            "look-ahead 2",
+            Rules {
+                per_slot: false,
+                all_sensors: false,
+                lookahead: 2,
+                ..Rules::default()
+            },
+        ),
+        (
+            "no dominance",
+            Rules {
+                dominance: false,
+                ..Rules::default()
+            },
+        ),
     ];
     for k in ks {
         let mut sc = paper();
         sc.model.horizon = k;
         let p = sc.problem().expect("valid");
         for (name, r) in &sets {
-            let s = Optimal::new(u64::MAX, Some(600.0)).with_rules(r.clone()).schedule(&p).expect("runs");
+            let s = Optimal::new(u64::MAX, Some(60.0))
+                .with_rules(r.clone())
+                .schedule(&p)
+                .expect("runs");
             eprintln!(
                 "K={k} {name:28} optimal {} nodes {} dom {} max_level {} {:.2}s cost {}",
-                s.info["optimal"], s.info["nodes_expanded"], s.info["nodes_pruned_dominance"],
-                s.info["max_level_size"], s.info["search_seconds"].as_f64().unwrap_or(0.0), s.info["cost"]
+                s.info["optimal"],
+                s.info["nodes_expanded"],
+                s.info["nodes_pruned_dominance"],
+                s.info["max_level_size"],
+                s.info["search_seconds"].as_f64().unwrap_or(0.0),
+                s.info["cost"]
             );
         }
     }

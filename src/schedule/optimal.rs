@@ -42,9 +42,10 @@ use std::time::Instant;
 /// Relative cost margin of every prune (see the module doc).
 pub const MARGIN: f64 = 1e-9;
 
-/// Which pruning rules the search uses; all on by default. Each can be
-/// switched off alone, which the tests use to check every rule against
-/// brute force on its own.
+/// Which pruning rules the search uses. Each can be switched on or off
+/// alone, which the tests use to check every rule against brute force on its
+/// own; the defaults are the fastest set measured on the paper scenario
+/// (dominance does nearly all the work there).
 #[derive(Clone, Debug)]
 pub struct Rules {
     /// Cut a node whose cost so far exceeds the incumbent (remaining cost ≥ 0).
@@ -75,11 +76,13 @@ impl Default for Rules {
     fn default() -> Self {
         Rules {
             prefix: true,
-            all_sensors: true,
-            per_slot: true,
+            // Valid and tested, but on the paper scenario they cut nothing
+            // the depth table and look-ahead do not, at O(K·C) steps a child.
+            all_sensors: false,
+            per_slot: false,
             table: true,
             table_window: 0,
-            lookahead: 3,
+            lookahead: 2,
             dominance: true,
             seed_incumbent: true,
             dives: true,

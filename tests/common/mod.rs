@@ -85,3 +85,46 @@ pub fn random_psd(seed: u64, n: usize, rank: usize) -> DMatrix<f64> {
     let g = rand_mat(&mut rng, n, rank, 1.0);
     &g * g.transpose()
 }
+
+/// A random *decoupled* problem like the paper's: diagonal `A`, `Q`, `P0`,
+/// sensor `i` watching state `i`, so covariances stay diagonal and many
+/// nodes of the schedule tree nearly tie (hard on dominance rules).
+pub fn random_diagonal_problem(seed: u64, n: usize, k: usize) -> Problem {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let d = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
+    let a = DMatrix::from_fn(
+        n,
+        n,
+        |i, j| if i == j { d(&mut rng, 0.9, 1.1) } else { 0.0 },
+    );
+    let q = DMatrix::from_fn(
+        n,
+        n,
+        |i, j| if i == j { d(&mut rng, 0.1, 1.0) } else { 0.0 },
+    );
+    let p0 = DMatrix::from_fn(
+        n,
+        n,
+        |i, j| if i == j { d(&mut rng, 1.0, 5.0) } else { 0.0 },
+    );
+    let sensors = (0..n)
+        .map(|i| {
+            let h = DMatrix::from_fn(1, n, |_, j| if j == i { 1.0 } else { 0.0 });
+            let r = DMatrix::from_element(1, 1, d(&mut rng, 0.1, 3.0));
+            Sensor::new(format!("S{}", i + 1), h, r).expect("PD by construction")
+        })
+        .collect();
+    let model = Model {
+        a,
+        b: DMatrix::identity(n, n),
+        q,
+        d: DMatrix::identity(n, n),
+        e: DMatrix::identity(n, n),
+        sensors,
+        x0: DVector::from_element(n, 1.0),
+        x0_hat: DVector::zeros(n),
+        p0,
+        horizon: k,
+    };
+    Problem::new(model, Objective::Trace, 1, (0..n).collect(), None).expect("one sensor per slot")
+}
