@@ -822,3 +822,66 @@ fn paper_rule_comparison() {
         }
     }
 }
+
+/// The study of issue 5 on the paper scenario and the IEEE 33-bus feeder
+/// (a measurement for papers/, not a check):
+/// `cargo test --release --test optimal study_tables -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn study_tables() {
+    use gridpoll::scenario::Scenario;
+    use gridpoll::study;
+    let runs: Vec<(&str, Vec<String>, f64)> = vec![
+        ("scenarios/paper.toml", study::default_schedulers(), 600.0),
+        (
+            "scenarios/ieee33.toml",
+            [
+                "round-robin",
+                "greedy",
+                "sliding-d1",
+                "sliding-d2",
+                "sliding-d3",
+                "sliding-d4",
+                "sliding-d8",
+                "relaxed",
+                "optimal",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+            std::env::var("GRIDPOLL_STUDY_LIMIT")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(60.0),
+        ),
+    ];
+    for (file, names, limit) in runs {
+        let sc = Scenario::load(&common::root().join(file)).expect("scenario");
+        let p = sc.problem().expect("problem");
+        let opts = SchedulerOptions {
+            time_limit: Some(limit),
+            ..Default::default()
+        };
+        let st = study::run(&p, &names, &opts);
+        eprintln!(
+            "== {file}: reference {:?} ({})",
+            st.reference, st.reference_kind
+        );
+        eprintln!(
+            "{:14} {:>12} {:>9} {:>9} {:>7} {:>12}  skipped",
+            "scheduler", "cost", "gap %", "time s", "proven", "bound"
+        );
+        for r in &st.rows {
+            eprintln!(
+                "{:14} {:>12} {:>9} {:>9.3} {:>7} {:>12}  {}",
+                r.scheduler,
+                r.cost.map_or("-".into(), |c| format!("{c:.6}")),
+                r.gap_pct.map_or("-".into(), |g| format!("{g:.3}")),
+                r.seconds,
+                r.proven,
+                r.lower_bound.map_or("-".into(), |b| format!("{b:.6}")),
+                r.skipped.as_deref().unwrap_or("")
+            );
+        }
+    }
+}

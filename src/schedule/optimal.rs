@@ -433,7 +433,10 @@ impl Scheduler for Optimal {
             let depth = t + 1;
             if rules.dominance && next.len() > 1 {
                 let cap = inc.cost + tau;
-                let mask = dominance::filter(&next.covs, &next.cost, n, tau, cap);
+                let deadline = self
+                    .time_limit
+                    .map(|l| start + std::time::Duration::from_secs_f64(l.max(0.0)));
+                let mask = dominance::filter(&next.covs, &next.cost, n, tau, cap, deadline);
                 stats.pruned_dominance += mask.iter().filter(|&&k| !k).count() as u64;
                 next.retain(&mask, nn);
             }

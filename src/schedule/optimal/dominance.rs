@@ -179,8 +179,16 @@ pub fn dominates(
 /// is (up to the test's tolerance) dominated by whatever dropped that one,
 /// and missing a prune is never wrong. A grid on the diagonal restricts the
 /// candidates: `P_a ⪯ s P_b` needs `diag P_a ≤ s diag P_b`. `cap` is the
-/// incumbent's cost plus `tau` (infinite without one).
-pub fn filter(covs: &[f64], costs: &[f64], n: usize, tau: f64, cap: f64) -> Vec<bool> {
+/// incumbent's cost plus `tau` (infinite without one). Past `deadline` the
+/// remaining nodes are kept unchecked (keeping a node is always safe).
+pub fn filter(
+    covs: &[f64],
+    costs: &[f64],
+    n: usize,
+    tau: f64,
+    cap: f64,
+    deadline: Option<std::time::Instant>,
+) -> Vec<bool> {
     let count = costs.len();
     let nn = n * n;
     let mut order: Vec<usize> = (0..count).collect();
@@ -189,7 +197,15 @@ pub fn filter(covs: &[f64], costs: &[f64], n: usize, tau: f64, cap: f64) -> Vec<
     let mut keep = vec![false; count];
     let mut index = DiagIndex::new(covs, n, count);
     let mut scratch = Vec::new();
-    for &b in &order {
+    let mut out_of_time = false;
+    for (visited, &b) in order.iter().enumerate() {
+        if !out_of_time && visited % 64 == 0 {
+            out_of_time = deadline.is_some_and(|d| std::time::Instant::now() > d);
+        }
+        if out_of_time {
+            keep[b] = true;
+            continue;
+        }
         let cb = Candidate {
             cov: &covs[b * nn..(b + 1) * nn],
             cost: costs[b],
