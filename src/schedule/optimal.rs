@@ -11,9 +11,10 @@
 //!
 //! Each child goes through, cheapest first: the prefix rule (its cost so far
 //! already exceeds the incumbent), the depth table `G_t`, the envelope
-//! bounds (all sensors in every remaining slot; the per-slot minimum), then —
-//! for the whole level — dominance, then the look-ahead bound and an optional
-//! external [`NodeBound`]. The validity argument of each is in
+//! bounds when enabled (all sensors in every remaining slot; the per-slot
+//! minimum), then — for the whole level — dominance, then the look-ahead
+//! bound and an optional external [`NodeBound`] (the hook for the SDP
+//! relaxation from a node). The validity argument of each is in
 //! [`bounds`] and [`dominance`]. A node is cut by a bound only when the bound
 //! exceeds the incumbent by more than `τ = 1e-9 ×` the cost scale, so the
 //! lexicographically first floating-point optimum — the answer brute force
@@ -150,6 +151,11 @@ impl Optimal {
     pub fn with_rules(mut self, rules: Rules) -> Self {
         self.rules = rules;
         self
+    }
+
+    fn past_time_limit(&self, start: Instant) -> bool {
+        self.time_limit
+            .is_some_and(|limit| start.elapsed().as_secs_f64() > limit)
     }
 
     /// The same search with an extra node bound.
@@ -356,12 +362,8 @@ impl Scheduler for Optimal {
             for x in 0..level.len() {
                 if stats.expanded >= self.max_nodes {
                     stopped_by = Some("max_nodes");
-                } else if stats.expanded % 256 == 0 {
-                    if let Some(limit) = self.time_limit {
-                        if start.elapsed().as_secs_f64() > limit {
-                            stopped_by = Some("time_limit");
-                        }
-                    }
+                } else if stats.expanded % 64 == 0 && self.past_time_limit(start) {
+                    stopped_by = Some("time_limit");
                 }
                 if stopped_by.is_some() {
                     // Open: the unexpanded rest of this level and the children so far.
@@ -444,6 +446,11 @@ impl Scheduler for Optimal {
                 let thr = threshold(&inc);
                 let mut mask = vec![true; next.len()];
                 for (y, keep) in mask.iter_mut().enumerate() {
+                    if y % 64 == 0 && self.past_time_limit(start) {
+                        // Keep the rest with the bounds they have; the
+                        // expansion loop reports the stop.
+                        break;
+                    }
                     let cov = &next.covs[y * nn..(y + 1) * nn];
                     let cost = next.cost[y];
                     if rules.lookahead > 0 {
@@ -681,4 +688,48 @@ fn seed(problem: &Problem, inc: &mut Incumbent) -> Result<(), ScheduleError> {
         inc.offer(&path, problem.cost_of(&sched.slots), &s.label());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_incumbent_orders_like_brute_force() {
+        let mut inc = Incumbent {
+            path: vec![1, 0],
+            cost: 2.0,
+            source: "a".into(),
+        };
+        assert!(!inc.offer(&[0, 1], 2.5, "worse"));
+        assert!(inc.offer(&[0, 1], 2.0, "tie, earlier"));
+        assert!(!inc.offer(&[1, 1], 2.0, "tie, later"));
+        assert!(inc.offer(&[2, 2], 1.0, "better"));
+        assert_eq!((inc.path.as_slice(), inc.cost), (&[2usize, 2][..], 1.0));
+    }
+
+    #[test]
+    fn paths_follow_parent_pointers() {
+        // Depth 1: nodes (choice 0), (choice 2); depth 2: children of node 1.
+        let history = vec![(vec![0, 0], vec![0, 2]), (vec![1, 1, 0], vec![0, 1, 2])];
+        let mut out = Vec::new();
+        path_of(&history, 1, &mut out);
+        assert_eq!(out, vec![2, 1]);
+        path_of(&history, 2, &mut out);
+        assert_eq!(out, vec![0, 2]);
+    }
+
+    #[test]
+    fn level_retain_keeps_order() {
+        let mut l = Level {
+            covs: vec![1.0, 2.0, 3.0],
+            cost: vec![1.0, 2.0, 3.0],
+            lb: vec![1.0, 2.0, 3.0],
+            parent: vec![0, 1, 2],
+            choice: vec![5, 6, 7],
+        };
+        l.retain(&[true, false, true], 1);
+        assert_eq!(l.covs, vec![1.0, 3.0]);
+        assert_eq!(l.choice, vec![5, 7]);
+    }
 }

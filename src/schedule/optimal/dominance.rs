@@ -327,3 +327,75 @@ impl<'a> DiagIndex<'a> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn diag(v: &[f64]) -> Vec<f64> {
+        let n = v.len();
+        let mut m = vec![0.0; n * n];
+        for (i, x) in v.iter().enumerate() {
+            m[i * n + i] = *x;
+        }
+        m
+    }
+
+    #[test]
+    fn beta_allowed_follows_the_margin_rule() {
+        assert_eq!(beta_allowed(1.0, 1.0, 1e-9, 10.0), None);
+        assert_eq!(beta_allowed(1.0, 2.0, 0.0, f64::INFINITY), Some(0.0));
+        assert_eq!(beta_allowed(1.0, 2.0, 0.0, 2.0), Some(f64::INFINITY));
+        assert_eq!(beta_allowed(1.0, 2.0, 0.0, 6.0), Some(0.25));
+    }
+
+    /// The grid index must find exactly what a scan of every kept node finds.
+    #[test]
+    fn the_diagonal_index_agrees_with_a_full_scan() {
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64) / ((1u64 << 53) as f64)
+        };
+        let n = 3;
+        let count = 400;
+        let mut covs = Vec::new();
+        let mut costs = Vec::new();
+        for _ in 0..count {
+            covs.extend(diag(&[1.0 + next(), 1.0 + next(), 1.0 + next()]));
+            costs.push(next());
+        }
+        let tau = 1e-9;
+        let keep = filter(&covs, &costs, n, tau, f64::INFINITY, None);
+        // Reference: the same greedy order, checking against every kept node.
+        let mut order: Vec<usize> = (0..count).collect();
+        order.sort_by(|&x, &y| costs[x].total_cmp(&costs[y]).then(x.cmp(&y)));
+        let mut kept: Vec<usize> = Vec::new();
+        let mut s = Vec::new();
+        let mut reference = vec![false; count];
+        for &b in &order {
+            let cb = Candidate {
+                cov: &covs[b * 9..(b + 1) * 9],
+                cost: costs[b],
+            };
+            let dominated = kept.iter().any(|&a| {
+                let ca = Candidate {
+                    cov: &covs[a * 9..(a + 1) * 9],
+                    cost: costs[a],
+                };
+                dominates(ca, a, cb, b, n, tau, f64::INFINITY, &mut s)
+            });
+            if !dominated {
+                reference[b] = true;
+                kept.push(b);
+            }
+        }
+        assert_eq!(keep, reference);
+        assert!(
+            keep.iter().filter(|&&k| !k).count() > 100,
+            "the case exercises pruning"
+        );
+    }
+}
