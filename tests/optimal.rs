@@ -738,6 +738,10 @@ fn the_study_lists_every_scheduler_with_gaps_to_the_optimum_and_skips_refusals()
 #[test]
 #[ignore]
 fn paper_k40_is_solved_to_proven_optimality() {
+    // First the largest horizon brute force still does quickly in release.
+    let mut short = paper();
+    short.model.horizon = 14;
+    assert_same(&short.problem().expect("valid"), "paper K = 14");
     let sc = paper();
     let p = sc.problem().expect("valid");
     let s = Optimal::new(u64::MAX, Some(1800.0))
