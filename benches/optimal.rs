@@ -1,7 +1,8 @@
 //! Nodes and time of the branch and bound against the horizon `K` on the
 //! paper scenario (issue 5's benchmark; not a timed test). Run with
-//! `cargo bench --bench optimal`; the nodes expanded of each `K` are printed
-//! beside criterion's timing.
+//! `cargo bench --bench optimal` (horizons `GRIDPOLL_BENCH_K=10,20,30,40` by
+//! default); the nodes expanded of each `K` are printed beside criterion's
+//! timing.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gridpoll::scenario::Scenario;
