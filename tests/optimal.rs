@@ -4,7 +4,9 @@
 
 mod common;
 
-use common::{paper, random_problem, random_problem_with, random_psd_of_rank};
+use common::{
+    paper, random_diagonal_problem, random_problem, random_problem_with, random_psd_of_rank,
+};
 use gridpoll::kalman::CovWorkspace;
 use gridpoll::model::Objective;
 use gridpoll::problem::Problem;
@@ -109,7 +111,16 @@ fn rule_sets() -> Vec<(&'static str, Rules)> {
                 ..with_inc.clone()
             },
         ),
-        ("all", Rules::default()),
+        ("default", Rules::default()),
+        (
+            "everything",
+            Rules {
+                all_sensors: true,
+                per_slot: true,
+                lookahead: 3,
+                ..Rules::default()
+            },
+        ),
     ]
 }
 
@@ -136,6 +147,15 @@ fn equals_brute_force_on_random_coupled_problems_with_every_rule() {
         let k = 4 + (seed % 4) as usize;
         let p = random_problem(1000 + seed, n, sensors, k);
         assert_same(&p, &format!("seed {seed} n {n} N {sensors} K {k}"));
+    }
+}
+
+#[test]
+fn equals_brute_force_on_decoupled_problems_where_nodes_nearly_tie() {
+    for seed in 0..30u64 {
+        let k = 6 + (seed % 3) as usize;
+        let p = random_diagonal_problem(10_000 + seed, 3, k);
+        assert_same(&p, &format!("diagonal seed {seed} K {k}"));
     }
 }
 
@@ -720,6 +740,10 @@ fn the_study_lists_every_scheduler_with_gaps_to_the_optimum_and_skips_refusals()
 #[test]
 #[ignore]
 fn paper_k40_is_solved_to_proven_optimality() {
+    // First the largest horizon brute force still does quickly in release.
+    let mut short = paper();
+    short.model.horizon = 14;
+    assert_same(&short.problem().expect("valid"), "paper K = 14");
     let sc = paper();
     let p = sc.problem().expect("valid");
     let s = Optimal::new(u64::MAX, Some(1800.0))
@@ -729,4 +753,141 @@ fn paper_k40_is_solved_to_proven_optimality() {
     eprintln!("sequence: {}", seq.join(" "));
     eprintln!("{}", serde_json::to_string_pretty(&s.info).expect("json"));
     assert_eq!(s.info["optimal"], true);
+}
+
+/// Which rules pay on the paper scenario (a measurement, not a check):
+/// `cargo test --release --test optimal paper_rule_comparison -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn paper_rule_comparison() {
+    let ks: Vec<usize> = std::env::var("GRIDPOLL_K")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
+        .unwrap_or_else(|| vec![16, 20]);
+    let sets: Vec<(&str, Rules)> = vec![
+        ("default", Rules::default()),
+        (
+            "no per-slot/all-sensors",
+            Rules {
+                per_slot: false,
+                all_sensors: false,
+                ..Rules::default()
+            },
+        ),
+        (
+            "look-ahead 5",
+            Rules {
+                per_slot: false,
+                all_sensors: false,
+                lookahead: 5,
+                ..Rules::default()
+            },
+        ),
+        (
+            "no look-ahead",
+            Rules {
+                lookahead: 0,
+                ..Rules::default()
+            },
+        ),
+        (
+            "look-ahead 2",
+            Rules {
+                per_slot: false,
+                all_sensors: false,
+                lookahead: 2,
+                ..Rules::default()
+            },
+        ),
+        (
+            "no dominance",
+            Rules {
+                dominance: false,
+                ..Rules::default()
+            },
+        ),
+    ];
+    for k in ks {
+        let mut sc = paper();
+        sc.model.horizon = k;
+        let p = sc.problem().expect("valid");
+        for (name, r) in &sets {
+            let s = Optimal::new(u64::MAX, Some(60.0))
+                .with_rules(r.clone())
+                .schedule(&p)
+                .expect("runs");
+            eprintln!(
+                "K={k} {name:28} optimal {} nodes {} dom {} max_level {} {:.2}s cost {}",
+                s.info["optimal"],
+                s.info["nodes_expanded"],
+                s.info["nodes_pruned_dominance"],
+                s.info["max_level_size"],
+                s.info["search_seconds"].as_f64().unwrap_or(0.0),
+                s.info["cost"]
+            );
+        }
+    }
+}
+
+/// The study of issue 5 on the paper scenario and the IEEE 33-bus feeder
+/// (a measurement for papers/, not a check):
+/// `cargo test --release --test optimal study_tables -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn study_tables() {
+    use gridpoll::scenario::Scenario;
+    use gridpoll::study;
+    let runs: Vec<(&str, Vec<String>, f64)> = vec![
+        ("scenarios/paper.toml", study::default_schedulers(), 600.0),
+        (
+            "scenarios/ieee33.toml",
+            [
+                "round-robin",
+                "greedy",
+                "sliding-d1",
+                "sliding-d2",
+                "sliding-d3",
+                "sliding-d4",
+                "sliding-d8",
+                "relaxed",
+                "optimal",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+            std::env::var("GRIDPOLL_STUDY_LIMIT")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(60.0),
+        ),
+    ];
+    for (file, names, limit) in runs {
+        let sc = Scenario::load(&common::root().join(file)).expect("scenario");
+        let p = sc.problem().expect("problem");
+        let opts = SchedulerOptions {
+            time_limit: Some(limit),
+            ..Default::default()
+        };
+        let st = study::run(&p, &names, &opts);
+        eprintln!(
+            "== {file}: reference {:?} ({})",
+            st.reference, st.reference_kind
+        );
+        eprintln!(
+            "{:14} {:>12} {:>9} {:>9} {:>7} {:>12}  skipped",
+            "scheduler", "cost", "gap %", "time s", "proven", "bound"
+        );
+        for r in &st.rows {
+            eprintln!(
+                "{:14} {:>12} {:>9} {:>9.3} {:>7} {:>12}  {}",
+                r.scheduler,
+                r.cost.map_or("-".into(), |c| format!("{c:.6}")),
+                r.gap_pct.map_or("-".into(), |g| format!("{g:.3}")),
+                r.seconds,
+                r.proven,
+                r.lower_bound.map_or("-".into(), |b| format!("{b:.6}")),
+                r.skipped.as_deref().unwrap_or("")
+            );
+        }
+    }
 }
