@@ -419,6 +419,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
             let result = experiment::simulate(&problem, &lqr, planned, &cfg);
             bar.finish_and_clear();
+            let result = result?;
             if let Some(mut r) = recorder.take() {
                 r.log_scheduler(&experiment::trace_of(
                     &problem,
@@ -439,7 +440,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             } else {
                 let m = result.mc.mean;
                 emit(&format!(
-                    "{} on {}: mean J = {:.4}  95% CI [{:.4}, {:.4}]  ({} runs, seed {})\n  exact E[J] = {:.4}\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n",
+                    "{} on {}: mean J = {:.4}  95% CI [{:.4}, {:.4}]  ({} runs, seed {})\n  exact E[J] = {}\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n",
                     result.planned.schedule.scheduler,
                     s.name,
                     m.mean,
@@ -447,7 +448,10 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     m.hi,
                     cfg.runs,
                     cfg.seed,
-                    result.expected_cost,
+                    result.expected_cost.map_or(
+                        "not defined under packet loss (Monte Carlo only)".into(),
+                        |c| format!("{c:.4}")
+                    ),
                     result.planned.trace_cost,
                     report::sequence_text(&result.planned.schedule.slots)
                 ))

@@ -33,7 +33,10 @@ pub enum Prior {
     Consistent,
 }
 
-/// `E[J]` for `J = Σ_{k=1..K} Δx_kᵀ D Δx_k + Σ_{k=0..K−1} u_kᵀ E u_k`.
+/// `E[J]` for `J = Σ_{k=1..K} Δx_kᵀ D Δx_k + Σ_{k=0..K−1} u_kᵀ E u_k`,
+/// with the scenario's noise changes and load steps. Not defined under packet
+/// loss (the gains then depend on which reports arrived): callers check
+/// [`Problem::has_loss`] and report the Monte Carlo alone.
 pub fn expected_cost(problem: &Problem, lqr: &FiniteLqr, slots: &[Selection], prior: Prior) -> f64 {
     let plan = FilterPlan::new(problem, slots);
     let model = &problem.model;
@@ -68,11 +71,16 @@ pub fn expected_cost(problem: &Problem, lqr: &FiniteLqr, slots: &[Selection], pr
         mu = &f * &mu;
         sig = &f * &sig * f.transpose();
         let mut q = sig.view_mut((0, 0), (n, n));
-        q += &model.q;
+        q += problem.q_at(k);
+        // A load step moves the true state only (Δx_k += δ): the mean of x.
+        for step in problem.load_steps().iter().filter(|l| l.slot == k) {
+            let mut x = mu.rows_mut(0, n);
+            x += &step.delta;
+        }
         // Measurement rows: x̂ ← (I − g hᵀ) x̂ + g hᵀ x + g v.
         for (sensor, row, gain) in &plan.updates[k] {
             let h = problem
-                .rows
+                .rows_at(k)
                 .of(*sensor)
                 .nth(*row)
                 .expect("plan rows come from the same sensor rows");
@@ -111,10 +119,13 @@ pub fn noise_free_cost(problem: &Problem, lqr: &FiniteLqr, slots: &[Selection]) 
         let u = -(&lqr.l[k] * &xh);
         total += (u.transpose() * &model.e * &u)[(0, 0)];
         x = &model.a * &x + &model.b * &u;
+        for step in problem.load_steps().iter().filter(|l| l.slot == k) {
+            x += &step.delta;
+        }
         xh = &model.a * &xh + &model.b * &u;
         for (sensor, row, gain) in &plan.updates[k] {
             let h = problem
-                .rows
+                .rows_at(k)
                 .of(*sensor)
                 .nth(*row)
                 .expect("plan rows come from the same sensor rows");

@@ -2,6 +2,7 @@
 //! side by side with paired gains. The CLI and the tests both go through here;
 //! it names no concrete scheduler (names are resolved by `schedule::from_name`).
 
+use crate::events::LossPlanning;
 use crate::expected;
 use crate::lqr::FiniteLqr;
 use crate::model::Objective;
@@ -70,37 +71,44 @@ pub struct Simulated {
     /// Wall time of the Monte Carlo.
     pub mc_seconds: f64,
     /// Exact `E[J]` by moment propagation (no sampling), same initial
-    /// condition as the Monte Carlo.
-    pub expected_cost: f64,
+    /// condition as the Monte Carlo; `None` under packet loss, where the
+    /// gains depend on which reports arrived (the Monte Carlo alone answers).
+    pub expected_cost: Option<f64>,
     /// Wall time of the exact expected cost.
     pub expected_seconds: f64,
 }
 
-/// Simulates a plan.
+/// Simulates a plan. Under packet loss with `loss_planning = "realised"`
+/// the strategy that made the plan re-plans at every slot of every run from
+/// the realised covariance (and is refused if it cannot).
 pub fn simulate(
     problem: &Problem,
     lqr: &FiniteLqr,
     planned: Planned,
     cfg: &SimConfig,
-) -> Simulated {
+) -> Result<Simulated, ScheduleError> {
     let t = Instant::now();
-    let mc = simulate::monte_carlo(problem, lqr, &planned.schedule.slots, cfg);
+    let slots = &planned.schedule.slots;
+    let mc = if problem.has_loss() && problem.loss_planning() == LossPlanning::Realised {
+        // The label names the strategy with its parameters ("sliding-d5").
+        let planner =
+            schedule::from_name(&planned.schedule.scheduler, &SchedulerOptions::default())?;
+        simulate::monte_carlo_replanned(problem, lqr, slots, cfg, planner.as_ref())?
+    } else {
+        simulate::monte_carlo(problem, lqr, slots, cfg)
+    };
     let mc_seconds = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let expected_cost = expected::expected_cost(
-        problem,
-        lqr,
-        &planned.schedule.slots,
-        expected::Prior::Fixed,
-    );
+    let expected_cost = (!problem.has_loss())
+        .then(|| expected::expected_cost(problem, lqr, slots, expected::Prior::Fixed));
     let expected_seconds = t.elapsed().as_secs_f64();
-    Simulated {
+    Ok(Simulated {
         planned,
         mc,
         mc_seconds,
         expected_cost,
         expected_seconds,
-    }
+    })
 }
 
 /// One row of a comparison.
@@ -110,8 +118,9 @@ pub struct CompareRow {
     pub sim: Simulated,
     /// Paired gain over the baseline, percent, with its CI.
     pub gain_vs_baseline: Estimate,
-    /// Exact gain `100·(1 − E[J]/E[J_baseline])`, no sampling error.
-    pub exact_gain_vs_baseline: f64,
+    /// Exact gain `100·(1 − E[J]/E[J_baseline])`, no sampling error (`None`
+    /// when the exact costs are not defined, under packet loss).
+    pub exact_gain_vs_baseline: Option<f64>,
     /// Whether this row is the baseline.
     pub is_baseline: bool,
 }
@@ -146,7 +155,7 @@ pub fn compare(
     for name in &order {
         progress(name);
         let planned = plan(problem, name, opts)?;
-        sims.push(simulate(problem, lqr, planned, cfg));
+        sims.push(simulate(problem, lqr, planned, cfg)?);
     }
     let base_idx = sims
         .iter()
@@ -159,7 +168,10 @@ pub fn compare(
         .enumerate()
         .map(|(i, sim)| CompareRow {
             gain_vs_baseline: stats::paired_gain_pct(&sim.mc.costs, &base_costs),
-            exact_gain_vs_baseline: 100.0 * (1.0 - sim.expected_cost / base_exact),
+            exact_gain_vs_baseline: sim
+                .expected_cost
+                .zip(base_exact)
+                .map(|(c, b)| 100.0 * (1.0 - c / b)),
             is_baseline: i == base_idx,
             sim,
         })

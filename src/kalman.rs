@@ -118,6 +118,28 @@ impl CovWorkspace {
         symmetrise(p, n);
     }
 
+    /// The expected update of a row that arrives with probability `q`:
+    /// `P ← (1 − q) P + q (P − P h hᵀ P / (hᵀ P h + 1)) = P − q P h hᵀ P / s`.
+    /// A convex combination of `P` and its update, so it stays positive
+    /// semidefinite and monotone in `P`, and the bounds of the tree searches
+    /// hold for it unchanged. Callers use [`CovWorkspace::update_row`] for
+    /// `q = 1` so a perfect channel keeps the Joseph form bit for bit.
+    pub fn update_row_expected(&mut self, h: &[f64], q: f64, p: &mut [f64]) {
+        let n = self.n;
+        for i in 0..n {
+            self.ph[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
+        }
+        let s: f64 = h.iter().zip(&self.ph).map(|(a, b)| a * b).sum::<f64>() + 1.0;
+        let scale = q / s;
+        for c in 0..n {
+            let phc = self.ph[c] * scale;
+            for r in 0..n {
+                p[c * n + r] -= self.ph[r] * phc;
+            }
+        }
+        symmetrise(p, n);
+    }
+
     /// Updates `p` in place with every whitened row of `h_white` (`m × n`).
     pub fn update_rows(&mut self, h_white: &DMatrix<f64>, p: &mut [f64]) {
         let mut row = vec![0.0; self.n];

@@ -9,6 +9,7 @@
 //! 5. [`report`] (tables, JSON, CSV) and [`record`] (Rerun) show the result.
 
 pub mod cli;
+pub mod events;
 pub mod expected;
 pub mod experiment;
 pub mod feeder;

@@ -7,8 +7,10 @@
 //! covariances alone; [`Problem::step`] is the single place where one slot's
 //! predict + update is defined for all of them.
 
+use crate::events::{LoadStep, LossPlanning, Timeline};
 use crate::kalman::{CovWorkspace, SensorRows};
 use crate::model::{Model, Objective};
+use nalgebra::DMatrix;
 
 /// A selection for one slot: the sorted, distinct sensors (0-based) that report.
 pub type Selection = Vec<usize>;
@@ -18,7 +20,8 @@ pub type Selection = Vec<usize>;
 pub struct Problem {
     /// The linear model.
     pub model: Model,
-    /// Whitened sensor rows, flattened for the covariance kernel.
+    /// Whitened sensor rows of the model's own noise (slot 1 unless a
+    /// `noise_change` replaces it); per-slot rows are [`Problem::rows_at`].
     pub rows: SensorRows,
     /// What a schedule is judged by.
     pub objective: Objective,
@@ -32,6 +35,16 @@ pub struct Problem {
     /// selections in lexicographic order (so "first" means lowest sensor numbers).
     choice_sets: Vec<Vec<Selection>>,
     slot_pattern: Vec<usize>,
+    /// Noise regimes after the model's own: `(Q, rows)`.
+    regimes: Vec<(DMatrix<f64>, SensorRows)>,
+    /// Per slot index, 0 for the model's noise or `1 + ` a regime index.
+    regime_of: Vec<usize>,
+    /// `K × N` probability that a report is lost, `None` for a perfect channel.
+    loss: Option<Vec<Vec<f64>>>,
+    /// How the schedulers account for packet loss.
+    loss_planning: LossPlanning,
+    /// Load steps (truth only: no scheduler reads them).
+    load_steps: Vec<LoadStep>,
 }
 
 /// Why a problem could not be formed.
@@ -94,7 +107,137 @@ impl Problem {
             available,
             choice_sets,
             slot_pattern,
+            regimes: Vec::new(),
+            regime_of: vec![0; horizon],
+            loss: None,
+            loss_planning: LossPlanning::Expected,
+            load_steps: Vec::new(),
         })
+    }
+
+    /// The problem with a scenario's scripted events: outages restrict the
+    /// choices, noise changes and packet loss enter every covariance step.
+    pub fn with_timeline(
+        model: Model,
+        objective: Objective,
+        slots_per_step: usize,
+        round_robin_order: Vec<usize>,
+        timeline: &Timeline,
+    ) -> Result<Problem, ProblemError> {
+        let mut p = Problem::new(
+            model,
+            objective,
+            slots_per_step,
+            round_robin_order,
+            timeline.availability.clone(),
+        )?;
+        let n = p.n();
+        for (j, reg) in timeline.regimes.iter().enumerate() {
+            p.regimes
+                .push((reg.q.clone(), SensorRows::new(&reg.sensors, n)));
+            for r in p.regime_of.iter_mut().skip(reg.from) {
+                *r = j + 1;
+            }
+        }
+        p.loss = timeline.loss.clone();
+        p.loss_planning = timeline.loss_planning;
+        p.load_steps = timeline.load_steps.clone();
+        Ok(p)
+    }
+
+    /// Process noise covariance in force at slot index `slot`.
+    #[inline]
+    pub fn q_at(&self, slot: usize) -> &DMatrix<f64> {
+        self.regime_q(self.regime_of[slot])
+    }
+
+    /// Index of the noise regime in force at slot index `slot` (0: the
+    /// model's own), for callers that precompute per regime.
+    #[inline]
+    pub fn regime_at(&self, slot: usize) -> usize {
+        self.regime_of[slot]
+    }
+
+    /// Number of noise regimes, the model's own included.
+    pub fn regime_count(&self) -> usize {
+        1 + self.regimes.len()
+    }
+
+    /// `Q` of regime `r` (0: the model's own).
+    pub fn regime_q(&self, r: usize) -> &DMatrix<f64> {
+        match r {
+            0 => &self.model.q,
+            r => &self.regimes[r - 1].0,
+        }
+    }
+
+    /// Whitened sensor rows in force at slot index `slot`.
+    #[inline]
+    pub fn rows_at(&self, slot: usize) -> &SensorRows {
+        match self.regime_of[slot] {
+            0 => &self.rows,
+            r => &self.regimes[r - 1].1,
+        }
+    }
+
+    /// Whether `Q` or some `R_i` changes during the horizon.
+    pub fn noise_varies(&self) -> bool {
+        self.regime_of.iter().any(|&r| r != 0)
+    }
+
+    /// Probability that sensor `i`'s report at slot index `slot` arrives.
+    #[inline]
+    pub fn delivery(&self, slot: usize, i: usize) -> f64 {
+        self.loss.as_ref().map_or(1.0, |l| 1.0 - l[slot][i])
+    }
+
+    /// Whether some report may be lost (a loss probability above zero).
+    pub fn has_loss(&self) -> bool {
+        self.loss
+            .as_ref()
+            .is_some_and(|l| l.iter().flatten().any(|&p| p > 0.0))
+    }
+
+    /// How schedulers account for packet loss.
+    pub fn loss_planning(&self) -> LossPlanning {
+        self.loss_planning
+    }
+
+    /// Load steps of the true state (the planner never reads them).
+    pub fn load_steps(&self) -> &[LoadStep] {
+        &self.load_steps
+    }
+
+    /// The sub-problem of slots `slot .. slot + len` started from covariance
+    /// `p` (the state before slot index `slot`): what a receding-horizon
+    /// strategy solves when it re-plans from a realised covariance. Only the
+    /// filter's own covariance is carried (`state_len() = n²` objectives).
+    pub fn tail(&self, slot: usize, p: &[f64], len: usize) -> Problem {
+        let end = (slot + len).min(self.horizon());
+        let n = self.n();
+        let mut model = self.model.clone();
+        model.horizon = end - slot;
+        model.p0 = DMatrix::from_column_slice(n, n, &p[..n * n]);
+        let objective = match &self.objective {
+            Objective::PerSlot(ws) => Objective::PerSlot(ws[slot..end].to_vec()),
+            Objective::Lqg(ws) => Objective::Lqg(ws[slot..end].to_vec()),
+            other => other.clone(),
+        };
+        Problem {
+            model,
+            rows: self.rows.clone(),
+            objective,
+            slots_per_step: self.slots_per_step,
+            round_robin_order: self.round_robin_order.clone(),
+            available: self.available[slot..end].to_vec(),
+            choice_sets: self.choice_sets.clone(),
+            slot_pattern: self.slot_pattern[slot..end].to_vec(),
+            regimes: self.regimes.clone(),
+            regime_of: self.regime_of[slot..end].to_vec(),
+            loss: self.loss.as_ref().map(|l| l[slot..end].to_vec()),
+            loss_planning: self.loss_planning,
+            load_steps: Vec::new(),
+        }
     }
 
     /// Horizon `K`.
@@ -161,22 +304,30 @@ impl Problem {
         out: &mut [f64],
     ) -> f64 {
         let nn = self.n() * self.n();
+        let (q, rows) = (self.q_at(slot), self.rows_at(slot));
         if self.objective.needs_true_error() {
+            // Validation keeps packet loss away from this objective: P̃ under
+            // random arrivals is not a function of the schedule alone.
             let (p, pt) = out.split_at_mut(nn);
-            ws.predict(&self.model.a, &self.model.q, &p_prev[..nn], p);
-            ws.predict(&self.model.a, &self.model.q, &p_prev[nn..2 * nn], pt);
+            ws.predict(&self.model.a, q, &p_prev[..nn], p);
+            ws.predict(&self.model.a, q, &p_prev[nn..2 * nn], pt);
             let mut gain = vec![0.0; self.n()];
             for &i in sel {
-                for row in self.rows.of(i) {
+                for row in rows.of(i) {
                     ws.update_row(row, p, Some(&mut gain));
                     ws.update_row_with_gain(row, &gain, pt);
                 }
             }
         } else {
-            ws.predict(&self.model.a, &self.model.q, p_prev, out);
+            ws.predict(&self.model.a, q, p_prev, out);
             for &i in sel {
-                for row in self.rows.of(i) {
-                    ws.update_row(row, out, None);
+                let arrive = self.delivery(slot, i);
+                for row in rows.of(i) {
+                    if arrive == 1.0 {
+                        ws.update_row(row, out, None);
+                    } else {
+                        ws.update_row_expected(row, arrive, out);
+                    }
                 }
             }
         }

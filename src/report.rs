@@ -99,6 +99,7 @@ pub fn run_json(
     o.insert("seed".into(), json!(seed));
     o.insert("mean_cost".into(), json!(s.mc.mean.mean));
     o.insert("cost_ci95".into(), ci(&s.mc.mean));
+    o.insert("cost_quantiles".into(), cost_quantiles(&s.mc.costs));
     o.insert("expected_cost".into(), json!(s.expected_cost));
     o.insert("simulation_seconds".into(), timing.secs(s.mc_seconds));
     o.insert(
@@ -109,6 +110,23 @@ pub fn run_json(
         o.insert("seconds".into(), json!(s.planned.seconds + s.mc_seconds));
     }
     o
+}
+
+/// The distribution of `J` over the runs: 5, 25, 50, 75 and 95 % quantiles
+/// (what a lossy channel spreads, beyond the mean).
+fn cost_quantiles(costs: &[f64]) -> Value {
+    let mut xs = costs.to_vec();
+    let mut o = Map::new();
+    for (key, q) in [
+        ("p05", 0.05),
+        ("p25", 0.25),
+        ("p50", 0.5),
+        ("p75", 0.75),
+        ("p95", 0.95),
+    ] {
+        o.insert(key.into(), json!(crate::stats::quantile(&mut xs, q)));
+    }
+    Value::Object(o)
 }
 
 /// The `compare --format json` array.
@@ -208,10 +226,13 @@ pub fn compare_table(
         line.extend([
             format!("{:.2}", m.mean),
             format!("[{:.2}, {:.2}]", m.lo, m.hi),
-            format!("{:.2}", r.sim.expected_cost),
+            r.sim
+                .expected_cost
+                .map_or("n/a (loss)".into(), |c| format!("{c:.2}")),
             format!("{:+.2} %", g.mean),
             format!("[{:+.2}, {:+.2}]", g.lo, g.hi),
-            format!("{:+.2} %", r.exact_gain_vs_baseline),
+            r.exact_gain_vs_baseline
+                .map_or("n/a".into(), |g| format!("{g:+.2} %")),
             p.schedule
                 .allocation(problem.n_sensors())
                 .iter()
@@ -273,11 +294,11 @@ pub fn compare_csv(
             m.mean,
             m.lo,
             m.hi,
-            r.sim.expected_cost,
+            opt(r.sim.expected_cost),
             g.mean,
             g.lo,
             g.hi,
-            r.exact_gain_vs_baseline,
+            opt(r.exact_gain_vs_baseline),
             runs,
             seed,
             p.schedule
@@ -317,13 +338,21 @@ pub fn check_json(s: &Scenario) -> Value {
         "runs": s.runs,
         "seed": s.seed,
         "spectral_radius_A": spectral_radius(&m.a),
+        "events": s.timeline.descriptions,
+        "loss_planning": s.timeline.loss_planning.label(),
     })
 }
 
 /// The `check` summary as text.
 pub fn check_text(s: &Scenario) -> String {
     let m = &s.model;
-    format!(
+    let events: String = s
+        .timeline
+        .descriptions
+        .iter()
+        .map(|d| format!("  event: {d}\n"))
+        .collect();
+    let head = format!(
         "{}: valid scenario '{}'\n  state n = {}, inputs m = {}, sensors N = {} ({}), horizon K = {}\n  \
          spectral radius of A = {:.4}\n  objective {}, {} sensor(s) per slot, window d = {}, \
          round-robin order {}\n  compare: {} (baseline {}), {} runs, seed {}\n",
@@ -347,7 +376,8 @@ pub fn check_text(s: &Scenario) -> String {
         s.baseline,
         s.runs,
         s.seed
-    )
+    );
+    head + &events
 }
 
 fn spectral_radius(a: &nalgebra::DMatrix<f64>) -> f64 {

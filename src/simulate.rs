@@ -14,6 +14,7 @@
 use crate::kalman::CovWorkspace;
 use crate::lqr::FiniteLqr;
 use crate::problem::{Problem, Selection};
+use crate::schedule::{Online, ScheduleError, Scheduler};
 use crate::stats;
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -53,11 +54,11 @@ impl FilterPlan {
         let mut next = vec![0.0; n * n];
         let mut updates = Vec::with_capacity(slots.len());
         let mut covariances = Vec::with_capacity(slots.len());
-        for sel in slots {
-            ws.predict(&problem.model.a, &problem.model.q, &p, &mut next);
+        for (k, sel) in slots.iter().enumerate() {
+            ws.predict(&problem.model.a, problem.q_at(k), &p, &mut next);
             let mut slot = Vec::new();
             for &i in sel {
-                for (r, row) in problem.rows.of(i).enumerate() {
+                for (r, row) in problem.rows_at(k).of(i).enumerate() {
                     let mut k = vec![0.0; n];
                     ws.update_row(row, &mut next, Some(&mut k));
                     slot.push((i, r, k));
@@ -111,20 +112,23 @@ pub struct McResult {
     pub bands: Option<Bands>,
 }
 
-/// Noise shaping shared by all runs: `Q^{1/2}` (eigen square root, so a
-/// singular `Q` is fine) and the sensors' row counts.
+/// Noise shaping shared by all runs: `Q^{1/2}` per noise regime (eigen
+/// square root, so a singular `Q` is fine) and the sensors' row counts.
 struct Noise {
-    q_half: DMatrix<f64>,
+    q_half: Vec<DMatrix<f64>>,
     total_rows: usize,
     row_offset: Vec<usize>,
 }
 
 impl Noise {
     fn new(problem: &Problem) -> Noise {
-        let q = &problem.model.q;
-        let eig = q.clone().symmetric_eigen();
-        let sqrt_vals = eig.eigenvalues.map(|v| v.max(0.0).sqrt());
-        let q_half = &eig.eigenvectors * DMatrix::from_diagonal(&sqrt_vals);
+        let q_half = (0..problem.regime_count())
+            .map(|r| {
+                let eig = problem.regime_q(r).clone().symmetric_eigen();
+                let sqrt_vals = eig.eigenvalues.map(|v| v.max(0.0).sqrt());
+                &eig.eigenvectors * DMatrix::from_diagonal(&sqrt_vals)
+            })
+            .collect();
         let mut row_offset = Vec::with_capacity(problem.n_sensors());
         let mut total_rows = 0;
         for i in 0..problem.n_sensors() {
@@ -139,6 +143,23 @@ impl Noise {
     }
 }
 
+/// Salt of the packet-loss stream: arrivals are drawn from their own ChaCha8
+/// stream per run, so the process and measurement noise of a run are the
+/// same whatever the loss probabilities (and `p = 0` changes nothing).
+const LOSS_SALT: u64 = 0x6c6f_7373_2d73_616c;
+
+/// How the filter's gains are obtained during an episode.
+enum Gains<'a> {
+    /// Fixed schedule, every report arrives: precomputed once.
+    Planned(&'a FilterPlan),
+    /// Reports may be lost: the covariance is propagated per run; with a
+    /// re-planner, the selection is re-planned from it at every slot.
+    Online {
+        slots: &'a [Selection],
+        replan: Option<(&'a dyn Scheduler, usize)>,
+    },
+}
+
 /// Simulates `cfg.runs` closed-loop episodes of one schedule.
 pub fn monte_carlo(
     problem: &Problem,
@@ -146,14 +167,62 @@ pub fn monte_carlo(
     slots: &[Selection],
     cfg: &SimConfig,
 ) -> McResult {
-    let plan = FilterPlan::new(problem, slots);
+    run_all(problem, lqr, slots, cfg, None)
+}
+
+/// Like [`monte_carlo`], but when reports can be lost the strategy re-plans
+/// at every slot from the realised covariance (`loss_planning =
+/// "realised"`): `planner` must be a receding-horizon strategy
+/// ([`Online::LookAhead`]); a state-free one uses `slots` unchanged.
+pub fn monte_carlo_replanned(
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    slots: &[Selection],
+    cfg: &SimConfig,
+    planner: &dyn Scheduler,
+) -> Result<McResult, ScheduleError> {
+    match planner.online() {
+        Online::StateFree => Ok(run_all(problem, lqr, slots, cfg, None)),
+        Online::LookAhead(d) => {
+            // Every later tail is this one's size or shorter with the same
+            // choices, so if the first re-plan is within the strategy's
+            // limits, all are.
+            let first = problem.tail(0, problem.model.p0.as_slice(), d);
+            planner.schedule(&first)?;
+            Ok(run_all(problem, lqr, slots, cfg, Some((planner, d))))
+        }
+        Online::Unsupported => Err(ScheduleError::Failed(format!(
+            "{} cannot plan on the realised covariance (it would re-solve the whole tail at \
+             every slot of every run); use loss_planning = \"expected\" or a receding-horizon \
+             strategy (greedy, sliding-dN)",
+            planner.label()
+        ))),
+    }
+}
+
+fn run_all(
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    slots: &[Selection],
+    cfg: &SimConfig,
+    replan: Option<(&dyn Scheduler, usize)>,
+) -> McResult {
+    let plan;
+    let gains = if problem.has_loss() {
+        Gains::Online { slots, replan }
+    } else {
+        // Without loss the realised covariance is the planned one, so a
+        // re-planner would only repeat its own plan.
+        plan = FilterPlan::new(problem, slots);
+        Gains::Planned(&plan)
+    };
     let noise = Noise::new(problem);
     let record = cfg.keep_bands;
     let outcomes: Vec<(f64, Option<Episode>)> = (0..cfg.runs)
         .into_par_iter()
         .map(|r| {
             let keep = record || (cfg.keep_example && r == 0);
-            episode(problem, lqr, &plan, &noise, cfg.seed, r as u64, keep)
+            episode(problem, lqr, &gains, &noise, cfg.seed, r as u64, keep)
         })
         .collect();
     let costs: Vec<f64> = outcomes.iter().map(|o| o.0).collect();
@@ -218,7 +287,7 @@ fn bands_of(eps: &[&Episode], horizon: usize, n: usize) -> Bands {
 fn episode(
     problem: &Problem,
     lqr: &FiniteLqr,
-    plan: &FilterPlan,
+    gains: &Gains,
     noise: &Noise,
     seed: u64,
     run: u64,
@@ -235,6 +304,22 @@ fn episode(
     let mut v = vec![0.0; noise.total_rows];
     let mut tmp = vec![0.0; n];
     let mut cost = 0.0;
+    // Per-run filter state, only when reports can be lost.
+    let mut online = match gains {
+        Gains::Online { .. } => {
+            let mut loss_rng = ChaCha8Rng::seed_from_u64(seed ^ LOSS_SALT);
+            loss_rng.set_stream(run);
+            Some((
+                loss_rng,
+                CovWorkspace::new(n),
+                model.p0.as_slice().to_vec(),
+                vec![0.0; n * n],
+                vec![0.0; n],
+                vec![false; problem.n_sensors()],
+            ))
+        }
+        Gains::Planned(_) => None,
+    };
     let mut ep = keep.then(|| Episode {
         state: vec![x.clone()],
         estimate: vec![xh.clone()],
@@ -254,26 +339,72 @@ fn episode(
         for vi in v.iter_mut() {
             *vi = rng.sample(StandardNormal);
         }
-        // Δx_{k+1} = A Δx_k + B u_k + Q^{1/2} z.
+        // Δx_{k+1} = A Δx_k + B u_k + Q_k^{1/2} z (+ a load step the centre
+        // is not told about).
+        let q_half = &noise.q_half[problem.regime_at(k)];
         crate::kalman::predict_mean(&model.a, &model.b, &x, &u, &mut tmp);
         for i in 0..n {
-            x[i] = tmp[i] + (0..n).map(|c| noise.q_half[(i, c)] * z[c]).sum::<f64>();
+            x[i] = tmp[i] + (0..n).map(|c| q_half[(i, c)] * z[c]).sum::<f64>();
+        }
+        for step in problem.load_steps().iter().filter(|s| s.slot == k) {
+            for (xi, di) in x.iter_mut().zip(step.delta.iter()) {
+                *xi += di;
+            }
         }
         crate::kalman::predict_mean(&model.a, &model.b, &xh, &u, &mut tmp);
         xh.copy_from_slice(&tmp);
-        // Whitened measurements ỹ = H̃ x + ṽ, processed row by row with the
-        // precomputed gains (Eq. measUpdate).
-        for (sensor, row, gain) in &plan.updates[k] {
-            let h: &[f64] = problem
-                .rows
-                .of(*sensor)
-                .nth(*row)
-                .expect("plan rows come from the same sensor rows");
-            let y = dot(h, &x) + v[noise.row_offset[*sensor] + row];
-            let innov = y - dot(h, &xh);
+        // Whitened measurements ỹ = H̃ x + ṽ, processed row by row
+        // (Eq. measUpdate).
+        let rows = problem.rows_at(k);
+        let apply = |sensor: usize, row: usize, gain: &[f64], xh: &mut [f64]| {
+            let h: &[f64] = rows
+                .of(sensor)
+                .nth(row)
+                .expect("gains come from the same sensor rows");
+            let y = dot(h, &x) + v[noise.row_offset[sensor] + row];
+            let innov = y - dot(h, xh);
             for (xi, gi) in xh.iter_mut().zip(gain) {
                 *xi += gi * innov;
             }
+        };
+        match (gains, online.as_mut()) {
+            (Gains::Planned(plan), _) => {
+                for (sensor, row, gain) in &plan.updates[k] {
+                    apply(*sensor, *row, gain, &mut xh);
+                }
+            }
+            (Gains::Online { slots, replan }, Some((loss_rng, ws, p, next, gain, lost))) => {
+                // Arrivals of every sensor, reporting or not (paired draws).
+                for (i, li) in lost.iter_mut().enumerate() {
+                    let draw: f64 = loss_rng.random();
+                    *li = draw >= problem.delivery(k, i);
+                }
+                let chosen;
+                let sel: &[usize] = match replan {
+                    Some((planner, d)) => {
+                        let tail = problem.tail(k, p, *d);
+                        chosen = planner
+                            .schedule(&tail)
+                            .expect("the first tail was planned before the runs")
+                            .slots
+                            .swap_remove(0);
+                        &chosen
+                    }
+                    None => &slots[k],
+                };
+                ws.predict(&model.a, problem.q_at(k), p, next);
+                for &i in sel {
+                    if lost[i] {
+                        continue;
+                    }
+                    for (r, h) in rows.of(i).enumerate() {
+                        ws.update_row(h, next, Some(gain));
+                        apply(i, r, gain, &mut xh);
+                    }
+                }
+                std::mem::swap(p, next);
+            }
+            (Gains::Online { .. }, None) => unreachable!("online state is built with the gains"),
         }
         cost += quad(&model.d, &x);
         if let Some(e) = ep.as_mut() {

@@ -11,6 +11,10 @@ use crate::problem::Problem;
 pub struct Greedy;
 
 impl Scheduler for Greedy {
+    fn online(&self) -> super::Online {
+        super::Online::LookAhead(1)
+    }
+
     fn label(&self) -> String {
         "greedy".into()
     }

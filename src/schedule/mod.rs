@@ -75,6 +75,26 @@ pub trait Scheduler: Send + Sync {
     fn label(&self) -> String;
     /// Plans the whole horizon.
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError>;
+    /// How the strategy re-plans from a realised covariance (packet loss
+    /// with `loss_planning = "realised"`); by default it cannot.
+    fn online(&self) -> Online {
+        Online::Unsupported
+    }
+}
+
+/// A strategy's behaviour when the covariance it planned on is replaced by
+/// the realised one at every slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Online {
+    /// The schedule does not depend on the covariance (round-robin): plan once.
+    StateFree,
+    /// A receding-horizon strategy: at each slot it plans this many slots
+    /// ahead from the current covariance and commits the first selection —
+    /// exactly what it does offline, so re-planning costs one window a slot.
+    LookAhead(usize),
+    /// Re-planning would mean re-solving the whole tail every slot of every
+    /// run (branch and bound, the relaxation): refused.
+    Unsupported,
 }
 
 /// Options the CLI and scenarios pass to strategies.

@@ -11,6 +11,10 @@ use crate::problem::Problem;
 pub struct RoundRobin;
 
 impl Scheduler for RoundRobin {
+    fn online(&self) -> super::Online {
+        super::Online::StateFree
+    }
+
     fn label(&self) -> String {
         "round-robin".into()
     }

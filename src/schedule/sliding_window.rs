@@ -54,6 +54,10 @@ struct Level {
 }
 
 impl Scheduler for SlidingWindow {
+    fn online(&self) -> super::Online {
+        super::Online::LookAhead(self.window)
+    }
+
     fn label(&self) -> String {
         format!("sliding-d{}", self.window)
     }
