@@ -147,24 +147,42 @@ pub fn monte_carlo(
     cfg: &SimConfig,
 ) -> McResult {
     let plan = FilterPlan::new(problem, slots);
-    let noise = Noise::new(problem);
+    let cl = ClosedLoop::new(problem, lqr, &plan);
     let record = cfg.keep_bands;
-    let outcomes: Vec<(f64, Option<Episode>)> = (0..cfg.runs)
-        .into_par_iter()
-        .map(|r| {
-            let keep = record || (cfg.keep_example && r == 0);
-            episode(problem, lqr, &plan, &noise, cfg.seed, r as u64, keep)
-        })
-        .collect();
-    let costs: Vec<f64> = outcomes.iter().map(|o| o.0).collect();
+    // One workspace per rayon job (map_init), so the episode loop never
+    // allocates; every run depends only on (seed, run), and collect keeps
+    // run order, so any thread count gives the same numbers.
+    let (costs, episodes): (Vec<f64>, Vec<Episode>) = if record {
+        let outcomes: Vec<Episode> = (0..cfg.runs)
+            .into_par_iter()
+            .map_init(
+                || cl.workspace(),
+                |ws, r| cl.episode(ws, cfg.seed, r as u64),
+            )
+            .collect();
+        let costs = outcomes
+            .iter()
+            .map(|e| e.cumulative_cost.last().copied().unwrap_or(0.0))
+            .collect();
+        (costs, outcomes)
+    } else {
+        let costs = (0..cfg.runs)
+            .into_par_iter()
+            .map_init(|| cl.workspace(), |ws, r| cl.cost(ws, cfg.seed, r as u64))
+            .collect();
+        // The example is run 0 again through the same kernel: same numbers.
+        let example = (cfg.keep_example && cfg.runs > 0)
+            .then(|| cl.episode(&mut cl.workspace(), cfg.seed, 0));
+        (costs, example.into_iter().collect())
+    };
     let mean = stats::mean_ci(&costs);
     let example = if cfg.keep_example {
-        outcomes.first().and_then(|o| o.1.clone())
+        episodes.first().cloned()
     } else {
         None
     };
     let bands = if record {
-        let eps: Vec<&Episode> = outcomes.iter().filter_map(|o| o.1.as_ref()).collect();
+        let eps: Vec<&Episode> = episodes.iter().collect();
         Some(bands_of(&eps, problem.horizon(), problem.n()))
     } else {
         None
@@ -214,92 +232,252 @@ fn bands_of(eps: &[&Episode], horizon: usize, n: usize) -> Bands {
     }
 }
 
-/// One episode; returns its cost `J` and, when `keep`, the trajectory.
-fn episode(
-    problem: &Problem,
-    lqr: &FiniteLqr,
-    plan: &FilterPlan,
-    noise: &Noise,
-    seed: u64,
-    run: u64,
-    keep: bool,
-) -> (f64, Option<Episode>) {
-    let model = &problem.model;
-    let (n, m) = (model.n(), model.m());
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(run);
-    let mut x = model.x0.as_slice().to_vec();
-    let mut xh = model.x0_hat.as_slice().to_vec();
-    let mut u = vec![0.0; m];
-    let mut z = vec![0.0; n];
-    let mut v = vec![0.0; noise.total_rows];
-    let mut tmp = vec![0.0; n];
-    let mut cost = 0.0;
-    let mut ep = keep.then(|| Episode {
-        state: vec![x.clone()],
-        estimate: vec![xh.clone()],
-        ..Episode::default()
-    });
-    for k in 0..problem.horizon() {
-        // u_k = −L_k x̂_k (Eq. ctrlInput), cost uᵀEu.
-        let l = &lqr.l[k];
-        for (j, uj) in u.iter_mut().enumerate() {
-            *uj = -(0..n).map(|c| l[(j, c)] * xh[c]).sum::<f64>();
-        }
-        cost += quad(&model.e, &u);
-        // Common random numbers: always the same draws in the same order.
-        for zi in z.iter_mut() {
-            *zi = rng.sample(StandardNormal);
-        }
-        for vi in v.iter_mut() {
-            *vi = rng.sample(StandardNormal);
-        }
-        // Δx_{k+1} = A Δx_k + B u_k + Q^{1/2} z.
-        crate::kalman::predict_mean(&model.a, &model.b, &x, &u, &mut tmp);
-        for i in 0..n {
-            x[i] = tmp[i] + (0..n).map(|c| noise.q_half[(i, c)] * z[c]).sum::<f64>();
-        }
-        crate::kalman::predict_mean(&model.a, &model.b, &xh, &u, &mut tmp);
-        xh.copy_from_slice(&tmp);
-        // Whitened measurements ỹ = H̃ x + ṽ, processed row by row with the
-        // precomputed gains (Eq. measUpdate).
-        for (sensor, row, gain) in &plan.updates[k] {
-            let h: &[f64] = problem
-                .rows
-                .of(*sensor)
-                .nth(*row)
-                .expect("plan rows come from the same sensor rows");
-            let y = dot(h, &x) + v[noise.row_offset[*sensor] + row];
-            let innov = y - dot(h, &xh);
-            for (xi, gi) in xh.iter_mut().zip(gain) {
-                *xi += gi * innov;
-            }
-        }
-        cost += quad(&model.d, &x);
-        if let Some(e) = ep.as_mut() {
-            e.state.push(x.clone());
-            e.estimate.push(xh.clone());
-            e.control.push(u.clone());
-            e.cumulative_cost.push(cost);
-        }
-    }
-    (cost, ep)
+/// The closed loop of one schedule, flattened for the episode kernel: every
+/// matrix the per-slot loop reads as a contiguous slice in the order it is
+/// read, and the schedule's precomputed filter gains, shared by all episodes.
+#[derive(Clone, Debug)]
+pub struct ClosedLoop {
+    n: usize,
+    m: usize,
+    horizon: usize,
+    /// `A`, `B`, `Q^{1/2}` row-major (the loops run over a row).
+    a: Vec<f64>,
+    b: Vec<f64>,
+    q_half: Vec<f64>,
+    /// `D`, `E` column-major (as [`quad`] reads them).
+    d: Vec<f64>,
+    e: Vec<f64>,
+    /// `L_k` row-major, `k = 0..K−1`, `m·n` each.
+    l: Vec<f64>,
+    /// Updates of slot `k` are `upd_start[k]..upd_start[k+1]`; update `u`
+    /// has whitened row `upd_h[u·n..]`, gain `upd_gain[u·n..]` and noise draw
+    /// `upd_noise[u]` of the slot's `total_rows` draws.
+    upd_start: Vec<usize>,
+    upd_h: Vec<f64>,
+    upd_gain: Vec<f64>,
+    upd_noise: Vec<usize>,
+    total_rows: usize,
+    x0: Vec<f64>,
+    x0_hat: Vec<f64>,
 }
 
-#[inline]
+/// Per-thread scratch of [`ClosedLoop`]: the episode's vectors, allocated
+/// once and reused by every episode run with it.
+#[derive(Clone, Debug)]
+pub struct EpisodeWorkspace {
+    x: Vec<f64>,
+    xh: Vec<f64>,
+    u: Vec<f64>,
+    z: Vec<f64>,
+    v: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
+    m.transpose().as_slice().to_vec()
+}
+
+impl ClosedLoop {
+    /// Flattens the model, the LQR gains and the filter plan of one schedule.
+    pub fn new(problem: &Problem, lqr: &FiniteLqr, plan: &FilterPlan) -> ClosedLoop {
+        let model = &problem.model;
+        let (n, m) = (model.n(), model.m());
+        let noise = Noise::new(problem);
+        let horizon = problem.horizon();
+        let mut upd_start = Vec::with_capacity(horizon + 1);
+        let (mut upd_h, mut upd_gain, mut upd_noise) = (Vec::new(), Vec::new(), Vec::new());
+        upd_start.push(0);
+        for slot in plan.updates.iter().take(horizon) {
+            for (sensor, row, gain) in slot {
+                let h = problem
+                    .rows
+                    .of(*sensor)
+                    .nth(*row)
+                    .expect("plan rows come from the same sensor rows");
+                upd_h.extend_from_slice(h);
+                upd_gain.extend_from_slice(gain);
+                upd_noise.push(noise.row_offset[*sensor] + row);
+            }
+            upd_start.push(upd_noise.len());
+        }
+        ClosedLoop {
+            n,
+            m,
+            horizon,
+            a: row_major(&model.a),
+            b: row_major(&model.b),
+            q_half: row_major(&noise.q_half),
+            d: model.d.as_slice().to_vec(),
+            e: model.e.as_slice().to_vec(),
+            l: lqr.l.iter().take(horizon).flat_map(row_major).collect(),
+            upd_start,
+            upd_h,
+            upd_gain,
+            upd_noise,
+            total_rows: noise.total_rows,
+            x0: model.x0.as_slice().to_vec(),
+            x0_hat: model.x0_hat.as_slice().to_vec(),
+        }
+    }
+
+    /// A fresh scratch for [`ClosedLoop::cost`] and [`ClosedLoop::episode`].
+    pub fn workspace(&self) -> EpisodeWorkspace {
+        EpisodeWorkspace {
+            x: vec![0.0; self.n],
+            xh: vec![0.0; self.n],
+            u: vec![0.0; self.m],
+            z: vec![0.0; self.n],
+            v: vec![0.0; self.total_rows],
+            tmp: vec![0.0; self.n],
+        }
+    }
+
+    /// Cost `J` of run `run`; allocates nothing.
+    pub fn cost(&self, ws: &mut EpisodeWorkspace, seed: u64, run: u64) -> f64 {
+        self.dispatch(ws, seed, run, |_, _| {})
+    }
+
+    /// Run `run` with its whole trajectory (same numbers as [`ClosedLoop::cost`]).
+    pub fn episode(&self, ws: &mut EpisodeWorkspace, seed: u64, run: u64) -> Episode {
+        let mut ep = Episode {
+            state: vec![self.x0.clone()],
+            estimate: vec![self.x0_hat.clone()],
+            ..Episode::default()
+        };
+        self.dispatch(ws, seed, run, |ws, cost| {
+            ep.state.push(ws.x.clone());
+            ep.estimate.push(ws.xh.clone());
+            ep.control.push(ws.u.clone());
+            ep.cumulative_cost.push(cost);
+        });
+        ep
+    }
+
+    /// Picks a kernel with the dimensions fixed at compile time for small
+    /// systems (the loops then unroll and lose their bounds checks); the
+    /// arithmetic, and so every result, is the same in all of them.
+    fn dispatch<O: FnMut(&EpisodeWorkspace, f64)>(
+        &self,
+        ws: &mut EpisodeWorkspace,
+        seed: u64,
+        run: u64,
+        observe: O,
+    ) -> f64 {
+        macro_rules! fixed {
+            ($($n:literal),*) => {
+                match (self.n, self.m) {
+                    $(($n, $n) => self.run::<$n, $n, O>(ws, seed, run, observe),)*
+                    $(($n, _) => self.run::<$n, 0, O>(ws, seed, run, observe),)*
+                    _ => self.run::<0, 0, O>(ws, seed, run, observe),
+                }
+            };
+        }
+        fixed!(1, 2, 3, 4, 5, 6)
+    }
+
+    /// The episode loop; `N`, `M` are the state and input dimensions, or 0
+    /// for "read them at run time". `observe` sees the state after each slot.
+    #[inline(always)]
+    fn run<const N: usize, const M: usize, O: FnMut(&EpisodeWorkspace, f64)>(
+        &self,
+        ws: &mut EpisodeWorkspace,
+        seed: u64,
+        run: u64,
+        mut observe: O,
+    ) -> f64 {
+        let n = if N == 0 { self.n } else { N };
+        let m = if M == 0 { self.m } else { M };
+        debug_assert!(n == self.n && m == self.m);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(run);
+        ws.x.copy_from_slice(&self.x0);
+        ws.xh.copy_from_slice(&self.x0_hat);
+        let mut cost = 0.0;
+        for k in 0..self.horizon {
+            let EpisodeWorkspace {
+                x,
+                xh,
+                u,
+                z,
+                v,
+                tmp,
+            } = &mut *ws;
+            let (x, xh, u, z, tmp) = (
+                &mut x[..n],
+                &mut xh[..n],
+                &mut u[..m],
+                &mut z[..n],
+                &mut tmp[..n],
+            );
+            // u_k = −L_k x̂_k (Eq. ctrlInput), cost uᵀEu.
+            let l = &self.l[k * m * n..(k + 1) * m * n];
+            for (j, uj) in u.iter_mut().enumerate() {
+                *uj = -dot(&l[j * n..(j + 1) * n], xh);
+            }
+            cost += quad(&self.e[..m * m], u);
+            // Common random numbers: always the same draws in the same order.
+            for zi in z.iter_mut() {
+                *zi = rng.sample(StandardNormal);
+            }
+            for vi in v.iter_mut() {
+                *vi = rng.sample(StandardNormal);
+            }
+            // Δx_{k+1} = A Δx_k + B u_k + Q^{1/2} z.
+            affine(&self.a[..n * n], &self.b[..n * m], x, u, tmp);
+            for i in 0..n {
+                x[i] = tmp[i] + dot(&self.q_half[i * n..(i + 1) * n], z);
+            }
+            affine(&self.a[..n * n], &self.b[..n * m], xh, u, tmp);
+            xh.copy_from_slice(tmp);
+            // Whitened measurements ỹ = H̃ x + ṽ, processed row by row with the
+            // precomputed gains (Eq. measUpdate).
+            for up in self.upd_start[k]..self.upd_start[k + 1] {
+                let h = &self.upd_h[up * n..(up + 1) * n];
+                let gain = &self.upd_gain[up * n..(up + 1) * n];
+                let y = dot(h, x) + v[self.upd_noise[up]];
+                let innov = y - dot(h, xh);
+                for (xi, gi) in xh.iter_mut().zip(gain) {
+                    *xi += gi * innov;
+                }
+            }
+            cost += quad(&self.d[..n * n], x);
+            observe(ws, cost);
+        }
+        cost
+    }
+}
+
+/// `out = A x + B u` with `A`, `B` row-major (Eq. processUpdate); the same
+/// summation order as [`crate::kalman::predict_mean`].
+#[inline(always)]
+fn affine(a: &[f64], b: &[f64], x: &[f64], u: &[f64], out: &mut [f64]) {
+    let (n, m) = (x.len(), u.len());
+    for (i, o) in out.iter_mut().enumerate() {
+        let mut v = 0.0;
+        for j in 0..n {
+            v += a[i * n + j] * x[j];
+        }
+        for j in 0..m {
+            v += b[i * m + j] * u[j];
+        }
+        *o = v;
+    }
+}
+
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// `xᵀ W x`.
-#[inline]
-fn quad(w: &DMatrix<f64>, x: &[f64]) -> f64 {
+/// `xᵀ W x`, `W` column-major.
+#[inline(always)]
+fn quad(w: &[f64], x: &[f64]) -> f64 {
     let n = x.len();
     let mut s = 0.0;
     for c in 0..n {
         let mut col = 0.0;
         for r in 0..n {
-            col += w[(r, c)] * x[r];
+            col += w[c * n + r] * x[r];
         }
         s += col * x[c];
     }

@@ -256,3 +256,132 @@ fn brute_force_refuses_large_trees_with_the_numbers() {
         "{msg}"
     );
 }
+
+/// The closed loop written the plain way, straight from the paper's equations
+/// with nalgebra indexing and fresh vectors every slot: the reference the
+/// flattened, fixed-size episode kernel of `simulate` must match bit for bit
+/// (same draws, same summation order).
+fn reference_episode(
+    problem: &Problem,
+    lqr: &lqr::FiniteLqr,
+    slots: &[Vec<usize>],
+    seed: u64,
+    run: u64,
+) -> (f64, Vec<Vec<f64>>) {
+    use rand::{Rng, SeedableRng};
+    let model = &problem.model;
+    let n = model.n();
+    let plan = gridpoll::simulate::FilterPlan::new(problem, slots);
+    let eig = model.q.clone().symmetric_eigen();
+    let q_half =
+        &eig.eigenvectors * DMatrix::from_diagonal(&eig.eigenvalues.map(|v| v.max(0.0).sqrt()));
+    let offsets: Vec<usize> = (0..problem.n_sensors())
+        .scan(0, |acc, i| {
+            let o = *acc;
+            *acc += problem.rows.dim(i);
+            Some(o)
+        })
+        .collect();
+    let total_rows: usize = (0..problem.n_sensors()).map(|i| problem.rows.dim(i)).sum();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(run);
+    let mut x: Vec<f64> = model.x0.iter().copied().collect();
+    let mut xh: Vec<f64> = model.x0_hat.iter().copied().collect();
+    let mut cost = 0.0;
+    let mut states = vec![x.clone()];
+    let quad = |w: &DMatrix<f64>, v: &[f64]| -> f64 {
+        let mut s = 0.0;
+        for c in 0..v.len() {
+            let mut col = 0.0;
+            for r in 0..v.len() {
+                col += w[(r, c)] * v[r];
+            }
+            s += col * v[c];
+        }
+        s
+    };
+    let affine = |x: &[f64], u: &[f64]| -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let mut v = 0.0;
+                for (j, xj) in x.iter().enumerate() {
+                    v += model.a[(i, j)] * xj;
+                }
+                for (j, uj) in u.iter().enumerate() {
+                    v += model.b[(i, j)] * uj;
+                }
+                v
+            })
+            .collect()
+    };
+    for k in 0..problem.horizon() {
+        let u: Vec<f64> = (0..model.m())
+            .map(|j| -(0..n).map(|c| lqr.l[k][(j, c)] * xh[c]).sum::<f64>())
+            .collect();
+        cost += quad(&model.e, &u);
+        let z: Vec<f64> = (0..n)
+            .map(|_| rng.sample(rand_distr::StandardNormal))
+            .collect();
+        let v: Vec<f64> = (0..total_rows)
+            .map(|_| rng.sample(rand_distr::StandardNormal))
+            .collect();
+        let ax = affine(&x, &u);
+        x = (0..n)
+            .map(|i| ax[i] + (0..n).map(|c| q_half[(i, c)] * z[c]).sum::<f64>())
+            .collect();
+        xh = affine(&xh, &u);
+        for (sensor, row, gain) in &plan.updates[k] {
+            let h: Vec<f64> = (0..n)
+                .map(|j| problem.model.sensors[*sensor].h_white[(*row, j)])
+                .collect();
+            let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
+            let y = dot(&h, &x) + v[offsets[*sensor] + row];
+            let innov = y - dot(&h, &xh);
+            for (xi, gi) in xh.iter_mut().zip(gain) {
+                *xi += gi * innov;
+            }
+        }
+        cost += quad(&model.d, &x);
+        states.push(x.clone());
+    }
+    (cost, states)
+}
+
+#[test]
+fn monte_carlo_kernel_matches_the_plain_closed_loop_bit_for_bit() {
+    // The paper (fixed-size n = m = 3 kernel), and random models with n ≠ m
+    // and n beyond the fixed sizes (run-time dimension kernel).
+    let s = paper();
+    let mut cases = vec![(s.problem().unwrap(), s.lqr().unwrap())];
+    for (seed, n) in [(11u64, 2usize), (12, 4), (13, 8)] {
+        let model = random_model(seed, n, 3, 9);
+        let l = lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, model.horizon)
+            .expect("lqr");
+        cases.push((
+            Problem::new(model, Objective::Trace, 1, vec![0, 1, 2], None).unwrap(),
+            l,
+        ));
+    }
+    for (problem, l) in &cases {
+        let slots = sched(problem, "round-robin", 1);
+        let cfg = SimConfig {
+            runs: 40,
+            seed: 5,
+            keep_example: true,
+            keep_bands: false,
+        };
+        let r = gridpoll::simulate::monte_carlo(problem, l, &slots, &cfg);
+        for run in [0usize, 1, 17, 39] {
+            let (c, states) = reference_episode(problem, l, &slots, 5, run as u64);
+            assert_eq!(
+                r.costs[run].to_bits(),
+                c.to_bits(),
+                "n = {} run {run}",
+                problem.n()
+            );
+            if run == 0 {
+                assert_eq!(r.example.as_ref().unwrap().state, states);
+            }
+        }
+    }
+}
