@@ -18,6 +18,9 @@ pub struct CovWorkspace {
     ap: DMatrix<f64>,
     ph: Vec<f64>,
     g: Vec<f64>,
+    /// The gain of the last [`CovWorkspace::update_row_pair`], kept here so
+    /// the true-error update needs no buffer of its own per call.
+    gain: Vec<f64>,
 }
 
 impl CovWorkspace {
@@ -28,6 +31,7 @@ impl CovWorkspace {
             ap: DMatrix::zeros(n, n),
             ph: vec![0.0; n],
             g: vec![0.0; n],
+            gain: vec![0.0; n],
         }
     }
 
@@ -116,6 +120,19 @@ impl CovWorkspace {
             }
         }
         symmetrise(p, n);
+    }
+
+    /// One whitened row applied to the filter's covariance `p` (optimal gain,
+    /// [`CovWorkspace::update_row`]) and, with that same gain, to the true
+    /// error moment `pt` ([`CovWorkspace::update_row_with_gain`]); the gain
+    /// lives in the workspace, so this allocates nothing.
+    pub fn update_row_pair(&mut self, h: &[f64], p: &mut [f64], pt: &mut [f64]) {
+        // Taking the buffer out (an empty Vec does not allocate) lets the two
+        // updates borrow the rest of the workspace mutably.
+        let mut gain = std::mem::take(&mut self.gain);
+        self.update_row(h, p, Some(&mut gain));
+        self.update_row_with_gain(h, &gain, pt);
+        self.gain = gain;
     }
 
     /// Updates `p` in place with every whitened row of `h_white` (`m × n`).

@@ -165,11 +165,9 @@ impl Problem {
             let (p, pt) = out.split_at_mut(nn);
             ws.predict(&self.model.a, &self.model.q, &p_prev[..nn], p);
             ws.predict(&self.model.a, &self.model.q, &p_prev[nn..2 * nn], pt);
-            let mut gain = vec![0.0; self.n()];
             for &i in sel {
                 for row in self.rows.of(i) {
-                    ws.update_row(row, p, Some(&mut gain));
-                    ws.update_row_with_gain(row, &gain, pt);
+                    ws.update_row_pair(row, p, pt);
                 }
             }
         } else {
