@@ -9,7 +9,8 @@ use gridpoll::kalman::CovWorkspace;
 use gridpoll::lqr;
 use gridpoll::model::{Model, Objective, Sensor};
 use gridpoll::problem::Problem;
-use gridpoll::schedule::{self, SchedulerOptions};
+use gridpoll::schedule::sliding_window::SlidingWindow;
+use gridpoll::schedule::{self, Scheduler, SchedulerOptions};
 use gridpoll::simulate::SimConfig;
 use nalgebra::{DMatrix, DVector};
 
@@ -145,15 +146,114 @@ fn brute_force_is_the_true_minimum_over_an_independent_enumeration() {
 fn sliding_window_reuses_the_previous_window() {
     // First window builds Σ_{j≤d} N^j nodes, every full slide only N^d new
     // leaves, the last d−1 slides none.
+    // (The plain search; pruning only ever evaluates fewer.)
     let problem = random_problem(3, 3, 3, 12);
-    let s = schedule::from_name("sliding-d4", &opts(4))
+    let plain = SlidingWindow::new(4, u64::MAX)
         .unwrap()
+        .plain()
         .schedule(&problem)
         .unwrap();
-    let evals = s.info["covariance_evaluations"].as_u64().unwrap();
+    let evals = plain.info["covariance_evaluations"].as_u64().unwrap();
     let first: u64 = (1..=4).map(|j| 3u64.pow(j)).sum();
     let slides = 12 - 4; // windows t = 1..8 that still see d slots ahead
     assert_eq!(evals, first + slides as u64 * 81);
+    let pruned = SlidingWindow::new(4, u64::MAX)
+        .unwrap()
+        .schedule(&problem)
+        .unwrap();
+    assert!(pruned.info["covariance_evaluations"].as_u64().unwrap() <= evals);
+}
+
+/// Pruned and plain sliding windows must agree exactly: the same selections
+/// and the same cost bit for bit.
+fn assert_pruning_is_exact(problem: &Problem, d: usize, what: &str) -> (u64, u64) {
+    let plain = SlidingWindow::new(d, u64::MAX)
+        .unwrap()
+        .plain()
+        .schedule(problem)
+        .unwrap();
+    let pruned = SlidingWindow::new(d, u64::MAX)
+        .unwrap()
+        .schedule(problem)
+        .unwrap();
+    assert_eq!(pruned.slots, plain.slots, "{what}, d = {d}");
+    assert_eq!(
+        problem.cost_of(&pruned.slots).to_bits(),
+        problem.cost_of(&plain.slots).to_bits(),
+        "{what}, d = {d}"
+    );
+    let ev = |s: &schedule::Schedule| s.info["covariance_evaluations"].as_u64().unwrap();
+    assert!(ev(&pruned) <= ev(&plain), "{what}, d = {d}");
+    (ev(&pruned), ev(&plain))
+}
+
+#[test]
+fn pruned_sliding_window_equals_the_plain_search_on_random_problems() {
+    let mut cut_somewhere = false;
+    for seed in 0..24u64 {
+        let n = 2 + (seed % 3) as usize;
+        let sensors = 2 + (seed % 4) as usize;
+        let k = 9 + (seed % 5) as usize;
+        let p = random_problem(seed, n, sensors, k);
+        for d in [1usize, 2, 3, 5] {
+            let (pruned, plain) = assert_pruning_is_exact(&p, d, &format!("seed {seed}"));
+            cut_somewhere |= pruned < plain;
+        }
+    }
+    // Two sensors per slot, outages, a weighted and the lqg objective (zero
+    // bound only), and the decoupled problems full of near ties.
+    for seed in 0..6u64 {
+        let k = 10;
+        let avail: Vec<Vec<bool>> = (0..k)
+            .map(|t| {
+                (0..4)
+                    .map(|i| !(t + i + seed as usize).is_multiple_of(5))
+                    .collect()
+            })
+            .collect();
+        let p = common::random_problem_with(seed, 3, 4, k, Objective::Trace, 2, Some(avail));
+        assert_pruning_is_exact(&p, 3, &format!("s = 2, outages, seed {seed}"));
+        let w = common::random_psd_of_rank(seed, 3, 2);
+        let p = common::random_problem_with(seed, 3, 3, k, Objective::Weighted(w), 1, None);
+        assert_pruning_is_exact(&p, 4, &format!("weighted rank 2, seed {seed}"));
+        let model = random_model(seed, 3, 3, k);
+        let l = lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k).unwrap();
+        let g = lqr::lqg_weights(&model, &l);
+        let p = Problem::new(model, Objective::Lqg(g), 1, vec![0, 1, 2], None).unwrap();
+        assert_pruning_is_exact(&p, 4, &format!("lqg, seed {seed}"));
+        let p = common::random_diagonal_problem(seed, 4, 12);
+        assert_pruning_is_exact(&p, 4, &format!("diagonal, seed {seed}"));
+    }
+    assert!(
+        cut_somewhere,
+        "pruning never cut a node: the test shows nothing"
+    );
+}
+
+#[test]
+fn pruned_sliding_window_keeps_the_lexicographic_tie_break() {
+    // Two identical sensors tie on every path; the plain search picks the
+    // lower sensor number, and so must the pruned one.
+    for seed in 0..6u64 {
+        let mut model = random_model(seed, 3, 3, 10);
+        model.sensors[2] = model.sensors[0].clone();
+        let p = Problem::new(model, Objective::Trace, 1, vec![0, 1, 2], None).unwrap();
+        assert_pruning_is_exact(&p, 4, &format!("duplicate sensor, seed {seed}"));
+        let s = SlidingWindow::new(4, u64::MAX)
+            .unwrap()
+            .schedule(&p)
+            .unwrap();
+        assert!(s.slots.iter().all(|sel| sel != &vec![2]), "{:?}", s.slots);
+    }
+}
+
+#[test]
+fn pruned_sliding_window_equals_the_plain_search_on_the_paper() {
+    let p = paper().problem().unwrap();
+    for d in [3usize, 5, 7] {
+        let (pruned, plain) = assert_pruning_is_exact(&p, d, "paper");
+        assert!(pruned < plain, "d = {d}: {pruned} vs {plain}");
+    }
 }
 
 #[test]

@@ -44,6 +44,25 @@ pub trait NodeBound: Send + Sync {
     fn remaining(&self, problem: &Problem, depth: usize, p: &[f64]) -> Option<f64>;
 }
 
+/// Whether every slot weight `W_k` (and `Γ_k` of the lqg objective) is
+/// positive semidefinite, up to a relative `1e-12` of its largest entry. Then
+/// every slot cost `trace(W_k P)` of a covariance is `≥ 0` — a partial path
+/// never costs more than its completions — and, except for the lqg objective
+/// (whose `P̃` is not monotone in `P`), the envelope bounds here are valid.
+pub fn weights_are_psd(problem: &Problem) -> bool {
+    use crate::model::Objective;
+    let psd = |w: &nalgebra::DMatrix<f64>| {
+        let sym = (w + w.transpose()) * 0.5;
+        let scale = sym.amax().max(f64::MIN_POSITIVE);
+        sym.symmetric_eigenvalues().min() >= -1e-12 * scale
+    };
+    match &problem.objective {
+        Objective::Trace => true,
+        Objective::Weighted(w) => psd(w),
+        Objective::PerSlot(ws) | Objective::Lqg(ws) => ws.iter().all(psd),
+    }
+}
+
 /// Sensors available at each slot, as the selection "every available sensor".
 pub fn all_available(problem: &Problem) -> Vec<Vec<usize>> {
     (0..problem.horizon())
