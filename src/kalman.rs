@@ -8,6 +8,14 @@
 //! whitened sensor rows (unit noise, see [`crate::model::Sensor`]); it keeps `P`
 //! positive semidefinite for any rounding of `k`, and the result is symmetrised
 //! so `P` stays exactly symmetric over long horizons.
+//!
+//! For `n ≤ 5` the kernels run with `n` a compile-time constant (chosen at run
+//! time from the workspace's `n`), so the loops unroll and lose their bounds
+//! checks. They perform the same operations in the same order as the
+//! run-time dimension ones — including nalgebra's own order for `A P`, which
+//! for `n ≤ 5` is a column-by-column `axpy` — so every covariance, and every
+//! schedule, is bit for bit the same (tested against
+//! [`CovWorkspace::with_generic_kernels`]).
 
 use nalgebra::{DMatrix, DMatrixView};
 
@@ -21,6 +29,26 @@ pub struct CovWorkspace {
     /// The gain of the last [`CovWorkspace::update_row_pair`], kept here so
     /// the true-error update needs no buffer of its own per call.
     gain: Vec<f64>,
+    /// Use the compile-time dimension kernels when `n` has one.
+    fixed: bool,
+}
+
+/// Largest `n` with compile-time dimension kernels. Up to 5 nalgebra's
+/// `gemm` multiplies column by column, which the fixed-size `A P` mirrors.
+const FIXED_MAX: usize = 5;
+
+/// Calls `$f::<N>($args)` with `N = $n` when `$n ≤ FIXED_MAX`, else `$f::<0>`.
+macro_rules! by_dim {
+    ($n:expr, $f:ident ( $($arg:expr),* )) => {
+        match $n {
+            1 => $f::<1>($($arg),*),
+            2 => $f::<2>($($arg),*),
+            3 => $f::<3>($($arg),*),
+            4 => $f::<4>($($arg),*),
+            5 => $f::<5>($($arg),*),
+            _ => $f::<0>($($arg),*),
+        }
+    };
 }
 
 impl CovWorkspace {
@@ -32,6 +60,25 @@ impl CovWorkspace {
             ph: vec![0.0; n],
             g: vec![0.0; n],
             gain: vec![0.0; n],
+            fixed: true,
+        }
+    }
+
+    /// A workspace that always uses the run-time dimension kernels: the
+    /// reference the fixed-size ones are tested against.
+    pub fn with_generic_kernels(n: usize) -> Self {
+        CovWorkspace {
+            fixed: false,
+            ..CovWorkspace::new(n)
+        }
+    }
+
+    /// The `n` the kernels are compiled for (0: read at run time).
+    fn dim(&self) -> usize {
+        if self.fixed && self.n <= FIXED_MAX {
+            self.n
+        } else {
+            0
         }
     }
 
@@ -43,83 +90,31 @@ impl CovWorkspace {
     /// Time update `P⁻ = A P Aᵀ + Q` (Eq. evolve), written into `out`.
     pub fn predict(&mut self, a: &DMatrix<f64>, q: &DMatrix<f64>, p: &[f64], out: &mut [f64]) {
         let n = self.n;
+        if self.dim() != 0 {
+            let (a, q) = (a.as_slice(), q.as_slice());
+            return by_dim!(self.dim(), predict_fixed(a, q, p, out));
+        }
         let pv = DMatrixView::from_slice(p, n, n);
         self.ap.gemm(1.0, a, &pv, 0.0);
-        // out = (A P) Aᵀ + Q, only the upper triangle, mirrored: the result is
-        // symmetric by construction and this halves the work.
-        let (ap, av, qv) = (self.ap.as_slice(), a.as_slice(), q.as_slice());
-        for c in 0..n {
-            for r in 0..=c {
-                let mut v = qv[c * n + r];
-                for k in 0..n {
-                    v += ap[k * n + r] * av[k * n + c];
-                }
-                out[c * n + r] = v;
-                out[r * n + c] = v;
-            }
-        }
+        aat_plus_q(n, self.ap.as_slice(), a.as_slice(), q.as_slice(), out);
     }
 
     /// Measurement update with one whitened row `h` (unit noise variance),
     /// in Joseph form, in place. Returns the gain `k = P h / (hᵀ P h + 1)` in
     /// `gain` when given (the filter's mean update needs it).
     pub fn update_row(&mut self, h: &[f64], p: &mut [f64], gain: Option<&mut [f64]>) {
-        let n = self.n;
-        // ph = P h (P symmetric, so also hᵀ P as a row).
-        for i in 0..n {
-            self.ph[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
-        }
-        let s: f64 = h.iter().zip(&self.ph).map(|(a, b)| a * b).sum::<f64>() + 1.0;
-        let inv_s = 1.0 / s;
-        // T = (I − k hᵀ) P = P − k (P h)ᵀ, with k = ph / s.
-        for c in 0..n {
-            let phc = self.ph[c];
-            for r in 0..n {
-                p[c * n + r] -= self.ph[r] * inv_s * phc;
-            }
-        }
-        // g = T h, then P⁺ = T − g kᵀ + k kᵀ  (= T (I − k hᵀ)ᵀ + k r kᵀ, r = 1).
-        for i in 0..n {
-            self.g[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
-        }
-        for c in 0..n {
-            let kc = self.ph[c] * inv_s;
-            for r in 0..n {
-                let kr = self.ph[r] * inv_s;
-                p[c * n + r] += -self.g[r] * kc + kr * kc;
-            }
-        }
-        symmetrise(p, n);
-        if let Some(k) = gain {
-            for (ki, phi) in k.iter_mut().zip(&self.ph) {
-                *ki = phi * inv_s;
-            }
-        }
+        let dim = self.dim();
+        let (n, ph, g) = (self.n, &mut self.ph[..], &mut self.g[..]);
+        by_dim!(dim, update_row_impl(n, ph, g, h, p, gain))
     }
 
     /// Joseph update with a *given* gain `k` (not necessarily optimal for `p`):
     /// `P ← (I − k hᵀ) P (I − k hᵀ)ᵀ + k kᵀ`. This propagates the true error
     /// moment when the filter's gain comes from another covariance.
     pub fn update_row_with_gain(&mut self, h: &[f64], k: &[f64], p: &mut [f64]) {
-        let n = self.n;
-        for i in 0..n {
-            self.ph[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
-        }
-        // T = P − k (P h)ᵀ, then g = T h, P⁺ = T − g kᵀ + k kᵀ.
-        for c in 0..n {
-            for r in 0..n {
-                p[c * n + r] -= k[r] * self.ph[c];
-            }
-        }
-        for i in 0..n {
-            self.g[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
-        }
-        for c in 0..n {
-            for r in 0..n {
-                p[c * n + r] += -self.g[r] * k[c] + k[r] * k[c];
-            }
-        }
-        symmetrise(p, n);
+        let dim = self.dim();
+        let (n, ph, g) = (self.n, &mut self.ph[..], &mut self.g[..]);
+        by_dim!(dim, update_row_with_gain_impl(n, ph, g, h, k, p))
     }
 
     /// One whitened row applied to the filter's covariance `p` (optimal gain,
@@ -145,6 +140,123 @@ impl CovWorkspace {
             self.update_row(&row, p, None);
         }
     }
+}
+
+/// `out = (A P) Aᵀ + Q` from `ap = A P`, only the upper triangle, mirrored:
+/// the result is symmetric by construction and this halves the work.
+#[inline(always)]
+fn aat_plus_q(n: usize, ap: &[f64], av: &[f64], qv: &[f64], out: &mut [f64]) {
+    let (ap, av, qv, out) = (&ap[..n * n], &av[..n * n], &qv[..n * n], &mut out[..n * n]);
+    for c in 0..n {
+        for r in 0..=c {
+            let mut v = qv[c * n + r];
+            for k in 0..n {
+                v += ap[k * n + r] * av[k * n + c];
+            }
+            out[c * n + r] = v;
+            out[r * n + c] = v;
+        }
+    }
+}
+
+/// [`CovWorkspace::predict`] for `n = N ≤ FIXED_MAX` (`N = 0` is never
+/// called). `A P` is summed as nalgebra's small-matrix `gemm` does: per
+/// column `j`, `y = A[:,0] P[0,j]`, then `y = A[:,k] P[k,j] + y`.
+#[inline(always)]
+fn predict_fixed<const N: usize>(a: &[f64], q: &[f64], p: &[f64], out: &mut [f64]) {
+    if N == 0 {
+        unreachable!("the run-time dimension predict uses nalgebra's gemm");
+    }
+    let (a, p) = (&a[..N * N], &p[..N * N]);
+    let mut ap = [[0.0f64; N]; N];
+    for (j, col) in ap.iter_mut().enumerate() {
+        for (r, y) in col.iter_mut().enumerate() {
+            *y = a[r] * p[j * N];
+        }
+        for k in 1..N {
+            let pk = p[j * N + k];
+            for (r, y) in col.iter_mut().enumerate() {
+                *y += a[k * N + r] * pk;
+            }
+        }
+    }
+    aat_plus_q(N, ap.as_flattened(), a, q, out);
+}
+
+/// [`CovWorkspace::update_row`] with `n = N` when `N > 0`.
+#[inline(always)]
+fn update_row_impl<const N: usize>(
+    n: usize,
+    ph: &mut [f64],
+    g: &mut [f64],
+    h: &[f64],
+    p: &mut [f64],
+    gain: Option<&mut [f64]>,
+) {
+    let n = if N == 0 { n } else { N };
+    let (ph, g, h, p) = (&mut ph[..n], &mut g[..n], &h[..n], &mut p[..n * n]);
+    // ph = P h (P symmetric, so also hᵀ P as a row).
+    for i in 0..n {
+        ph[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
+    }
+    let s: f64 = h.iter().zip(ph.iter()).map(|(a, b)| a * b).sum::<f64>() + 1.0;
+    let inv_s = 1.0 / s;
+    // T = (I − k hᵀ) P = P − k (P h)ᵀ, with k = ph / s.
+    for c in 0..n {
+        let phc = ph[c];
+        for r in 0..n {
+            p[c * n + r] -= ph[r] * inv_s * phc;
+        }
+    }
+    // g = T h, then P⁺ = T − g kᵀ + k kᵀ  (= T (I − k hᵀ)ᵀ + k r kᵀ, r = 1).
+    for i in 0..n {
+        g[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
+    }
+    for c in 0..n {
+        let kc = ph[c] * inv_s;
+        for r in 0..n {
+            let kr = ph[r] * inv_s;
+            p[c * n + r] += -g[r] * kc + kr * kc;
+        }
+    }
+    symmetrise(p, n);
+    if let Some(k) = gain {
+        for (ki, phi) in k.iter_mut().zip(ph.iter()) {
+            *ki = phi * inv_s;
+        }
+    }
+}
+
+/// [`CovWorkspace::update_row_with_gain`] with `n = N` when `N > 0`.
+#[inline(always)]
+fn update_row_with_gain_impl<const N: usize>(
+    n: usize,
+    ph: &mut [f64],
+    g: &mut [f64],
+    h: &[f64],
+    k: &[f64],
+    p: &mut [f64],
+) {
+    let n = if N == 0 { n } else { N };
+    let (ph, g, h, k, p) = (&mut ph[..n], &mut g[..n], &h[..n], &k[..n], &mut p[..n * n]);
+    for i in 0..n {
+        ph[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
+    }
+    // T = P − k (P h)ᵀ, then g = T h, P⁺ = T − g kᵀ + k kᵀ.
+    for c in 0..n {
+        for r in 0..n {
+            p[c * n + r] -= k[r] * ph[c];
+        }
+    }
+    for i in 0..n {
+        g[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
+    }
+    for c in 0..n {
+        for r in 0..n {
+            p[c * n + r] += -g[r] * k[c] + k[r] * k[c];
+        }
+    }
+    symmetrise(p, n);
 }
 
 /// Replaces `P` by `(P + Pᵀ)/2` so rounding never breaks symmetry.

@@ -485,3 +485,43 @@ fn monte_carlo_kernel_matches_the_plain_closed_loop_bit_for_bit() {
         }
     }
 }
+
+#[test]
+fn fixed_size_covariance_kernels_equal_the_run_time_ones_bit_for_bit() {
+    // n ≤ 5 runs compile-time dimension kernels; they must reproduce the
+    // run-time dimension ones (nalgebra's gemm for A P) exactly, over whole
+    // horizons of predicts and row updates, for both the optimal gain and a
+    // given one (the lqg objective's true error moment).
+    for n in 1..=7usize {
+        for seed in 0..4u64 {
+            let problem = random_problem(100 + seed, n, 3, 30);
+            let model = &problem.model;
+            let mut fast = CovWorkspace::new(n);
+            let mut slow = CovWorkspace::with_generic_kernels(n);
+            let mut p = model.p0.as_slice().to_vec();
+            let mut pt = p.clone();
+            let (mut pf, mut ps) = (vec![0.0; n * n], vec![0.0; n * n]);
+            let (mut kf, mut ks) = (vec![0.0; n], vec![0.0; n]);
+            for k in 0..30 {
+                fast.predict(&model.a, &model.q, &p, &mut pf);
+                slow.predict(&model.a, &model.q, &p, &mut ps);
+                assert_eq!(bits(&pf), bits(&ps), "predict n = {n} seed {seed} slot {k}");
+                for row in problem.rows.of(k % 3) {
+                    fast.update_row(row, &mut pf, Some(&mut kf));
+                    slow.update_row(row, &mut ps, Some(&mut ks));
+                    assert_eq!(bits(&pf), bits(&ps), "update n = {n} slot {k}");
+                    assert_eq!(bits(&kf), bits(&ks), "gain n = {n} slot {k}");
+                    let mut pt2 = pt.clone();
+                    fast.update_row_with_gain(row, &kf, &mut pt);
+                    slow.update_row_with_gain(row, &ks, &mut pt2);
+                    assert_eq!(bits(&pt), bits(&pt2), "given gain n = {n} slot {k}");
+                }
+                p.copy_from_slice(&pf);
+            }
+        }
+    }
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
