@@ -10,6 +10,10 @@
 //!
 //! The schedule is fixed before the run, so the filter's covariances and gains
 //! are precomputed once ([`FilterPlan`]); an episode only moves vectors.
+//! [`ClosedLoop`] flattens everything an episode reads into contiguous slices
+//! and runs it with a reusable [`EpisodeWorkspace`] (one per rayon job), so
+//! the episode loop never allocates; small systems get a kernel with the
+//! dimensions fixed at compile time. Both change speed only, never a number.
 
 use crate::kalman::CovWorkspace;
 use crate::lqr::FiniteLqr;
