@@ -9,7 +9,8 @@ use gridpoll::kalman::CovWorkspace;
 use gridpoll::lqr;
 use gridpoll::model::{Model, Objective, Sensor};
 use gridpoll::problem::Problem;
-use gridpoll::schedule::{self, SchedulerOptions};
+use gridpoll::schedule::sliding_window::SlidingWindow;
+use gridpoll::schedule::{self, Scheduler, SchedulerOptions};
 use gridpoll::simulate::SimConfig;
 use nalgebra::{DMatrix, DVector};
 
@@ -145,15 +146,114 @@ fn brute_force_is_the_true_minimum_over_an_independent_enumeration() {
 fn sliding_window_reuses_the_previous_window() {
     // First window builds Σ_{j≤d} N^j nodes, every full slide only N^d new
     // leaves, the last d−1 slides none.
+    // (The plain search; pruning only ever evaluates fewer.)
     let problem = random_problem(3, 3, 3, 12);
-    let s = schedule::from_name("sliding-d4", &opts(4))
+    let plain = SlidingWindow::new(4, u64::MAX)
         .unwrap()
+        .plain()
         .schedule(&problem)
         .unwrap();
-    let evals = s.info["covariance_evaluations"].as_u64().unwrap();
+    let evals = plain.info["covariance_evaluations"].as_u64().unwrap();
     let first: u64 = (1..=4).map(|j| 3u64.pow(j)).sum();
     let slides = 12 - 4; // windows t = 1..8 that still see d slots ahead
     assert_eq!(evals, first + slides as u64 * 81);
+    let pruned = SlidingWindow::new(4, u64::MAX)
+        .unwrap()
+        .schedule(&problem)
+        .unwrap();
+    assert!(pruned.info["covariance_evaluations"].as_u64().unwrap() <= evals);
+}
+
+/// Pruned and plain sliding windows must agree exactly: the same selections
+/// and the same cost bit for bit.
+fn assert_pruning_is_exact(problem: &Problem, d: usize, what: &str) -> (u64, u64) {
+    let plain = SlidingWindow::new(d, u64::MAX)
+        .unwrap()
+        .plain()
+        .schedule(problem)
+        .unwrap();
+    let pruned = SlidingWindow::new(d, u64::MAX)
+        .unwrap()
+        .schedule(problem)
+        .unwrap();
+    assert_eq!(pruned.slots, plain.slots, "{what}, d = {d}");
+    assert_eq!(
+        problem.cost_of(&pruned.slots).to_bits(),
+        problem.cost_of(&plain.slots).to_bits(),
+        "{what}, d = {d}"
+    );
+    let ev = |s: &schedule::Schedule| s.info["covariance_evaluations"].as_u64().unwrap();
+    assert!(ev(&pruned) <= ev(&plain), "{what}, d = {d}");
+    (ev(&pruned), ev(&plain))
+}
+
+#[test]
+fn pruned_sliding_window_equals_the_plain_search_on_random_problems() {
+    let mut cut_somewhere = false;
+    for seed in 0..24u64 {
+        let n = 2 + (seed % 3) as usize;
+        let sensors = 2 + (seed % 4) as usize;
+        let k = 9 + (seed % 5) as usize;
+        let p = random_problem(seed, n, sensors, k);
+        for d in [1usize, 2, 3, 5] {
+            let (pruned, plain) = assert_pruning_is_exact(&p, d, &format!("seed {seed}"));
+            cut_somewhere |= pruned < plain;
+        }
+    }
+    // Two sensors per slot, outages, a weighted and the lqg objective (zero
+    // bound only), and the decoupled problems full of near ties.
+    for seed in 0..6u64 {
+        let k = 10;
+        let avail: Vec<Vec<bool>> = (0..k)
+            .map(|t| {
+                (0..4)
+                    .map(|i| !(t + i + seed as usize).is_multiple_of(5))
+                    .collect()
+            })
+            .collect();
+        let p = common::random_problem_with(seed, 3, 4, k, Objective::Trace, 2, Some(avail));
+        assert_pruning_is_exact(&p, 3, &format!("s = 2, outages, seed {seed}"));
+        let w = common::random_psd_of_rank(seed, 3, 2);
+        let p = common::random_problem_with(seed, 3, 3, k, Objective::Weighted(w), 1, None);
+        assert_pruning_is_exact(&p, 4, &format!("weighted rank 2, seed {seed}"));
+        let model = random_model(seed, 3, 3, k);
+        let l = lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k).unwrap();
+        let g = lqr::lqg_weights(&model, &l);
+        let p = Problem::new(model, Objective::Lqg(g), 1, vec![0, 1, 2], None).unwrap();
+        assert_pruning_is_exact(&p, 4, &format!("lqg, seed {seed}"));
+        let p = common::random_diagonal_problem(seed, 4, 12);
+        assert_pruning_is_exact(&p, 4, &format!("diagonal, seed {seed}"));
+    }
+    assert!(
+        cut_somewhere,
+        "pruning never cut a node: the test shows nothing"
+    );
+}
+
+#[test]
+fn pruned_sliding_window_keeps_the_lexicographic_tie_break() {
+    // Two identical sensors tie on every path; the plain search picks the
+    // lower sensor number, and so must the pruned one.
+    for seed in 0..6u64 {
+        let mut model = random_model(seed, 3, 3, 10);
+        model.sensors[2] = model.sensors[0].clone();
+        let p = Problem::new(model, Objective::Trace, 1, vec![0, 1, 2], None).unwrap();
+        assert_pruning_is_exact(&p, 4, &format!("duplicate sensor, seed {seed}"));
+        let s = SlidingWindow::new(4, u64::MAX)
+            .unwrap()
+            .schedule(&p)
+            .unwrap();
+        assert!(s.slots.iter().all(|sel| sel != &vec![2]), "{:?}", s.slots);
+    }
+}
+
+#[test]
+fn pruned_sliding_window_equals_the_plain_search_on_the_paper() {
+    let p = paper().problem().unwrap();
+    for d in [3usize, 5, 7] {
+        let (pruned, plain) = assert_pruning_is_exact(&p, d, "paper");
+        assert!(pruned < plain, "d = {d}: {pruned} vs {plain}");
+    }
 }
 
 #[test]
@@ -255,4 +355,173 @@ fn brute_force_refuses_large_trees_with_the_numbers() {
         msg.contains("3^40") && msg.contains("1.2e19") && msg.contains("--window"),
         "{msg}"
     );
+}
+
+/// The closed loop written the plain way, straight from the paper's equations
+/// with nalgebra indexing and fresh vectors every slot: the reference the
+/// flattened, fixed-size episode kernel of `simulate` must match bit for bit
+/// (same draws, same summation order).
+fn reference_episode(
+    problem: &Problem,
+    lqr: &lqr::FiniteLqr,
+    slots: &[Vec<usize>],
+    seed: u64,
+    run: u64,
+) -> (f64, Vec<Vec<f64>>) {
+    use rand::{Rng, SeedableRng};
+    let model = &problem.model;
+    let n = model.n();
+    let plan = gridpoll::simulate::FilterPlan::new(problem, slots);
+    let eig = model.q.clone().symmetric_eigen();
+    let q_half =
+        &eig.eigenvectors * DMatrix::from_diagonal(&eig.eigenvalues.map(|v| v.max(0.0).sqrt()));
+    let offsets: Vec<usize> = (0..problem.n_sensors())
+        .scan(0, |acc, i| {
+            let o = *acc;
+            *acc += problem.rows.dim(i);
+            Some(o)
+        })
+        .collect();
+    let total_rows: usize = (0..problem.n_sensors()).map(|i| problem.rows.dim(i)).sum();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(run);
+    let mut x: Vec<f64> = model.x0.iter().copied().collect();
+    let mut xh: Vec<f64> = model.x0_hat.iter().copied().collect();
+    let mut cost = 0.0;
+    let mut states = vec![x.clone()];
+    let quad = |w: &DMatrix<f64>, v: &[f64]| -> f64 {
+        let mut s = 0.0;
+        for c in 0..v.len() {
+            let mut col = 0.0;
+            for r in 0..v.len() {
+                col += w[(r, c)] * v[r];
+            }
+            s += col * v[c];
+        }
+        s
+    };
+    let affine = |x: &[f64], u: &[f64]| -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let mut v = 0.0;
+                for (j, xj) in x.iter().enumerate() {
+                    v += model.a[(i, j)] * xj;
+                }
+                for (j, uj) in u.iter().enumerate() {
+                    v += model.b[(i, j)] * uj;
+                }
+                v
+            })
+            .collect()
+    };
+    for k in 0..problem.horizon() {
+        let u: Vec<f64> = (0..model.m())
+            .map(|j| -(0..n).map(|c| lqr.l[k][(j, c)] * xh[c]).sum::<f64>())
+            .collect();
+        cost += quad(&model.e, &u);
+        let z: Vec<f64> = (0..n)
+            .map(|_| rng.sample(rand_distr::StandardNormal))
+            .collect();
+        let v: Vec<f64> = (0..total_rows)
+            .map(|_| rng.sample(rand_distr::StandardNormal))
+            .collect();
+        let ax = affine(&x, &u);
+        x = (0..n)
+            .map(|i| ax[i] + (0..n).map(|c| q_half[(i, c)] * z[c]).sum::<f64>())
+            .collect();
+        xh = affine(&xh, &u);
+        for (sensor, row, gain) in &plan.updates[k] {
+            let h: Vec<f64> = (0..n)
+                .map(|j| problem.model.sensors[*sensor].h_white[(*row, j)])
+                .collect();
+            let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
+            let y = dot(&h, &x) + v[offsets[*sensor] + row];
+            let innov = y - dot(&h, &xh);
+            for (xi, gi) in xh.iter_mut().zip(gain) {
+                *xi += gi * innov;
+            }
+        }
+        cost += quad(&model.d, &x);
+        states.push(x.clone());
+    }
+    (cost, states)
+}
+
+#[test]
+fn monte_carlo_kernel_matches_the_plain_closed_loop_bit_for_bit() {
+    // The paper (fixed-size n = m = 3 kernel), and random models with n ≠ m
+    // and n beyond the fixed sizes (run-time dimension kernel).
+    let s = paper();
+    let mut cases = vec![(s.problem().unwrap(), s.lqr().unwrap())];
+    for (seed, n) in [(11u64, 2usize), (12, 4), (13, 8)] {
+        let model = random_model(seed, n, 3, 9);
+        let l = lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, model.horizon)
+            .expect("lqr");
+        cases.push((
+            Problem::new(model, Objective::Trace, 1, vec![0, 1, 2], None).unwrap(),
+            l,
+        ));
+    }
+    for (problem, l) in &cases {
+        let slots = sched(problem, "round-robin", 1);
+        let cfg = SimConfig {
+            runs: 40,
+            seed: 5,
+            keep_example: true,
+            keep_bands: false,
+        };
+        let r = gridpoll::simulate::monte_carlo(problem, l, &slots, &cfg);
+        for run in [0usize, 1, 17, 39] {
+            let (c, states) = reference_episode(problem, l, &slots, 5, run as u64);
+            assert_eq!(
+                r.costs[run].to_bits(),
+                c.to_bits(),
+                "n = {} run {run}",
+                problem.n()
+            );
+            if run == 0 {
+                assert_eq!(r.example.as_ref().unwrap().state, states);
+            }
+        }
+    }
+}
+
+#[test]
+fn fixed_size_covariance_kernels_equal_the_run_time_ones_bit_for_bit() {
+    // n ≤ 5 runs compile-time dimension kernels; they must reproduce the
+    // run-time dimension ones (nalgebra's gemm for A P) exactly, over whole
+    // horizons of predicts and row updates, for both the optimal gain and a
+    // given one (the lqg objective's true error moment).
+    for n in 1..=7usize {
+        for seed in 0..4u64 {
+            let problem = random_problem(100 + seed, n, 3, 30);
+            let model = &problem.model;
+            let mut fast = CovWorkspace::new(n);
+            let mut slow = CovWorkspace::with_generic_kernels(n);
+            let mut p = model.p0.as_slice().to_vec();
+            let mut pt = p.clone();
+            let (mut pf, mut ps) = (vec![0.0; n * n], vec![0.0; n * n]);
+            let (mut kf, mut ks) = (vec![0.0; n], vec![0.0; n]);
+            for k in 0..30 {
+                fast.predict(&model.a, &model.q, &p, &mut pf);
+                slow.predict(&model.a, &model.q, &p, &mut ps);
+                assert_eq!(bits(&pf), bits(&ps), "predict n = {n} seed {seed} slot {k}");
+                for row in problem.rows.of(k % 3) {
+                    fast.update_row(row, &mut pf, Some(&mut kf));
+                    slow.update_row(row, &mut ps, Some(&mut ks));
+                    assert_eq!(bits(&pf), bits(&ps), "update n = {n} slot {k}");
+                    assert_eq!(bits(&kf), bits(&ks), "gain n = {n} slot {k}");
+                    let mut pt2 = pt.clone();
+                    fast.update_row_with_gain(row, &kf, &mut pt);
+                    slow.update_row_with_gain(row, &ks, &mut pt2);
+                    assert_eq!(bits(&pt), bits(&pt2), "given gain n = {n} slot {k}");
+                }
+                p.copy_from_slice(&pf);
+            }
+        }
+    }
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
 }
