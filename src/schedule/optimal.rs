@@ -33,7 +33,6 @@ pub mod dominance;
 
 use super::{Schedule, ScheduleError, Scheduler};
 use crate::kalman::CovWorkspace;
-use crate::model::Objective;
 use crate::problem::{Problem, Selection};
 use bounds::{EnvelopeScratch, LookaheadScratch, NodeBound};
 use serde_json::Value;
@@ -269,23 +268,6 @@ impl Level {
     }
 }
 
-/// Whether `trace(W_k ·)` is monotone for every slot (`W_k ⪰ 0`), which
-/// every pruning rule needs.
-fn objective_is_monotone(problem: &Problem) -> bool {
-    let psd = |w: &nalgebra::DMatrix<f64>| {
-        let sym = (w + w.transpose()) * 0.5;
-        let scale = sym.amax().max(f64::MIN_POSITIVE);
-        sym.symmetric_eigenvalues().min() >= -1e-12 * scale
-    };
-    match &problem.objective {
-        Objective::Trace => true,
-        Objective::Weighted(w) => psd(w),
-        Objective::PerSlot(ws) => ws.iter().all(psd),
-        // Refused before the search (see `schedule`); never reached.
-        Objective::Lqg(_) => false,
-    }
-}
-
 /// Window of the depth table: the largest `d` with `C^d ≤ 20 000`.
 fn auto_window(problem: &Problem) -> usize {
     let c = (0..problem.horizon())
@@ -317,7 +299,8 @@ impl Scheduler for Optimal {
         let n = problem.n();
         let nn = n * n;
         let mut rules = self.rules.clone();
-        let monotone = objective_is_monotone(problem);
+        // Lqg is refused before this point, so its weights never reach here.
+        let monotone = bounds::weights_are_psd(problem);
         if !monotone {
             // No rule is valid without W_k ⪰ 0: enumerate.
             rules = Rules {
