@@ -72,10 +72,18 @@
 //! (the optimum costs no more). [`Relaxation::certified_bound`] takes that
 //! schedule.
 //!
-//! Weights: eigenvalues of `W_k` below `WEIGHT_RANK_TOL·λ_max` are treated
-//! as zero. Dropping small positive ones only lowers the bound; negative ones
-//! of that size (rounding in `Γ_k = Lᵀ S L`) are clipped, a documented
-//! approximation of relative size `1e-10`; anything more negative is an error.
+//! Weights: eigen-directions of `W_k` below `WEIGHT_RANK_TOL·λ_max` are
+//! dropped. Dropping small positive ones only lowers the bound; negative ones
+//! down to `−WEIGHT_NEG_TOL·λ_max` (`1e-10`: rounding in the LQG weights
+//! `Γ_k = Lᵀ S L`, which are PSD in exact arithmetic) are clipped to zero —
+//! the one approximation in the bound, of that relative size; anything more
+//! negative is an error ([`RelaxError::IndefiniteWeight`]).
+//!
+//! Floating point: the bound is safe against the solver's tolerances and
+//! against rounding in its own evaluation; the model data (`Q⁻¹`,
+//! `(A P Aᵀ + Q)⁻¹`, `HᵀR⁻¹H`) enter as computed, with relative errors of
+//! order `κ·ε`, the same order as in the cost evaluation `Problem::cost_of`
+//! it is compared with.
 
 use super::certify::{self, Certificate, ConicData, Region};
 use super::svec;
@@ -934,8 +942,13 @@ impl Relaxation {
     }
 
     /// Weights of slot `slot` (0-based, global), one per sensor.
+    ///
+    /// # Panics
+    /// If `slot` is not one of the relaxed slots `first_slot..K`.
     pub fn slot_weights(&self, slot: usize) -> Vec<f64> {
-        let j = slot - self.first_slot;
+        let j = slot
+            .checked_sub(self.first_slot)
+            .expect("slot_weights: slot before the relaxation's first slot");
         self.weights.iter().map(|row| row[j]).collect()
     }
 
