@@ -1,0 +1,77 @@
+//! One-shot timings of the relaxation's SDP for large systems, where a
+//! criterion benchmark would take hours: random `n = N` systems
+//! (`common::random_problem_scaled`) at several horizons, printing sizes,
+//! solve time, iterations, status and the process's peak memory.
+//!
+//! ```text
+//! CARGO_TARGET_DIR=… cargo run --release --example relax_scaling -- 33 5 10 20
+//! ```
+//! (first argument `n = N`, then the horizons; run one horizon per process
+//! for a clean peak-memory figure, which is the process's high-water mark).
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use gridpoll::relax::sdp::{solve, RelaxSpec, SolveSettings};
+
+/// CPU seconds (user + system) this process has used so far (Linux
+/// `/proc/self/stat`, assuming the usual 100 clock ticks per second): on a
+/// shared machine wall time overstates the solver's cost.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime, stime are 14, 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// Peak resident memory of this process in MiB (Linux `VmHWM`).
+fn peak_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+fn main() {
+    let args: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
+    let Some((&n, horizons)) = args.split_first() else {
+        eprintln!("usage: relax_scaling N K1 [K2 …]");
+        std::process::exit(2);
+    };
+    println!("| n = N | K | variables | rows | nnz(A) | largest cone | status | iterations | wall s | CPU s | peak MiB |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for &k in horizons {
+        let p = common::random_problem_scaled(33, n, n, k);
+        let spec = RelaxSpec::whole(&p);
+        let settings = SolveSettings {
+            max_iter: 200,
+            ..SolveSettings::default()
+        };
+        let t = std::time::Instant::now();
+        let cpu0 = cpu_seconds().unwrap_or(f64::NAN);
+        let res = solve(&p, &spec, &settings);
+        let secs = t.elapsed().as_secs_f64();
+        let cpu = cpu_seconds().unwrap_or(f64::NAN) - cpu0;
+        match res {
+            Ok(r) => println!(
+                "| {n} | {k} | {} | {} | {} | {} | {} | {} | {secs:.1} | {cpu:.1} | {:.0} |",
+                r.sizes.variables,
+                r.sizes.rows,
+                r.sizes.nonzeros,
+                r.sizes.psd_orders.iter().max().copied().unwrap_or(0),
+                r.status,
+                r.iterations,
+                peak_mib().unwrap_or(f64::NAN)
+            ),
+            Err(e) => println!(
+                "| {n} | {k} | – | – | – | – | error: {e} | – | {secs:.1} | {:.0} |",
+                peak_mib().unwrap_or(f64::NAN)
+            ),
+        }
+    }
+}
