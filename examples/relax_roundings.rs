@@ -3,7 +3,7 @@
 //! of `relaxed`. Prints markdown tables.
 //!
 //! ```text
-//! cargo run --release --example relax_roundings [-- --seeds 20 --receding --also sliding-d10]
+//! cargo run --release --example relax_roundings [-- --seeds 20 --receding --also sliding-d10 --big]
 //! ```
 
 #[path = "../tests/common/mod.rs"]
@@ -72,6 +72,25 @@ fn main() {
             "| {name} | {c:.4} | {:.2} | {t:.2} |",
             100.0 * (c - lb) / lb
         );
+    }
+
+    // A larger random system (no brute force): gaps to the bound only.
+    if args.iter().any(|a| a == "--big") {
+        let big = common::random_problem_scaled(10, 10, 10, 40);
+        let (_, lb, _) = run(&big, "relaxed-argmax");
+        let lb = lb.expect("relaxed carries a bound");
+        println!(
+            "\n## random n = N = 10, K = 40 (common::random_problem_scaled(10, …)): LB = {lb:.4}\n"
+        );
+        println!("| schedule | Σ trace P | gap to LB % | seconds |");
+        println!("|---|---|---|---|");
+        for name in BASELINES.iter().chain(&["sliding-d3"]).chain(names.iter()) {
+            let (c, _, t) = run(&big, name);
+            println!(
+                "| {name} | {c:.4} | {:.2} | {t:.2} |",
+                100.0 * (c - lb) / lb
+            );
+        }
     }
 
     // Random problems with brute force.
