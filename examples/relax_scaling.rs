@@ -5,14 +5,20 @@
 //!
 //! ```text
 //! CARGO_TARGET_DIR=… cargo run --release --example relax_scaling -- 33 5 10 20
+//! CARGO_TARGET_DIR=… cargo run --release --example relax_scaling -- fo 33 40
+//! CARGO_TARGET_DIR=… cargo run --release --example relax_scaling -- both 10 40
 //! ```
+//! A leading `fo` uses the first-order method, `sdp` (the default) Clarabel,
+//! `both` runs each and prints the bounds side by side. The bound column is
+//! the certified lower bound (for the SDP: against the round-robin schedule
+//! as incumbent), `objective` the solver's primal objective.
 //! (first argument `n = N`, then the horizons; run one horizon per process
 //! for a clean peak-memory figure, which is the process's high-water mark).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use gridpoll::relax::sdp::{solve, RelaxSpec, SolveSettings};
+use gridpoll::relax::sdp::{solve, RelaxSpec, SolveSettings, Solver};
 
 /// CPU seconds (user + system) this process has used so far (Linux
 /// `/proc/self/stat`, assuming the usual 100 clock ticks per second): on a
@@ -35,43 +41,59 @@ fn peak_mib() -> Option<f64> {
 }
 
 fn main() {
-    let args: Vec<usize> = std::env::args()
-        .skip(1)
-        .filter_map(|a| a.parse().ok())
-        .collect();
+    let raw: Vec<String> = std::env::args().skip(1).collect();
+    let solvers: Vec<Solver> = match raw.first().map(String::as_str) {
+        Some("fo") => vec![Solver::FirstOrder],
+        Some("both") => vec![Solver::Clarabel, Solver::FirstOrder],
+        _ => vec![Solver::Clarabel],
+    };
+    let args: Vec<usize> = raw.iter().filter_map(|a| a.parse().ok()).collect();
     let Some((&n, horizons)) = args.split_first() else {
-        eprintln!("usage: relax_scaling N K1 [K2 …]");
+        eprintln!("usage: relax_scaling [sdp|fo|both] N K1 [K2 …]");
         std::process::exit(2);
     };
-    println!("| n = N | K | variables | rows | nnz(A) | largest cone | status | iterations | wall s | CPU s | peak MiB |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| solver | n = N | K | variables | rows | nnz(A) | largest cone | status | iterations | wall s | CPU s | peak MiB | objective | bound |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for &k in horizons {
         let p = common::random_problem_scaled(33, n, n, k);
         let spec = RelaxSpec::whole(&p);
-        let settings = SolveSettings {
-            max_iter: 200,
-            ..SolveSettings::default()
-        };
-        let t = std::time::Instant::now();
-        let cpu0 = cpu_seconds().unwrap_or(f64::NAN);
-        let res = solve(&p, &spec, &settings);
-        let secs = t.elapsed().as_secs_f64();
-        let cpu = cpu_seconds().unwrap_or(f64::NAN) - cpu0;
-        match res {
-            Ok(r) => println!(
-                "| {n} | {k} | {} | {} | {} | {} | {} | {} | {secs:.1} | {cpu:.1} | {:.0} |",
-                r.sizes.variables,
-                r.sizes.rows,
-                r.sizes.nonzeros,
-                r.sizes.psd_orders.iter().max().copied().unwrap_or(0),
-                r.status,
-                r.iterations,
-                peak_mib().unwrap_or(f64::NAN)
-            ),
-            Err(e) => println!(
-                "| {n} | {k} | – | – | – | – | error: {e} | – | {secs:.1} | {:.0} |",
-                peak_mib().unwrap_or(f64::NAN)
-            ),
+        // Round robin as the certificate's incumbent (any schedule will do).
+        let rr: Vec<Vec<usize>> = (0..k).map(|j| vec![j % n]).collect();
+        for &solver in &solvers {
+            let settings = SolveSettings {
+                solver,
+                max_iter: 200,
+                ..SolveSettings::default()
+            };
+            let t = std::time::Instant::now();
+            let cpu0 = cpu_seconds().unwrap_or(f64::NAN);
+            let res = solve(&p, &spec, &settings);
+            let secs = t.elapsed().as_secs_f64();
+            let cpu = cpu_seconds().unwrap_or(f64::NAN) - cpu0;
+            match res {
+                Ok(r) => {
+                    let bound = r
+                        .certified_bound(&p, &rr)
+                        .map(|c| format!("{:.10e}", c.bound))
+                        .unwrap_or_else(|e| format!("error: {e}"));
+                    println!(
+                        "| {} | {n} | {k} | {} | {} | {} | {} | {} | {} | {secs:.2} | {cpu:.2} | {:.0} | {:.10e} | {bound} |",
+                        r.solver,
+                        r.sizes.variables,
+                        r.sizes.rows,
+                        r.sizes.nonzeros,
+                        r.sizes.psd_orders.iter().max().copied().unwrap_or(0),
+                        r.status,
+                        r.iterations,
+                        peak_mib().unwrap_or(f64::NAN),
+                        r.primal_objective,
+                    )
+                }
+                Err(e) => println!(
+                    "| {solver:?} | {n} | {k} | – | – | – | – | error: {e} | – | {secs:.1} | {cpu:.1} | {:.0} | – | – |",
+                    peak_mib().unwrap_or(f64::NAN)
+                ),
+            }
         }
     }
 }

@@ -61,6 +61,19 @@ pub enum RelaxError {
         /// What to try.
         advice: &'static str,
     },
+    /// The first-order method met a non-finite value or a matrix that is
+    /// not positive definite; no bound is reported.
+    #[error(
+        "relaxed (first-order): {what} at iteration {iterations}; no lower bound is reported. \
+         The model's matrices may contain NaN or infinite values, or be too badly scaled \
+         (rescale the states); check the scenario"
+    )]
+    FirstOrder {
+        /// What went wrong.
+        what: String,
+        /// Iterations done before it.
+        iterations: u32,
+    },
     /// The solver rejected the problem data (a bug in the formulation).
     #[error("relaxed: Clarabel rejected the problem data ({0}); this is a bug, please report it with the scenario")]
     Setup(String),

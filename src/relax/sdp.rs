@@ -189,23 +189,63 @@ impl RelaxSpec {
     }
 }
 
+/// Which method solves the relaxation (the same convex problem, the same
+/// optimum; see [`super::first_order`] for why).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Solver {
+    /// Clarabel for `n ≤ AUTO_FIRST_ORDER_ABOVE`, the first-order method
+    /// above (where the interior-point SDP takes minutes to hours).
+    Auto,
+    /// Clarabel's interior-point method on the SDP built here.
+    Clarabel,
+    /// Accelerated projected gradient on the weights alone
+    /// ([`super::first_order`]), with a Frank–Wolfe certificate.
+    FirstOrder,
+}
+
+/// Largest state dimension `n` that [`Solver::Auto`] hands to Clarabel.
+/// At `n = N = 10, K = 40` Clarabel takes seconds; at `n = N = 33` minutes
+/// (measurements in `examples/relax_scaling.rs`).
+pub const AUTO_FIRST_ORDER_ABOVE: usize = 12;
+
 /// Solver settings for the relaxation.
 #[derive(Clone, Debug)]
 pub struct SolveSettings {
-    /// Interior-point iteration limit.
+    /// Which method solves it.
+    pub solver: Solver,
+    /// Interior-point iteration limit (Clarabel).
     pub max_iter: u32,
-    /// Wall-clock limit, seconds.
+    /// Wall-clock limit, seconds (both methods).
     pub time_limit: Option<f64>,
-    /// Print Clarabel's iteration log.
+    /// Print Clarabel's iteration log, or the first-order progress.
     pub verbose: bool,
+    /// First-order method: stop when `(F_best − LB) ≤ fo_rel_gap · F_best`.
+    pub fo_rel_gap: f64,
+    /// First-order method: iteration limit (the bound stays valid when it
+    /// is hit, only looser).
+    pub fo_max_iter: u32,
 }
 
 impl Default for SolveSettings {
     fn default() -> Self {
         SolveSettings {
+            solver: Solver::Auto,
             max_iter: 200,
             time_limit: None,
             verbose: false,
+            fo_rel_gap: 1e-6,
+            fo_max_iter: 20_000,
+        }
+    }
+}
+
+impl SolveSettings {
+    /// The method that will run for `problem` (resolves [`Solver::Auto`]).
+    pub fn solver_for(&self, problem: &Problem) -> Solver {
+        match self.solver {
+            Solver::Auto if problem.n() > AUTO_FIRST_ORDER_ABOVE => Solver::FirstOrder,
+            Solver::Auto => Solver::Clarabel,
+            other => other,
         }
     }
 }
@@ -227,7 +267,7 @@ pub struct Sizes {
 
 /// One relaxed slot's place in the variable vector.
 #[derive(Clone, Debug)]
-struct SlotVars {
+pub(super) struct SlotVars {
     /// `(sensor, variable)` of each free weight.
     free: Vec<(usize, usize)>,
     /// `(sensor, variable, value)` of each fixed weight kept as a variable.
@@ -264,16 +304,20 @@ pub struct Relaxation {
     pub dual_objective: f64,
     /// Problem dimensions.
     pub sizes: Sizes,
-    p_start: DMatrix<f64>,
-    spec_weights: Vec<Vec<Weight>>,
-    vars: Vec<SlotVars>,
-    data: Option<ConicData>,
-    z: Vec<f64>,
-    info_upper: Vec<DMatrix<f64>>,
+    /// "clarabel" or "first-order".
+    pub solver: &'static str,
+    pub(super) p_start: DMatrix<f64>,
+    pub(super) spec_weights: Vec<Vec<Weight>>,
+    pub(super) vars: Vec<SlotVars>,
+    pub(super) data: Option<ConicData>,
+    pub(super) z: Vec<f64>,
+    pub(super) info_upper: Vec<DMatrix<f64>>,
+    /// The first-order method's certificate, when it solved this.
+    pub(super) first_order: Option<Certificate>,
 }
 
 /// The model's `Q` checked and inverted.
-fn q_inverse(problem: &Problem) -> Result<DMatrix<f64>, RelaxError> {
+pub(super) fn q_inverse(problem: &Problem) -> Result<DMatrix<f64>, RelaxError> {
     let q = svec::symmetrised(&problem.model.q);
     let (min, max) = svec::eig_range(&q)
         .ok_or_else(|| RelaxError::BadData("Q contains non-finite entries".into()))?;
@@ -338,7 +382,7 @@ fn weight_factor(w: &DMatrix<f64>, slot: usize) -> Result<DMatrix<f64>, RelaxErr
 }
 
 /// `V_k` of every slot of the spec.
-fn weight_factors(
+pub(super) fn weight_factors(
     problem: &Problem,
     first: usize,
     count: usize,
@@ -372,7 +416,10 @@ fn weight_factors(
 /// The weights of a spec after validation: free weights that the sum
 /// constraint pins are fixed, so the solver never sees a cone without an
 /// interior.
-fn presolve_weights(problem: &Problem, spec: &RelaxSpec) -> Result<Vec<Vec<Weight>>, RelaxError> {
+pub(super) fn presolve_weights(
+    problem: &Problem,
+    spec: &RelaxSpec,
+) -> Result<Vec<Vec<Weight>>, RelaxError> {
     let s = problem.slots_per_step as f64;
     let tol = 1e-12;
     let mut out = spec.weights.clone();
@@ -609,15 +656,9 @@ fn advice(status: SolverStatus) -> &'static str {
     }
 }
 
-/// Builds the SDP of `spec` and solves it with Clarabel.
-pub fn solve(
-    problem: &Problem,
-    spec: &RelaxSpec,
-    settings: &SolveSettings,
-) -> Result<Relaxation, RelaxError> {
-    let start = Instant::now();
+/// The spec covers the horizon's tail and starts from a finite `n × n`.
+pub(super) fn check_spec(problem: &Problem, spec: &RelaxSpec) -> Result<(), RelaxError> {
     let n = problem.n();
-    let n_sensors = problem.n_sensors();
     if spec.first_slot + spec.horizon() != problem.horizon() || spec.horizon() == 0 {
         return Err(RelaxError::Spec(format!(
             "the spec covers slots {}..{} but the horizon is {}",
@@ -631,6 +672,23 @@ pub fn solve(
             "the starting covariance is not a finite n × n matrix".into(),
         ));
     }
+    Ok(())
+}
+
+/// Builds the SDP of `spec` and solves it with Clarabel (or, when
+/// `settings.solver` says so, hands it to [`super::first_order::solve`]).
+pub fn solve(
+    problem: &Problem,
+    spec: &RelaxSpec,
+    settings: &SolveSettings,
+) -> Result<Relaxation, RelaxError> {
+    if settings.solver_for(problem) == Solver::FirstOrder {
+        return super::first_order::solve(problem, spec, settings);
+    }
+    let start = Instant::now();
+    let n = problem.n();
+    let n_sensors = problem.n_sensors();
+    check_spec(problem, spec)?;
     let weights = presolve_weights(problem, spec)?;
     let q_inv = q_inverse(problem)?;
     let factors = weight_factors(problem, spec.first_slot, spec.horizon())?;
@@ -852,12 +910,14 @@ pub fn solve(
         primal_objective: 0.0,
         dual_objective: 0.0,
         sizes,
+        solver: "clarabel",
         p_start: spec.p_start.clone(),
         spec_weights: weights.clone(),
         vars,
         data: None,
         z: Vec::new(),
         info_upper,
+        first_order: None,
     };
 
     let mut x = vec![0.0; a_csc.n];
@@ -982,6 +1042,9 @@ impl Relaxation {
                     )));
                 }
             }
+        }
+        if let Some(cert) = &self.first_order {
+            return Ok(cert.clone());
         }
         let Some(data) = &self.data else {
             // Nothing was solved: every weight of every relaxed slot is zero.

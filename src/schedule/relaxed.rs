@@ -17,17 +17,28 @@
 //! | `relaxed-<rounding>-polish`   | the same, then the local search            |
 //! | `relaxed-polish`              | `relaxed-best-polish`                      |
 //!
+//! The relaxation is solved by Clarabel for `n ≤`
+//! [`sdp::AUTO_FIRST_ORDER_ABOVE`] and by the first-order method
+//! ([`crate::relax::first_order`]) above; `relaxed-sdp…` forces Clarabel and
+//! `relaxed-fo…` the first-order method, with any of the suffixes above
+//! (`relaxed-fo`, `relaxed-fo-argmax`, `relaxed-sdp-polish`, …). Both give
+//! the same optimum; the first-order bound is the best Frank–Wolfe bound
+//! of its iterates (valid even when it stops early; `relaxation_gap` says
+//! how far from converged it was).
+//!
 //! Every schedule carries `lower_bound = Some(LB)` and, in `info`:
 //! `relaxed_weights` (N × K, sensor rows), `rounding`, `solver_status`,
 //! `solver_iterations`, `solve_seconds`, `relaxed_objective` (Clarabel's
 //! primal objective), `dual_objective` (the certificate's `−bᵀz̃`),
-//! `bound_slack` (dual objective − LB), `rounded_cost` (before polish), and
-//! the polish / receding / candidate details of the method used.
+//! `bound_slack` (dual objective − LB), `rounded_cost` (before polish),
+//! `relaxation_solver` (`clarabel` / `first-order`), `relaxation_gap`
+//! (relative, `(relaxed_objective − LB)/relaxed_objective`), and the polish /
+//! receding / candidate details of the method used.
 
 use super::{Schedule, ScheduleError, Scheduler, SchedulerOptions};
 use crate::problem::{Problem, Selection};
 use crate::relax::rounding::{argmax, randomised, receding, sigma_delta};
-use crate::relax::sdp::{self, RelaxSpec, SolveSettings};
+use crate::relax::sdp::{self, RelaxSpec, Relaxation, SolveSettings, Solver};
 use crate::relax::{polish, RelaxError};
 use serde_json::{json, Map, Value};
 
@@ -97,6 +108,7 @@ pub const DEFAULT: (Rounding, bool) = (Rounding::Best, true);
 pub struct Relaxed {
     rounding: Rounding,
     polish: bool,
+    solver: Solver,
     seed: u64,
     samples: usize,
     time_limit: Option<f64>,
@@ -106,14 +118,29 @@ pub struct Relaxed {
 impl Relaxed {
     /// A relaxed scheduler with the given rounding.
     pub fn new(rounding: Rounding, polish: bool, opts: &SchedulerOptions) -> Relaxed {
+        Relaxed::with_solver(rounding, polish, Solver::Auto, opts)
+    }
+
+    /// A relaxed scheduler with the given rounding and relaxation solver.
+    pub fn with_solver(
+        rounding: Rounding,
+        polish: bool,
+        solver: Solver,
+        opts: &SchedulerOptions,
+    ) -> Relaxed {
         let label = match (rounding, polish) {
             (Rounding::Best, true) => "relaxed-polish".to_string(),
             (r, true) => format!("relaxed-{}-polish", r.name()),
             (r, false) => format!("relaxed-{}", r.name()),
         };
+        let label = match solver {
+            Solver::Auto => label,
+            other => label.replacen("relaxed", &format!("relaxed-{}", solver_tag(other)), 1),
+        };
         Relaxed {
             rounding,
             polish,
+            solver,
             seed: opts.seed,
             samples: RANDOM_SAMPLES,
             time_limit: opts.time_limit,
@@ -121,11 +148,27 @@ impl Relaxed {
         }
     }
 
-    /// The default, labelled `relaxed`.
+    /// The default, labelled `relaxed` (`relaxed-fo`, `relaxed-sdp`).
     pub fn default_choice(opts: &SchedulerOptions) -> Relaxed {
-        let mut r = Relaxed::new(DEFAULT.0, DEFAULT.1, opts);
-        r.label = "relaxed".into();
+        Relaxed::default_with_solver(Solver::Auto, opts)
+    }
+
+    fn default_with_solver(solver: Solver, opts: &SchedulerOptions) -> Relaxed {
+        let mut r = Relaxed::with_solver(DEFAULT.0, DEFAULT.1, solver, opts);
+        r.label = match solver {
+            Solver::Auto => "relaxed".into(),
+            other => format!("relaxed-{}", solver_tag(other)),
+        };
         r
+    }
+
+    /// The solve settings this scheduler uses.
+    pub fn settings(&self) -> SolveSettings {
+        SolveSettings {
+            solver: self.solver,
+            time_limit: self.time_limit,
+            ..SolveSettings::default()
+        }
     }
 
     /// `info.rounding`: e.g. `sigma-delta+polish`.
@@ -138,23 +181,47 @@ impl Relaxed {
     }
 }
 
-/// Parses `relaxed`, `relaxed-<rounding>` and `relaxed-<rounding>-polish`
-/// (already lower-cased).
-pub fn from_name(name: &str, opts: &SchedulerOptions) -> Result<Box<dyn Scheduler>, ScheduleError> {
-    if name == "relaxed" {
-        return Ok(Box::new(Relaxed::default_choice(opts)));
+/// `fo` / `sdp` in names and labels.
+fn solver_tag(solver: Solver) -> &'static str {
+    match solver {
+        Solver::FirstOrder => "fo",
+        Solver::Clarabel => "sdp",
+        Solver::Auto => "",
     }
+}
+
+/// Parses `relaxed[-fo|-sdp]`, `relaxed[-fo|-sdp]-<rounding>` and
+/// `relaxed[-fo|-sdp]-<rounding>-polish` (already lower-cased).
+pub fn from_name(name: &str, opts: &SchedulerOptions) -> Result<Box<dyn Scheduler>, ScheduleError> {
     let unknown = || ScheduleError::Unknown(name.to_string());
-    let rest = name.strip_prefix("relaxed-").ok_or_else(unknown)?;
+    let rest = name.strip_prefix("relaxed").ok_or_else(unknown)?;
+    let (solver, rest) = if let Some(r) = rest.strip_prefix("-fo") {
+        (Solver::FirstOrder, r)
+    } else if let Some(r) = rest.strip_prefix("-sdp") {
+        (Solver::Clarabel, r)
+    } else {
+        (Solver::Auto, rest)
+    };
+    if rest.is_empty() {
+        return Ok(Box::new(Relaxed::default_with_solver(solver, opts)));
+    }
+    let rest = rest.strip_prefix('-').ok_or_else(unknown)?;
     if rest == "polish" {
-        return Ok(Box::new(Relaxed::new(Rounding::Best, true, opts)));
+        return Ok(Box::new(Relaxed::with_solver(
+            Rounding::Best,
+            true,
+            solver,
+            opts,
+        )));
     }
     let (base, polish) = match rest.strip_suffix("-polish") {
         Some(b) => (b, true),
         None => (rest, false),
     };
     let rounding = Rounding::parse(base).ok_or_else(unknown)?;
-    Ok(Box::new(Relaxed::new(rounding, polish, opts)))
+    Ok(Box::new(Relaxed::with_solver(
+        rounding, polish, solver, opts,
+    )))
 }
 
 fn weights_json(w: &[Vec<f64>]) -> Value {
@@ -167,22 +234,34 @@ impl Scheduler for Relaxed {
     }
 
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError> {
-        let settings = SolveSettings {
-            time_limit: self.time_limit,
-            ..SolveSettings::default()
-        };
+        let settings = self.settings();
         let relax = sdp::solve(problem, &RelaxSpec::whole(problem), &settings)?;
+        self.round_and_certify(problem, &relax, &settings)
+    }
+}
+
+impl Relaxed {
+    /// Everything after the solve: rounding, polish, certificate, info.
+    /// Public so that tests can hand it a damaged relaxation: weights that
+    /// are not finite (or outside `[0, 1]`) are an error, never rounded.
+    pub fn round_and_certify(
+        &self,
+        problem: &Problem,
+        relax: &Relaxation,
+        settings: &SolveSettings,
+    ) -> Result<Schedule, ScheduleError> {
+        check_weights(relax)?;
         let mut info = Map::new();
         // Candidate sequences from the rounding; `best` offers three.
         let cands: Vec<(&'static str, Vec<Selection>)> = match self.rounding {
-            Rounding::Argmax => vec![("argmax", argmax::round(problem, &relax))],
-            Rounding::SigmaDelta => vec![("sigma-delta", sigma_delta::round(problem, &relax))],
+            Rounding::Argmax => vec![("argmax", argmax::round(problem, relax))],
+            Rounding::SigmaDelta => vec![("sigma-delta", sigma_delta::round(problem, relax))],
             Rounding::Random => vec![(
                 "random",
-                randomised::round(problem, &relax, self.samples, self.seed),
+                randomised::round(problem, relax, self.samples, self.seed),
             )],
             Rounding::Receding => {
-                let r = receding::round(problem, &relax, &settings)?;
+                let r = receding::round(problem, relax, settings)?;
                 info.insert("receding_solves".into(), json!(r.solves));
                 info.insert("receding_fallbacks".into(), json!(r.fallbacks));
                 info.insert("receding_seconds".into(), json!(r.seconds));
@@ -190,11 +269,11 @@ impl Scheduler for Relaxed {
                 vec![("receding", r.slots)]
             }
             Rounding::Best => vec![
-                ("argmax", argmax::round(problem, &relax)),
-                ("sigma-delta", sigma_delta::round(problem, &relax)),
+                ("argmax", argmax::round(problem, relax)),
+                ("sigma-delta", sigma_delta::round(problem, relax)),
                 (
                     "random",
-                    randomised::round(problem, &relax, self.samples, self.seed),
+                    randomised::round(problem, relax, self.samples, self.seed),
                 ),
             ],
         };
@@ -256,6 +335,14 @@ impl Scheduler for Relaxed {
             json!(cert.dual_objective - cert.bound),
         );
         info.insert("rounded_cost".into(), json!(rounded_cost));
+        info.insert("relaxation_solver".into(), json!(relax.solver));
+        info.insert(
+            "relaxation_gap".into(),
+            json!(
+                (relax.primal_objective - cert.bound)
+                    / relax.primal_objective.abs().max(f64::MIN_POSITIVE)
+            ),
+        );
         info.insert("sdp_variables".into(), json!(relax.sizes.variables));
         info.insert("sdp_rows".into(), json!(relax.sizes.rows));
         info.insert(
@@ -269,4 +356,29 @@ impl Scheduler for Relaxed {
             info,
         })
     }
+}
+
+/// Relaxed weights the roundings can trust: finite and in `[0, 1]` (up to
+/// rounding). Anything else means solver trouble upstream; no schedule and
+/// no bound are produced from it.
+fn check_weights(relax: &Relaxation) -> Result<(), RelaxError> {
+    for (i, row) in relax.weights.iter().enumerate() {
+        for (j, &w) in row.iter().enumerate() {
+            if !(w.is_finite() && (-1e-9..=1.0 + 1e-9).contains(&w)) {
+                return Err(RelaxError::BadData(format!(
+                    "the relaxed weight of S{} at slot {} is {w}, not a number in [0, 1]; \
+                     the solve went wrong, so no schedule or bound is reported",
+                    i + 1,
+                    relax.first_slot + j + 1
+                )));
+            }
+        }
+    }
+    if !relax.primal_objective.is_finite() {
+        return Err(RelaxError::BadData(format!(
+            "the relaxed objective is {}; no bound is reported",
+            relax.primal_objective
+        )));
+    }
+    Ok(())
 }
