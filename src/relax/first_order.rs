@@ -84,7 +84,9 @@
 //! `LB(π)` is evaluated in floating point. The recursion is a few Cholesky
 //! inverses per slot, backward stable with relative error `≈ n κ ε` per slot;
 //! the reported bound subtracts `FO_REL_MARGIN·(|F(π)| + Σ |g_i| |v_i − π_i|)`,
-//! with `FO_REL_MARGIN = 1e-8`, orders of magnitude above the rounding seen
+//! with `FO_REL_MARGIN = 1e-8` (so gap tolerances below about `2e-8` cannot
+//! be met: the solve then runs to its iteration or time limit), orders of
+//! magnitude above the rounding seen
 //! when `F` at schedules is compared with the covariance-form
 //! `Problem::cost_of` (tests: agreement to ~1e-13 relative), and two orders
 //! below the default gap tolerance. As in `sdp.rs`, the model data enter as

@@ -1,0 +1,135 @@
+//! Issue 9: solver trouble gives a clear error and no bound — Clarabel
+//! stopped by its iteration or time limit, NaN in the model, NaN weights
+//! reaching the rounding — through the library and through the binary
+//! (non-zero exit, one message, no schedule printed).
+
+mod common;
+
+use gridpoll::problem::Problem;
+use gridpoll::relax::sdp::{self, RelaxSpec, SolveSettings, Solver};
+use gridpoll::relax::RelaxError;
+use gridpoll::schedule::relaxed::{Relaxed, Rounding};
+use gridpoll::schedule::{from_name, SchedulerOptions};
+use std::process::Command;
+
+fn clarabel(max_iter: u32, time_limit: Option<f64>) -> SolveSettings {
+    SolveSettings {
+        solver: Solver::Clarabel,
+        max_iter,
+        time_limit,
+        ..SolveSettings::default()
+    }
+}
+
+#[test]
+fn clarabel_stopped_by_its_iteration_limit_is_an_error_without_a_bound() {
+    let p = common::random_problem_scaled(7, 4, 4, 8);
+    let spec = RelaxSpec::whole(&p);
+    // Sanity: solvable with the default limit.
+    sdp::solve(&p, &spec, &clarabel(200, None)).expect("solves");
+    match sdp::solve(&p, &spec, &clarabel(2, None)) {
+        Err(e @ RelaxError::Solver { .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains("MaxIterations"), "{msg}");
+            assert!(msg.contains("no lower bound is reported"), "{msg}");
+        }
+        other => panic!("expected a solver error, got {other:?}"),
+    }
+}
+
+#[test]
+fn clarabel_stopped_by_its_time_limit_is_an_error_through_the_scheduler() {
+    let p = common::random_problem_scaled(8, 6, 6, 20);
+    match sdp::solve(&p, &RelaxSpec::whole(&p), &clarabel(200, Some(1e-6))) {
+        Err(e @ RelaxError::Solver { .. }) => {
+            assert!(e.to_string().contains("MaxTime"), "{e}");
+        }
+        other => panic!("expected MaxTime, got {other:?}"),
+    }
+    let opts = SchedulerOptions {
+        time_limit: Some(1e-6),
+        ..SchedulerOptions::default()
+    };
+    let err = from_name("relaxed-sdp", &opts)
+        .and_then(|s| s.schedule(&p))
+        .expect_err("no schedule from an unsolved SDP");
+    assert!(err.to_string().contains("no lower bound"), "{err}");
+}
+
+fn with_nan_in_a(p: &Problem) -> Problem {
+    let mut model = p.model.clone();
+    model.a[(0, 1)] = f64::NAN;
+    Problem::new(
+        model,
+        p.objective.clone(),
+        1,
+        p.round_robin_order.clone(),
+        None,
+    )
+    .unwrap()
+}
+
+#[test]
+fn nan_in_the_model_is_an_error_for_both_solvers() {
+    let p = with_nan_in_a(&common::random_problem(9, 3, 3, 4));
+    for solver in [Solver::Clarabel, Solver::FirstOrder] {
+        let st = SolveSettings {
+            solver,
+            ..SolveSettings::default()
+        };
+        let r = sdp::solve(&p, &RelaxSpec::whole(&p), &st);
+        assert!(r.is_err(), "{solver:?}: solved a NaN model: {r:?}");
+    }
+    for name in ["relaxed-sdp", "relaxed-fo"] {
+        let err = from_name(name, &SchedulerOptions::default())
+            .and_then(|s| s.schedule(&p))
+            .expect_err("NaN model");
+        assert!(
+            err.to_string().contains("not finite")
+                || err.to_string().contains("non-finite")
+                || err.to_string().contains("positive definite"),
+            "{name}: {err}"
+        );
+    }
+}
+
+#[test]
+fn nan_weights_never_reach_the_rounding() {
+    let p = common::random_problem(10, 2, 3, 4);
+    let sched = Relaxed::new(Rounding::Best, true, &SchedulerOptions::default());
+    let st = sched.settings();
+    let mut relax = sdp::solve(&p, &RelaxSpec::whole(&p), &st).expect("solves");
+    // The undamaged relaxation rounds fine.
+    sched.round_and_certify(&p, &relax, &st).expect("rounds");
+    relax.weights[1][2] = f64::NAN;
+    let err = sched
+        .round_and_certify(&p, &relax, &st)
+        .expect_err("NaN weight");
+    assert!(err.to_string().contains("NaN"), "{err}");
+    relax.weights[1][2] = 0.5;
+    relax.primal_objective = f64::NAN;
+    assert!(sched.round_and_certify(&p, &relax, &st).is_err());
+}
+
+#[test]
+fn the_binary_exits_non_zero_without_a_bound_when_clarabel_stops_early() {
+    let out = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "schedule",
+            "scenarios/paper.toml",
+            "--scheduler",
+            "relaxed-sdp",
+            "--time-limit",
+            "0.000001",
+            "--json",
+        ])
+        .current_dir(common::root())
+        .output()
+        .expect("binary runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
+    assert!(out.stdout.is_empty(), "printed a schedule on failure");
+    assert!(err.contains("MaxTime"), "{err}");
+    assert!(err.contains("no lower bound"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one-line message: {err}");
+}
