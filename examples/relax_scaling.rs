@@ -9,7 +9,10 @@
 //! CARGO_TARGET_DIR=… cargo run --release --example relax_scaling -- both 10 40
 //! ```
 //! A leading `fo` uses the first-order method, `sdp` (the default) Clarabel,
-//! `both` runs each and prints the bounds side by side. The bound column is
+//! `both` runs each and prints the bounds side by side;
+//! `verbose` anywhere prints the solver's log; `nochordal`, `parent_child`,
+//! `nomerge` change Clarabel's chordal decomposition; `reps=N` reports the
+//! median wall and CPU time of N solves. The bound column is
 //! the certified lower bound (for the SDP: against the round-robin schedule
 //! as incumbent), `objective` the solver's primal objective.
 //! (first argument `n = N`, then the horizons; run one horizon per process
@@ -40,6 +43,11 @@ fn peak_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 fn main() {
     let raw: Vec<String> = std::env::args().skip(1).collect();
     let solvers: Vec<Solver> = match raw.first().map(String::as_str) {
@@ -48,6 +56,11 @@ fn main() {
         _ => vec![Solver::Clarabel],
     };
     let args: Vec<usize> = raw.iter().filter_map(|a| a.parse().ok()).collect();
+    let reps: usize = raw
+        .iter()
+        .find_map(|a| a.strip_prefix("reps=").and_then(|r| r.parse().ok()))
+        .unwrap_or(1)
+        .max(1);
     let Some((&n, horizons)) = args.split_first() else {
         eprintln!("usage: relax_scaling [sdp|fo|both] N K1 [K2 …]");
         std::process::exit(2);
@@ -62,14 +75,31 @@ fn main() {
         for &solver in &solvers {
             let settings = SolveSettings {
                 solver,
+                verbose: raw.iter().any(|a| a == "verbose"),
+                chordal: if raw.iter().any(|a| a == "nochordal") {
+                    None
+                } else if raw.iter().any(|a| a == "parent_child") {
+                    Some("parent_child")
+                } else if raw.iter().any(|a| a == "nomerge") {
+                    Some("none")
+                } else {
+                    Some("clique_graph")
+                },
                 max_iter: 200,
                 ..SolveSettings::default()
             };
-            let t = std::time::Instant::now();
-            let cpu0 = cpu_seconds().unwrap_or(f64::NAN);
-            let res = solve(&p, &spec, &settings);
-            let secs = t.elapsed().as_secs_f64();
-            let cpu = cpu_seconds().unwrap_or(f64::NAN) - cpu0;
+            // Median of `reps` runs (wall and CPU separately).
+            let (mut walls, mut cpus) = (Vec::new(), Vec::new());
+            let mut res = None;
+            for _ in 0..reps {
+                let t = std::time::Instant::now();
+                let cpu0 = cpu_seconds().unwrap_or(f64::NAN);
+                res = Some(solve(&p, &spec, &settings));
+                walls.push(t.elapsed().as_secs_f64());
+                cpus.push(cpu_seconds().unwrap_or(f64::NAN) - cpu0);
+            }
+            let res = res.expect("reps ≥ 1");
+            let (secs, cpu) = (median(&mut walls), median(&mut cpus));
             match res {
                 Ok(r) => {
                     let bound = r

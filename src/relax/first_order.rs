@@ -344,10 +344,11 @@ impl WeightProblem {
                 v[t] += add;
                 left -= add;
             }
-            for t in 0..m {
-                let d = v[t] - x[slot.off + t];
-                val += g[slot.off + t] * d;
-                abs += (g[slot.off + t] * d).abs();
+            let xs = &x[slot.off..slot.off + m];
+            let gs = &g[slot.off..slot.off + m];
+            for ((vt, xt), gt) in v.iter().zip(xs).zip(gs) {
+                val += gt * (vt - xt);
+                abs += (gt * (vt - xt)).abs();
             }
         }
         (val, abs)
@@ -498,8 +499,7 @@ pub fn solve_traced(
         // is kept: both points have the slot sums of Π).
         let t_next = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
         let mut beta = (t - 1.0) / t_next;
-        for (s, slot) in wp.slots.iter().enumerate() {
-            let _ = s;
+        for slot in &wp.slots {
             for (k, &(_, lo, hi)) in slot.free.iter().enumerate() {
                 let i = slot.off + k;
                 let d = x[i] - x_prev[i];
@@ -511,8 +511,8 @@ pub fn solve_traced(
             }
         }
         let beta = beta.max(0.0);
-        for i in 0..m {
-            y[i] = x[i] + beta * (x[i] - x_prev[i]);
+        for ((yi, xi), pi) in y.iter_mut().zip(&x).zip(&x_prev) {
+            *yi = xi + beta * (xi - pi);
         }
         for slot in &wp.slots {
             for (k, &(_, lo, hi)) in slot.free.iter().enumerate() {
@@ -531,16 +531,16 @@ pub fn solve_traced(
         let mut fnew;
         let mut tries = 0;
         loop {
-            for i in 0..m {
-                xn[i] = y[i] - g[i] / lip;
+            for ((xi, yi), gi) in xn.iter_mut().zip(&y).zip(&g) {
+                *xi = yi - gi / lip;
             }
             wp.project(&mut xn);
             fnew = wp.forward(&xn, &mut w).map_err(|e| fail(e, it))?;
             let mut lin = 0.0;
             let mut sq = 0.0;
-            for i in 0..m {
-                let d = xn[i] - y[i];
-                lin += g[i] * d;
+            for ((xi, yi), gi) in xn.iter().zip(&y).zip(&g) {
+                let d = xi - yi;
+                lin += gi * d;
                 sq += d * d;
             }
             // The small absolute term keeps rounding in F from doubling L

@@ -224,6 +224,10 @@ pub struct SolveSettings {
     /// First-order method: iteration limit (the bound stays valid when it
     /// is hit, only looser).
     pub fo_max_iter: u32,
+    /// Clarabel's chordal decomposition of the PSD cones: `None` disables
+    /// it, `Some(method)` merges cliques by `"clique_graph"` (Clarabel's
+    /// default), `"parent_child"` or `"none"`.
+    pub chordal: Option<&'static str>,
 }
 
 impl Default for SolveSettings {
@@ -235,6 +239,7 @@ impl Default for SolveSettings {
             verbose: false,
             fo_rel_gap: 1e-6,
             fo_max_iter: 20_000,
+            chordal: Some("clique_graph"),
         }
     }
 }
@@ -927,6 +932,11 @@ pub fn solve(
             verbose: settings.verbose,
             max_iter: settings.max_iter,
             time_limit: settings.time_limit.unwrap_or(f64::INFINITY),
+            chordal_decomposition_enable: settings.chordal.is_some(),
+            chordal_decomposition_merge_method: settings
+                .chordal
+                .unwrap_or("clique_graph")
+                .to_string(),
             ..DefaultSettings::default()
         };
         let p = CscMatrix::zeros((a_csc.n, a_csc.n));
