@@ -37,6 +37,7 @@ fn random_weights(problem: &Problem, seed: u64) -> Vec<Vec<f64>> {
     let (k, n_s) = (problem.horizon(), problem.n_sensors());
     let s = problem.slots_per_step as f64;
     let mut pi = vec![vec![0.0; k]; n_s];
+    #[allow(clippy::needless_range_loop)] // `slot` indexes columns of `pi`
     for slot in 0..k {
         let avail: Vec<usize> = (0..n_s)
             .filter(|&i| problem.is_available(slot, i))

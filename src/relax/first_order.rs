@@ -570,7 +570,7 @@ pub fn solve_traced(
         if let Some(tr) = trace.as_deref_mut() {
             tr.history.push((it, best_f, lb_best));
         }
-        if settings.verbose && it % 100 == 0 {
+        if settings.verbose && it.is_multiple_of(100) {
             eprintln!(
                 "first-order it {it}: F_best {best_f:.10e} LB {lb_best:.10e} gap {:.2e}",
                 (best_f - lb_best) / best_f.abs().max(1e-300)
