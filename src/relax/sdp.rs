@@ -2,6 +2,13 @@
 //! (after Mo, Ambrosino & Sinopoli 2011), built directly as Clarabel's
 //! `s = b − Ax ∈ K` in CSC form, solved, and certified as a lower bound.
 //!
+//! [`solve`] runs Clarabel, or — per [`SolveSettings::solver`], by default
+//! for `n >` [`AUTO_FIRST_ORDER_ABOVE`] — hands the same relaxation to
+//! [`super::first_order`], which minimises it over the weights alone (same
+//! optimum, proof there) at `O(K n³)` per iteration: Clarabel's KKT systems
+//! grow with the `2n`-order cones and take minutes per iteration at
+//! `n = 33`.
+//!
 //! # Formulation
 //!
 //! Slots `k = 1..K` of a [`RelaxSpec`] (the whole horizon, or a tail of it
