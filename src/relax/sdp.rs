@@ -2,6 +2,13 @@
 //! (after Mo, Ambrosino & Sinopoli 2011), built directly as Clarabel's
 //! `s = b − Ax ∈ K` in CSC form, solved, and certified as a lower bound.
 //!
+//! [`solve`] runs Clarabel, or — per [`SolveSettings::solver`], by default
+//! for `n >` [`AUTO_FIRST_ORDER_ABOVE`] — hands the same relaxation to
+//! [`super::first_order`], which minimises it over the weights alone (same
+//! optimum, proof there) at `O(K n³)` per iteration: Clarabel's KKT systems
+//! grow with the `2n`-order cones and take minutes per iteration at
+//! `n = 33`.
+//!
 //! # Formulation
 //!
 //! Slots `k = 1..K` of a [`RelaxSpec`] (the whole horizon, or a tail of it
@@ -72,10 +79,18 @@
 //! (the optimum costs no more). [`Relaxation::certified_bound`] takes that
 //! schedule.
 //!
-//! Weights: eigenvalues of `W_k` below `WEIGHT_RANK_TOL·λ_max` are treated
-//! as zero. Dropping small positive ones only lowers the bound; negative ones
-//! of that size (rounding in `Γ_k = Lᵀ S L`) are clipped, a documented
-//! approximation of relative size `1e-10`; anything more negative is an error.
+//! Weights: eigen-directions of `W_k` below `WEIGHT_RANK_TOL·λ_max` are
+//! dropped. Dropping small positive ones only lowers the bound; negative ones
+//! down to `−WEIGHT_NEG_TOL·λ_max` (`1e-10`: rounding in the LQG weights
+//! `Γ_k = Lᵀ S L`, which are PSD in exact arithmetic) are clipped to zero —
+//! the one approximation in the bound, of that relative size; anything more
+//! negative is an error ([`RelaxError::IndefiniteWeight`]).
+//!
+//! Floating point: the bound is safe against the solver's tolerances and
+//! against rounding in its own evaluation; the model data (`Q⁻¹`,
+//! `(A P Aᵀ + Q)⁻¹`, `HᵀR⁻¹H`) enter as computed, with relative errors of
+//! order `κ·ε`, the same order as in the cost evaluation `Problem::cost_of`
+//! it is compared with.
 
 use super::certify::{self, Certificate, ConicData, Region};
 use super::svec;
@@ -181,23 +196,68 @@ impl RelaxSpec {
     }
 }
 
+/// Which method solves the relaxation (the same convex problem, the same
+/// optimum; see [`super::first_order`] for why).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Solver {
+    /// Clarabel for `n ≤ AUTO_FIRST_ORDER_ABOVE`, the first-order method
+    /// above (where the interior-point SDP takes minutes to hours).
+    Auto,
+    /// Clarabel's interior-point method on the SDP built here.
+    Clarabel,
+    /// Accelerated projected gradient on the weights alone
+    /// ([`super::first_order`]), with a Frank–Wolfe certificate.
+    FirstOrder,
+}
+
+/// Largest state dimension `n` that [`Solver::Auto`] hands to Clarabel.
+/// At `n = N = 10, K = 40` Clarabel takes seconds; at `n = N = 33` minutes
+/// (measurements in `examples/relax_scaling.rs`).
+pub const AUTO_FIRST_ORDER_ABOVE: usize = 12;
+
 /// Solver settings for the relaxation.
 #[derive(Clone, Debug)]
 pub struct SolveSettings {
-    /// Interior-point iteration limit.
+    /// Which method solves it.
+    pub solver: Solver,
+    /// Interior-point iteration limit (Clarabel).
     pub max_iter: u32,
-    /// Wall-clock limit, seconds.
+    /// Wall-clock limit, seconds (both methods).
     pub time_limit: Option<f64>,
-    /// Print Clarabel's iteration log.
+    /// Print Clarabel's iteration log, or the first-order progress.
     pub verbose: bool,
+    /// First-order method: stop when `(F_best − LB) ≤ fo_rel_gap · F_best`.
+    pub fo_rel_gap: f64,
+    /// First-order method: iteration limit (the bound stays valid when it
+    /// is hit, only looser).
+    pub fo_max_iter: u32,
+    /// Clarabel's chordal decomposition of the PSD cones: `None` disables
+    /// it, `Some(method)` merges cliques by `"clique_graph"` (Clarabel's
+    /// default), `"parent_child"` or `"none"`.
+    pub chordal: Option<&'static str>,
 }
 
 impl Default for SolveSettings {
     fn default() -> Self {
         SolveSettings {
+            solver: Solver::Auto,
             max_iter: 200,
             time_limit: None,
             verbose: false,
+            fo_rel_gap: 1e-6,
+            fo_max_iter: 20_000,
+            chordal: Some("clique_graph"),
+        }
+    }
+}
+
+impl SolveSettings {
+    /// The method that will run for `problem` (resolves [`Solver::Auto`]).
+    pub fn solver_for(&self, problem: &Problem) -> Solver {
+        match self.solver {
+            Solver::Auto if problem.n() > AUTO_FIRST_ORDER_ABOVE => Solver::FirstOrder,
+            Solver::Auto => Solver::Clarabel,
+            other => other,
         }
     }
 }
@@ -219,7 +279,7 @@ pub struct Sizes {
 
 /// One relaxed slot's place in the variable vector.
 #[derive(Clone, Debug)]
-struct SlotVars {
+pub(super) struct SlotVars {
     /// `(sensor, variable)` of each free weight.
     free: Vec<(usize, usize)>,
     /// `(sensor, variable, value)` of each fixed weight kept as a variable.
@@ -256,16 +316,20 @@ pub struct Relaxation {
     pub dual_objective: f64,
     /// Problem dimensions.
     pub sizes: Sizes,
-    p_start: DMatrix<f64>,
-    spec_weights: Vec<Vec<Weight>>,
-    vars: Vec<SlotVars>,
-    data: Option<ConicData>,
-    z: Vec<f64>,
-    info_upper: Vec<DMatrix<f64>>,
+    /// "clarabel" or "first-order".
+    pub solver: &'static str,
+    pub(super) p_start: DMatrix<f64>,
+    pub(super) spec_weights: Vec<Vec<Weight>>,
+    pub(super) vars: Vec<SlotVars>,
+    pub(super) data: Option<ConicData>,
+    pub(super) z: Vec<f64>,
+    pub(super) info_upper: Vec<DMatrix<f64>>,
+    /// The first-order method's certificate, when it solved this.
+    pub(super) first_order: Option<Certificate>,
 }
 
 /// The model's `Q` checked and inverted.
-fn q_inverse(problem: &Problem) -> Result<DMatrix<f64>, RelaxError> {
+pub(super) fn q_inverse(problem: &Problem) -> Result<DMatrix<f64>, RelaxError> {
     let q = svec::symmetrised(&problem.model.q);
     let (min, max) = svec::eig_range(&q)
         .ok_or_else(|| RelaxError::BadData("Q contains non-finite entries".into()))?;
@@ -330,7 +394,7 @@ fn weight_factor(w: &DMatrix<f64>, slot: usize) -> Result<DMatrix<f64>, RelaxErr
 }
 
 /// `V_k` of every slot of the spec.
-fn weight_factors(
+pub(super) fn weight_factors(
     problem: &Problem,
     first: usize,
     count: usize,
@@ -364,7 +428,10 @@ fn weight_factors(
 /// The weights of a spec after validation: free weights that the sum
 /// constraint pins are fixed, so the solver never sees a cone without an
 /// interior.
-fn presolve_weights(problem: &Problem, spec: &RelaxSpec) -> Result<Vec<Vec<Weight>>, RelaxError> {
+pub(super) fn presolve_weights(
+    problem: &Problem,
+    spec: &RelaxSpec,
+) -> Result<Vec<Vec<Weight>>, RelaxError> {
     let s = problem.slots_per_step as f64;
     let tol = 1e-12;
     let mut out = spec.weights.clone();
@@ -601,15 +668,9 @@ fn advice(status: SolverStatus) -> &'static str {
     }
 }
 
-/// Builds the SDP of `spec` and solves it with Clarabel.
-pub fn solve(
-    problem: &Problem,
-    spec: &RelaxSpec,
-    settings: &SolveSettings,
-) -> Result<Relaxation, RelaxError> {
-    let start = Instant::now();
+/// The spec covers the horizon's tail and starts from a finite `n × n`.
+pub(super) fn check_spec(problem: &Problem, spec: &RelaxSpec) -> Result<(), RelaxError> {
     let n = problem.n();
-    let n_sensors = problem.n_sensors();
     if spec.first_slot + spec.horizon() != problem.horizon() || spec.horizon() == 0 {
         return Err(RelaxError::Spec(format!(
             "the spec covers slots {}..{} but the horizon is {}",
@@ -623,6 +684,23 @@ pub fn solve(
             "the starting covariance is not a finite n × n matrix".into(),
         ));
     }
+    Ok(())
+}
+
+/// Builds the SDP of `spec` and solves it with Clarabel (or, when
+/// `settings.solver` says so, hands it to [`super::first_order::solve`]).
+pub fn solve(
+    problem: &Problem,
+    spec: &RelaxSpec,
+    settings: &SolveSettings,
+) -> Result<Relaxation, RelaxError> {
+    if settings.solver_for(problem) == Solver::FirstOrder {
+        return super::first_order::solve(problem, spec, settings);
+    }
+    let start = Instant::now();
+    let n = problem.n();
+    let n_sensors = problem.n_sensors();
+    check_spec(problem, spec)?;
     let weights = presolve_weights(problem, spec)?;
     let q_inv = q_inverse(problem)?;
     let factors = weight_factors(problem, spec.first_slot, spec.horizon())?;
@@ -844,12 +922,14 @@ pub fn solve(
         primal_objective: 0.0,
         dual_objective: 0.0,
         sizes,
+        solver: "clarabel",
         p_start: spec.p_start.clone(),
         spec_weights: weights.clone(),
         vars,
         data: None,
         z: Vec::new(),
         info_upper,
+        first_order: None,
     };
 
     let mut x = vec![0.0; a_csc.n];
@@ -859,6 +939,11 @@ pub fn solve(
             verbose: settings.verbose,
             max_iter: settings.max_iter,
             time_limit: settings.time_limit.unwrap_or(f64::INFINITY),
+            chordal_decomposition_enable: settings.chordal.is_some(),
+            chordal_decomposition_merge_method: settings
+                .chordal
+                .unwrap_or("clique_graph")
+                .to_string(),
             ..DefaultSettings::default()
         };
         let p = CscMatrix::zeros((a_csc.n, a_csc.n));
@@ -934,8 +1019,13 @@ impl Relaxation {
     }
 
     /// Weights of slot `slot` (0-based, global), one per sensor.
+    ///
+    /// # Panics
+    /// If `slot` is not one of the relaxed slots `first_slot..K`.
     pub fn slot_weights(&self, slot: usize) -> Vec<f64> {
-        let j = slot - self.first_slot;
+        let j = slot
+            .checked_sub(self.first_slot)
+            .expect("slot_weights: slot before the relaxation's first slot");
         self.weights.iter().map(|row| row[j]).collect()
     }
 
@@ -969,6 +1059,9 @@ impl Relaxation {
                     )));
                 }
             }
+        }
+        if let Some(cert) = &self.first_order {
+            return Ok(cert.clone());
         }
         let Some(data) = &self.data else {
             // Nothing was solved: every weight of every relaxed slot is zero.
