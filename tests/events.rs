@@ -345,3 +345,58 @@ fn event_errors_name_the_field() {
     };
     assert!(lqg.contains("schedule.objective"), "{lqg}");
 }
+
+/// The relaxation with noise changes and packet loss, both solvers: its bound
+/// stays below the exhaustive optimum, and it is tight where it must be.
+#[test]
+fn relaxation_bounds_honour_noise_changes_and_packet_loss() {
+    // S2 becomes far more accurate from slot 4 and Q shrinks from slot 6: a
+    // relaxation that ignored either would see too little information and
+    // could bound above the true optimum.
+    let events = "\n[[events]]\nkind = \"noise_change\"\nsensor = 2\nR = [[0.001]]\nat = 4\n\n[[events]]\nkind = \"noise_change\"\nQ = [[0.005, 0.0, 0.0], [0.0, 0.002, 0.0], [0.0, 0.0, 0.001]]\nat = 6\n\n[[events]]\nkind = \"packet_loss\"\nsensor = 1\np = 0.35\n\n[[events]]\nkind = \"sensor_outage\"\nsensor = 3\nat = 2\nuntil = 4\n";
+    let s = scenario(events, &[("horizon = 40", "horizon = 8")]);
+    let p = s.problem().unwrap();
+    let best = p.cost_of(&plan(&p, "brute-force"));
+    for name in ["relaxed-sdp", "relaxed-fo"] {
+        let sched = schedule::from_name(name, &SchedulerOptions::default())
+            .unwrap()
+            .schedule(&p)
+            .unwrap();
+        let lb = sched.lower_bound.expect("a bound");
+        let cost = p.cost_of(&sched.slots);
+        assert!(
+            lb <= best * (1.0 + 1e-9),
+            "{name}: LB {lb} above the optimum {best}"
+        );
+        assert!(
+            best <= cost * (1.0 + 1e-12),
+            "{name}: optimum {best} above {cost}"
+        );
+        assert!(lb > 0.5 * best, "{name}: LB {lb} is vacuous against {best}");
+    }
+    // s = N leaves one schedule; with delivery 0 or 1 the relaxation is
+    // exact, so a bound that ignored the dead link (p = 1) would fall short.
+    let dead = "\n[[events]]\nkind = \"packet_loss\"\nsensor = 2\np = 1.0\nat = 3\n\n[[events]]\nkind = \"noise_change\"\nsensor = 3\nR = [[0.05]]\nat = 5\n";
+    let s = scenario(
+        dead,
+        &[
+            ("horizon = 40", "horizon = 8"),
+            ("slots_per_step = 1", "slots_per_step = 3"),
+        ],
+    );
+    let p = s.problem().unwrap();
+    let only = plan(&p, "round-robin");
+    let cost = p.cost_of(&only);
+    for name in ["relaxed-sdp", "relaxed-fo"] {
+        let lb = schedule::from_name(name, &SchedulerOptions::default())
+            .unwrap()
+            .schedule(&p)
+            .unwrap()
+            .lower_bound
+            .unwrap();
+        assert!(
+            lb <= cost && lb >= cost * (1.0 - 1e-5),
+            "{name}: LB {lb} vs the only schedule's {cost}"
+        );
+    }
+}

@@ -126,9 +126,10 @@ pub struct WeightProblem {
     n: usize,
     a: DMatrix<f64>,
     at: DMatrix<f64>,
-    q: DMatrix<f64>,
+    /// `Q_k` and `G_{i,k}` per relaxed slot (noise changes, packet loss).
+    q: Vec<DMatrix<f64>>,
     prior: DMatrix<f64>,
-    gram: Vec<DMatrix<f64>>,
+    gram: Vec<Vec<DMatrix<f64>>>,
     slots: Vec<Slot>,
     vars: usize,
 }
@@ -185,24 +186,16 @@ impl WeightProblem {
         if a.iter().any(|v| !v.is_finite()) {
             return Err(RelaxError::BadData("A contains non-finite entries".into()));
         }
-        let q = svec::symmetrised(&problem.model.q);
-        let prior =
-            svec::symmetrised(&(&a * svec::symmetrised(&spec.p_start) * a.transpose())) + &q;
-        let gram: Vec<DMatrix<f64>> = problem
-            .model
-            .sensors
-            .iter()
-            .map(|s| svec::symmetrised(&(s.h_white.transpose() * &s.h_white)))
+        let q: Vec<DMatrix<f64>> = (0..relaxed)
+            .map(|j| svec::symmetrised(problem.q_at(spec.first_slot + j)))
             .collect();
-        if gram.iter().any(|g| g.iter().any(|v| !v.is_finite())) {
-            return Err(RelaxError::BadData(
-                "a sensor's whitened rows H R^(-1/2) are not finite".into(),
-            ));
-        }
+        let prior = svec::symmetrised(&(&a * svec::symmetrised(&spec.p_start) * a.transpose()))
+            + svec::symmetrised(problem.q_at(spec.first_slot));
+        let gram = sdp::slot_grams(problem, spec.first_slot, relaxed)?;
         let s = problem.slots_per_step as f64;
         let mut slots = Vec::with_capacity(relaxed);
         let mut vars = 0;
-        for (row, v) in weights.iter().zip(&factors).take(relaxed) {
+        for (j, (row, v)) in weights.iter().zip(&factors).take(relaxed).enumerate() {
             let mut free = Vec::new();
             let mut fixed = 0.0;
             let mut s_fixed = DMatrix::zeros(n, n);
@@ -212,7 +205,7 @@ impl WeightProblem {
                     Weight::Fixed(val) => {
                         fixed += val;
                         if val != 0.0 {
-                            s_fixed += &gram[i] * val;
+                            s_fixed += &gram[j][i] * val;
                         }
                     }
                 }
@@ -264,7 +257,7 @@ impl WeightProblem {
                 w.m.copy_from(&self.prior);
             } else {
                 w.t1.gemm(1.0, &self.a, &w.p[j - 1], 0.0);
-                w.m.copy_from(&self.q);
+                w.m.copy_from(&self.q[j]);
                 w.m.gemm(1.0, &w.t1, &self.at, 1.0);
             }
             let minv = spd_inverse(&svec::symmetrised(&w.m), "the prediction A P Aᵀ + Q", j)?;
@@ -275,7 +268,7 @@ impl WeightProblem {
             for (t, &(i, _, _)) in slot.free.iter().enumerate() {
                 let v = x[slot.off + t];
                 if v != 0.0 {
-                    for (d, g) in info.iter_mut().zip(self.gram[i].iter()) {
+                    for (d, g) in info.iter_mut().zip(self.gram[j][i].iter()) {
                         *d += v * g;
                     }
                 }
@@ -303,7 +296,7 @@ impl WeightProblem {
             w.t2.gemm(1.0, &w.t1, &w.p[j], 0.0);
             let slot = &self.slots[j];
             for (t, &(i, _, _)) in slot.free.iter().enumerate() {
-                grad[slot.off + t] = -dot(&w.t2, &self.gram[i]);
+                grad[slot.off + t] = -dot(&w.t2, &self.gram[j][i]);
             }
             if j > 0 {
                 // Λ_{j−1} = W_{j−1} + B_jᵀ Λ_j B_j, B_j = P_j M_j⁻¹ A.

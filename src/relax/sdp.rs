@@ -65,6 +65,19 @@
 //! `T_k ⪰ V_kᵀX_k⁻¹V_k ⪰ V_kᵀP_kV_k` and `trace(T_k) ≥ trace(W_k P_k)`: with
 //! `π` fixed to a schedule the SDP returns exactly its cost (tested).
 //!
+//! # Scripted events
+//!
+//! Outages fix `π_{i,k} = 0`. A noise change makes `Q` and `G_i` slot
+//! dependent (`Q_k`, `G_{i,k}`, the values in force at slot `k`); the proof
+//! above holds slot by slot. Packet loss with delivery probability `q` is
+//! planned on the expected row update `(1 − q)P + q(P⁻¹ + hhᵀ)⁻¹`; the
+//! relaxation uses `q hhᵀ` instead of `hhᵀ`. Matrix inversion is operator
+//! convex, so `(P⁻¹ + q hhᵀ)⁻¹ = ((1 − q)P⁻¹ + q(P⁻¹ + hhᵀ))⁻¹ ⪯ (1 − q)P +
+//! q(P⁻¹ + hhᵀ)⁻¹`; with monotonicity, by induction over rows and slots, the
+//! information-form covariance of a 0/1 schedule lies below its planned
+//! covariance, so the relaxed optimum is still a lower bound on every
+//! schedule's planned cost (no longer tight: equality needs `q ∈ {0, 1}`).
+//!
 //! # How the reported bound is made safe
 //!
 //! A bound is reported only when Clarabel's status is `Solved`. Even then
@@ -328,9 +341,49 @@ pub struct Relaxation {
     pub(super) first_order: Option<Certificate>,
 }
 
-/// The model's `Q` checked and inverted.
-pub(super) fn q_inverse(problem: &Problem) -> Result<DMatrix<f64>, RelaxError> {
-    let q = svec::symmetrised(&problem.model.q);
+/// Every noise regime's `Q` checked and inverted, indexed like
+/// [`Problem::regime_at`].
+pub(super) fn q_inverse(problem: &Problem) -> Result<Vec<DMatrix<f64>>, RelaxError> {
+    (0..problem.regime_count())
+        .map(|r| q_inverse_of(problem.regime_q(r)))
+        .collect()
+}
+
+/// The information the reports of slot `k` can carry, per sensor:
+/// `G_{i,k} = q_{i,k} H̃_iᵀH̃_i` with the rows in force at `k` (noise changes)
+/// and the delivery probability `q_{i,k} = 1 − p` (packet loss; see the
+/// module doc for why scaling by `q` keeps the bound valid).
+pub(super) fn slot_grams(
+    problem: &Problem,
+    first_slot: usize,
+    len: usize,
+) -> Result<Vec<Vec<DMatrix<f64>>>, RelaxError> {
+    let n = problem.n();
+    (first_slot..first_slot + len)
+        .map(|k| {
+            (0..problem.n_sensors())
+                .map(|i| {
+                    let mut g = DMatrix::<f64>::zeros(n, n);
+                    for h in problem.rows_at(k).of(i) {
+                        let h = nalgebra::DVectorView::from_slice(h, n);
+                        g.ger(problem.delivery(k, i), &h, &h, 1.0);
+                    }
+                    let g = svec::symmetrised(&g);
+                    if g.iter().any(|v| !v.is_finite()) {
+                        return Err(RelaxError::BadData(
+                            "a sensor's whitened rows H R^(-1/2) are not finite".into(),
+                        ));
+                    }
+                    Ok(g)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// One `Q` checked and inverted.
+fn q_inverse_of(q: &DMatrix<f64>) -> Result<DMatrix<f64>, RelaxError> {
+    let q = svec::symmetrised(q);
     let (min, max) = svec::eig_range(&q)
         .ok_or_else(|| RelaxError::BadData("Q contains non-finite entries".into()))?;
     let why = if max <= 0.0 || min <= 0.0 {
@@ -702,7 +755,7 @@ pub fn solve(
     let n_sensors = problem.n_sensors();
     check_spec(problem, spec)?;
     let weights = presolve_weights(problem, spec)?;
-    let q_inv = q_inverse(problem)?;
+    let q_invs = q_inverse(problem)?;
     let factors = weight_factors(problem, spec.first_slot, spec.horizon())?;
     // Slots after the last nonzero weight cannot change the objective.
     let relaxed = factors
@@ -711,21 +764,14 @@ pub fn solve(
         .map_or(0, |j| j + 1);
 
     let a = &problem.model.a;
-    let at_qinv = a.transpose() * &q_inv;
-    let at_qinv_a = svec::symmetrised(&(&at_qinv * a));
     let prior = svec::symmetrised(&(a * svec::symmetrised(&spec.p_start) * a.transpose()))
-        + svec::symmetrised(&problem.model.q);
+        + svec::symmetrised(problem.q_at(spec.first_slot));
     let prior_info = prior
         .cholesky()
         .ok_or_else(|| RelaxError::BadData("A P_start Aᵀ + Q is not positive definite".into()))?
         .inverse();
     let prior_info = svec::symmetrised(&prior_info);
-    let gram: Vec<DMatrix<f64>> = problem
-        .model
-        .sensors
-        .iter()
-        .map(|s| svec::symmetrised(&(s.h_white.transpose() * &s.h_white)))
-        .collect();
+    let grams = slot_grams(problem, spec.first_slot, relaxed)?;
 
     let mut bld = Builder {
         cols: Vec::new(),
@@ -841,6 +887,7 @@ pub fn solve(
     }
     // The dynamics and epigraph cones, slot by slot.
     for (j, sv) in vars.iter().enumerate() {
+        let gram = &grams[j];
         let fixed_s = weights[j]
             .iter()
             .enumerate()
@@ -866,11 +913,14 @@ pub fn solve(
             }
             bld.var_block(row0, 0, sv.x, n, -1.0);
         } else {
+            let q_inv = &q_invs[problem.regime_at(spec.first_slot + j)];
+            let at_qinv = a.transpose() * q_inv;
+            let at_qinv_a = svec::symmetrised(&(&at_qinv * a));
             let row0 = bld.psd(2 * n);
             bld.var_block(row0, 0, vars[j - 1].x, n, 1.0);
             bld.const_block(row0, 0, &at_qinv_a, 1.0);
             bld.const_offdiag(row0, 0, n, &at_qinv);
-            bld.const_block(row0, n, &(&q_inv + &fixed_s), 1.0);
+            bld.const_block(row0, n, &(q_inv + &fixed_s), 1.0);
             for &(i, var) in &weighted {
                 bld.var_times(row0, n, var, &gram[i]);
             }
