@@ -61,7 +61,7 @@ pub enum ScheduleError {
     /// The name is not a known strategy.
     #[error(
         "unknown scheduler '{0}' (known: round-robin, greedy, sliding, sliding-dN, brute-force, optimal, \
-         relaxed, relaxed-{{argmax|sigma-delta|random|receding|best}}[-polish], relaxed-polish)"
+         relaxed[-sdp|-fo][-{{argmax|sigma-delta|random|receding|best}}][-polish])"
     )]
     Unknown(String),
     /// Anything else the strategy reports (e.g. a solver status).
