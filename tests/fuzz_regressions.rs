@@ -1,0 +1,175 @@
+//! Regression cases from fuzzing `Scenario::parse` (fuzz/, target `scenario`;
+//! see fuzz/README.md). Each test is one input the fuzzer or its budget
+//! analysis turned up, minimised, with the outcome the scenario contract asks
+//! for: a rejection is one line `FILE: field: message`, an accepted file can
+//! be planned without a panic, and nothing accepted needs unbounded memory.
+//!
+//! Tests marked `#[ignore]` fail until the matching fix in
+//! fuzz/PROPOSED_FIXES.md lands in src/scenario.rs; none of them can hang or
+//! exhaust memory while ignored-and-run (they stop at `parse`).
+
+use gridpoll::scenario::Scenario;
+use gridpoll::schedule::{self, SchedulerOptions};
+
+/// A valid one-state scenario with horizon `horizon`, `A = [[a]]` and
+/// `sensors` identical one-row sensors; `extra` (TOML tables) is appended.
+fn scenario(horizon: u64, a: &str, sensors: usize, extra: &str) -> String {
+    let mut s = format!(
+        "name = \"fuzz\"\nhorizon = {horizon}\n[model]\nA = [[{a}]]\nB = [[1.0]]\nQ = [[0.0]]\n\
+         x0 = [1.0]\nx0_hat = [0.0]\nP0 = [[1.0]]\n[cost]\nD = [[1.0]]\nE = [[1.0]]\n"
+    );
+    for _ in 0..sensors {
+        s.push_str("[[sensors]]\nH = [[1.0]]\nR = [[1.0]]\n");
+    }
+    s.push_str(extra);
+    s
+}
+
+fn assert_one_line_rejection(text: &str, field: &str) {
+    let e = Scenario::parse("fuzz.toml", text).expect_err("must be rejected");
+    let msg = e.to_string();
+    assert!(msg.starts_with("fuzz.toml: "), "{msg:?}");
+    assert!(
+        !msg.contains(['\n', '\r', '\u{2028}', '\u{2029}', '\u{85}']),
+        "one line: {msg:?}"
+    );
+    assert_eq!(e.field, field, "{msg:?}");
+}
+
+/// Every seed of the fuzz corpus is a valid scenario that plans (a seed that
+/// rots into a rejection would leave the fuzzer exploring error paths only).
+#[test]
+fn fuzz_seeds_parse_and_plan() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let s = Scenario::parse("seed.toml", &text).unwrap_or_else(|e| panic!("{e}"));
+        let p = s.problem().unwrap();
+        let opts = SchedulerOptions {
+            window: 2,
+            max_nodes: 10_000,
+            ..Default::default()
+        };
+        for name in ["round-robin", "greedy"] {
+            let sched = schedule::from_name(name, &opts)
+                .unwrap()
+                .schedule(&p)
+                .unwrap();
+            assert_eq!(sched.slots.len(), s.model.horizon, "{}", path.display());
+        }
+        seen += 1;
+    }
+    assert!(seen >= 5, "fuzz/seeds has {seen} files");
+}
+
+/// A control character in an echoed objective made the rejection two lines:
+/// `schedule.objective: must be "trace", … ("a` / `")`.
+#[test]
+#[ignore = "needs fix 1 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
+fn newline_in_objective_stays_one_line() {
+    for esc in ["\\n", "\\r", "\\u2028", "\\u0085"] {
+        let text = scenario(
+            1,
+            "1.0",
+            1,
+            &format!("[schedule]\nobjective = \"a{esc}\"\n"),
+        );
+        assert_one_line_rejection(&text, "schedule.objective");
+    }
+}
+
+/// The same through `schedule::from_name`'s "unknown scheduler 'NAME'".
+#[test]
+#[ignore = "needs fix 1 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
+fn newline_in_scheduler_name_stays_one_line() {
+    let text = scenario(1, "1.0", 1, "[schedule]\nbaseline = \"a\\nb\"\n");
+    assert_one_line_rejection(&text, "schedule.baseline");
+    let text = scenario(1, "1.0", 1, "[schedule]\ncompare = [\"\"\"x\ny\"\"\"]\n");
+    assert_one_line_rejection(&text, "schedule.compare[0]");
+}
+
+/// Found by the fuzzer in its first two minutes: `' '= ""` (tmin: 6 bytes
+/// `' '=""`) and `"\u2000"=7775#`. An unknown key is its own path segment,
+/// so a blank quoted key became the field: `fuzz.toml:  : unknown field \` \`, …`.
+#[test]
+#[ignore = "needs fix 4 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
+fn blank_unknown_key_still_names_a_field() {
+    for text in ["' '=\"\"", "\"\\u2000\"=1", "''=1"] {
+        let e = Scenario::parse("fuzz.toml", text).unwrap_err();
+        assert_eq!(e.field, "(top level)", "{text}: {e}");
+    }
+}
+
+/// Found by the fuzzer: `"\nnOOOOOO1u6000"=777755#;7` — a quoted key with
+/// an escaped newline reaches the field the same way and splits the line.
+#[test]
+#[ignore = "needs fix 1 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
+fn newline_in_unknown_key_stays_one_line() {
+    let nested = scenario(1, "1.0", 1, "\"a\\nb\" = 1\n");
+    for text in ["\"\\n\"=1", "\"\\r\"=1", nested.as_str()] {
+        let e = Scenario::parse("fuzz.toml", text).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("fuzz.toml: "), "{msg:?}");
+        assert!(!msg.contains(['\n', '\r']), "one line: {msg:?}");
+    }
+}
+
+/// `objective = "lqg"` with a large A: the Riccati recursion overflows, and
+/// `Scenario::problem` panicked on `expect("validated: E positive definite")`.
+#[test]
+#[ignore = "needs fix 2 of fuzz/PROPOSED_FIXES.md (src/scenario.rs, src/problem.rs)"]
+fn lqr_overflow_is_an_error_not_a_panic() {
+    let text = scenario(3, "1e200", 1, "[schedule]\nobjective = \"lqg\"\n");
+    // Validation accepts it (every matrix is finite and well formed) …
+    let s = Scenario::parse("fuzz.toml", &text).unwrap();
+    assert!(s.lqr().is_err());
+    // … and the problem reports the failed recursion instead of panicking.
+    let e = s.problem().expect_err("the LQG weights cannot be formed");
+    assert!(e.to_string().contains("LQR"), "{e}");
+}
+
+/// 40 sensors with `slots_per_step = 20`: `Problem::new` lists all
+/// C(40, 20) = 1.4e11 selections of a slot and `gridpoll check` runs out of
+/// memory on a 1.6 kB file. Validation must refuse it with the numbers.
+#[test]
+#[ignore = "needs fix 3 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
+fn combinatorial_choice_sets_are_refused() {
+    let text = scenario(1, "1.0", 40, "[schedule]\nslots_per_step = 20\n");
+    assert_one_line_rejection(&text, "schedule.slots_per_step");
+    let msg = Scenario::parse("fuzz.toml", &text).unwrap_err().to_string();
+    assert!(msg.contains("C(40, 20)") && msg.contains("1.4e11"), "{msg}");
+    // A large but listable set stays accepted: C(40, 3) = 9880.
+    let text = scenario(1, "1.0", 40, "[schedule]\nslots_per_step = 3\n");
+    Scenario::parse("fuzz.toml", &text).unwrap();
+}
+
+/// n = 60, K = 10^6 passes every per-field limit, but the LQR stores K + 1
+/// matrices of 60²: 29 GB, and `gridpoll run` aborts out of memory.
+#[test]
+#[ignore = "needs fix 3 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
+fn horizon_times_state_size_is_refused() {
+    let n = 60;
+    let diag = |v: &str| {
+        let rows: Vec<String> = (0..n)
+            .map(|i| {
+                let row: Vec<&str> = (0..n).map(|j| if i == j { v } else { "0" }).collect();
+                format!("[{}]", row.join(","))
+            })
+            .collect();
+        format!("[{}]", rows.join(","))
+    };
+    let zeros = format!("[{}]", vec!["0"; n].join(","));
+    let text = format!(
+        "name = \"big\"\nhorizon = 1000000\n[model]\nA = {a}\nB = {i}\nQ = {i}\nx0 = {zeros}\n\
+         x0_hat = {zeros}\nP0 = {i}\n[cost]\nD = {i}\nE = {i}\n[[sensors]]\nH = [{ones}]\nR = [[1.0]]\n",
+        a = diag("0.5"),
+        i = diag("1"),
+        ones = format!("[{}]", vec!["1"; n].join(",")),
+    );
+    assert_one_line_rejection(&text, "horizon");
+    // The same state over the paper's K = 40 is fine.
+    let short = text.replace("horizon = 1000000", "horizon = 40");
+    Scenario::parse("fuzz.toml", &short).unwrap();
+}
