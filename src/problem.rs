@@ -60,6 +60,9 @@ pub enum ProblemError {
         /// Sensors per slot required.
         needed: usize,
     },
+    /// The LQG weights need the finite-horizon LQR, and its recursion failed.
+    #[error("objective lqg: the LQR recursion failed ({0})")]
+    Lqr(crate::lqr::RiccatiError),
 }
 
 impl Problem {

@@ -19,6 +19,13 @@ pub const MAX_STATE_DIM: usize = 2000;
 pub const MAX_HORIZON: u64 = 1_000_000;
 /// Most sensors accepted.
 pub const MAX_SENSORS: usize = 4096;
+/// Most numbers a horizon-long sequence of `n × n` matrices (the LQR's `M_k`,
+/// the LQG weights) or of availability rows may hold: `(K + 1) · max(n², N)`.
+/// 2.5e8 doubles are 2 GB.
+pub const MAX_HORIZON_ENTRIES: u64 = 250_000_000;
+/// Most sensor selections a slot may offer, `C(N, s)`: the problem lists them
+/// all for every availability pattern.
+pub const MAX_CHOICES: u64 = 1_000_000;
 
 /// A scenario input error: `FILE: field: message`.
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
@@ -226,8 +233,8 @@ impl Scenario {
     pub fn parse(file: &str, text: &str) -> Result<Scenario, ScenarioError> {
         let err = |field: &str, message: String| ScenarioError {
             file: file.to_string(),
-            field: field.to_string(),
-            message,
+            field: one_line(field),
+            message: one_line(&message),
         };
         let de = toml::Deserializer::new(text);
         let raw: RawScenario = serde_path_to_error::deserialize(de).map_err(|e| {
@@ -238,7 +245,9 @@ impl Scenario {
                 let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
                 msg = format!("{msg} (line {line})");
             }
-            let field = if path == "." || path.is_empty() {
+            // An unknown key is its own path segment, and a quoted key can
+            // be blank (`' ' = 1`): name the table instead of nothing.
+            let field = if path == "." || path.trim().is_empty() {
                 "(top level)".to_string()
             } else {
                 path
@@ -254,7 +263,10 @@ impl Scenario {
             ObjectiveSpec::Trace => Objective::Trace,
             ObjectiveSpec::Weighted(w) => Objective::Weighted(w.clone()),
             ObjectiveSpec::Lqg => {
-                let lqr = self.lqr().expect("validated: E positive definite");
+                // E is positive definite, but the recursion can still overflow
+                // (a large A over a long horizon) and then E + BᵀMB is no
+                // longer positive definite.
+                let lqr = self.lqr().map_err(ProblemError::Lqr)?;
                 Objective::Lqg(lqr::lqg_weights(&self.model, &lqr))
             }
         };
@@ -277,8 +289,8 @@ impl Scenario {
 fn validate(file: &str, text: &str, raw: RawScenario) -> Result<Scenario, ScenarioError> {
     let err = |field: &str, message: String| ScenarioError {
         file: file.to_string(),
-        field: field.to_string(),
-        message,
+        field: one_line(field),
+        message: one_line(&message),
     };
     if raw.horizon < 1 {
         return Err(err(
@@ -303,6 +315,19 @@ fn validate(file: &str, text: &str, raw: RawScenario) -> Result<Scenario, Scenar
         ));
     }
     let b = matrix(&err, "model.B", &m.B, Some(n), None)?;
+    let entries = (horizon as u64 + 1).saturating_mul((n * n) as u64);
+    if entries > MAX_HORIZON_ENTRIES {
+        return Err(err(
+            "horizon",
+            format!(
+                "(K + 1) · n² = {} · {n}² = {} stored numbers exceed the limit of {} \
+                 (shorten the horizon or the state)",
+                horizon + 1,
+                crate::schedule::fmt_count(entries),
+                crate::schedule::fmt_count(MAX_HORIZON_ENTRIES)
+            ),
+        ));
+    }
     let q = matrix(&err, "model.Q", &m.Q, Some(n), Some(n))?;
     symmetric_psd(&err, "model.Q", &q, false)?;
     let x0 = vector(&err, "model.x0", &m.x0, n)?;
@@ -347,6 +372,17 @@ fn validate(file: &str, text: &str, raw: RawScenario) -> Result<Scenario, Scenar
         sensors.push(sensor);
     }
     let n_sensors = sensors.len();
+    let rows = (horizon as u64 + 1).saturating_mul(n_sensors as u64);
+    if rows > MAX_HORIZON_ENTRIES {
+        return Err(err(
+            "sensors",
+            format!(
+                "(K + 1) · N = {} · {n_sensors} availability entries exceed the limit of {}",
+                horizon + 1,
+                crate::schedule::fmt_count(MAX_HORIZON_ENTRIES)
+            ),
+        ));
+    }
 
     let sch = &raw.schedule;
     let objective = match sch.objective.as_str() {
@@ -384,6 +420,18 @@ fn validate(file: &str, text: &str, raw: RawScenario) -> Result<Scenario, Scenar
             format!(
                 "must be between 1 and the {n_sensors} sensors ({})",
                 sch.slots_per_step
+            ),
+        ));
+    }
+    let choices = binomial(n_sensors as u64, sch.slots_per_step as u64);
+    if choices > MAX_CHOICES {
+        return Err(err(
+            "schedule.slots_per_step",
+            format!(
+                "C({n_sensors}, {}) = {} selections per slot exceed the limit of {}",
+                sch.slots_per_step,
+                crate::schedule::fmt_count(choices),
+                crate::schedule::fmt_count(MAX_CHOICES)
             ),
         ));
     }
@@ -791,6 +839,35 @@ fn events(
 }
 
 type ErrFn<'a> = dyn Fn(&str, String) -> ScenarioError + 'a;
+
+/// Messages echo what the user wrote (an unknown objective, a scheduler
+/// name, a TOML key); escape control characters and line separators so that
+/// every error stays one line.
+fn one_line(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() || matches!(c, '\u{2028}' | '\u{2029}') {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// `C(n, k)`, saturating at `u64::MAX`.
+fn binomial(n: u64, k: u64) -> u64 {
+    let k = k.min(n.saturating_sub(k));
+    let mut acc: u128 = 1;
+    for i in 0..k {
+        // acc · (n − i) / (i + 1) is C(n, i + 1), an integer at every step.
+        acc = acc * u128::from(n - i) / u128::from(i + 1);
+        if acc > u128::from(u64::MAX) {
+            return u64::MAX;
+        }
+    }
+    acc as u64
+}
 
 /// A row-major list of rows → matrix, checking shape and finiteness.
 fn matrix(

@@ -4,9 +4,8 @@
 //! for: a rejection is one line `FILE: field: message`, an accepted file can
 //! be planned without a panic, and nothing accepted needs unbounded memory.
 //!
-//! Tests marked `#[ignore]` fail until the matching fix in
-//! fuzz/PROPOSED_FIXES.md lands in src/scenario.rs; none of them can hang or
-//! exhaust memory while ignored-and-run (they stop at `parse`).
+//! The fixes are described in fuzz/PROPOSED_FIXES.md (now applied); every
+//! case stops at `parse` or planning a tiny problem, so none can hang.
 
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{self, SchedulerOptions};
@@ -67,7 +66,6 @@ fn fuzz_seeds_parse_and_plan() {
 /// A control character in an echoed objective made the rejection two lines:
 /// `schedule.objective: must be "trace", … ("a` / `")`.
 #[test]
-#[ignore = "needs fix 1 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
 fn newline_in_objective_stays_one_line() {
     for esc in ["\\n", "\\r", "\\u2028", "\\u0085"] {
         let text = scenario(
@@ -82,7 +80,6 @@ fn newline_in_objective_stays_one_line() {
 
 /// The same through `schedule::from_name`'s "unknown scheduler 'NAME'".
 #[test]
-#[ignore = "needs fix 1 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
 fn newline_in_scheduler_name_stays_one_line() {
     let text = scenario(1, "1.0", 1, "[schedule]\nbaseline = \"a\\nb\"\n");
     assert_one_line_rejection(&text, "schedule.baseline");
@@ -94,7 +91,6 @@ fn newline_in_scheduler_name_stays_one_line() {
 /// `' '=""`) and `"\u2000"=7775#`. An unknown key is its own path segment,
 /// so a blank quoted key became the field: `fuzz.toml:  : unknown field \` \`, …`.
 #[test]
-#[ignore = "needs fix 4 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
 fn blank_unknown_key_still_names_a_field() {
     for text in ["' '=\"\"", "\"\\u2000\"=1", "''=1"] {
         let e = Scenario::parse("fuzz.toml", text).unwrap_err();
@@ -105,7 +101,6 @@ fn blank_unknown_key_still_names_a_field() {
 /// Found by the fuzzer: `"\nnOOOOOO1u6000"=777755#;7` — a quoted key with
 /// an escaped newline reaches the field the same way and splits the line.
 #[test]
-#[ignore = "needs fix 1 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
 fn newline_in_unknown_key_stays_one_line() {
     let nested = scenario(1, "1.0", 1, "\"a\\nb\" = 1\n");
     for text in ["\"\\n\"=1", "\"\\r\"=1", nested.as_str()] {
@@ -119,7 +114,6 @@ fn newline_in_unknown_key_stays_one_line() {
 /// `objective = "lqg"` with a large A: the Riccati recursion overflows, and
 /// `Scenario::problem` panicked on `expect("validated: E positive definite")`.
 #[test]
-#[ignore = "needs fix 2 of fuzz/PROPOSED_FIXES.md (src/scenario.rs, src/problem.rs)"]
 fn lqr_overflow_is_an_error_not_a_panic() {
     let text = scenario(3, "1e200", 1, "[schedule]\nobjective = \"lqg\"\n");
     // Validation accepts it (every matrix is finite and well formed) …
@@ -134,7 +128,6 @@ fn lqr_overflow_is_an_error_not_a_panic() {
 /// C(40, 20) = 1.4e11 selections of a slot and `gridpoll check` runs out of
 /// memory on a 1.6 kB file. Validation must refuse it with the numbers.
 #[test]
-#[ignore = "needs fix 3 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
 fn combinatorial_choice_sets_are_refused() {
     let text = scenario(1, "1.0", 40, "[schedule]\nslots_per_step = 20\n");
     assert_one_line_rejection(&text, "schedule.slots_per_step");
@@ -148,7 +141,6 @@ fn combinatorial_choice_sets_are_refused() {
 /// n = 60, K = 10^6 passes every per-field limit, but the LQR stores K + 1
 /// matrices of 60²: 29 GB, and `gridpoll run` aborts out of memory.
 #[test]
-#[ignore = "needs fix 3 of fuzz/PROPOSED_FIXES.md (src/scenario.rs)"]
 fn horizon_times_state_size_is_refused() {
     let n = 60;
     let diag = |v: &str| {
