@@ -1,0 +1,73 @@
+//! Output files of the commands that write them (sweep, merge, feeder,
+//! report): an existing file is refused unless the user passed `--force`,
+//! the scenario being read is never overwritten (not even with `--force`),
+//! and every file is written under a hidden temporary name in its directory
+//! and renamed, so an interrupted or failed run never leaves a truncated
+//! file under the requested name.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Checks `path` before any work is done, so a bad destination fails fast.
+/// `protect` are inputs that must never be overwritten (the scenario).
+pub fn check(path: &Path, force: bool, protect: &[&Path], flag: &str) -> Result<(), String> {
+    if path.is_dir() {
+        return Err(format!(
+            "gridpoll: {flag} {} is a directory; name a file",
+            path.display()
+        ));
+    }
+    if path.exists() {
+        let same = |p: &&&Path| std::fs::canonicalize(p).ok() == std::fs::canonicalize(path).ok();
+        if let Some(p) = protect.iter().find(same) {
+            return Err(format!(
+                "gridpoll: {flag} {} would overwrite the input {}; choose another name",
+                path.display(),
+                p.display()
+            ));
+        }
+        if !force {
+            return Err(format!(
+                "gridpoll: {flag} {} already exists; pass --force to overwrite it or choose another name",
+                path.display()
+            ));
+        }
+    }
+    let dir = parent(path);
+    if !dir.is_dir() {
+        return Err(format!(
+            "gridpoll: {flag} {}: directory {} does not exist",
+            path.display(),
+            dir.display()
+        ));
+    }
+    Ok(())
+}
+
+fn parent(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// The hidden temporary name `path` is written under before the rename.
+pub fn temp_name(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    parent(path).join(format!(".{name}.partial-{}", std::process::id()))
+}
+
+/// Writes `bytes` to a temporary file next to `path`, then renames it.
+pub fn write(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let tmp = temp_name(path);
+    let res = std::fs::File::create(&tmp)
+        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
+        .and_then(|_| std::fs::rename(&tmp, path));
+    res.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("gridpoll: cannot write {}: {e}", path.display())
+    })
+}
