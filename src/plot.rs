@@ -156,6 +156,12 @@ pub enum PlotError {
         /// plotters' message.
         message: String,
     },
+    /// A figure file exists and overwriting was not asked for.
+    #[error("{} already exists; pass --force to overwrite it or choose another directory", path.display())]
+    Exists {
+        /// The existing file.
+        path: PathBuf,
+    },
     /// The data do not fit together (lengths, sensor numbers, indices).
     #[error(
         "figure data are inconsistent: {0}; fix how the results are mapped into plot::FigureSet"
@@ -170,8 +176,32 @@ pub enum PlotError {
 /// in the order of the table in the module docs. `relaxed_weights.png` is written only when
 /// `set.relaxed_weights` is `Some`. All data are checked before any file is touched.
 pub fn write_figures(set: &FigureSet, out_dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    write_figures_with(set, out_dir, true)
+}
+
+/// The files [`write_figures`] writes for `set` into `out_dir`.
+pub fn figure_files(set: &FigureSet, out_dir: &Path) -> Vec<PathBuf> {
+    Figure::ALL
+        .iter()
+        .filter(|f| f.applies(set))
+        .map(|f| out_dir.join(f.file_name()))
+        .collect()
+}
+
+/// Like [`write_figures`], but with `overwrite = false` an existing figure file is an
+/// error ([`PlotError::Exists`]) and nothing is written.
+pub fn write_figures_with(
+    set: &FigureSet,
+    out_dir: &Path,
+    overwrite: bool,
+) -> Result<Vec<PathBuf>, PlotError> {
     ensure_fonts()?;
     validate(set)?;
+    if !overwrite {
+        if let Some(path) = figure_files(set, out_dir).into_iter().find(|p| p.exists()) {
+            return Err(PlotError::Exists { path });
+        }
+    }
     fs::create_dir_all(out_dir).map_err(|source| PlotError::CreateDir {
         path: out_dir.to_path_buf(),
         source,
@@ -335,13 +365,25 @@ fn write_one(fig: Figure, set: &FigureSet, path: &Path) -> Result<(), PlotError>
         path: path.to_path_buf(),
         message,
     })?;
-    let dir = path.parent().unwrap_or_else(|| Path::new("."));
+    write_png(path, w, h, &rgb)
+}
+
+/// Encodes an RGB buffer to `path` through a temporary file and a rename.
+fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), PlotError> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
     // Unique per process and call (tests write in parallel); the extension must stay `.png`
     // because plotters picks the encoder from it.
     static SERIAL: AtomicUsize = AtomicUsize::new(0);
+    let stem = path
+        .file_name()
+        .map(|n| n.to_string_lossy().trim_end_matches(".png").to_string())
+        .unwrap_or_default();
     let tmp = dir.join(format!(
         ".{}.{}-{}.tmp.png",
-        fig.file_name().trim_end_matches(".png"),
+        stem,
         std::process::id(),
         SERIAL.fetch_add(1, Ordering::Relaxed)
     ));
@@ -353,7 +395,7 @@ fn write_one(fig: Figure, set: &FigureSet, path: &Path) -> Result<(), PlotError>
     let encoded = (|| -> Result<(), String> {
         let mut backend = BitMapBackend::new(&tmp, (w, h));
         backend
-            .blit_bitmap((0, 0), (w, h), &rgb)
+            .blit_bitmap((0, 0), (w, h), rgb)
             .map_err(|e| e.to_string())?;
         backend.present().map_err(|e| e.to_string())
     })();
@@ -371,6 +413,117 @@ fn write_one(fig: Figure, set: &FigureSet, path: &Path) -> Result<(), PlotError>
             source,
         }
     })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sweep figure (`gridpoll sweep --plot`)
+// ---------------------------------------------------------------------------------------------
+
+/// Cost against a swept parameter: one line per scheduler (mean, with its 95 % CI shaded and
+/// a marker at every grid point). Non-finite values (a scheduler that refused a point) are gaps.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SweepFigure {
+    /// Figure title.
+    pub title: String,
+    /// Subtitle (scenario, runs, seed).
+    pub subtitle: String,
+    /// x-axis label (the swept path).
+    pub x_desc: String,
+    /// y-axis label.
+    pub y_desc: String,
+    /// One band per line: `x` = parameter values, `mean`/`lo`/`hi` = cost and CI.
+    pub lines: Vec<Band>,
+}
+
+/// Writes a [`SweepFigure`] as PNG to `path` (temporary name, then rename).
+pub fn write_sweep_figure(fig: &SweepFigure, path: &Path) -> Result<(), PlotError> {
+    ensure_fonts()?;
+    if fig.lines.is_empty() {
+        return Err(PlotError::InvalidData(
+            "a sweep figure needs at least one line".into(),
+        ));
+    }
+    for l in &fig.lines {
+        let n = l.x.len();
+        if l.mean.len() != n || l.lo.len() != n || l.hi.len() != n {
+            return Err(PlotError::InvalidData(format!(
+                "sweep line {:?} has x/mean/lo/hi of lengths {}/{}/{}/{}",
+                l.label,
+                n,
+                l.mean.len(),
+                l.lo.len(),
+                l.hi.len()
+            )));
+        }
+    }
+    let (w, h) = (WIDTH, 800);
+    let (bw, bh) = (w * SUPERSAMPLE, h * SUPERSAMPLE);
+    let mut big = vec![255u8; bw as usize * bh as usize * 3];
+    let drawn = (|| -> Result<(), String> {
+        let root = BitMapBackend::with_buffer(&mut big, (bw, bh)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        draw_sweep(
+            &root,
+            fig,
+            Theme {
+                s: SUPERSAMPLE as f64,
+            },
+        )
+        .map_err(|e| e.0)?;
+        root.present().map_err(|e| e.to_string())
+    })();
+    drawn.map_err(|message| PlotError::Render {
+        path: path.to_path_buf(),
+        message,
+    })?;
+    write_png(path, w, h, &downsample(&big, bw, bh, SUPERSAMPLE))
+}
+
+fn draw_sweep<DB: DrawingBackend>(
+    root: &Area<DB>,
+    fig: &SweepFigure,
+    th: Theme,
+) -> Result<(), DrawError> {
+    let body = title_block(root, &fig.title, &fig.subtitle, th)?;
+    let xs = fig.lines.iter().flat_map(|l| l.x.iter().copied());
+    let x_range = value_range(xs, false, 0.03);
+    let ys = fig
+        .lines
+        .iter()
+        .flat_map(|l| l.mean.iter().chain(&l.lo).chain(&l.hi).copied());
+    let y_range = value_range(ys, false, 0.05);
+    let mut p = LinePanel::new(x_range, y_range);
+    p.x_desc = Some(fig.x_desc.clone());
+    p.y_desc = Some(fig.y_desc.clone());
+    let mut entries = Vec::new();
+    for (j, l) in fig.lines.iter().enumerate() {
+        let color = scheduler_color(j);
+        p.shades.push(Shade {
+            band: l.clone(),
+            color,
+        });
+        let series = Series {
+            label: l.label.clone(),
+            x: l.x.clone(),
+            y: l.mean.clone(),
+        };
+        p.lines.push(Line {
+            series: series.clone(),
+            color,
+            width: 2.6,
+            dash: scheduler_dash(j),
+        });
+        p.markers.push(Markers { series, color });
+        entries.push(LegendEntry::new(
+            Key::Band {
+                color,
+                dash: scheduler_dash(j),
+            },
+            l.label.clone(),
+        ));
+    }
+    p.legend = LegendPlace::Auto(entries);
+    draw_line_panel(&body.margin(0, th.px(10.0), th.px(10.0), 0), &p, th)
 }
 
 // ---------------------------------------------------------------------------------------------

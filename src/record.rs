@@ -109,6 +109,33 @@ const BAR_WIDTH: f64 = 0.8;
 /// Scheduler names that would collide with the recorder's own top-level entities.
 const RESERVED_NAMES: &[&str] = &["meta"];
 
+/// Cost against a swept parameter (`gridpoll sweep --record`).
+#[derive(Debug, Clone, Default)]
+pub struct SweepTrace {
+    /// The swept path shown on the x axis (`schedule.window`).
+    pub parameter: String,
+    /// One line per scheduler (and per value of any other swept path).
+    pub lines: Vec<SweepLine>,
+}
+
+/// One line of a [`SweepTrace`]: values at the grid points, NaN where the
+/// scheduler refused the point.
+#[derive(Debug, Clone, Default)]
+pub struct SweepLine {
+    pub name: String,
+    /// Parameter values.
+    pub x: Vec<f64>,
+    /// Monte Carlo mean cost and its 95 % CI.
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    /// Exact expected cost.
+    pub expected: Vec<f64>,
+}
+
+/// Timeline of sweep recordings: the position along the swept values.
+pub const SWEEP_TIMELINE: &str = "point";
+
 /// Static facts about the run, shown in `meta/*`.
 #[derive(Debug, Clone, Default)]
 pub struct RecordingMeta {
@@ -266,6 +293,8 @@ pub struct Recorder {
     sensor_names: Vec<String>,
     schedulers: Vec<SchedulerSummary>,
     relax: Option<RelaxSummary>,
+    /// Entity names of the sweep lines, when a sweep was logged.
+    sweep: Option<Vec<String>>,
 }
 
 // ---------------------------------------------------------------------------
@@ -382,6 +411,7 @@ impl Recorder {
             sensor_names: meta.sensor_names.clone(),
             schedulers: Vec::new(),
             relax: None,
+            sweep: None,
         };
         recorder.log_meta(meta)?;
         Ok(recorder)
@@ -1107,6 +1137,94 @@ impl Recorder {
 }
 
 // ---------------------------------------------------------------------------
+// Sweeps
+
+/// An entity-path-safe name: letters, digits, `-` and `_` kept, the rest `_`.
+fn entity_name(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+impl Recorder {
+    /// Logs cost against the swept parameter on the `point` timeline (the
+    /// position along the swept values; the values themselves are the series
+    /// `sweep/parameter`): `sweep/<line>/{mean_cost,ci95_lo,ci95_hi,expected_cost}`.
+    pub fn log_sweep(&mut self, sweep: &SweepTrace) -> Result<(), RecordError> {
+        let mut names = Vec::new();
+        let sweep_series = |rec: &Recorder, path: &str, v: &[f64]| -> Result<(), RecordError> {
+            let (steps, vals): (Vec<i64>, Vec<f64>) = v
+                .iter()
+                .enumerate()
+                .filter(|(_, x)| x.is_finite())
+                .map(|(k, &x)| (k as i64, x))
+                .unzip();
+            let cols = rerun::Scalars::new(vals)
+                .columns_of_unit_batches()
+                .map_err(|e| rec.err(e))?;
+            rec.rec()
+                .send_columns(
+                    path,
+                    [rerun::TimeColumn::new_sequence(SWEEP_TIMELINE, steps)],
+                    cols,
+                )
+                .map_err(|e| rec.err(e))
+        };
+        if let Some(first) = sweep.lines.first() {
+            self.line_style("sweep/parameter", &sweep.parameter, rgb(BOUND_COLOR), 1.5)?;
+            sweep_series(self, "sweep/parameter", &first.x)?;
+        }
+        for (j, l) in sweep.lines.iter().enumerate() {
+            let n = entity_name(&l.name);
+            let c = scheduler_color(j);
+            for (leaf, label, v, color, width) in [
+                (
+                    "mean_cost",
+                    format!("{} mean J", l.name),
+                    &l.mean,
+                    rgb(c),
+                    2.5,
+                ),
+                (
+                    "ci95_lo",
+                    format!("{} 95% CI", l.name),
+                    &l.lo,
+                    rgba(c, 120),
+                    1.0,
+                ),
+                (
+                    "ci95_hi",
+                    format!("{} 95% CI", l.name),
+                    &l.hi,
+                    rgba(c, 120),
+                    1.0,
+                ),
+                (
+                    "expected_cost",
+                    format!("{} E[J]", l.name),
+                    &l.expected,
+                    rgba(c, 200),
+                    1.5,
+                ),
+            ] {
+                let path = format!("sweep/{n}/{leaf}");
+                self.line_style(&path, &label, color, width)?;
+                sweep_series(self, &path, v)?;
+            }
+            names.push(n);
+        }
+        self.sweep = Some(names);
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------
 // Finishing: summary, blueprint, flush, rename
 
 impl Recorder {
@@ -1428,7 +1546,28 @@ impl Recorder {
         ])
         .with_name("Scenario");
 
-        let mut tabs: Vec<ContainerLike> = vec![compare.into()];
+        let mut tabs: Vec<ContainerLike> = Vec::new();
+        if let Some(lines) = &self.sweep {
+            let mut v: Vec<ContainerLike> = vec![series(
+                "sweep · mean cost J (95 % CI) and exact E[J] per point".into(),
+                lines.iter().map(|n| format!("/sweep/{n}/**")).collect(),
+                &mut props,
+            )];
+            v.push(series(
+                "sweep · parameter value per point".into(),
+                vec!["/sweep/parameter".into()],
+                &mut props,
+            ));
+            tabs.push(
+                Vertical::new(v)
+                    .with_row_shares([3.0, 1.0])
+                    .with_name("Sweep")
+                    .into(),
+            );
+        }
+        if !scheds.is_empty() || self.sweep.is_none() {
+            tabs.push(compare.into());
+        }
         if n_state > 0 {
             tabs.push(Horizontal::new(est_cols).with_name("Estimation").into());
         }
@@ -1447,7 +1586,11 @@ impl Recorder {
             .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
             .with_time_panel(
                 TimePanel::new()
-                    .with_timeline(TIMELINE)
+                    .with_timeline(if self.sweep.is_some() {
+                        SWEEP_TIMELINE
+                    } else {
+                        TIMELINE
+                    })
                     .with_play_state(PlayState::Following)
                     .with_state(PanelState::Collapsed),
             );
