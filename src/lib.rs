@@ -28,3 +28,4 @@ pub mod schedule;
 pub mod simulate;
 pub mod stats;
 pub mod study;
+pub mod sweep;

@@ -460,4 +460,81 @@ fn report_writes_the_paper_figures_as_png() {
     }
     let listed = stdout(&o);
     assert_eq!(listed.lines().count(), 6, "{listed}");
+
+    // A second report into the same directory is refused before any work
+    // and leaves the figures alone; --force overwrites them.
+    let fig = out.join("fig4_cost.png");
+    std::fs::write(&fig, b"not a figure").unwrap();
+    let again = |force: bool| {
+        let mut args = vec![
+            "report",
+            "scenarios/paper.toml",
+            "--runs",
+            "40",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if force {
+            args.push("--force");
+        }
+        gridpoll(&args)
+    };
+    let o = again(false);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("already exists") && e.contains("--force"), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert_eq!(std::fs::read(&fig).unwrap(), b"not a figure");
+    let o = again(true);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(&std::fs::read(&fig).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn feeder_command_regenerates_the_committed_ieee33_scenario() {
+    let committed = std::fs::read(common::root().join("scenarios/ieee33.toml")).unwrap();
+    let o = gridpoll(&["feeder"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        o.stdout == committed,
+        "stdout differs from scenarios/ieee33.toml"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ieee33.toml");
+    let o = gridpoll(&["feeder", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read(&out).unwrap() == committed, "--out differs");
+    // Not overwritten without --force.
+    let o = gridpoll(&["feeder", "--out", out.to_str().unwrap(), "--horizon", "10"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("already exists"), "{}", stderr(&o));
+    assert!(std::fs::read(&out).unwrap() == committed);
+    // Options reach the model, and what is written is a valid scenario.
+    let o = gridpoll(&[
+        "feeder",
+        "--out",
+        out.to_str().unwrap(),
+        "--force",
+        "--horizon",
+        "10",
+        "--der-buses",
+        "18,33",
+        "--sensors",
+        "18:0.002,33:0.004",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = gridpoll(&["check", out.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["horizon"], 10);
+    assert_eq!(v["m"], 2);
+    assert_eq!(v["sensors"].as_array().unwrap().len(), 2);
+    // Bad input is one line, exit 2.
+    let o = gridpoll(&["feeder", "--sensors", "18"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("BUS:NOISE_STD_PU"), "{}", stderr(&o));
+    let o = gridpoll(&["feeder", "--der-buses", "99"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
 }

@@ -1,0 +1,427 @@
+//! `gridpoll sweep` and `gridpoll merge` through the binary: outputs,
+//! determinism across thread counts, sharded + merged = unsharded byte for
+//! byte, refusals kept in rows, path and value errors naming the field, output
+//! files never clobbered, and Ctrl-C keeping the points already done.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn gridpoll(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args(args)
+        .current_dir(common::root())
+        .output()
+        .expect("binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().expect("utf-8 temp path")
+}
+
+fn json_file(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).expect("file written")).expect("valid JSON")
+}
+
+/// A one-line error with exit code 2 whose text contains every `needle`.
+fn input_error(o: &Output, needles: &[&str]) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "one line: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{n:?} not in {e}");
+    }
+}
+
+#[test]
+fn window_sweep_writes_json_and_csv_identical_for_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut files = Vec::new();
+    for threads in ["1", "3"] {
+        let (j, c) = (
+            dir.path().join(format!("w{threads}.json")),
+            dir.path().join(format!("w{threads}.csv")),
+        );
+        let o = gridpoll(&[
+            "sweep",
+            "scenarios/paper.toml",
+            "--set",
+            "schedule.window=1:3:1",
+            "--schedulers",
+            "sliding,greedy",
+            "--runs",
+            "40",
+            "--threads",
+            threads,
+            "--json",
+            p(&j),
+            "--csv",
+            p(&c),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        files.push((std::fs::read(&j).unwrap(), std::fs::read(&c).unwrap()));
+    }
+    assert!(files[0] == files[1], "thread count changed the output");
+
+    let v = json_file(&dir.path().join("w1.json"));
+    assert_eq!(v["points_total"], 3);
+    assert_eq!(v["points_done"], 3);
+    assert_eq!(v["interrupted"], false);
+    assert!(v["shard"].is_null());
+    assert_eq!(
+        v["schedulers"],
+        serde_json::json!(["round-robin", "sliding", "greedy"]),
+        "the baseline is prepended"
+    );
+    let points = v["points"].as_array().unwrap();
+    for (k, pt) in points.iter().enumerate() {
+        assert_eq!(pt["values"][0], k + 1);
+        let rows = pt["rows"].as_array().unwrap();
+        assert_eq!(rows[0]["baseline"], true);
+        assert_eq!(rows[0]["gain_vs_baseline_pct"], 0.0);
+        // `sliding` follows the swept window.
+        assert_eq!(rows[1]["label"], format!("sliding-d{}", k + 1));
+        for r in rows {
+            assert_eq!(r["status"], "ok");
+            let m = r["mean_cost"].as_f64().unwrap();
+            let ci = r["cost_ci95"].as_array().unwrap();
+            assert!(ci[0].as_f64().unwrap() < m && m < ci[1].as_f64().unwrap());
+            assert!(r["expected_cost"].as_f64().unwrap() > 0.0);
+        }
+    }
+    // Window 1 is greedy: same plan, same cost under common random numbers.
+    let r0 = &points[0]["rows"];
+    assert_eq!(r0[1]["trace_cost"], r0[2]["trace_cost"]);
+    assert_eq!(r0[1]["mean_cost"], r0[2]["mean_cost"]);
+    // A longer window never plans a worse Σ trace here (the paper's d = 1..3).
+    let tc = |k: usize| points[k]["rows"][1]["trace_cost"].as_f64().unwrap();
+    assert!(tc(2) <= tc(0) + 1e-9, "{} vs {}", tc(2), tc(0));
+
+    let csv = String::from_utf8(files[0].1.clone()).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(lines[0].starts_with("point,schedule.window,scheduler,label,"));
+    assert_eq!(lines.len(), 1 + 3 * 3, "a row per point and scheduler");
+    let cols = lines[0].split(',').count();
+    assert!(lines.iter().all(|l| l.split(',').count() == cols));
+    assert!(
+        lines[5].starts_with("1,2,sliding,sliding-d2,false,ok,"),
+        "{}",
+        lines[5]
+    );
+}
+
+#[test]
+fn sharded_then_merged_equals_the_unsharded_sweep_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n);
+    let base = [
+        "sweep",
+        "scenarios/paper.toml",
+        "--set",
+        "sensors[2].R[0][0]=0.5,2",
+        "--set",
+        "schedule.window=1,2",
+        "--schedulers",
+        "round-robin,sliding",
+        "--runs",
+        "30",
+        "--quiet",
+    ];
+    let run = |extra: &[&str]| {
+        let mut args = base.to_vec();
+        args.extend_from_slice(extra);
+        let o = gridpoll(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    let (full_j, full_c) = (d("full.json"), d("full.csv"));
+    run(&["--json", p(&full_j), "--csv", p(&full_c)]);
+    // 4 points over 3 shards: uneven slices (2, 1, 1), given out of order.
+    for i in 1..=3 {
+        let f = d(&format!("s{i}.json"));
+        run(&["--shard", &format!("{i}/3"), "--json", p(&f)]);
+        let v = json_file(&f);
+        assert_eq!(v["shard"]["index"], i);
+        let idx: Vec<u64> = v["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["index"].as_u64().unwrap())
+            .collect();
+        assert!(idx.iter().all(|&k| k % 3 == i as u64 - 1), "{idx:?}");
+    }
+    let (m_j, m_c) = (d("merged.json"), d("merged.csv"));
+    let o = gridpoll(&[
+        "merge",
+        p(&d("s3.json")),
+        p(&d("s1.json")),
+        p(&d("s2.json")),
+        "--json",
+        p(&m_j),
+        "--csv",
+        p(&m_c),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(&m_j).unwrap(),
+        std::fs::read(&full_j).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(&m_c).unwrap(),
+        std::fs::read(&full_c).unwrap()
+    );
+    let v = json_file(&full_j);
+    assert_eq!(v["points_total"], 4);
+    assert_eq!(
+        v["points"][3]["label"],
+        "sensors[2].R[0][0]=2 schedule.window=2"
+    );
+
+    // Refusals, each one line, exit 2.
+    let o = gridpoll(&["merge", p(&d("s1.json")), p(&d("s2.json"))]);
+    input_error(&o, &["missing shard(s) 3/3"]);
+    let o = gridpoll(&[
+        "merge",
+        p(&d("s1.json")),
+        p(&d("s1.json")),
+        p(&d("s2.json")),
+    ]);
+    input_error(&o, &["duplicate shard 1/3"]);
+    let o = gridpoll(&["merge", p(&full_j)]);
+    input_error(&o, &["not a shard"]);
+    // A shard of another sweep (other runs): a different fingerprint.
+    let mut args = base.to_vec();
+    args[9] = "31";
+    let other = d("other.json");
+    args.extend_from_slice(&["--shard", "3/3", "--json", p(&other)]);
+    assert!(gridpoll(&args).status.success());
+    let o = gridpoll(&["merge", p(&d("s1.json")), p(&d("s2.json")), p(&other)]);
+    input_error(&o, &["other.json", "different sweep"]);
+    // An interrupted shard is refused, and so is a file that is no sweep.
+    let mut v = json_file(&d("s3.json"));
+    v["interrupted"] = serde_json::json!(true);
+    let cut = d("cut.json");
+    std::fs::write(&cut, serde_json::to_string(&v).unwrap()).unwrap();
+    let o = gridpoll(&["merge", p(&d("s1.json")), p(&d("s2.json")), p(&cut)]);
+    input_error(&o, &["interrupted", "run it again"]);
+    let o = gridpoll(&["merge", "scenarios/paper.toml"]);
+    input_error(&o, &["paper.toml", "not a gridpoll sweep output"]);
+    // merge never overwrites without --force.
+    let o = gridpoll(&[
+        "merge",
+        p(&d("s1.json")),
+        p(&d("s2.json")),
+        p(&d("s3.json")),
+        "--json",
+        p(&m_j),
+    ]);
+    input_error(&o, &["already exists", "--force"]);
+}
+
+#[test]
+fn bad_paths_and_values_are_one_line_errors_naming_the_field() {
+    let sweep =
+        |set: &str| gridpoll(&["sweep", "scenarios/paper.toml", "--set", set, "--runs", "5"]);
+    input_error(
+        &sweep("sensors[9].R[0][0]=1"),
+        &["--set sensors[9].R[0][0]: no sensors[9] (sensors has 3 entries; paths count from 0)"],
+    );
+    input_error(&sweep("sensors[2].R=1"), &["sensors[2].R is a list"]);
+    input_error(
+        &sweep("schedule.window=2.5"),
+        &["schedule.window is an integer"],
+    );
+    input_error(&sweep("schedule.window=x"), &["'x' is not a finite number"]);
+    // Values are validated like a file: FILE [point]: field: message.
+    input_error(
+        &sweep("sensors[2].R[0][0]=1,-1"),
+        &["scenarios/paper.toml [sensors[2].R[0][0]=-1]: sensors[2].R: must be positive definite"],
+    );
+    input_error(
+        &sweep("schedule.window=0,1"),
+        &["[schedule.window=0]: schedule.window: must be at least 1"],
+    );
+    input_error(&sweep("schedule.windw=3"), &["schedule.windw=3]", "windw"]);
+    let o = gridpoll(&[
+        "sweep",
+        "scenarios/paper.toml",
+        "--set",
+        "schedule.window=1",
+        "--shard",
+        "4/3",
+    ]);
+    input_error(&o, &["--shard 4/3"]);
+    let o = gridpoll(&[
+        "sweep",
+        "scenarios/paper.toml",
+        "--set",
+        "schedule.window=1",
+        "--schedulers",
+        "nonsense",
+    ]);
+    input_error(&o, &["--schedulers", "nonsense"]);
+}
+
+#[test]
+fn a_refusing_scheduler_is_recorded_in_its_row_and_the_sweep_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let j = dir.path().join("bf.json");
+    let o = gridpoll(&[
+        "sweep",
+        "scenarios/paper.toml",
+        "--set",
+        "horizon=3,12",
+        "--schedulers",
+        "round-robin,brute-force",
+        "--max-nodes",
+        "1000",
+        "--runs",
+        "10",
+        "--json",
+        p(&j),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json_file(&j);
+    let small = &v["points"][0]["rows"][1];
+    assert_eq!(small["status"], "ok", "3^3 nodes fit");
+    let big = &v["points"][1]["rows"][1];
+    assert_eq!(big["status"], "refused");
+    assert!(big["refusal"].as_str().unwrap().contains("1000"), "{big}");
+    assert!(big["mean_cost"].is_null());
+    assert_eq!(v["points"][1]["rows"][0]["status"], "ok");
+    // The text table says why.
+    let table = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(table.contains("exceed the limit of 1000"), "{table}");
+}
+
+#[test]
+fn outputs_are_not_overwritten_without_force_and_the_scenario_never() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("s.toml");
+    std::fs::copy(common::root().join("scenarios/paper.toml"), &scenario).unwrap();
+    let out = dir.path().join("out.json");
+    std::fs::write(&out, "keep me").unwrap();
+    let args = |json: &Path, force: bool| {
+        let mut a = vec![
+            "sweep".to_string(),
+            p(&scenario).to_string(),
+            "--set".into(),
+            "schedule.window=1".into(),
+            "--runs".into(),
+            "5".into(),
+            "--json".into(),
+            p(json).to_string(),
+        ];
+        if force {
+            a.push("--force".into());
+        }
+        a
+    };
+    let run = |a: Vec<String>| gridpoll(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    input_error(
+        &run(args(&out, false)),
+        &["out.json already exists", "--force"],
+    );
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "keep me");
+    let o = run(args(&scenario, true));
+    input_error(&o, &["would overwrite the input"]);
+    assert!(std::fs::read_to_string(&scenario)
+        .unwrap()
+        .contains("[[sensors]]"));
+    let o = run(args(&out, true));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(json_file(&out)["points_done"], 1);
+    let left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(left.is_empty(), "temporary files left: {left:?}");
+}
+
+#[test]
+fn plot_and_recording_are_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let (png, rrd) = (dir.path().join("w.png"), dir.path().join("w.rrd"));
+    let o = gridpoll(&[
+        "sweep",
+        "scenarios/paper.toml",
+        "--set",
+        "sensors[2].R[0][0]=0.5:2:0.5",
+        "--schedulers",
+        "round-robin,greedy",
+        "--runs",
+        "20",
+        "--plot",
+        p(&png),
+        "--record",
+        p(&rrd),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(bytes.len() > 10_000, "a drawn figure, not a blank one");
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 1000);
+    let table = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(table.contains("sensors[2].R[0][0]=1.5"), "{table}");
+}
+
+/// Ctrl-C (SIGINT) during a sweep: exit 130, and the JSON holds the points
+/// finished before it, marked interrupted.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_the_sweep_and_keeps_the_completed_points() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let j = dir.path().join("partial.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "sweep",
+            "scenarios/paper.toml",
+            "--set",
+            "simulation.seed=1:400:1",
+            "--runs",
+            "200",
+            "--json",
+            p(&j),
+        ])
+        .current_dir(common::root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("binary starts");
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    // Without a terminal the sweep logs one line per finished point.
+    loop {
+        line.clear();
+        assert!(err.read_line(&mut line).unwrap() > 0, "sweep ended early");
+        if line.contains("point 1/400 done") {
+            break;
+        }
+    }
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{rest}");
+    assert!(
+        rest.contains("interrupted after") && rest.contains("partial.json"),
+        "{rest}"
+    );
+    let v = json_file(&j);
+    assert_eq!(v["interrupted"], true);
+    let done = v["points_done"].as_u64().unwrap();
+    assert!((1..400).contains(&done), "{done}");
+    assert_eq!(v["points"].as_array().unwrap().len() as u64, done);
+    assert_eq!(v["points"][0]["rows"][0]["status"], "ok");
+}
