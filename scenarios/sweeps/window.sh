@@ -1,0 +1,12 @@
+#!/bin/sh
+# The sliding window d from 1 (= greedy) to 8 on the paper scenario: cost,
+# Σ trace P and gain over round-robin against the look-ahead.
+# Run from the repository root: sh scenarios/sweeps/window.sh [OUTDIR]
+set -eu
+out=${1:-sweep-out}
+mkdir -p "$out"
+exec cargo run --release --quiet -- sweep scenarios/paper.toml \
+  --set schedule.window=1:8:1 \
+  --schedulers round-robin,sliding --runs 2000 \
+  --json "$out/window.json" --csv "$out/window.csv" \
+  --plot "$out/window.png" --force
