@@ -447,6 +447,17 @@ fn sim_config(s: &Scenario, sim: &SimArgs) -> Result<SimConfig, Failure> {
     })
 }
 
+/// Ctrl-C during a Monte Carlo: the output above holds the finished runs.
+fn interrupted_failure(rows: usize, kept: usize, asked: usize) -> Failure {
+    Failure {
+        code: crate::interrupt::EXIT_CODE,
+        message: format!(
+            "gridpoll: interrupted (Ctrl-C): the output above has {rows} scheduler(s) with the \
+             first {kept} of {asked} runs each (\"interrupted\": true in JSON)"
+        ),
+    }
+}
+
 fn emit(text: &str) -> Result<(), Failure> {
     let mut out = std::io::stdout().lock();
     out.write_all(text.as_bytes())
@@ -550,6 +561,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let lqr = s
                 .lqr()
                 .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
+            crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
             let planned = experiment::plan(&problem, &scheduler, &opts)?;
             let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
             let result = experiment::simulate(&problem, &lqr, planned, &cfg);
@@ -568,7 +580,12 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 r.finish().map_err(record_err)?;
             }
             let timing = Timing(!plan.no_timing);
-            if json {
+            let runs = result.mc.costs.len();
+            if result.mc.interrupted {
+                // Printed (below) like a finished run of `runs` runs.
+                cfg.runs = runs;
+            }
+            let printed = if json {
                 emit(&json_text(&serde_json::Value::Object(report::run_json(
                     &problem, &result, cfg.runs, cfg.seed, timing,
                 ))))
@@ -590,7 +607,12 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     result.planned.trace_cost,
                     report::sequence_text(&result.planned.schedule.slots)
                 ))
+            };
+            printed?;
+            if result.mc.interrupted {
+                return Err(interrupted_failure(1, runs, sim_config(&s, &sim)?.runs));
             }
+            Ok(())
         }
         Command::Report {
             scenario,
@@ -723,7 +745,11 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let recorder = rec.open(&s, cfg.seed)?;
             cfg.keep_example = recorder.is_some();
             cfg.keep_bands = recorder.is_some();
+            crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
             let rows = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
+            let interrupted = rows.iter().any(|r| r.sim.mc.interrupted);
+            // After Ctrl-C every row holds the same first runs (paired).
+            let runs = rows.first().map_or(cfg.runs, |r| r.sim.mc.costs.len());
             if let Some(mut r) = recorder {
                 for row in &rows {
                     let p = &row.sim.planned;
@@ -740,13 +766,17 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             }
             let timing = Timing(!plan.no_timing);
             let text = match format {
-                Format::Table => report::compare_table(&problem, &rows, cfg.runs, cfg.seed, timing),
+                Format::Table => report::compare_table(&problem, &rows, runs, cfg.seed, timing),
                 Format::Json => json_text(&report::compare_json(
-                    &problem, &rows, cfg.runs, cfg.seed, timing,
+                    &problem, &rows, runs, cfg.seed, timing,
                 )),
-                Format::Csv => report::compare_csv(&problem, &rows, cfg.runs, cfg.seed, timing),
+                Format::Csv => report::compare_csv(&problem, &rows, runs, cfg.seed, timing),
             };
-            emit(&text)
+            emit(&text)?;
+            if interrupted {
+                return Err(interrupted_failure(rows.len(), runs, cfg.runs));
+            }
+            Ok(())
         }
     }
 }

@@ -151,16 +151,33 @@ pub fn compare(
     if !labels.contains(&base_label) {
         order.insert(0, baseline.to_string());
     }
-    let mut sims = Vec::with_capacity(order.len());
+    let mut sims: Vec<Simulated> = Vec::with_capacity(order.len());
     for name in &order {
         progress(name);
         let planned = plan(problem, name, opts)?;
         sims.push(simulate(problem, lqr, planned, cfg)?);
+        if sims.last().is_some_and(|s| s.mc.interrupted) {
+            break;
+        }
+    }
+    if sims.iter().any(|s| s.mc.interrupted) {
+        // Keep what is paired: the first runs every finished row has, which
+        // common random numbers make a valid, shorter comparison.
+        let kept = sims.iter().map(|s| s.mc.costs.len()).min().unwrap_or(0);
+        for s in &mut sims {
+            s.mc.costs.truncate(kept);
+            s.mc.mean = stats::mean_ci(&s.mc.costs);
+            s.mc.interrupted = true;
+        }
     }
     let base_idx = sims
         .iter()
         .position(|s| s.planned.schedule.scheduler == base_label)
-        .expect("baseline was added");
+        .ok_or_else(|| {
+            ScheduleError::Failed(
+                "interrupted (Ctrl-C) before the baseline was simulated; nothing to compare".into(),
+            )
+        })?;
     let base_costs = sims[base_idx].mc.costs.clone();
     let base_exact = sims[base_idx].expected_cost;
     Ok(sims

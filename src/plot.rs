@@ -1387,7 +1387,10 @@ fn draw_line_panel<DB: DrawingBackend>(
     let x_ticks = ((plot_w / th.px(55.0) as f64) as usize).clamp(3, 11);
     let x_step = nice_step(x1 - x0, x_ticks - 1);
     let y_step = nice_step(y1 - y0, 8);
-    let x_fmt = |v: &f64| fmt_tick(*v, x_step);
+    // plotters places its own ticks and may halve our step (0.05 apart for a
+    // 0.1 step): label with the decimals of half the step so that no two
+    // ticks read the same (a 0–0.5 sweep read 0.0 0.1 0.1 0.2 …).
+    let x_fmt = |v: &f64| fmt_tick(*v, x_step / 2.0);
     let y_fmt = |v: &f64| fmt_tick(*v, y_step);
     let mut mesh = chart.configure_mesh();
     mesh.x_labels(x_ticks)

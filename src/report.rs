@@ -97,6 +97,9 @@ pub fn run_json(
     let mut o = schedule_json(problem, &s.planned, timing);
     o.insert("runs".into(), json!(runs));
     o.insert("seed".into(), json!(seed));
+    if s.mc.interrupted {
+        o.insert("interrupted".into(), json!(true));
+    }
     o.insert("mean_cost".into(), json!(s.mc.mean.mean));
     o.insert("cost_ci95".into(), ci(&s.mc.mean));
     o.insert("cost_quantiles".into(), cost_quantiles(&s.mc.costs));

@@ -121,6 +121,30 @@ pub struct McResult {
     pub example: Option<Episode>,
     /// Bands across runs, when asked for.
     pub bands: Option<Bands>,
+    /// Ctrl-C stopped the runs: `costs` holds the first runs only (a whole
+    /// number of chunks), exactly those an uninterrupted Monte Carlo with
+    /// that many runs would give.
+    pub interrupted: bool,
+}
+
+/// Runs per chunk between two looks at Ctrl-C ([`crate::interrupt`]): large
+/// enough that the check costs nothing, small enough to stop within a moment.
+const CHUNK: usize = 4096;
+
+/// Runs `0..runs` through `f` in parallel, chunk by chunk in run order, and
+/// stops after the chunk during which Ctrl-C was pressed.
+fn chunked<T: Send>(runs: usize, f: impl Fn(std::ops::Range<usize>) -> Vec<T>) -> (Vec<T>, bool) {
+    let mut out = Vec::with_capacity(runs);
+    let mut start = 0;
+    while start < runs {
+        let end = (start + CHUNK).min(runs);
+        out.extend(f(start..end));
+        start = end;
+        if start < runs && crate::interrupt::interrupted() {
+            return (out, true);
+        }
+    }
+    (out, false)
 }
 
 /// Noise shaping shared by all runs: `Q^{1/2}` per noise regime (eigen
@@ -212,30 +236,35 @@ fn planned_runs(
     // One workspace per rayon job (map_init), so the episode loop never
     // allocates; every run depends only on (seed, run), and collect keeps
     // run order, so any thread count gives the same numbers.
+    let interrupted;
     let (costs, episodes): (Vec<f64>, Vec<Episode>) = if record {
-        let outcomes: Vec<Episode> = (0..cfg.runs)
-            .into_par_iter()
-            .map_init(
-                || cl.workspace(),
-                |ws, r| cl.episode(ws, cfg.seed, r as u64),
-            )
-            .collect();
+        let (outcomes, stop) = chunked(cfg.runs, |runs| {
+            runs.into_par_iter()
+                .map_init(
+                    || cl.workspace(),
+                    |ws, r| cl.episode(ws, cfg.seed, r as u64),
+                )
+                .collect()
+        });
+        interrupted = stop;
         let costs = outcomes
             .iter()
             .map(|e| e.cumulative_cost.last().copied().unwrap_or(0.0))
             .collect();
         (costs, outcomes)
     } else {
-        let costs = (0..cfg.runs)
-            .into_par_iter()
-            .map_init(|| cl.workspace(), |ws, r| cl.cost(ws, cfg.seed, r as u64))
-            .collect();
+        let (costs, stop) = chunked(cfg.runs, |runs| {
+            runs.into_par_iter()
+                .map_init(|| cl.workspace(), |ws, r| cl.cost(ws, cfg.seed, r as u64))
+                .collect()
+        });
+        interrupted = stop;
         // The example is run 0 again through the same kernel: same numbers.
         let example = (cfg.keep_example && cfg.runs > 0)
             .then(|| cl.episode(&mut cl.workspace(), cfg.seed, 0));
         (costs, example.into_iter().collect())
     };
-    finish(problem, cfg, costs, episodes)
+    finish(problem, cfg, costs, episodes, interrupted)
 }
 
 /// Reports may be lost: every run propagates its own covariance, and with a
@@ -249,18 +278,19 @@ fn lossy_runs(
 ) -> McResult {
     let noise = Noise::new(problem);
     let record = cfg.keep_bands;
-    let outcomes: Vec<(f64, Option<Episode>)> = (0..cfg.runs)
-        .into_par_iter()
-        .map(|r| {
-            let keep = record || (cfg.keep_example && r == 0);
-            lossy_episode(
-                problem, lqr, slots, replan, &noise, cfg.seed, r as u64, keep,
-            )
-        })
-        .collect();
+    let (outcomes, interrupted) = chunked(cfg.runs, |runs| {
+        runs.into_par_iter()
+            .map(|r| {
+                let keep = record || (cfg.keep_example && r == 0);
+                lossy_episode(
+                    problem, lqr, slots, replan, &noise, cfg.seed, r as u64, keep,
+                )
+            })
+            .collect::<Vec<(f64, Option<Episode>)>>()
+    });
     let costs: Vec<f64> = outcomes.iter().map(|o| o.0).collect();
     let episodes: Vec<Episode> = outcomes.into_iter().filter_map(|o| o.1).collect();
-    finish(problem, cfg, costs, episodes)
+    finish(problem, cfg, costs, episodes, interrupted)
 }
 
 fn run_all(
@@ -281,7 +311,13 @@ fn run_all(
 
 /// Mean, example and bands of a finished Monte Carlo (`episodes`: all runs
 /// when bands are kept, else at most run 0).
-fn finish(problem: &Problem, cfg: &SimConfig, costs: Vec<f64>, episodes: Vec<Episode>) -> McResult {
+fn finish(
+    problem: &Problem,
+    cfg: &SimConfig,
+    costs: Vec<f64>,
+    episodes: Vec<Episode>,
+    interrupted: bool,
+) -> McResult {
     let mean = stats::mean_ci(&costs);
     let example = if cfg.keep_example {
         episodes.first().cloned()
@@ -299,6 +335,7 @@ fn finish(problem: &Problem, cfg: &SimConfig, costs: Vec<f64>, episodes: Vec<Epi
         mean,
         example,
         bands,
+        interrupted,
     }
 }
 

@@ -541,7 +541,7 @@ impl Sweep {
             // result of this point, not a reason to stop the sweep.
             sims.push(
                 experiment::plan(&problem, name, &opts)
-                    .map(|planned| experiment::simulate(&problem, &lqr, planned, &cfg))
+                    .and_then(|planned| experiment::simulate(&problem, &lqr, planned, &cfg))
                     .map_err(|e| e.to_string()),
             );
         }
@@ -578,7 +578,10 @@ impl Sweep {
                         "expected_cost": sim.expected_cost,
                         "gain_vs_baseline_pct": gain.map(|g| g.mean),
                         "gain_ci95": gain.map(|g| [g.lo, g.hi]),
-                        "exact_gain_vs_baseline_pct": base.map(|b| 100.0 * (1.0 - sim.expected_cost / b.expected_cost)),
+                        "exact_gain_vs_baseline_pct": sim
+                            .expected_cost
+                            .zip(base.and_then(|b| b.expected_cost))
+                            .map(|(c, b)| 100.0 * (1.0 - c / b)),
                         "lower_bound": lb,
                         "gap_pct": lb.map(|lb| 100.0 * (p.objective_cost - lb) / lb),
                         "allocation": p.schedule.allocation(problem.n_sensors()),

@@ -425,3 +425,71 @@ fn ctrl_c_stops_the_sweep_and_keeps_the_completed_points() {
     assert_eq!(v["points"].as_array().unwrap().len() as u64, done);
     assert_eq!(v["points"][0]["rows"][0]["status"], "ok");
 }
+
+/// Ctrl-C during a compare's Monte Carlo: exit 130, and the output holds
+/// the first runs of each finished scheduler — exactly what a compare asked
+/// for that many runs prints (common random numbers make the prefix valid).
+#[cfg(unix)]
+#[test]
+fn ctrl_c_during_a_monte_carlo_keeps_the_finished_runs() {
+    use std::process::Stdio;
+    let child = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "compare",
+            "scenarios/paper.toml",
+            "--runs",
+            "100000000",
+            "--format",
+            "json",
+            "--no-timing",
+            "--quiet",
+        ])
+        .current_dir(common::root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("binary starts");
+    // The handler is installed right after the scenario is read.
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted (Ctrl-C)"), "{err}");
+    let mut rows: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(!rows.is_empty());
+    let kept = rows[0]["runs"].as_u64().unwrap();
+    assert!(kept > 0 && kept < 100_000_000 && kept % 4096 == 0, "{kept}");
+    for r in &mut rows {
+        assert_eq!(r["interrupted"], true);
+        assert_eq!(r["runs"].as_u64(), Some(kept));
+        r.as_object_mut().unwrap().remove("interrupted");
+    }
+    let names: Vec<String> = rows
+        .iter()
+        .map(|r| r["scheduler"].as_str().unwrap().to_string())
+        .collect();
+    let fresh = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "compare",
+            "scenarios/paper.toml",
+            "--runs",
+            &kept.to_string(),
+            "--schedulers",
+            &names.join(","),
+            "--format",
+            "json",
+            "--no-timing",
+            "--quiet",
+        ])
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    assert!(fresh.status.success());
+    let fresh: Vec<serde_json::Value> = serde_json::from_slice(&fresh.stdout).unwrap();
+    assert_eq!(rows, fresh);
+}
