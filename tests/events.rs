@@ -72,8 +72,10 @@ until = 20
 fn no_scheduler_selects_a_sensor_in_outage() {
     let s = scenario(OUTAGES, &[]);
     let problem = s.problem().unwrap();
-    let mut opts = SchedulerOptions::default();
-    opts.time_limit = Some(60.0);
+    let opts = SchedulerOptions {
+        time_limit: Some(60.0),
+        ..SchedulerOptions::default()
+    };
     let mut checked = 0;
     for name in [
         "round-robin",
@@ -105,12 +107,17 @@ fn no_scheduler_selects_a_sensor_in_outage() {
         if let Some(w) = sched.info.get("relaxed_weights") {
             // N × K, sensor-major.
             let w: Vec<Vec<f64>> = serde_json::from_value(w.clone()).unwrap();
-            for k in 2..11 {
-                assert_eq!(w[0][k], 0.0, "{name}: S1 weight at slot {}", k + 1);
-            }
-            for k in 7..19 {
-                assert_eq!(w[2][k], 0.0, "{name}: S3 weight at slot {}", k + 1);
-            }
+            // Slots 3..11 for S1 and 8..19 for S3 (0-based 2..11, 7..19).
+            assert!(
+                w[0][2..11].iter().all(|&v| v == 0.0),
+                "{name}: S1 {:?}",
+                w[0]
+            );
+            assert!(
+                w[2][7..19].iter().all(|&v| v == 0.0),
+                "{name}: S3 {:?}",
+                w[2]
+            );
             checked += 1;
         }
     }

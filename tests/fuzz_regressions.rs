@@ -153,12 +153,12 @@ fn horizon_times_state_size_is_refused() {
         format!("[{}]", rows.join(","))
     };
     let zeros = format!("[{}]", vec!["0"; n].join(","));
+    let ones = format!("[{}]", vec!["1"; n].join(","));
     let text = format!(
         "name = \"big\"\nhorizon = 1000000\n[model]\nA = {a}\nB = {i}\nQ = {i}\nx0 = {zeros}\n\
          x0_hat = {zeros}\nP0 = {i}\n[cost]\nD = {i}\nE = {i}\n[[sensors]]\nH = [{ones}]\nR = [[1.0]]\n",
         a = diag("0.5"),
         i = diag("1"),
-        ones = format!("[{}]", vec!["1"; n].join(",")),
     );
     assert_one_line_rejection(&text, "horizon");
     // The same state over the paper's K = 40 is fine.

@@ -463,7 +463,10 @@ fn ctrl_c_during_a_monte_carlo_keeps_the_finished_runs() {
     let mut rows: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
     assert!(!rows.is_empty());
     let kept = rows[0]["runs"].as_u64().unwrap();
-    assert!(kept > 0 && kept < 100_000_000 && kept % 4096 == 0, "{kept}");
+    assert!(
+        kept > 0 && kept < 100_000_000 && kept.is_multiple_of(4096),
+        "{kept}"
+    );
     for r in &mut rows {
         assert_eq!(r["interrupted"], true);
         assert_eq!(r["runs"].as_u64(), Some(kept));
