@@ -391,6 +391,12 @@ fn spectral_radius(a: &nalgebra::DMatrix<f64>) -> f64 {
 }
 
 fn align(rows: &[Vec<String>]) -> String {
+    align_columns(rows, &[0])
+}
+
+/// A plain-text table: the first row is the header, underlined; columns in
+/// `left` are left-aligned, the others right-aligned (numbers).
+pub fn align_columns(rows: &[Vec<String>], left: &[usize]) -> String {
     let cols = rows.iter().map(|r| r.len()).max().unwrap_or(0);
     let widths: Vec<usize> = (0..cols)
         .map(|c| {
@@ -408,7 +414,7 @@ fn align(rows: &[Vec<String>]) -> String {
             .enumerate()
             .map(|(c, s)| {
                 let pad = widths[c] - s.chars().count();
-                if c == 0 {
+                if left.contains(&c) {
                     format!("{s}{}", " ".repeat(pad))
                 } else {
                     format!("{}{s}", " ".repeat(pad))
