@@ -577,39 +577,16 @@ pub fn solve_traced(
     // convergence would be the only way): the bound is the smaller.
     let bound = lb_best.min(best_f);
 
-    let s = problem.slots_per_step as f64;
-    let n_sensors = problem.n_sensors();
-    let mut out_w = vec![vec![0.0; spec.horizon()]; n_sensors];
-    for (j, row) in weights.iter().enumerate() {
-        let free_count = row
-            .iter()
-            .filter(|w| matches!(w, Weight::Free { .. }))
-            .count();
-        let fixed: f64 = row
-            .iter()
-            .map(|w| match w {
-                Weight::Fixed(v) => *v,
-                Weight::Free { .. } => 0.0,
-            })
-            .sum();
-        for (i, wt) in row.iter().enumerate() {
-            out_w[i][j] = match *wt {
-                Weight::Fixed(v) => v,
-                Weight::Free { lo, hi } => match wp.slots.get(j) {
-                    Some(slot) => {
-                        let t = slot
-                            .free
-                            .iter()
-                            .position(|f| f.0 == i)
-                            .expect("every free weight of a relaxed slot is a variable");
-                        best_x[slot.off + t].clamp(lo, hi)
-                    }
-                    // Not relaxed (zero weight): spread evenly, as the SDP does.
-                    None => ((s - fixed) / free_count as f64).clamp(lo, hi),
-                },
-            };
-        }
-    }
+    let out_w = sdp::expand_weights(problem, &weights, |j, i| {
+        wp.slots.get(j).map(|slot| {
+            let t = slot
+                .free
+                .iter()
+                .position(|f| f.0 == i)
+                .expect("every free weight of a relaxed slot is a variable");
+            best_x[slot.off + t]
+        })
+    });
     let relaxed = wp.slots.len();
     let cert = Certificate {
         bound,

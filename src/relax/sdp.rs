@@ -381,6 +381,42 @@ pub(super) fn slot_grams(
         .collect()
 }
 
+/// The `N × K` weights of a solved relaxation: fixed weights as given, a
+/// free weight from `value(j, i)` (the solver's variable, `None` when slot
+/// `j` was not relaxed), clipped to its bounds; an unrelaxed slot (zero
+/// objective weight from there on) spreads the remaining `s` evenly. Shared
+/// by the SDP and the first-order solver.
+pub(super) fn expand_weights(
+    problem: &Problem,
+    weights: &[Vec<Weight>],
+    value: impl Fn(usize, usize) -> Option<f64>,
+) -> Vec<Vec<f64>> {
+    let s = problem.slots_per_step as f64;
+    let mut out = vec![vec![0.0; weights.len()]; problem.n_sensors()];
+    for (j, row) in weights.iter().enumerate() {
+        let free_count = row
+            .iter()
+            .filter(|w| matches!(w, Weight::Free { .. }))
+            .count();
+        let fixed: f64 = row
+            .iter()
+            .map(|w| match w {
+                Weight::Fixed(v) => *v,
+                Weight::Free { .. } => 0.0,
+            })
+            .sum();
+        for (i, w) in row.iter().enumerate() {
+            out[i][j] = match *w {
+                Weight::Fixed(v) => v,
+                Weight::Free { lo, hi } => value(j, i)
+                    .unwrap_or((s - fixed) / free_count as f64)
+                    .clamp(lo, hi),
+            };
+        }
+    }
+    out
+}
+
 /// One `Q` checked and inverted.
 fn q_inverse_of(q: &DMatrix<f64>) -> Result<DMatrix<f64>, RelaxError> {
     let q = svec::symmetrised(q);
@@ -1023,38 +1059,17 @@ pub fn solve(
         });
     }
 
-    for (j, row) in weights.iter().enumerate() {
-        let free_vars = out.vars.get(j).map(|sv| &sv.free);
-        let free_count = row
-            .iter()
-            .filter(|w| matches!(w, Weight::Free { .. }))
-            .count();
-        let fixed: f64 = row
-            .iter()
-            .map(|w| match w {
-                Weight::Fixed(v) => *v,
-                Weight::Free { .. } => 0.0,
-            })
-            .sum();
-        for (i, w) in row.iter().enumerate() {
-            out.weights[i][j] = match *w {
-                Weight::Fixed(v) => v,
-                Weight::Free { lo, hi } => match free_vars {
-                    Some(free) => {
-                        let var = free
-                            .iter()
-                            .find(|&&(ii, _)| ii == i)
-                            .map(|&(_, var)| var)
-                            .expect("every free weight of a relaxed slot has a variable");
-                        x[var].clamp(lo, hi)
-                    }
-                    // Not relaxed: the objective ignores the slot; spread
-                    // the remaining weight evenly.
-                    None => ((s - fixed) / free_count as f64).clamp(lo, hi),
-                },
-            };
-        }
-    }
+    out.weights = expand_weights(problem, &weights, |j, i| {
+        out.vars.get(j).map(|sv| {
+            let var = sv
+                .free
+                .iter()
+                .find(|&&(ii, _)| ii == i)
+                .map(|&(_, var)| var)
+                .expect("every free weight of a relaxed slot has a variable");
+            x[var]
+        })
+    });
     for sv in &out.vars {
         out.information.push(svec::smat(&x[sv.x..sv.x + nv], n));
     }
