@@ -1,0 +1,248 @@
+//! What every subcommand shares: the planning, simulation and recording
+//! flags, the failure type with its exit code, loading a scenario, printing.
+
+use crate::scenario::{ObjectiveSpec, Scenario};
+use crate::schedule::{ScheduleError, SchedulerOptions};
+use crate::simulate::SimConfig;
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub(super) struct PlanArgs {
+    /// Window d for `sliding` (default: the scenario's `schedule.window`).
+    #[arg(long)]
+    pub(super) window: Option<usize>,
+    /// Limit on tree nodes for exhaustive searches.
+    #[arg(long, default_value_t = 20_000_000)]
+    pub(super) max_nodes: u64,
+    /// Objective the schedulers minimise: trace, weighted (needs the
+    /// scenario's W) or lqg (Γ_k weights); default: the scenario's.
+    #[arg(long)]
+    pub(super) objective: Option<String>,
+    /// Wall-clock limit for searches that can stop early (seconds).
+    #[arg(long)]
+    pub(super) time_limit: Option<f64>,
+    /// Report `seconds` as null, so output is byte-identical across runs.
+    #[arg(long)]
+    pub(super) no_timing: bool,
+}
+
+#[derive(Args, Debug)]
+pub(super) struct RecordArgs {
+    /// Save a Rerun recording (.rrd) of the run.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub(super) record: Option<PathBuf>,
+    /// Stream to a running Rerun viewer instead (default address 127.0.0.1:9876).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "", conflicts_with = "record")]
+    pub(super) connect: Option<String>,
+    /// Overwrite an existing recording.
+    #[arg(long)]
+    pub(super) force: bool,
+}
+
+impl RecordArgs {
+    /// Opens the recorder before any work, so a bad path fails fast.
+    pub(super) fn open(
+        &self,
+        s: &Scenario,
+        seed: u64,
+    ) -> Result<Option<crate::record::Recorder>, Failure> {
+        use crate::record::{Recorder, RecordingMeta, Sink};
+        let sink = match (&self.record, &self.connect) {
+            (Some(p), _) => Sink::File(p.clone()),
+            (None, Some(a)) => Sink::Connect((!a.is_empty()).then(|| a.clone())),
+            (None, None) => return Ok(None),
+        };
+        if let Sink::File(p) = &sink {
+            if std::fs::canonicalize(p).ok() == std::fs::canonicalize(&s.file).ok() && p.exists() {
+                return Err(Failure::input(format!(
+                    "gridpoll: --record {} would overwrite the scenario itself",
+                    p.display()
+                )));
+            }
+        }
+        let meta = RecordingMeta {
+            scenario_name: s.name.clone(),
+            scenario_text: s.source.clone(),
+            seed,
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            sensor_names: s.model.sensors.iter().map(|x| x.name.clone()).collect(),
+        };
+        Recorder::open(sink, self.force, &meta)
+            .map(Some)
+            .map_err(|e| Failure::input(format!("gridpoll: {e}")))
+    }
+}
+
+pub(super) fn record_err(e: crate::record::RecordError) -> Failure {
+    Failure::other(format!("gridpoll: {e}"))
+}
+
+#[derive(Args, Debug)]
+pub(super) struct SimArgs {
+    /// Monte Carlo runs (default: the scenario's `simulation.runs`).
+    #[arg(long)]
+    pub(super) runs: Option<usize>,
+    /// Seed of the common random numbers (default: the scenario's).
+    #[arg(long)]
+    pub(super) seed: Option<u64>,
+    /// Worker threads (default: all cores); results do not depend on it.
+    #[arg(long)]
+    pub(super) threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub(super) quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
+pub(super) enum Format {
+    Table,
+    Json,
+    Csv,
+}
+
+/// A failure with its exit code.
+#[derive(Debug)]
+pub struct Failure {
+    /// Process exit code.
+    pub code: i32,
+    /// One-line message.
+    pub message: String,
+}
+
+impl Failure {
+    pub(super) fn input(message: impl Into<String>) -> Failure {
+        Failure {
+            code: 2,
+            message: message.into(),
+        }
+    }
+    pub(super) fn other(message: impl Into<String>) -> Failure {
+        Failure {
+            code: 1,
+            message: message.into(),
+        }
+    }
+}
+
+impl From<ScheduleError> for Failure {
+    fn from(e: ScheduleError) -> Failure {
+        match e {
+            ScheduleError::TooLarge(_) | ScheduleError::Unknown(_) => {
+                Failure::input(format!("gridpoll: {e}"))
+            }
+            ScheduleError::Failed(_) => Failure::other(format!("gridpoll: {e}")),
+        }
+    }
+}
+
+pub(super) fn load(path: &std::path::Path) -> Result<Scenario, Failure> {
+    Scenario::load(path).map_err(|e| Failure::input(e.to_string()))
+}
+
+/// The scenario's problem, with `--objective` applied.
+pub(super) fn problem_of(
+    s: &mut Scenario,
+    plan: &PlanArgs,
+) -> Result<crate::problem::Problem, Failure> {
+    if let Some(o) = &plan.objective {
+        s.objective = match o.as_str() {
+            "trace" => ObjectiveSpec::Trace,
+            "lqg" => ObjectiveSpec::Lqg,
+            "weighted" => match &s.objective {
+                ObjectiveSpec::Weighted(w) => ObjectiveSpec::Weighted(w.clone()),
+                _ => {
+                    return Err(Failure::input(format!(
+                        "gridpoll: --objective weighted needs schedule.W in {}",
+                        s.file
+                    )))
+                }
+            },
+            other => {
+                return Err(Failure::input(format!(
+                    "gridpoll: --objective must be trace, weighted or lqg ({other})"
+                )))
+            }
+        };
+    }
+    s.problem()
+        .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))
+}
+
+pub(super) fn options(s: &Scenario, plan: &PlanArgs) -> Result<SchedulerOptions, Failure> {
+    let window = plan.window.unwrap_or(s.window);
+    if window == 0 {
+        return Err(Failure::input("gridpoll: --window must be at least 1"));
+    }
+    if plan.time_limit.is_some_and(|t| !(t > 0.0 && t.is_finite())) {
+        return Err(Failure::input(
+            "gridpoll: --time-limit must be a positive number of seconds",
+        ));
+    }
+    Ok(SchedulerOptions {
+        window,
+        max_nodes: plan.max_nodes,
+        time_limit: plan.time_limit,
+        seed: s.seed,
+    })
+}
+
+pub(super) fn sim_config(s: &Scenario, sim: &SimArgs) -> Result<SimConfig, Failure> {
+    let runs = sim.runs.unwrap_or(s.runs);
+    if runs == 0 {
+        return Err(Failure::input("gridpoll: --runs must be at least 1"));
+    }
+    if let Some(t) = sim.threads {
+        // Only the first call can set the global pool; later calls are no-ops.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(t.max(1))
+            .build_global();
+    }
+    Ok(SimConfig {
+        runs,
+        seed: sim.seed.unwrap_or(s.seed),
+        keep_example: false,
+        keep_bands: false,
+    })
+}
+
+/// Ctrl-C during a Monte Carlo: the output above holds the finished runs.
+pub(super) fn interrupted_failure(rows: usize, kept: usize, asked: usize) -> Failure {
+    Failure {
+        code: crate::interrupt::EXIT_CODE,
+        message: format!(
+            "gridpoll: interrupted (Ctrl-C): the output above has {rows} scheduler(s) with the \
+             first {kept} of {asked} runs each (\"interrupted\": true in JSON)"
+        ),
+    }
+}
+
+pub(super) fn emit(text: &str) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|_| out.flush())
+        .map_err(|e| Failure::other(format!("gridpoll: cannot write output: {e}")))
+}
+
+pub(super) fn json_text(v: &serde_json::Value) -> String {
+    let mut s = serde_json::to_string_pretty(v).expect("JSON values always serialise");
+    s.push('\n');
+    s
+}
+
+/// A spinner on stderr, drawn only on a terminal and never with `--quiet`.
+pub(super) fn spinner(quiet: bool, msg: &str) -> ProgressBar {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr())
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("static template"),
+    );
+    bar.set_message(msg.to_string());
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    bar
+}

@@ -1,0 +1,316 @@
+//! `gridpoll sweep` and `gridpoll merge`: the grid of scenario values, its
+//! outputs (JSON, CSV, plot, recording), shards and their merge.
+
+use super::common::{emit, load, record_err, Failure};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub(super) struct SweepArgs {
+    /// Scenario file (TOML); never modified.
+    pub(super) scenario: PathBuf,
+    /// PATH=v1,v2,… (values or lo:hi:step ranges); PATH addresses the TOML
+    /// with 0-based indices, e.g. 'sensors[2].R[0][0]=0.5,1,2' or
+    /// schedule.window=1:8:1. Several --set form a grid.
+    #[arg(long = "set", value_name = "PATH=V1,V2,…", required = true)]
+    pub(super) set: Vec<String>,
+    /// Comma-separated strategies (default: the scenario's `schedule.compare`).
+    #[arg(long, value_delimiter = ',')]
+    pub(super) schedulers: Option<Vec<String>>,
+    /// Monte Carlo runs per point (default: the scenario's `simulation.runs`).
+    #[arg(long)]
+    pub(super) runs: Option<usize>,
+    /// Worker threads (default: all cores); results do not depend on it.
+    #[arg(long)]
+    pub(super) threads: Option<usize>,
+    /// Limit on tree nodes for exhaustive searches.
+    #[arg(long, default_value_t = 20_000_000)]
+    pub(super) max_nodes: u64,
+    /// Wall-clock limit for searches that can stop early (seconds; makes
+    /// results machine-dependent).
+    #[arg(long)]
+    pub(super) time_limit: Option<f64>,
+    /// Run only the I-th of N interleaved slices of the grid (1 ≤ I ≤ N).
+    #[arg(long, value_name = "I/N")]
+    pub(super) shard: Option<String>,
+    /// Save a Rerun recording (.rrd) of cost against the parameter.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub(super) record: Option<PathBuf>,
+    #[command(flatten)]
+    pub(super) out: SweepOutputs,
+}
+
+#[derive(Args, Debug)]
+pub(super) struct SweepOutputs {
+    /// Write the results as JSON (the format `merge` reads).
+    #[arg(long, value_name = "FILE.json")]
+    pub(super) json: Option<PathBuf>,
+    /// Write the results as CSV (one row per point and scheduler).
+    #[arg(long, value_name = "FILE.csv")]
+    pub(super) csv: Option<PathBuf>,
+    /// Write a PNG of mean cost against the (first) swept parameter.
+    #[arg(long, value_name = "FILE.png")]
+    pub(super) plot: Option<PathBuf>,
+    /// Overwrite output files that already exist.
+    #[arg(long)]
+    pub(super) force: bool,
+    /// No progress bar or progress lines.
+    #[arg(long, short)]
+    pub(super) quiet: bool,
+}
+
+/// `gridpoll sweep`: validate the grid, check every output path, run the
+/// points (stopping cleanly on Ctrl-C), write the outputs.
+pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
+    use crate::sweep;
+    let base = load(&a.scenario)?;
+    let sets = a
+        .set
+        .iter()
+        .map(|s| sweep::parse_set(s).map_err(|m| Failure::input(format!("gridpoll: {m}"))))
+        .collect::<Result<Vec<_>, _>>()?;
+    let shard = a
+        .shard
+        .as_deref()
+        .map(sweep::parse_shard)
+        .transpose()
+        .map_err(|m| Failure::input(format!("gridpoll: {m}")))?;
+    if let Some(t) = a.threads {
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(t.max(1))
+            .build_global();
+    }
+    let spec = sweep::SweepSpec {
+        sets,
+        schedulers: a.schedulers.clone(),
+        runs: a.runs,
+        max_nodes: a.max_nodes,
+        time_limit: a.time_limit,
+    };
+    let sw = sweep::Sweep::new(base.clone(), spec).map_err(sweep_failure)?;
+    let protect = [a.scenario.as_path()];
+    a.out.check(&protect)?;
+    let mut recorder = match &a.record {
+        Some(p) => {
+            crate::output::check(p, a.out.force, &protect, "--record").map_err(Failure::input)?;
+            let meta = crate::record::RecordingMeta {
+                scenario_name: base.name.clone(),
+                scenario_text: base.source.clone(),
+                seed: base.seed,
+                version: env!("CARGO_PKG_VERSION").to_string(),
+                sensor_names: base.model.sensors.iter().map(|x| x.name.clone()).collect(),
+            };
+            Some(
+                crate::record::Recorder::open(
+                    crate::record::Sink::File(p.clone()),
+                    a.out.force,
+                    &meta,
+                )
+                .map_err(|e| Failure::input(format!("gridpoll: {e}")))?,
+            )
+        }
+        None => None,
+    };
+    crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
+    let todo = sw.shard_points(shard).len();
+    let bar = progress_bar(a.out.quiet, todo as u64);
+    let quiet = a.out.quiet;
+    let log_lines = !quiet && !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let started = std::time::Instant::now();
+    let run = sw
+        .run(
+            shard,
+            |done, of, label| {
+                bar.set_position(done as u64);
+                bar.set_message(label.to_string());
+                if log_lines {
+                    // Batch logs (Slurm, parallel) get one line per point instead of a bar.
+                    eprintln!("gridpoll sweep: point {done}/{of} done ({label})");
+                }
+            },
+            crate::interrupt::interrupted,
+        )
+        .map_err(sweep_failure)?;
+    bar.finish_and_clear();
+    let doc = &run.document;
+    let written = a.out.write(doc, &base.name)?;
+    if let Some(mut r) = recorder.take() {
+        r.log_sweep(&sweep_trace(doc)).map_err(record_err)?;
+        r.finish().map_err(record_err)?;
+    }
+    emit(&sweep::table_text(doc))?;
+    let mut files: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+    files.extend(a.record.iter().map(|p| p.display().to_string()));
+    if !quiet {
+        eprintln!(
+            "gridpoll sweep: {} of {} points{} in {:.1} s{}",
+            run.done(),
+            run.planned,
+            shard.map_or(String::new(), |(i, n)| format!(
+                " (shard {i}/{n} of {})",
+                sw.len()
+            )),
+            started.elapsed().as_secs_f64(),
+            if files.is_empty() {
+                String::new()
+            } else {
+                format!("; wrote {}", files.join(", "))
+            }
+        );
+    }
+    if run.interrupted() {
+        return Err(Failure {
+            code: crate::interrupt::EXIT_CODE,
+            message: format!(
+                "gridpoll sweep: interrupted after {} of {} points; the completed points are in {} (marked \"interrupted\": true)",
+                run.done(),
+                run.planned,
+                if files.is_empty() { "the table above".to_string() } else { files.join(", ") }
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn sweep_failure(e: crate::sweep::SweepError) -> Failure {
+    match e {
+        crate::sweep::SweepError::Input(m) => Failure::input(m),
+        crate::sweep::SweepError::Failed(m) => Failure::other(m),
+    }
+}
+
+impl SweepOutputs {
+    /// Checks every output path before any work.
+    fn check(&self, protect: &[&std::path::Path]) -> Result<(), Failure> {
+        for (flag, p) in [
+            ("--json", &self.json),
+            ("--csv", &self.csv),
+            ("--plot", &self.plot),
+        ] {
+            if let Some(p) = p {
+                crate::output::check(p, self.force, protect, flag).map_err(Failure::input)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the requested outputs of a sweep document; returns the paths.
+    fn write(&self, doc: &serde_json::Value, scenario: &str) -> Result<Vec<PathBuf>, Failure> {
+        use crate::sweep;
+        let mut written = Vec::new();
+        if let Some(p) = &self.json {
+            crate::output::write(p, sweep::json_text(doc).as_bytes()).map_err(Failure::other)?;
+            written.push(p.clone());
+        }
+        if let Some(p) = &self.csv {
+            crate::output::write(p, sweep::csv_text(doc).as_bytes()).map_err(Failure::other)?;
+            written.push(p.clone());
+        }
+        if let Some(p) = &self.plot {
+            let lines: Vec<crate::plot::Band> = sweep::cost_lines(doc)
+                .into_iter()
+                .map(|l| crate::plot::Band {
+                    label: l.label,
+                    x: l.x,
+                    mean: l.mean,
+                    lo: l.lo,
+                    hi: l.hi,
+                })
+                .collect();
+            if lines.iter().any(|l| !l.x.is_empty()) {
+                let first = doc["sets"][0]["path"].as_str().unwrap_or("parameter");
+                let fig = crate::plot::SweepFigure {
+                    title: format!("Mean cost against {first}"),
+                    subtitle: format!(
+                        "scenario “{scenario}” · {} Monte Carlo runs per point · 95 % CI shaded",
+                        doc["runs"]
+                            .as_u64()
+                            .map_or("the scenario's".to_string(), |r| r.to_string())
+                    ),
+                    x_desc: first.to_string(),
+                    y_desc: "mean cost J".into(),
+                    lines,
+                };
+                crate::plot::write_sweep_figure(&fig, p)
+                    .map_err(|e| Failure::other(format!("gridpoll: {e}")))?;
+                written.push(p.clone());
+            }
+        }
+        Ok(written)
+    }
+}
+
+/// The recorder's view of a sweep document.
+fn sweep_trace(doc: &serde_json::Value) -> crate::record::SweepTrace {
+    crate::record::SweepTrace {
+        parameter: doc["sets"][0]["path"]
+            .as_str()
+            .unwrap_or("parameter")
+            .to_string(),
+        lines: crate::sweep::cost_lines(doc)
+            .into_iter()
+            .map(|l| crate::record::SweepLine {
+                name: l.label,
+                x: l.x,
+                mean: l.mean,
+                lo: l.lo,
+                hi: l.hi,
+                expected: l.expected,
+            })
+            .collect(),
+    }
+}
+
+/// `gridpoll merge`: read every shard, check they belong together, write.
+pub(super) fn merge_command(shards: &[PathBuf], out: &SweepOutputs) -> Result<(), Failure> {
+    let protect: Vec<&std::path::Path> = shards.iter().map(PathBuf::as_path).collect();
+    out.check(&protect)?;
+    let mut docs = Vec::with_capacity(shards.len());
+    for p in shards {
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| Failure::input(format!("{}: cannot read: {e}", p.display())))?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+            Failure::input(format!(
+                "{}: not a gridpoll sweep output (invalid JSON: {e})",
+                p.display()
+            ))
+        })?;
+        docs.push((p.display().to_string(), v));
+    }
+    let doc = crate::sweep::merge(&docs).map_err(Failure::input)?;
+    let name = doc["scenario"]["name"].as_str().unwrap_or("").to_string();
+    let written = out.write(&doc, &name)?;
+    if written.is_empty() {
+        emit(&crate::sweep::json_text(&doc))
+    } else {
+        if !out.quiet {
+            eprintln!(
+                "gridpoll merge: {} shards, {} points; wrote {}",
+                shards.len(),
+                doc["points_done"],
+                written
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        Ok(())
+    }
+}
+
+/// A bar of points done, drawn only on a terminal and never with `--quiet`.
+fn progress_bar(quiet: bool, len: u64) -> ProgressBar {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr())
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} points [{elapsed} < {eta}] {msg}")
+            .expect("static template"),
+    );
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
+}

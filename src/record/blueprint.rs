@@ -1,0 +1,381 @@
+//! The dashboard layout sent inside every recording: a Rerun blueprint built
+//! here (tabs, views, legends, axis ranges), so the viewer opens on it without
+//! any extra file. The views are described in `viz/README.md`.
+
+use super::*;
+
+impl Recorder {
+    pub(super) fn blueprint(&self) -> (Blueprint, Props) {
+        let scheds = &self.schedulers;
+        let n_sensors = self.sensor_names.len();
+        let mut props = Props::new();
+        let legend_top_right = PlotLegend::new().with_corner(Corner2D::RightTop);
+        let series = |title: String, contents: Vec<String>, props: &mut Props| {
+            with_props(
+                TimeSeriesView::new(title).with_contents(contents),
+                props,
+                &[("PlotLegend", &legend_top_right)],
+            )
+        };
+        let sensor_axis = ScalarAxis::new()
+            .with_range(rerun::components::Range1D::new(0.5, n_sensors as f64 + 0.5));
+        let allocation_contents = |n: &str| -> Vec<String> {
+            (1..=n_sensors)
+                .map(|i| format!("/{n}/allocation/S{i}"))
+                .collect()
+        };
+
+        // Compare: one column per scheduler, then the relaxation and the summary.
+        let mut columns: Vec<ContainerLike> = Vec::new();
+        for s in scheds {
+            let n = &s.name;
+            let mut views: Vec<ContainerLike> = Vec::new();
+            let mut shares: Vec<f32> = Vec::new();
+            if s.has_example {
+                views.push(series(
+                    format!("{n} · voltages: true (thick), estimate (thin)"),
+                    (1..=s.n_state)
+                        .flat_map(|i| [format!("/{n}/state/v{i}"), format!("/{n}/estimate/v{i}")])
+                        .collect(),
+                    &mut props,
+                ));
+                shares.push(3.0);
+            }
+            views.push(series(
+                format!("{n} · trace P_k (estimation error)"),
+                vec![format!("/{n}/covariance/trace")],
+                &mut props,
+            ));
+            shares.push(2.0);
+            views.push(
+                StateTimelineView::new(format!("{n} · who reports in slot k"))
+                    .with_contents([format!("/{n}/selection")])
+                    .into(),
+            );
+            shares.push(1.2);
+            views.push(with_props(
+                TimeSeriesView::new(format!("{n} · reporting sensor per slot"))
+                    .with_contents((1..=n_sensors).map(|i| format!("/{n}/selection/S{i}"))),
+                &mut props,
+                &[
+                    ("PlotLegend", &legend_top_right),
+                    ("ScalarAxis", &sensor_axis),
+                ],
+            ));
+            shares.push(1.8);
+            // The bars' colours and x positions already say which sensor they are;
+            // the legend would only repeat entity paths over the bars.
+            views.push(with_props(
+                BarChartView::new(format!("{n} · slots per sensor (x = sensor number)"))
+                    .with_contents(allocation_contents(n)),
+                &mut props,
+                &[("PlotLegend", &PlotLegend::new().with_visible(false))],
+            ));
+            shares.push(2.0);
+            columns.push(Vertical::new(views).with_row_shares(shares).into());
+        }
+        let mut side: Vec<ContainerLike> = Vec::new();
+        let mut side_shares: Vec<f32> = Vec::new();
+        if self.relax.is_some() {
+            side.push(with_props(
+                TensorView::new(format!(
+                    "relaxed · weights π: rows S1 (top) … S{n_sensors}, columns slot k; 0 dark → 1 yellow"
+                ))
+                .with_contents(["/relaxed/weights"]),
+                &mut props,
+                &[
+                    ("TensorViewFit", &TensorViewFit::new().with_scaling(ViewFit::Fill)),
+                    (
+                        "TensorScalarMapping",
+                        &TensorScalarMapping::new().with_colormap(rerun::components::Colormap::Viridis),
+                    ),
+                ],
+            ));
+            side_shares.push(2.0);
+            side.push(series(
+                "relaxed · weight π_{i,k} per sensor".to_owned(),
+                vec!["/relaxed/weights/**".to_owned()],
+                &mut props,
+            ));
+            side_shares.push(2.0);
+        }
+        let mut bound_contents: Vec<String> = scheds
+            .iter()
+            .map(|s| format!("/{}/covariance/trace_sum", s.name))
+            .collect();
+        let bound_title = if self.relax.is_some() {
+            bound_contents.push("/relaxed/lower_bound".to_owned());
+            "Σ_{j≤k} trace P_j vs relaxed lower bound (compare at k = K)"
+        } else {
+            "Σ_{j≤k} trace P_j"
+        };
+        side.push(with_props(
+            TimeSeriesView::new(bound_title).with_contents(bound_contents),
+            &mut props,
+            &[(
+                "PlotLegend",
+                &PlotLegend::new().with_corner(Corner2D::LeftTop),
+            )],
+        ));
+        side_shares.push(2.0);
+        side.push(
+            TextDocumentView::new("summary")
+                .with_contents(["/meta/summary"])
+                .into(),
+        );
+        side_shares.push(1.6);
+        columns.push(Vertical::new(side).with_row_shares(side_shares).into());
+        let compare = Horizontal::new(columns).with_name("Compare");
+
+        // Estimation: each state with its ±2σ band, one row per state.
+        let n_state = scheds
+            .iter()
+            .filter(|s| s.has_example)
+            .map(|s| s.n_state)
+            .max()
+            .unwrap_or(0);
+        let est_cols: Vec<ContainerLike> = scheds
+            .iter()
+            .filter(|s| s.has_example)
+            .map(|s| {
+                let n = &s.name;
+                let rows: Vec<ContainerLike> = (1..=s.n_state)
+                    .map(|i| {
+                        series(
+                            format!("{n} · v{i}: true, estimate ±2σ"),
+                            vec![format!("/{n}/state/v{i}"), format!("/{n}/estimate/v{i}/**")],
+                            &mut props,
+                        )
+                    })
+                    .collect();
+                Vertical::new(rows).into()
+            })
+            .collect();
+
+        // Monte Carlo.
+        let mc_cols: Vec<ContainerLike> = scheds
+            .iter()
+            .filter(|s| s.has_bands)
+            .map(|s| {
+                let n = &s.name;
+                Vertical::new([
+                    series(
+                        format!("{n} · Monte Carlo cumulative cost: mean, 5 % and 95 %"),
+                        vec![format!("/{n}/mc/cost/**")],
+                        &mut props,
+                    ),
+                    series(
+                        format!("{n} · Monte Carlo voltages: mean, 5 % and 95 %"),
+                        vec![format!("/{n}/mc/state/**")],
+                        &mut props,
+                    ),
+                ])
+                .into()
+            })
+            .collect();
+
+        // Details.
+        let detail_cols: Vec<ContainerLike> = scheds
+            .iter()
+            .map(|s| {
+                let n = &s.name;
+                let top = Horizontal::new([
+                    with_props(
+                        TensorView::new(format!("{n} · P_k at the time cursor"))
+                            .with_contents([format!("/{n}/covariance/matrix")]),
+                        &mut props,
+                        &[
+                            (
+                                "TensorViewFit",
+                                &TensorViewFit::new().with_scaling(ViewFit::FillKeepAspectRatio),
+                            ),
+                            (
+                                "TensorScalarMapping",
+                                &TensorScalarMapping::new()
+                                    .with_colormap(rerun::components::Colormap::Viridis),
+                            ),
+                        ],
+                    ),
+                    TextDocumentView::new(format!("{n} · allocation"))
+                        .with_contents([format!("/{n}/allocation/table")])
+                        .into(),
+                ]);
+                let mut v: Vec<ContainerLike> = vec![
+                    top.into(),
+                    series(
+                        format!("{n} · variances P_k(i,i)"),
+                        (1..=s.n_state)
+                            .map(|i| format!("/{n}/covariance/var{i}"))
+                            .collect(),
+                        &mut props,
+                    ),
+                ];
+                if s.has_example {
+                    if s.n_control > 0 {
+                        v.push(series(
+                            format!("{n} · control u_k"),
+                            vec![format!("/{n}/control/**")],
+                            &mut props,
+                        ));
+                    }
+                    v.push(series(
+                        format!("{n} · cumulative cost (example episode)"),
+                        vec![format!("/{n}/cost/**")],
+                        &mut props,
+                    ));
+                }
+                v.push(
+                    TextLogView::new(format!("{n} · selection log"))
+                        .with_contents([format!("/{n}/selection/log")])
+                        .into(),
+                );
+                let mut shares = vec![1.0; v.len()];
+                shares[0] = 1.6;
+                Vertical::new(v).with_row_shares(shares).into()
+            })
+            .collect();
+
+        let scenario = Horizontal::new([
+            TextDocumentView::new("scenario")
+                .with_contents(["/meta/scenario"])
+                .into(),
+            TextDocumentView::new("summary")
+                .with_contents(["/meta/summary"])
+                .into(),
+        ])
+        .with_name("Scenario");
+
+        let mut tabs: Vec<ContainerLike> = Vec::new();
+        if let Some(lines) = &self.sweep {
+            let mut v: Vec<ContainerLike> = vec![series(
+                "sweep · mean cost J (95 % CI) and exact E[J] per point".into(),
+                lines.iter().map(|n| format!("/sweep/{n}/**")).collect(),
+                &mut props,
+            )];
+            v.push(series(
+                "sweep · parameter value per point".into(),
+                vec!["/sweep/parameter".into()],
+                &mut props,
+            ));
+            tabs.push(
+                Vertical::new(v)
+                    .with_row_shares([3.0, 1.0])
+                    .with_name("Sweep")
+                    .into(),
+            );
+        }
+        if !scheds.is_empty() || self.sweep.is_none() {
+            tabs.push(compare.into());
+        }
+        if n_state > 0 {
+            tabs.push(Horizontal::new(est_cols).with_name("Estimation").into());
+        }
+        if !mc_cols.is_empty() {
+            tabs.push(Horizontal::new(mc_cols).with_name("Monte Carlo").into());
+        }
+        if !detail_cols.is_empty() {
+            tabs.push(Horizontal::new(detail_cols).with_name("Details").into());
+        }
+        tabs.push(scenario.into());
+
+        let bp = Blueprint::new(Tabs::new(tabs))
+            .with_auto_layout(false)
+            .with_auto_views(false)
+            .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+            .with_time_panel(
+                TimePanel::new()
+                    .with_timeline(if self.sweep.is_some() {
+                        SWEEP_TIMELINE
+                    } else {
+                        TIMELINE
+                    })
+                    .with_play_state(PlayState::Following)
+                    .with_state(PanelState::Collapsed),
+            );
+        (bp, props)
+    }
+
+    /// Sends the layout. The SDK's `Blueprint` cannot carry view properties (legend
+    /// corner, axis range, tensor fit), so its messages are captured in memory,
+    /// the properties are added to the same blueprint store, and everything is
+    /// forwarded to the recording with the activation last.
+    pub(super) fn send_blueprint(&self) -> Result<(), RecordError> {
+        let (bp, props) = self.blueprint();
+        let (scratch, storage) = RecordingStreamBuilder::new(APP_ID)
+            .enabled(true)
+            .send_properties(false)
+            .memory()
+            .map_err(|e| self.err(e))?;
+        bp.send(
+            &scratch,
+            BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        )
+        .map_err(|e| self.err(e))?;
+        let mut activation = None;
+        let mut msgs = Vec::new();
+        for m in storage.take() {
+            match m {
+                LogMsg::BlueprintActivationCommand(_) => activation = Some(m),
+                _ if m.store_id().is_blueprint() => msgs.push(m),
+                _ => {}
+            }
+        }
+        drop(scratch);
+        let Some(bp_id) = msgs.first().map(|m| m.store_id().clone()) else {
+            return Err(self.err("the SDK produced an empty blueprint"));
+        };
+
+        let (prop_rec, prop_storage) = RecordingStreamBuilder::new(bp_id.application_id().clone())
+            .recording_id(bp_id.recording_id().clone())
+            .enabled(true)
+            .send_properties(false)
+            .blueprint()
+            .memory()
+            .map_err(|e| self.err(e))?;
+        prop_rec.set_time_sequence("blueprint", 0);
+        for (path, batches) in props {
+            prop_rec
+                .log_serialized_batches(path, false, batches)
+                .map_err(|e| self.err(e))?;
+        }
+        msgs.extend(
+            prop_storage
+                .take()
+                .into_iter()
+                .filter(|m| matches!(m, LogMsg::ArrowMsg(id, _) if *id == bp_id)),
+        );
+        drop(prop_rec);
+
+        for m in msgs {
+            self.rec().record_msg(m);
+        }
+        if let Some(a) = activation {
+            self.rec().record_msg(a);
+        }
+        Ok(())
+    }
+}
+
+/// View properties to add to the blueprint: (blueprint entity path, components).
+type Props = Vec<(String, Vec<rerun::SerializedComponentBatch>)>;
+
+fn with_props(
+    view: impl Into<ContainerLike>,
+    props: &mut Props,
+    archetypes: &[(&str, &dyn rerun::AsComponents)],
+) -> ContainerLike {
+    let c = view.into();
+    if let ContainerLike::View(v) = &c {
+        for (name, arch) in archetypes {
+            props.push((
+                format!("{}/{name}", v.blueprint_path()),
+                arch.as_serialized_batches(),
+            ));
+        }
+    }
+    c
+}
