@@ -96,7 +96,7 @@ impl CovWorkspace {
         }
         let pv = DMatrixView::from_slice(p, n, n);
         self.ap.gemm(1.0, a, &pv, 0.0);
-        aat_plus_q(n, self.ap.as_slice(), a.as_slice(), q.as_slice(), out);
+        aat_plus_q::<0>(n, self.ap.as_slice(), a.as_slice(), q.as_slice(), out);
     }
 
     /// Measurement update with one whitened row `h` (unit noise variance),
@@ -138,15 +138,14 @@ impl CovWorkspace {
     /// `q = 1` so a perfect channel keeps the Joseph form bit for bit.
     pub fn update_row_expected(&mut self, h: &[f64], q: f64, p: &mut [f64]) {
         let n = self.n;
-        for i in 0..n {
-            self.ph[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
-        }
+        let p = &mut p[..n * n];
+        mat_vec(n, p, h, &mut self.ph);
         let s: f64 = h.iter().zip(&self.ph).map(|(a, b)| a * b).sum::<f64>() + 1.0;
         let scale = q / s;
-        for c in 0..n {
-            let phc = self.ph[c] * scale;
-            for r in 0..n {
-                p[c * n + r] -= self.ph[r] * phc;
+        for (col, &phc) in p.chunks_exact_mut(n).zip(self.ph.iter()) {
+            let phc = phc * scale;
+            for (x, &phr) in col.iter_mut().zip(self.ph.iter()) {
+                *x -= phr * phc;
             }
         }
         symmetrise(p, n);
@@ -167,17 +166,38 @@ impl CovWorkspace {
 /// `out = (A P) Aᵀ + Q` from `ap = A P`, only the upper triangle, mirrored:
 /// the result is symmetric by construction and this halves the work.
 #[inline(always)]
-fn aat_plus_q(n: usize, ap: &[f64], av: &[f64], qv: &[f64], out: &mut [f64]) {
+fn aat_plus_q<const N: usize>(n: usize, ap: &[f64], av: &[f64], qv: &[f64], out: &mut [f64]) {
+    let n = if N == 0 { n } else { N };
     let (ap, av, qv, out) = (&ap[..n * n], &av[..n * n], &qv[..n * n], &mut out[..n * n]);
     for c in 0..n {
         for r in 0..=c {
             let mut v = qv[c * n + r];
-            for k in 0..n {
-                v += ap[k * n + r] * av[k * n + c];
+            if N == 0 {
+                // Columns by `chunks_exact` rather than `k * n + r`: gridpoll is
+                // built with overflow checks, and a checked index product in
+                // this innermost loop made the kernel 1.8× slower at n = 32.
+                for (apk, avk) in ap.chunks_exact(n).zip(av.chunks_exact(n)) {
+                    v += apk[r] * avk[c];
+                }
+            } else {
+                // Fully unrolled for a compile-time n: constant indices.
+                for k in 0..N {
+                    v += ap[k * N + r] * av[k * N + c];
+                }
             }
             out[c * n + r] = v;
             out[r * n + c] = v;
         }
+    }
+}
+
+/// `out[i] = Σ_j p[j·n + i] h[j]` (`P h` for column-major `P`), summed over
+/// `j` in increasing order; columns by `chunks_exact` so the loop carries no
+/// checked index arithmetic (see [`aat_plus_q`]).
+#[inline(always)]
+fn mat_vec(n: usize, p: &[f64], h: &[f64], out: &mut [f64]) {
+    for (i, o) in out[..n].iter_mut().enumerate() {
+        *o = p.chunks_exact(n).zip(h).map(|(col, hj)| col[i] * hj).sum();
     }
 }
 
@@ -202,7 +222,7 @@ fn predict_fixed<const N: usize>(a: &[f64], q: &[f64], p: &[f64], out: &mut [f64
             }
         }
     }
-    aat_plus_q(N, ap.as_flattened(), a, q, out);
+    aat_plus_q::<N>(N, ap.as_flattened(), a, q, out);
 }
 
 /// [`CovWorkspace::update_row`] with `n = N` when `N > 0`.
@@ -215,7 +235,10 @@ fn update_row_impl<const N: usize>(
     p: &mut [f64],
     gain: Option<&mut [f64]>,
 ) {
-    let n = if N == 0 { n } else { N };
+    if N == 0 {
+        return update_row_dyn(n, ph, g, h, p, gain);
+    }
+    let n = N;
     let (ph, g, h, p) = (&mut ph[..n], &mut g[..n], &h[..n], &mut p[..n * n]);
     // ph = P h (P symmetric, so also hᵀ P as a row).
     for i in 0..n {
@@ -249,6 +272,47 @@ fn update_row_impl<const N: usize>(
     }
 }
 
+/// [`CovWorkspace::update_row`] for a run-time `n`: the same operations in the
+/// same order as [`update_row_impl`], with the columns walked by
+/// `chunks_exact` (no checked index products in the inner loops, see
+/// [`aat_plus_q`]).
+#[inline(always)]
+fn update_row_dyn(
+    n: usize,
+    ph: &mut [f64],
+    g: &mut [f64],
+    h: &[f64],
+    p: &mut [f64],
+    gain: Option<&mut [f64]>,
+) {
+    let (ph, g, h, p) = (&mut ph[..n], &mut g[..n], &h[..n], &mut p[..n * n]);
+    // ph = P h (P symmetric, so also hᵀ P as a row).
+    mat_vec(n, p, h, ph);
+    let s: f64 = h.iter().zip(ph.iter()).map(|(a, b)| a * b).sum::<f64>() + 1.0;
+    let inv_s = 1.0 / s;
+    // T = (I − k hᵀ) P = P − k (P h)ᵀ, with k = ph / s.
+    for (col, &phc) in p.chunks_exact_mut(n).zip(ph.iter()) {
+        for (x, &phr) in col.iter_mut().zip(ph.iter()) {
+            *x -= phr * inv_s * phc;
+        }
+    }
+    // g = T h, then P⁺ = T − g kᵀ + k kᵀ  (= T (I − k hᵀ)ᵀ + k r kᵀ, r = 1).
+    mat_vec(n, p, h, g);
+    for (col, &phc) in p.chunks_exact_mut(n).zip(ph.iter()) {
+        let kc = phc * inv_s;
+        for ((x, &gr), &phr) in col.iter_mut().zip(g.iter()).zip(ph.iter()) {
+            let kr = phr * inv_s;
+            *x += -gr * kc + kr * kc;
+        }
+    }
+    symmetrise(p, n);
+    if let Some(k) = gain {
+        for (ki, phi) in k.iter_mut().zip(ph.iter()) {
+            *ki = phi * inv_s;
+        }
+    }
+}
+
 /// [`CovWorkspace::update_row_with_gain`] with `n = N` when `N > 0`.
 #[inline(always)]
 fn update_row_with_gain_impl<const N: usize>(
@@ -259,7 +323,10 @@ fn update_row_with_gain_impl<const N: usize>(
     k: &[f64],
     p: &mut [f64],
 ) {
-    let n = if N == 0 { n } else { N };
+    if N == 0 {
+        return update_row_with_gain_dyn(n, ph, g, h, k, p);
+    }
+    let n = N;
     let (ph, g, h, k, p) = (&mut ph[..n], &mut g[..n], &h[..n], &k[..n], &mut p[..n * n]);
     for i in 0..n {
         ph[i] = (0..n).map(|j| p[j * n + i] * h[j]).sum();
@@ -276,6 +343,33 @@ fn update_row_with_gain_impl<const N: usize>(
     for c in 0..n {
         for r in 0..n {
             p[c * n + r] += -g[r] * k[c] + k[r] * k[c];
+        }
+    }
+    symmetrise(p, n);
+}
+
+/// [`CovWorkspace::update_row_with_gain`] for a run-time `n` (as [`update_row_dyn`]).
+#[inline(always)]
+fn update_row_with_gain_dyn(
+    n: usize,
+    ph: &mut [f64],
+    g: &mut [f64],
+    h: &[f64],
+    k: &[f64],
+    p: &mut [f64],
+) {
+    let (ph, g, h, k, p) = (&mut ph[..n], &mut g[..n], &h[..n], &k[..n], &mut p[..n * n]);
+    mat_vec(n, p, h, ph);
+    // T = P − k (P h)ᵀ, then g = T h, P⁺ = T − g kᵀ + k kᵀ.
+    for (col, &phc) in p.chunks_exact_mut(n).zip(ph.iter()) {
+        for (x, &kr) in col.iter_mut().zip(k.iter()) {
+            *x -= kr * phc;
+        }
+    }
+    mat_vec(n, p, h, g);
+    for (col, &kc) in p.chunks_exact_mut(n).zip(k.iter()) {
+        for ((x, &gr), &kr) in col.iter_mut().zip(g.iter()).zip(k.iter()) {
+            *x += -gr * kc + kr * kc;
         }
     }
     symmetrise(p, n);
