@@ -175,16 +175,14 @@ fn packet_loss_one_equals_removing_the_sensor() {
             (cr - cd).abs() <= 1e-12 * cr,
             "{name}: removed {cr} vs dead link {cd}"
         );
-        if name != "round-robin" {
-            assert!(
-                sd.iter().flatten().all(|&i| i != 2),
-                "{name} polls the dead S3"
-            );
-            assert_eq!(sr, sd, "{name}");
-            let a = monte_carlo(&pr, &lqr, &sr, &cfg(200));
-            let b = monte_carlo(&pd, &lqr, &sd, &cfg(200));
-            assert_eq!(a.costs, b.costs, "{name}: Monte Carlo");
-        }
+        assert!(
+            sd.iter().flatten().all(|&i| i != 2),
+            "{name} polls the dead S3"
+        );
+        assert_eq!(sr, sd, "{name}");
+        let a = monte_carlo(&pr, &lqr, &sr, &cfg(200));
+        let b = monte_carlo(&pd, &lqr, &sd, &cfg(200));
+        assert_eq!(a.costs, b.costs, "{name}: Monte Carlo");
     }
 }
 
@@ -241,8 +239,24 @@ fn realised_planning_is_refused_for_strategies_that_cannot_replan() {
     let lossy = experiment::simulate(&p, &lqr, planned.clone(), &cfg(400)).unwrap();
     let free = scenario("", &[("horizon = 40", "horizon = 10")]);
     let clean = experiment::simulate(&free.problem().unwrap(), &lqr, planned, &cfg(400)).unwrap();
-    assert!(lossy.mc.mean.mean.is_finite());
-    assert_ne!(lossy.mc.costs, clean.mc.costs);
+    // Paired (common random numbers): losing 40 % of S3's reports must cost
+    // more, with the 95 % confidence interval of the mean paired difference
+    // above zero.
+    let diff: Vec<f64> = lossy
+        .mc
+        .costs
+        .iter()
+        .zip(&clean.mc.costs)
+        .map(|(l, c)| l - c)
+        .collect();
+    let d = gridpoll::stats::mean_ci(&diff);
+    assert!(
+        d.lo > 0.0,
+        "losing reports did not cost more: mean paired difference {} [{}, {}]",
+        d.mean,
+        d.lo,
+        d.hi
+    );
 }
 
 #[test]
@@ -371,10 +385,7 @@ fn relaxation_bounds_honour_noise_changes_and_packet_loss() {
             .unwrap();
         let lb = sched.lower_bound.expect("a bound");
         let cost = p.cost_of(&sched.slots);
-        assert!(
-            lb <= best * (1.0 + 1e-9),
-            "{name}: LB {lb} above the optimum {best}"
-        );
+        assert!(lb <= best, "{name}: LB {lb} above the optimum {best}");
         assert!(
             best <= cost * (1.0 + 1e-12),
             "{name}: optimum {best} above {cost}"

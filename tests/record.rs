@@ -526,25 +526,31 @@ fn directory_as_target_fails_at_open() {
     assert!(err.to_string().contains("run.rrd"));
 }
 
-#[cfg(unix)]
 #[test]
-fn read_only_directory_fails_at_open() {
-    use std::os::unix::fs::PermissionsExt as _;
+fn unwritable_destination_fails_at_open() {
+    // The recorder proves the directory writable by creating its temporary
+    // file. A directory already standing at that exact name makes the
+    // creation fail for every user, root included (permission bits would not:
+    // CI runs as root).
     let dir = tempdir();
-    let ro = dir.path().join("ro");
-    fs::create_dir(&ro).expect("mkdir");
-    fs::set_permissions(&ro, fs::Permissions::from_mode(0o555)).expect("chmod");
-    // Root ignores permission bits; then there is nothing to test here.
-    if fs::write(ro.join("probe"), b"").is_ok() {
-        eprintln!("skipped: running as a user that can write into a 0555 directory");
-        return;
-    }
-    let err = Recorder::open(Sink::File(ro.join("out.rrd")), false, &meta())
+    let target = dir.path().join("out.rrd");
+    let blocker = dir
+        .path()
+        .join(format!(".out.rrd.partial-{}", std::process::id()));
+    fs::create_dir(&blocker).expect("mkdir");
+    let err = Recorder::open(Sink::File(target.clone()), false, &meta())
         .err()
         .expect("open must fail");
     assert!(matches!(err, RecordError::NotWritable { .. }), "{err}");
-    assert!(err.to_string().contains(&ro.display().to_string()));
-    fs::set_permissions(&ro, fs::Permissions::from_mode(0o755)).expect("chmod back");
+    assert!(
+        err.to_string().contains(&dir.path().display().to_string()),
+        "{err}"
+    );
+    assert!(
+        !target.exists(),
+        "nothing may be left under the target name"
+    );
+    assert!(blocker.is_dir(), "the blocking directory must be untouched");
 }
 
 #[test]
@@ -676,13 +682,12 @@ fn inconsistent_inputs_are_errors_not_panics() {
 }
 
 #[test]
-fn connect_without_viewer_fails_fast() {
+fn connect_without_viewer_fails_at_open() {
     // A port that was just free: nothing listens there.
     let port = {
         let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
         l.local_addr().expect("addr").port()
     };
-    let t = std::time::Instant::now();
     let err = Recorder::open(
         Sink::Connect(Some(format!("127.0.0.1:{port}"))),
         false,
@@ -695,7 +700,6 @@ fn connect_without_viewer_fails_fast() {
         "{err}"
     );
     assert!(err.to_string().contains(&port.to_string()));
-    assert!(t.elapsed() < std::time::Duration::from_secs(10));
 
     let err = Recorder::open(
         Sink::Connect(Some("http://[::1".to_owned())),

@@ -19,15 +19,39 @@ fn paper_text() -> String {
 fn check_outcome(text: &str) {
     match Scenario::parse("mutant.toml", text) {
         Ok(s) => {
-            // Accepted files must also plan without panicking.
-            if let Ok(p) = s.problem() {
-                let opts = SchedulerOptions {
-                    window: 2,
-                    max_nodes: 100_000,
-                    ..Default::default()
-                };
-                for name in ["round-robin", "greedy"] {
-                    let _ = schedule::from_name(name, &opts).unwrap().schedule(&p);
+            // Accepted files must also plan without panicking: either a
+            // problem whose schedules fill every slot with `s` available
+            // sensors, or a one-line reason (what the CLI prints after the
+            // file name).
+            match s.problem() {
+                Ok(p) => {
+                    let opts = SchedulerOptions {
+                        window: 2,
+                        max_nodes: 100_000,
+                        ..Default::default()
+                    };
+                    for name in ["round-robin", "greedy"] {
+                        match schedule::from_name(name, &opts).unwrap().schedule(&p) {
+                            Ok(sched) => {
+                                assert_eq!(sched.slots.len(), p.horizon(), "{name}");
+                                for (k, sel) in sched.slots.iter().enumerate() {
+                                    assert_eq!(sel.len(), p.slots_per_step, "{name} slot {k}");
+                                    assert!(
+                                        sel.iter().all(|&i| p.is_available(k, i)),
+                                        "{name} slot {k}: {sel:?} not available"
+                                    );
+                                }
+                            }
+                            Err(e) => {
+                                let msg = e.to_string();
+                                assert!(!msg.is_empty() && !msg.contains('\n'), "{name}: {msg:?}");
+                            }
+                        }
+                    }
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    assert!(!msg.is_empty() && !msg.contains('\n'), "problem: {msg:?}");
                 }
             }
         }
