@@ -73,13 +73,26 @@ use std::path::PathBuf;
 mod acpf;
 mod csv;
 mod dynamics;
+mod imported;
+pub mod matpower;
 mod network;
 mod write;
 
+pub use acpf::{AcPowerFlow, PfReport, PfSettings};
 pub use csv::{parse_buses, parse_lines, BranchRecord, BusRecord};
-pub use dynamics::{build_model, FeederOptions, LinearModel, Sensor, SensorSpec};
+pub use dynamics::{
+    build_feeder_model, build_model, check_counts, default_der_buses, resolve_meters, Dynamics,
+    FeederOptions, LinearModel, MeterClass, MeterSet, ModelSpec, Sensor, SensorSpec,
+};
+pub use imported::{
+    import_case, import_file, FeederInfo, ImportOptions, Imported, DEFAULT_DER_COUNT,
+    DEFAULT_METER_STD_PU, DEFAULT_WALK_STEP,
+};
+pub use matpower::{feeder_from_case, parse_case, Case, CaseError, ImportNotes};
 pub use network::{min_voltage, Feeder, LinearProfile, Sensitivities};
-pub use write::{ieee33_scenario, scenario_toml};
+pub use write::{
+    ieee33_scenario, imported_scenario_toml, published_min_voltage, scenario_toml, summary_json,
+};
 
 /// Everything that can go wrong between the CSV files and the scenario text.
 #[derive(Debug, thiserror::Error)]
@@ -112,6 +125,38 @@ pub enum FeederError {
     /// A numerical step failed (power flow did not converge, matrix not PD).
     #[error("numerics: {0}")]
     Numeric(String),
+    /// A MATPOWER case file could not be read (`FILE:LINE: what`).
+    #[error("{0}")]
+    Case(#[from] CaseError),
+}
+
+/// Reads and parses a MATPOWER case file, refusing files larger than
+/// [`matpower::MAX_CASE_BYTES`] and anything that is not a regular file
+/// before reading it.
+pub fn read_case(path: &std::path::Path) -> Result<Case> {
+    let io = |err| FeederError::Io {
+        path: path.to_path_buf(),
+        err,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(FeederError::Io {
+            path: path.to_path_buf(),
+            err: std::io::Error::other("not a regular file"),
+        });
+    }
+    if meta.len() > matpower::MAX_CASE_BYTES as u64 {
+        return Err(FeederError::Io {
+            path: path.to_path_buf(),
+            err: std::io::Error::other(format!(
+                "{} bytes, more than the {} a case file may have",
+                meta.len(),
+                matpower::MAX_CASE_BYTES
+            )),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io)?;
+    Ok(parse_case(&text, &path.display().to_string())?)
 }
 
 type Result<T> = std::result::Result<T, FeederError>;

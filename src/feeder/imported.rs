@@ -1,0 +1,219 @@
+//! A MATPOWER case made into a gridpoll model: the options a user chooses
+//! (`gridpoll feeder --matpower …` or a scenario's `[feeder]` section), the
+//! defaults and the rules behind them, and the result with everything a
+//! consumer needs to know about the network (the tree, bus numbers, DER and
+//! meter buses) — what the scenario writer, the scenario loader and the AC
+//! truth model of the closed loop read.
+
+use std::path::Path;
+
+use super::dynamics::{
+    build_feeder_model, default_der_buses, resolve_meters, Dynamics, LinearModel, MeterClass,
+    MeterSet, ModelSpec,
+};
+use super::matpower::{feeder_from_case, Case, ImportNotes};
+use super::network::Feeder;
+use super::{read_case, FeederError, Result};
+
+/// Default number of DERs of an imported feeder (sites by
+/// [`default_der_buses`]).
+pub const DEFAULT_DER_COUNT: usize = 6;
+/// Default relative per-slot step of every bus load in the load walk.
+pub const DEFAULT_WALK_STEP: f64 = 0.02;
+/// Default noise of a meter named without its own (an AMI-grade meter,
+/// 0.5 % of nominal).
+pub const DEFAULT_METER_STD_PU: f64 = 0.005;
+
+/// Every choice of an imported feeder's scenario, with the defaults of
+/// `gridpoll feeder --matpower`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportOptions {
+    /// Default: [`Dynamics::LoadWalk`] with `ρ = 1` (a random walk) and a
+    /// step of [`DEFAULT_WALK_STEP`].
+    pub dynamics: Dynamics,
+    /// DER buses; `None`: the [`DEFAULT_DER_COUNT`] largest loads
+    /// ([`default_der_buses`]).
+    pub der_buses: Option<Vec<usize>>,
+    /// MVAr of one input unit (default 0.1).
+    pub der_step_mvar: f64,
+    /// Meter classes; default one AMI class (0.5 %) at every lateral end.
+    pub meters: Vec<MeterClass>,
+    /// Per-unit voltage of one state unit (default 0.01: percent).
+    pub voltage_unit_pu: f64,
+    /// Per-bus process-noise floor (default 1e-4 p.u.).
+    pub noise_floor_std_pu: f64,
+    /// Uniform load step creating `x0` (default 0.2).
+    pub load_step: f64,
+    /// `D = w·I` (default 1).
+    pub deviation_weight: f64,
+    /// `E = c·I` (default 5).
+    pub der_cost: f64,
+    /// Horizon (default 96: a day of 15-minute slots).
+    pub horizon: usize,
+    /// `schedule.window` (default 2).
+    pub window: usize,
+    /// `schedule.slots_per_step` (default 1).
+    pub slots_per_step: usize,
+    /// `simulation.runs` (default 200).
+    pub runs: usize,
+    /// `simulation.seed` (default 1).
+    pub seed: u64,
+}
+
+impl Default for ImportOptions {
+    fn default() -> Self {
+        ImportOptions {
+            dynamics: Dynamics::LoadWalk {
+                rho: 1.0,
+                step: DEFAULT_WALK_STEP,
+            },
+            der_buses: None,
+            der_step_mvar: 0.1,
+            meters: vec![MeterClass {
+                name: "AMI".into(),
+                std_pu: DEFAULT_METER_STD_PU,
+                buses: MeterSet::Leaves,
+            }],
+            voltage_unit_pu: 0.01,
+            noise_floor_std_pu: 1e-4,
+            load_step: 0.2,
+            deviation_weight: 1.0,
+            der_cost: 5.0,
+            horizon: 96,
+            window: 2,
+            slots_per_step: 1,
+            runs: 200,
+            seed: 1,
+        }
+    }
+}
+
+/// An imported feeder and its model.
+#[derive(Debug, Clone)]
+pub struct Imported {
+    /// The parsed case (tables in MATPOWER's units).
+    pub case: Case,
+    /// The radial tree in per unit.
+    pub feeder: Feeder,
+    /// What the import ignored or interpreted.
+    pub notes: ImportNotes,
+    /// The model's choices, DER and meter buses resolved.
+    pub spec: ModelSpec,
+    /// Whether the DER buses came from the default rule.
+    pub default_ders: bool,
+    /// The gridpoll model.
+    pub model: LinearModel,
+}
+
+impl Imported {
+    /// Bus number of every state, in state order.
+    pub fn state_buses(&self) -> &[usize] {
+        &self.model.state_buses
+    }
+
+    /// Parent bus number of every state's bus (the tree, for drawing it).
+    pub fn parent_buses(&self) -> Vec<usize> {
+        self.feeder.parent_buses()
+    }
+
+    /// Bus of every meter, in sensor order.
+    pub fn meter_buses(&self) -> Vec<usize> {
+        self.spec.sensors.iter().map(|s| s.bus).collect()
+    }
+}
+
+/// Imports `case` and builds its model under `opts`.
+pub fn import_case(case: Case, opts: &ImportOptions) -> Result<Imported> {
+    let (feeder, notes) = feeder_from_case(&case)?;
+    if feeder.n_buses() < 2 {
+        return Err(FeederError::Options(format!(
+            "{}: the feeder has only its substation bus",
+            case.file
+        )));
+    }
+    let default_ders = opts.der_buses.is_none();
+    let der_buses = match &opts.der_buses {
+        Some(b) => b.clone(),
+        None => default_der_buses(&feeder, DEFAULT_DER_COUNT),
+    };
+    let sensors = resolve_meters(&feeder, &opts.meters)?;
+    let spec = ModelSpec {
+        dynamics: opts.dynamics.clone(),
+        der_buses,
+        der_step_mvar: opts.der_step_mvar,
+        sensors,
+        voltage_unit_pu: opts.voltage_unit_pu,
+        noise_floor_std_pu: opts.noise_floor_std_pu,
+        load_step: opts.load_step,
+        deviation_weight: opts.deviation_weight,
+        der_cost: opts.der_cost,
+    };
+    let model = build_feeder_model(&feeder, &spec)?;
+    Ok(Imported {
+        case,
+        feeder,
+        notes,
+        spec,
+        default_ders,
+        model,
+    })
+}
+
+/// Reads the case file at `path` and imports it.
+pub fn import_file(path: &Path, opts: &ImportOptions) -> Result<Imported> {
+    import_case(read_case(path)?, opts)
+}
+
+/// What a scenario built from a `[feeder]` section keeps of its feeder: the
+/// tree in per unit (an [`crate::feeder::AcPowerFlow`] can be built from
+/// it), the bus numbers, the DER and meter buses and the model's choices.
+#[derive(Debug, Clone)]
+pub struct FeederInfo {
+    /// The case file, as resolved from the scenario.
+    pub path: std::path::PathBuf,
+    /// The case's function name, if it has one.
+    pub case_name: Option<String>,
+    /// The radial tree.
+    pub feeder: Feeder,
+    /// What the import ignored or interpreted.
+    pub notes: ImportNotes,
+    /// The model's choices, DER and meter buses resolved.
+    pub spec: ModelSpec,
+}
+
+impl FeederInfo {
+    /// Splits an import into the network kept and the model (which becomes
+    /// the scenario's).
+    pub fn from_imported(imp: Imported, path: std::path::PathBuf) -> (FeederInfo, LinearModel) {
+        (
+            FeederInfo {
+                path,
+                case_name: imp.case.name,
+                feeder: imp.feeder,
+                notes: imp.notes,
+                spec: imp.spec,
+            },
+            imp.model,
+        )
+    }
+
+    /// Bus number of every state, in state order.
+    pub fn state_buses(&self) -> &[usize] {
+        &self.feeder.bus_ids[1..]
+    }
+
+    /// Parent bus number of every state's bus.
+    pub fn parent_buses(&self) -> Vec<usize> {
+        self.feeder.parent_buses()
+    }
+
+    /// DER buses, in input order.
+    pub fn der_buses(&self) -> &[usize] {
+        &self.spec.der_buses
+    }
+
+    /// Bus of every meter, in sensor order.
+    pub fn meter_buses(&self) -> Vec<usize> {
+        self.spec.sensors.iter().map(|s| s.bus).collect()
+    }
+}
