@@ -31,6 +31,8 @@ pub struct CovWorkspace {
     gain: Vec<f64>,
     /// Use the compile-time dimension kernels when `n` has one.
     fixed: bool,
+    /// Use the `O(n²)` prediction when `A` is diagonal.
+    structured: bool,
 }
 
 /// Largest `n` with compile-time dimension kernels. Up to 5 nalgebra's
@@ -61,6 +63,16 @@ impl CovWorkspace {
             g: vec![0.0; n],
             gain: vec![0.0; n],
             fixed: true,
+            structured: true,
+        }
+    }
+
+    /// A workspace whose prediction always multiplies `A P Aᵀ` out, even
+    /// for a diagonal `A`: the reference the diagonal path is tested against.
+    pub fn with_dense_predict(n: usize) -> Self {
+        CovWorkspace {
+            structured: false,
+            ..CovWorkspace::new(n)
         }
     }
 
@@ -88,8 +100,16 @@ impl CovWorkspace {
     }
 
     /// Time update `P⁻ = A P Aᵀ + Q` (Eq. evolve), written into `out`.
+    ///
+    /// A diagonal `A` (the load-walk feeders' `ρI`) takes an `O(n²)` path,
+    /// `out_rc = q_rc + (a_r p_rc) a_c`: every other term of the dense
+    /// product is an exact zero, so this is the dense kernels' result bit
+    /// for bit (tested), without their `n³` work.
     pub fn predict(&mut self, a: &DMatrix<f64>, q: &DMatrix<f64>, p: &[f64], out: &mut [f64]) {
         let n = self.n;
+        if self.structured && n > FIXED_MAX && is_diagonal(a.as_slice(), n) {
+            return predict_diagonal(n, a.as_slice(), q.as_slice(), p, out);
+        }
         if self.dim() != 0 {
             let (a, q) = (a.as_slice(), q.as_slice());
             return by_dim!(self.dim(), predict_fixed(a, q, p, out));
@@ -185,6 +205,29 @@ fn aat_plus_q<const N: usize>(n: usize, ap: &[f64], av: &[f64], qv: &[f64], out:
                     v += ap[k * N + r] * av[k * N + c];
                 }
             }
+            out[c * n + r] = v;
+            out[r * n + c] = v;
+        }
+    }
+}
+
+/// Whether the column-major `n × n` matrix `a` is zero off its diagonal
+/// (stops at the first nonzero, so a dense `A` costs a few reads).
+fn is_diagonal(a: &[f64], n: usize) -> bool {
+    a[..n * n]
+        .chunks_exact(n)
+        .enumerate()
+        .all(|(c, col)| col.iter().enumerate().all(|(r, v)| r == c || *v == 0.0))
+}
+
+/// [`CovWorkspace::predict`] for a diagonal `A`: the upper triangle of
+/// `q + (a_r p_rc) a_c`, mirrored, as [`aat_plus_q`] leaves it.
+fn predict_diagonal(n: usize, a: &[f64], q: &[f64], p: &[f64], out: &mut [f64]) {
+    let (q, p, out) = (&q[..n * n], &p[..n * n], &mut out[..n * n]);
+    for c in 0..n {
+        let ac = a[c * n + c];
+        for r in 0..=c {
+            let v = q[c * n + r] + (a[r * n + r] * p[c * n + r]) * ac;
             out[c * n + r] = v;
             out[r * n + c] = v;
         }
