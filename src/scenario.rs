@@ -4,6 +4,13 @@
 //! Matrices are row-major lists of rows (`A = [[1.03, 0, 0], …]`); sensors are
 //! numbered from 1 wherever a user writes or reads them. Unknown keys are
 //! errors (a misspelt key silently ignored would change a study).
+//!
+//! A scenario can name its feeder instead of writing the matrices: a
+//! `[feeder]` section (`matpower = "data/matpower/case141.m"`, relative to
+//! the scenario's directory, plus the model's options) replaces `[model]`,
+//! `[cost]` and `[[sensors]]`, which are then derived from the case file
+//! when the scenario is loaded (`crate::feeder`), deterministically; an
+//! error names the section's field or the case file's line.
 
 use crate::events::{LoadStep, LossPlanning, NoiseRegime, Timeline};
 use crate::lqr;
@@ -46,15 +53,56 @@ struct RawScenario {
     #[serde(default)]
     description: String,
     horizon: i64,
-    model: RawModel,
-    cost: RawCost,
-    sensors: Vec<RawSensor>,
+    model: Option<RawModel>,
+    cost: Option<RawCost>,
+    #[serde(default)]
+    sensors: Option<Vec<RawSensor>>,
+    feeder: Option<RawFeeder>,
     #[serde(default)]
     schedule: RawSchedule,
     #[serde(default)]
     simulation: RawSimulation,
     #[serde(default)]
     events: Vec<RawEvent>,
+}
+
+/// The `[feeder]` section: a MATPOWER case and the options of its model
+/// (`crate::feeder::ImportOptions`; every key optional but `matpower`).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFeeder {
+    matpower: String,
+    dynamics: Option<String>,
+    rho: Option<f64>,
+    walk_step: Option<f64>,
+    a_self: Option<f64>,
+    a_coupling: Option<f64>,
+    load_fluctuation: Option<f64>,
+    der_buses: Option<Vec<i64>>,
+    der_step_mvar: Option<f64>,
+    meters: Option<Vec<RawMeterClass>>,
+    voltage_unit_pu: Option<f64>,
+    noise_floor_std_pu: Option<f64>,
+    load_step: Option<f64>,
+    deviation_weight: Option<f64>,
+    der_cost: Option<f64>,
+}
+
+/// One `[[feeder.meters]]` class: meters sharing a noise level.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMeterClass {
+    name: Option<String>,
+    std: f64,
+    buses: RawBuses,
+}
+
+/// A list of bus numbers, or `"all"` / `"leaves"`.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RawBuses {
+    List(Vec<i64>),
+    Word(String),
 }
 
 /// One `[[events]]` entry; which fields apply depends on `kind`
@@ -215,6 +263,9 @@ pub struct Scenario {
     pub seed: u64,
     /// Scripted events: outages, noise changes, packet loss, load steps.
     pub timeline: Timeline,
+    /// The feeder a `[feeder]` section named: its tree, loads and
+    /// impedances (for an AC power flow), bus numbers, DER and meter buses.
+    pub feeder: Option<crate::feeder::FeederInfo>,
 }
 
 impl Scenario {
@@ -229,8 +280,19 @@ impl Scenario {
         Scenario::parse(&file, &text)
     }
 
-    /// Parses and validates scenario text; `file` names it in errors.
+    /// Parses and validates scenario text; `file` names it in errors, and a
+    /// `[feeder]` section's case file is found relative to `file`'s directory.
     pub fn parse(file: &str, text: &str) -> Result<Scenario, ScenarioError> {
+        let dir = Path::new(file)
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
+        Scenario::parse_in(file, text, &dir)
+    }
+
+    /// [`Scenario::parse`] with the directory that relative paths in the
+    /// scenario (`feeder.matpower`) start from.
+    pub fn parse_in(file: &str, text: &str, dir: &Path) -> Result<Scenario, ScenarioError> {
         let err = |field: &str, message: String| ScenarioError {
             file: file.to_string(),
             field: one_line(field),
@@ -254,7 +316,7 @@ impl Scenario {
             };
             err(&field, msg)
         })?;
-        validate(file, text, raw)
+        validate(file, text, raw, dir)
     }
 
     /// The planning problem (objective weights resolved).
@@ -286,7 +348,12 @@ impl Scenario {
     }
 }
 
-fn validate(file: &str, text: &str, raw: RawScenario) -> Result<Scenario, ScenarioError> {
+fn validate(
+    file: &str,
+    text: &str,
+    raw: RawScenario,
+    dir: &Path,
+) -> Result<Scenario, ScenarioError> {
     let err = |field: &str, message: String| ScenarioError {
         file: file.to_string(),
         field: one_line(field),
@@ -305,72 +372,45 @@ fn validate(file: &str, text: &str, raw: RawScenario) -> Result<Scenario, Scenar
         ));
     }
     let horizon = raw.horizon as usize;
-    let m = &raw.model;
-    let a = matrix(&err, "model.A", &m.A, None, None)?;
+    let (a, b, q, x0, x0_hat, p0, d, e, sensors, feeder) = match &raw.feeder {
+        Some(f) => {
+            for (given, key) in [
+                (raw.model.is_some(), "model"),
+                (raw.cost.is_some(), "cost"),
+                (raw.sensors.is_some(), "sensors"),
+            ] {
+                if given {
+                    return Err(err(
+                        key,
+                        format!(
+                            "a scenario with a [feeder] section derives [model], [cost] and \
+                             [[sensors]] from the case; remove the [{key}] given here"
+                        ),
+                    ));
+                }
+            }
+            let ((a, b, q, x0, x0_hat, p0, d, e, sensors), info) =
+                feeder_model(&err, f, dir, horizon)?;
+            (a, b, q, x0, x0_hat, p0, d, e, sensors, info)
+        }
+        None => {
+            let missing = |key: &str| {
+                err(
+                    key,
+                    format!(
+                        "missing: give [{key}] (or a [feeder] section that derives the model \
+                         from a MATPOWER case)"
+                    ),
+                )
+            };
+            let m = raw.model.as_ref().ok_or_else(|| missing("model"))?;
+            let c = raw.cost.as_ref().ok_or_else(|| missing("cost"))?;
+            let (a, b, q, x0, x0_hat, p0, d, e, sensors) =
+                explicit_model(&err, m, c, raw.sensors.as_deref().unwrap_or(&[]), horizon)?;
+            (a, b, q, x0, x0_hat, p0, d, e, sensors, None)
+        }
+    };
     let n = a.nrows();
-    if n != a.ncols() {
-        return Err(err(
-            "model.A",
-            format!("must be square, is {}×{}", n, a.ncols()),
-        ));
-    }
-    let b = matrix(&err, "model.B", &m.B, Some(n), None)?;
-    let entries = (horizon as u64 + 1).saturating_mul((n * n) as u64);
-    if entries > MAX_HORIZON_ENTRIES {
-        return Err(err(
-            "horizon",
-            format!(
-                "(K + 1) · n² = {} · {n}² = {} stored numbers exceed the limit of {} \
-                 (shorten the horizon or the state)",
-                horizon + 1,
-                crate::schedule::fmt_count(entries),
-                crate::schedule::fmt_count(MAX_HORIZON_ENTRIES)
-            ),
-        ));
-    }
-    let q = matrix(&err, "model.Q", &m.Q, Some(n), Some(n))?;
-    symmetric_psd(&err, "model.Q", &q, false)?;
-    let x0 = vector(&err, "model.x0", &m.x0, n)?;
-    let x0_hat = vector(&err, "model.x0_hat", &m.x0_hat, n)?;
-    let p0 = matrix(&err, "model.P0", &m.P0, Some(n), Some(n))?;
-    symmetric_psd(&err, "model.P0", &p0, false)?;
-    let d = matrix(&err, "cost.D", &raw.cost.D, Some(n), Some(n))?;
-    symmetric_psd(&err, "cost.D", &d, false)?;
-    let e = matrix(
-        &err,
-        "cost.E",
-        &raw.cost.E,
-        Some(b.ncols()),
-        Some(b.ncols()),
-    )?;
-    symmetric_psd(&err, "cost.E", &e, true)?;
-
-    if raw.sensors.is_empty() {
-        return Err(err(
-            "sensors",
-            "at least one [[sensors]] entry is required".into(),
-        ));
-    }
-    if raw.sensors.len() > MAX_SENSORS {
-        return Err(err(
-            "sensors",
-            format!(
-                "{} sensors exceed the limit of {MAX_SENSORS}",
-                raw.sensors.len()
-            ),
-        ));
-    }
-    let mut sensors = Vec::with_capacity(raw.sensors.len());
-    for (i, s) in raw.sensors.iter().enumerate() {
-        let field = |f: &str| format!("sensors[{i}].{f}");
-        let h = matrix(&err, &field("H"), &s.H, None, Some(n))?;
-        let r = matrix(&err, &field("R"), &s.R, Some(h.nrows()), Some(h.nrows()))?;
-        symmetric_psd(&err, &field("R"), &r, true)?;
-        let name = s.name.clone().unwrap_or_else(|| format!("S{}", i + 1));
-        let sensor = Sensor::new(name, h, r)
-            .ok_or_else(|| err(&field("R"), "must be positive definite".into()))?;
-        sensors.push(sensor);
-    }
     let n_sensors = sensors.len();
     let rows = (horizon as u64 + 1).saturating_mul(n_sensors as u64);
     if rows > MAX_HORIZON_ENTRIES {
@@ -556,7 +596,311 @@ fn validate(file: &str, text: &str, raw: RawScenario) -> Result<Scenario, Scenar
         runs: sim.runs as usize,
         seed: sim.seed as u64,
         timeline,
+        feeder,
     })
+}
+
+type ModelParts = (
+    DMatrix<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    DVector<f64>,
+    DVector<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    Vec<Sensor>,
+);
+
+/// `[model]`, `[cost]` and `[[sensors]]` as written.
+fn explicit_model(
+    err: &ErrFn,
+    raw_model: &RawModel,
+    raw_cost: &RawCost,
+    raw_sensors: &[RawSensor],
+    horizon: usize,
+) -> Result<ModelParts, ScenarioError> {
+    let m = raw_model;
+    let a = matrix(&err, "model.A", &m.A, None, None)?;
+    let n = a.nrows();
+    if n != a.ncols() {
+        return Err(err(
+            "model.A",
+            format!("must be square, is {}×{}", n, a.ncols()),
+        ));
+    }
+    let b = matrix(&err, "model.B", &m.B, Some(n), None)?;
+    let entries = (horizon as u64 + 1).saturating_mul((n * n) as u64);
+    if entries > MAX_HORIZON_ENTRIES {
+        return Err(err(
+            "horizon",
+            format!(
+                "(K + 1) · n² = {} · {n}² = {} stored numbers exceed the limit of {} \
+                 (shorten the horizon or the state)",
+                horizon + 1,
+                crate::schedule::fmt_count(entries),
+                crate::schedule::fmt_count(MAX_HORIZON_ENTRIES)
+            ),
+        ));
+    }
+    let q = matrix(&err, "model.Q", &m.Q, Some(n), Some(n))?;
+    symmetric_psd(&err, "model.Q", &q, false)?;
+    let x0 = vector(&err, "model.x0", &m.x0, n)?;
+    let x0_hat = vector(&err, "model.x0_hat", &m.x0_hat, n)?;
+    let p0 = matrix(&err, "model.P0", &m.P0, Some(n), Some(n))?;
+    symmetric_psd(&err, "model.P0", &p0, false)?;
+    let d = matrix(&err, "cost.D", &raw_cost.D, Some(n), Some(n))?;
+    symmetric_psd(&err, "cost.D", &d, false)?;
+    let e = matrix(
+        &err,
+        "cost.E",
+        &raw_cost.E,
+        Some(b.ncols()),
+        Some(b.ncols()),
+    )?;
+    symmetric_psd(&err, "cost.E", &e, true)?;
+
+    if raw_sensors.is_empty() {
+        return Err(err(
+            "sensors",
+            "at least one [[sensors]] entry is required".into(),
+        ));
+    }
+    if raw_sensors.len() > MAX_SENSORS {
+        return Err(err(
+            "sensors",
+            format!(
+                "{} sensors exceed the limit of {MAX_SENSORS}",
+                raw_sensors.len()
+            ),
+        ));
+    }
+    let mut sensors = Vec::with_capacity(raw_sensors.len());
+    for (i, s) in raw_sensors.iter().enumerate() {
+        let field = |f: &str| format!("sensors[{i}].{f}");
+        let h = matrix(&err, &field("H"), &s.H, None, Some(n))?;
+        let r = matrix(&err, &field("R"), &s.R, Some(h.nrows()), Some(h.nrows()))?;
+        symmetric_psd(&err, &field("R"), &r, true)?;
+        let name = s.name.clone().unwrap_or_else(|| format!("S{}", i + 1));
+        let sensor = Sensor::new(name, h, r)
+            .ok_or_else(|| err(&field("R"), "must be positive definite".into()))?;
+        sensors.push(sensor);
+    }
+    Ok((a, b, q, x0, x0_hat, p0, d, e, sensors))
+}
+
+/// A `[feeder]` section: the case read (relative to `dir`), imported and
+/// modelled with the section's options; every error names the section's
+/// field or the case file's line.
+fn feeder_model(
+    err: &ErrFn,
+    f: &RawFeeder,
+    dir: &Path,
+    horizon: usize,
+) -> Result<(ModelParts, Option<crate::feeder::FeederInfo>), ScenarioError> {
+    use crate::feeder::{self as fd, Dynamics, FeederError, MeterClass, MeterSet};
+    let mut o = fd::ImportOptions::default();
+    let positive = |key: &str, v: Option<f64>, default: f64| -> Result<f64, ScenarioError> {
+        match v {
+            None => Ok(default),
+            Some(x) if x > 0.0 && x.is_finite() => Ok(x),
+            Some(x) => Err(err(
+                &format!("feeder.{key}"),
+                format!("must be positive and finite ({x})"),
+            )),
+        }
+    };
+    let non_negative = |key: &str, v: Option<f64>, default: f64| -> Result<f64, ScenarioError> {
+        match v {
+            None => Ok(default),
+            Some(x) if x >= 0.0 && x.is_finite() => Ok(x),
+            Some(x) => Err(err(
+                &format!("feeder.{key}"),
+                format!("must be non-negative and finite ({x})"),
+            )),
+        }
+    };
+    let dynamics = f.dynamics.as_deref().unwrap_or("load-walk");
+    let (walk_keys, stylised_keys) = (
+        [
+            (f.rho.is_some(), "rho"),
+            (f.walk_step.is_some(), "walk_step"),
+        ],
+        [
+            (f.a_self.is_some(), "a_self"),
+            (f.a_coupling.is_some(), "a_coupling"),
+            (f.load_fluctuation.is_some(), "load_fluctuation"),
+        ],
+    );
+    o.dynamics = match dynamics {
+        "load-walk" => {
+            if let Some((_, key)) = stylised_keys.iter().find(|(g, _)| *g) {
+                return Err(err(
+                    &format!("feeder.{key}"),
+                    "applies to dynamics = \"stylised\" only".into(),
+                ));
+            }
+            let rho = f.rho.unwrap_or(1.0);
+            if !(rho > 0.0 && rho <= 1.0) {
+                return Err(err(
+                    "feeder.rho",
+                    format!("must be in (0, 1] (1: a random walk) ({rho})"),
+                ));
+            }
+            Dynamics::LoadWalk {
+                rho,
+                step: non_negative("walk_step", f.walk_step, fd::DEFAULT_WALK_STEP)?,
+            }
+        }
+        "stylised" => {
+            if let Some((_, key)) = walk_keys.iter().find(|(g, _)| *g) {
+                return Err(err(
+                    &format!("feeder.{key}"),
+                    "applies to dynamics = \"load-walk\" only".into(),
+                ));
+            }
+            let d = fd::FeederOptions::default();
+            let finite = |key: &str, v: Option<f64>, default: f64| match v {
+                Some(x) if !x.is_finite() => Err(err(
+                    &format!("feeder.{key}"),
+                    format!("must be finite ({x})"),
+                )),
+                _ => Ok(v.unwrap_or(default)),
+            };
+            Dynamics::Stylised {
+                a_self: finite("a_self", f.a_self, d.a_self)?,
+                a_coupling: finite("a_coupling", f.a_coupling, d.a_coupling)?,
+                load_fluctuation: non_negative(
+                    "load_fluctuation",
+                    f.load_fluctuation,
+                    d.load_fluctuation,
+                )?,
+            }
+        }
+        other => {
+            return Err(err(
+                "feeder.dynamics",
+                format!("must be \"load-walk\" or \"stylised\" (\"{other}\")"),
+            ))
+        }
+    };
+    o.der_step_mvar = positive("der_step_mvar", f.der_step_mvar, o.der_step_mvar)?;
+    o.voltage_unit_pu = positive("voltage_unit_pu", f.voltage_unit_pu, o.voltage_unit_pu)?;
+    o.noise_floor_std_pu = positive(
+        "noise_floor_std_pu",
+        f.noise_floor_std_pu,
+        o.noise_floor_std_pu,
+    )?;
+    o.load_step = non_negative("load_step", f.load_step, o.load_step)?;
+    o.deviation_weight = positive("deviation_weight", f.deviation_weight, o.deviation_weight)?;
+    o.der_cost = positive("der_cost", f.der_cost, o.der_cost)?;
+
+    // The case, then the tree: errors carry the case file's line.
+    let path = dir.join(&f.matpower);
+    let case = fd::read_case(&path).map_err(|e| err("feeder.matpower", e.to_string()))?;
+    let (tree, _) =
+        fd::feeder_from_case(&case).map_err(|e| err("feeder.matpower", e.to_string()))?;
+    let case_name = path.display().to_string();
+    let bus_of = |key: &str, v: i64| -> Result<usize, ScenarioError> {
+        let ok = usize::try_from(v)
+            .ok()
+            .and_then(|b| tree.index_of(b).map(|k| (b, k)));
+        match ok {
+            Some((b, k)) if k > 0 => Ok(b),
+            Some(_) => Err(err(
+                key,
+                format!("bus {v} is the slack bus of {case_name}, whose voltage is fixed"),
+            )),
+            None => Err(err(key, format!("bus {v} is not a bus of {case_name}"))),
+        }
+    };
+    if let Some(list) = &f.der_buses {
+        if list.is_empty() {
+            return Err(err("feeder.der_buses", "must not be empty".into()));
+        }
+        let mut buses = Vec::with_capacity(list.len());
+        for (i, &v) in list.iter().enumerate() {
+            let b = bus_of(&format!("feeder.der_buses[{i}]"), v)?;
+            if buses.contains(&b) {
+                return Err(err(
+                    &format!("feeder.der_buses[{i}]"),
+                    format!("bus {b} listed twice"),
+                ));
+            }
+            buses.push(b);
+        }
+        o.der_buses = Some(buses);
+    }
+    if let Some(classes) = &f.meters {
+        if classes.is_empty() {
+            return Err(err("feeder.meters", "must not be empty".into()));
+        }
+        let mut out = Vec::with_capacity(classes.len());
+        let mut named: Vec<(usize, String)> = Vec::new();
+        for (c, class) in classes.iter().enumerate() {
+            let key = |k: &str| format!("feeder.meters[{c}].{k}");
+            if !(class.std > 0.0 && class.std.is_finite()) {
+                return Err(err(
+                    &key("std"),
+                    format!("must be positive and finite ({})", class.std),
+                ));
+            }
+            let buses = match &class.buses {
+                RawBuses::Word(w) if w == "all" => MeterSet::All,
+                RawBuses::Word(w) if w == "leaves" => MeterSet::Leaves,
+                RawBuses::Word(w) => {
+                    return Err(err(
+                        &key("buses"),
+                        format!("must be a list of bus numbers, \"all\" or \"leaves\" (\"{w}\")"),
+                    ))
+                }
+                RawBuses::List(list) => {
+                    let mut buses = Vec::with_capacity(list.len());
+                    for (i, &v) in list.iter().enumerate() {
+                        let k = format!("feeder.meters[{c}].buses[{i}]");
+                        let b = bus_of(&k, v)?;
+                        if let Some((_, other)) = named.iter().find(|(x, _)| *x == b) {
+                            return Err(err(&k, format!("bus {b} already has a meter ({other})")));
+                        }
+                        named.push((b, k));
+                        buses.push(b);
+                    }
+                    MeterSet::Buses(buses)
+                }
+            };
+            out.push(MeterClass {
+                name: class
+                    .name
+                    .clone()
+                    .unwrap_or_else(|| format!("class {}", c + 1)),
+                std_pu: class.std,
+                buses,
+            });
+        }
+        o.meters = out;
+    }
+    o.horizon = horizon;
+    let imp = fd::import_case(case, &o).map_err(|e| match e {
+        FeederError::Options(m) => err("feeder", m),
+        other => err("feeder.matpower", other.to_string()),
+    })?;
+    let unit = 1.0 / o.voltage_unit_pu;
+    let mut sensors = Vec::with_capacity(imp.model.sensors.len());
+    for s in &imp.model.sensors {
+        let sensor = Sensor::new(s.name.clone(), s.h.clone(), s.r.clone()).ok_or_else(|| {
+            err(
+                "feeder.meters",
+                format!("the noise of the meter at bus {} gives R = 0", s.bus),
+            )
+        })?;
+        debug_assert!((s.r[(0, 0)] - (s.noise_std_pu * unit).powi(2)).abs() <= 1e-12);
+        sensors.push(sensor);
+    }
+    let (info, m) = fd::FeederInfo::from_imported(imp, path);
+    Ok((
+        (m.a, m.b, m.q, m.x0, m.x0_hat, m.p0, m.d, m.e, sensors),
+        Some(info),
+    ))
 }
 
 /// Validates `[[events]]` into a [`Timeline`].
