@@ -1,40 +1,72 @@
-//! `gridpoll feeder`: write a scenario from feeder data.
+//! `gridpoll feeder`: write a scenario from feeder data — the IEEE 33-bus
+//! CSV data (stylised dynamics, `scenarios/ieee33.toml`) or any radial
+//! MATPOWER case (`--matpower`, load-walk dynamics by default).
 
-use super::common::{emit, Failure};
+use super::common::{emit, json_text, Failure};
+use crate::feeder::{
+    Dynamics, FeederError, ImportOptions, MeterClass, MeterSet, DEFAULT_METER_STD_PU,
+};
 use clap::Args;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub(super) struct FeederArgs {
-    /// Directory with buses.csv and lines.csv.
+    /// Directory with buses.csv and lines.csv (the CSV path, without --matpower).
     #[arg(long, default_value = "scenarios/data/ieee33-baran-wu")]
     pub(super) data: PathBuf,
+    /// A MATPOWER case file (format version 2) of a radial feeder.
+    #[arg(long, value_name = "FILE.m", conflicts_with = "data")]
+    pub(super) matpower: Option<PathBuf>,
     /// Write the scenario here (default: standard output).
     #[arg(long, value_name = "FILE.toml")]
     pub(super) out: Option<PathBuf>,
     /// Overwrite an existing --out file.
     #[arg(long)]
     pub(super) force: bool,
-    /// Buses with a reactive-power DER, comma-separated (default 12,18,22,25,30,33).
+    /// Print a JSON summary of the feeder and the model instead of the
+    /// scenario (the scenario still goes to --out).
+    #[arg(long)]
+    pub(super) json: bool,
+    /// Scenario name (default: the case's function name, or ieee33).
+    #[arg(long)]
+    pub(super) name: Option<String>,
+    /// load-walk (default with --matpower) or stylised (the CSV path's).
+    #[arg(long, value_name = "load-walk|stylised")]
+    pub(super) dynamics: Option<String>,
+    /// Load walk: AR(1) coefficient ρ of the bus loads, A = ρI (default 1: a random walk).
+    #[arg(long)]
+    pub(super) rho: Option<f64>,
+    /// Load walk: per-slot standard deviation of each bus load, fraction of
+    /// the load (default 0.02).
+    #[arg(long)]
+    pub(super) walk_step: Option<f64>,
+    /// Buses with a reactive-power DER, comma-separated (default 12,18,22,25,30,33;
+    /// with --matpower the 6 largest loads).
     #[arg(long, value_delimiter = ',')]
     pub(super) der_buses: Option<Vec<usize>>,
-    /// Voltage meters as BUS:NOISE_STD_PU, comma-separated
-    /// (default 6:0.001,9:0.001,14:0.001,18:0.005,22:0.005,25:0.005,29:0.005,33:0.005).
-    #[arg(long, value_delimiter = ',', value_name = "BUS:STD")]
+    /// Voltage meters as BUS:NOISE_STD_PU, `all` (every bus) or `leaves`
+    /// (every lateral end), comma-separated; `all` and `leaves` take the buses
+    /// not already listed, with --meter-std
+    /// (default 6:0.001,9:0.001,14:0.001,18:0.005,22:0.005,25:0.005,29:0.005,33:0.005;
+    /// with --matpower `leaves`).
+    #[arg(long, value_delimiter = ',', value_name = "BUS:STD|all|leaves")]
     pub(super) sensors: Option<Vec<String>>,
+    /// Noise standard deviation (p.u.) of the meters named by `all` or `leaves` (default 0.005).
+    #[arg(long)]
+    pub(super) meter_std: Option<f64>,
     /// MVAr of one DER input unit (default 0.1).
     #[arg(long)]
     pub(super) der_step_mvar: Option<f64>,
     /// Per-unit voltage of one state unit (default 0.01).
     #[arg(long)]
     pub(super) voltage_unit_pu: Option<f64>,
-    /// a in A = a·I + c·X/λmax(X) (default 0.99).
+    /// Stylised: a in A = a·I + c·X/λmax(X) (default 0.99).
     #[arg(long)]
     pub(super) a_self: Option<f64>,
-    /// c in A = a·I + c·X/λmax(X) (default 0.04).
+    /// Stylised: c in A = a·I + c·X/λmax(X) (default 0.04).
     #[arg(long)]
     pub(super) a_coupling: Option<f64>,
-    /// Per-step load fluctuation, fraction of each bus load (default 0.05).
+    /// Stylised: per-step load fluctuation, fraction of each bus load (default 0.05).
     #[arg(long)]
     pub(super) load_fluctuation: Option<f64>,
     /// Per-bus process-noise floor, p.u. standard deviation (default 1e-4).
@@ -49,10 +81,10 @@ pub(super) struct FeederArgs {
     /// E = c·I (default 5).
     #[arg(long)]
     pub(super) der_cost: Option<f64>,
-    /// Horizon K (default 40).
+    /// Horizon K (default 40; with --matpower 96).
     #[arg(long)]
     pub(super) horizon: Option<usize>,
-    /// schedule.window (default 3).
+    /// schedule.window (default 3; with --matpower 2).
     #[arg(long)]
     pub(super) window: Option<usize>,
     /// schedule.slots_per_step (default 1).
@@ -66,29 +98,113 @@ pub(super) struct FeederArgs {
     pub(super) seed: Option<u64>,
 }
 
-/// `gridpoll feeder`: the IEEE 33-bus scenario from the CSV data.
+/// `--sensors` items as meter classes (`BUS:STD` one meter each; `all`,
+/// `leaves` with `std`).
+pub(crate) fn meter_classes(list: &[String], std: f64) -> Result<Vec<MeterClass>, String> {
+    list.iter()
+        .map(|s| {
+            let item = s.trim();
+            match item {
+                "all" => Ok(MeterClass {
+                    name: "all".into(),
+                    std_pu: std,
+                    buses: MeterSet::All,
+                }),
+                "leaves" => Ok(MeterClass {
+                    name: "leaves".into(),
+                    std_pu: std,
+                    buses: MeterSet::Leaves,
+                }),
+                _ => {
+                    let bad = || {
+                        format!(
+                            "gridpoll: --sensors {s}: expected BUS:NOISE_STD_PU (e.g. 18:0.005), \
+                             all or leaves"
+                        )
+                    };
+                    let (b, n) = item.split_once(':').ok_or_else(bad)?;
+                    let bus: usize = b.trim().parse().map_err(|_| bad())?;
+                    let std: f64 = n.trim().parse().map_err(|_| bad())?;
+                    Ok(MeterClass {
+                        name: format!("bus {bus}"),
+                        std_pu: std,
+                        buses: MeterSet::Buses(vec![bus]),
+                    })
+                }
+            }
+        })
+        .collect()
+}
+
+/// `gridpoll feeder`: a scenario from the CSV data or a MATPOWER case.
 pub(super) fn feeder_command(a: FeederArgs) -> Result<(), Failure> {
-    use crate::feeder::{FeederOptions, SensorSpec};
-    let mut o = FeederOptions::default();
-    if let Some(v) = a.der_buses {
-        o.der_buses = v;
+    if let Some(p) = &a.out {
+        crate::output::check(p, a.force, &[], "--out").map_err(Failure::input)?;
     }
+    let (text, summary) = match &a.matpower {
+        Some(case) => matpower_scenario(&a, case)?,
+        None => csv_scenario(&a)?,
+    };
+    // What is written must be a scenario gridpoll accepts.
+    let label = a
+        .out
+        .as_ref()
+        .map_or("(feeder output)".to_string(), |p| p.display().to_string());
+    crate::scenario::Scenario::parse(&label, &text).map_err(|e| Failure::input(e.to_string()))?;
+    if let Some(p) = &a.out {
+        crate::output::write(p, text.as_bytes()).map_err(Failure::other)?;
+    }
+    if a.json {
+        let mut summary = summary;
+        summary["out"] = a
+            .out
+            .as_ref()
+            .map_or(serde_json::Value::Null, |p| p.display().to_string().into());
+        return emit(&json_text(&summary));
+    }
+    match &a.out {
+        Some(_) => Ok(()),
+        None => emit(&text),
+    }
+}
+
+/// The CSV path: the IEEE 33-bus data with the stylised dynamics, whose
+/// defaults reproduce `scenarios/ieee33.toml` byte for byte.
+fn csv_scenario(a: &FeederArgs) -> Result<(String, serde_json::Value), Failure> {
+    use crate::feeder::FeederOptions;
+    for (given, flag) in [
+        (a.rho.is_some(), "--rho"),
+        (a.walk_step.is_some(), "--walk-step"),
+        (a.name.is_some(), "--name"),
+    ] {
+        if given {
+            return Err(Failure::input(format!(
+                "gridpoll: feeder: {flag} needs --matpower (the CSV path writes the stylised \
+                 scenarios/ieee33.toml)"
+            )));
+        }
+    }
+    match a.dynamics.as_deref() {
+        None | Some("stylised") => {}
+        Some(other) => {
+            return Err(Failure::input(format!(
+                "gridpoll: feeder: --dynamics {other}: the CSV path has the stylised dynamics \
+                 only; use --matpower scenarios/data/matpower/case33bw.m (the same feeder) for \
+                 load-walk"
+            )))
+        }
+    }
+    let mut o = FeederOptions::default();
+    if let Some(v) = &a.der_buses {
+        o.der_buses = v.clone();
+    }
+    let feeder = crate::feeder::Feeder::load(&a.data, o.base_kv, o.base_mva)
+        .map_err(|e| Failure::input(format!("gridpoll: feeder: {e}")))?;
     if let Some(list) = &a.sensors {
-        o.sensors = list
-            .iter()
-            .map(|s| {
-                let bad = || {
-                    Failure::input(format!(
-                        "gridpoll: --sensors {s}: expected BUS:NOISE_STD_PU (e.g. 18:0.005)"
-                    ))
-                };
-                let (b, n) = s.split_once(':').ok_or_else(bad)?;
-                Ok(SensorSpec {
-                    bus: b.trim().parse().map_err(|_| bad())?,
-                    noise_std_pu: n.trim().parse().map_err(|_| bad())?,
-                })
-            })
-            .collect::<Result<_, Failure>>()?;
+        let classes = meter_classes(list, a.meter_std.unwrap_or(DEFAULT_METER_STD_PU))
+            .map_err(Failure::input)?;
+        o.sensors = crate::feeder::resolve_meters(&feeder, &classes)
+            .map_err(|e| Failure::input(format!("gridpoll: feeder: {e}")))?;
     }
     macro_rules! set {
         ($($f:ident),*) => { $( if let Some(v) = a.$f { o.$f = v; } )* };
@@ -109,19 +225,111 @@ pub(super) fn feeder_command(a: FeederArgs) -> Result<(), Failure> {
         runs,
         seed
     );
-    if let Some(p) = &a.out {
-        crate::output::check(p, a.force, &[], "--out").map_err(Failure::input)?;
-    }
-    let text = crate::feeder::ieee33_scenario(&a.data, &o)
+    let model = crate::feeder::build_model(&feeder, &o)
         .map_err(|e| Failure::input(format!("gridpoll: feeder: {e}")))?;
-    // What is written must be a scenario gridpoll accepts.
-    let label = a
-        .out
-        .as_ref()
-        .map_or("(feeder output)".to_string(), |p| p.display().to_string());
-    crate::scenario::Scenario::parse(&label, &text).map_err(|e| Failure::input(e.to_string()))?;
-    match &a.out {
-        Some(p) => crate::output::write(p, text.as_bytes()).map_err(Failure::other),
-        None => emit(&text),
+    let text = crate::feeder::scenario_toml(&feeder, &model, &o)
+        .map_err(|e| Failure::input(format!("gridpoll: feeder: {e}")))?;
+    let summary =
+        crate::feeder::summary_json(&feeder, &model, &a.data.display().to_string(), "csv", None)
+            .map_err(|e| Failure::other(format!("gridpoll: feeder: {e}")))?;
+    Ok((text, summary))
+}
+
+/// The MATPOWER path.
+fn matpower_scenario(
+    a: &FeederArgs,
+    case: &std::path::Path,
+) -> Result<(String, serde_json::Value), Failure> {
+    let file = case.display().to_string();
+    let fail = |e: FeederError| {
+        Failure::input(match e {
+            FeederError::Case(_) | FeederError::Row { .. } | FeederError::Io { .. } => {
+                format!("gridpoll: feeder: {e}")
+            }
+            other => format!("gridpoll: feeder: {file}: {other}"),
+        })
+    };
+    let mut o = ImportOptions::default();
+    let walk = !matches!(a.dynamics.as_deref(), Some("stylised"));
+    o.dynamics = match a.dynamics.as_deref() {
+        None | Some("load-walk") => Dynamics::LoadWalk {
+            rho: a.rho.unwrap_or(1.0),
+            step: a.walk_step.unwrap_or(crate::feeder::DEFAULT_WALK_STEP),
+        },
+        Some("stylised") => {
+            let d = crate::feeder::FeederOptions::default();
+            Dynamics::Stylised {
+                a_self: a.a_self.unwrap_or(d.a_self),
+                a_coupling: a.a_coupling.unwrap_or(d.a_coupling),
+                load_fluctuation: a.load_fluctuation.unwrap_or(d.load_fluctuation),
+            }
+        }
+        Some(other) => {
+            return Err(Failure::input(format!(
+                "gridpoll: feeder: --dynamics {other}: expected load-walk or stylised"
+            )))
+        }
+    };
+    let misplaced = if walk {
+        [
+            (a.a_self.is_some(), "--a-self"),
+            (a.a_coupling.is_some(), "--a-coupling"),
+            (a.load_fluctuation.is_some(), "--load-fluctuation"),
+        ]
+    } else {
+        [
+            (a.rho.is_some(), "--rho"),
+            (a.walk_step.is_some(), "--walk-step"),
+            (false, ""),
+        ]
+    };
+    if let Some((_, flag)) = misplaced.iter().find(|(given, _)| *given) {
+        return Err(Failure::input(format!(
+            "gridpoll: feeder: {flag} does not apply to --dynamics {}",
+            if walk { "load-walk" } else { "stylised" }
+        )));
     }
+    o.der_buses = a.der_buses.clone();
+    if let Some(list) = &a.sensors {
+        o.meters = meter_classes(list, a.meter_std.unwrap_or(DEFAULT_METER_STD_PU))
+            .map_err(Failure::input)?;
+    } else if let Some(std) = a.meter_std {
+        o.meters[0].std_pu = std;
+    }
+    macro_rules! set {
+        ($($f:ident),*) => { $( if let Some(v) = a.$f { o.$f = v; } )* };
+    }
+    set!(
+        der_step_mvar,
+        voltage_unit_pu,
+        noise_floor_std_pu,
+        load_step,
+        deviation_weight,
+        der_cost,
+        horizon,
+        window,
+        slots_per_step,
+        runs,
+        seed
+    );
+    let imp = crate::feeder::import_file(case, &o).map_err(fail)?;
+    crate::feeder::check_counts(
+        o.horizon,
+        o.window,
+        o.slots_per_step,
+        o.runs,
+        imp.spec.sensors.len(),
+    )
+    .map_err(fail)?;
+    let name = a.name.clone().unwrap_or_else(|| {
+        imp.case.name.clone().unwrap_or_else(|| {
+            case.file_stem()
+                .map_or("feeder".into(), |s| s.to_string_lossy().into_owned())
+        })
+    });
+    let text = crate::feeder::imported_scenario_toml(&imp, &o, &name).map_err(fail)?;
+    let summary =
+        crate::feeder::summary_json(&imp.feeder, &imp.model, &file, "matpower", Some(&imp))
+            .map_err(fail)?;
+    Ok((text, summary))
 }
