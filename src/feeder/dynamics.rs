@@ -529,14 +529,15 @@ pub fn resolve_meters(feeder: &Feeder, classes: &[MeterClass]) -> Result<Vec<Sen
         )?;
         let buses: Vec<usize> = match &class.buses {
             MeterSet::Buses(list) => list.clone(),
+            // `metered` is indexed by state (bus index − 1), as check_bus returns.
             MeterSet::All => (1..feeder.n_buses())
-                .filter(|&k| !metered[k])
+                .filter(|&k| !metered[k - 1])
                 .map(|k| feeder.bus_ids[k])
                 .collect(),
             MeterSet::Leaves => feeder
                 .leaves()
                 .into_iter()
-                .filter(|b| feeder.index_of(*b).is_some_and(|k| !metered[k]))
+                .filter(|b| feeder.index_of(*b).is_some_and(|k| !metered[k - 1]))
                 .collect(),
         };
         for bus in buses {
