@@ -132,14 +132,13 @@ fn load_walk_q_matches_the_ac_power_flow_at_light_load() {
             var[k] += ((v[k + 1] - v0[k + 1]) * unit).powi(2) / runs as f64;
         }
     }
-    for k in 0..n {
+    for (k, got) in var.iter().enumerate() {
         let model = m.q[(k, k)] - floor;
         let tol = model * (5.0 * (2.0 / runs as f64).sqrt() + 0.03);
         assert!(
-            (var[k] - model).abs() < tol,
-            "bus {}: AC variance {} vs model {model}",
-            m.state_buses[k],
-            var[k]
+            (got - model).abs() < tol,
+            "bus {}: AC variance {got} vs model {model}",
+            m.state_buses[k]
         );
     }
 }
