@@ -1,12 +1,27 @@
-//! A real feeder for gridpoll: the IEEE 33-bus radial distribution feeder
-//! (Baran & Wu, 1989) turned into a gridpoll scenario.
+//! Real feeders for gridpoll: published network data turned into the
+//! discrete-time linear model `Δx_k = A Δx_{k-1} + B u_{k-1} + w`,
+//! `y_i = H_i Δx + v_i` of the seed paper (Mao & Li).
 //!
-//! This module owns everything between the published feeder data (two CSV
-//! files) and the scenario TOML text: parsing and validating the data,
-//! building the radial tree, the LinDistFlow voltage sensitivities, a
-//! reference AC power flow, and the discrete-time linear model
-//! `Δx_k = A Δx_{k-1} + B u_{k-1} + w`, `y_i = H_i Δx + v_i` of the seed paper
-//! (Mao & Li), with every modelling choice documented in the generated file.
+//! This module owns everything between the data and the scenario, one file
+//! per concern:
+//!
+//! - [`csv`] — the IEEE 33-bus CSV data (Baran & Wu, 1989);
+//! - [`matpower`] — MATPOWER case files (format 2): the reader, a pure
+//!   function of the text, and the import into a radial tree;
+//! - `network.rs` — the radial [`Feeder`] (slack first, buses by number,
+//!   branches by their child bus) and its LinDistFlow sensitivities;
+//! - `acpf.rs` — [`AcPowerFlow`], the reusable backward/forward sweep with
+//!   shunts, line charging and taps;
+//! - `dynamics.rs` — the model: [`Dynamics::Stylised`] (`scenarios/ieee33.toml`)
+//!   or [`Dynamics::LoadWalk`] (`A = ρI`, `Q = R Σp Rᵀ + X Σq Xᵀ`), DER and
+//!   meter defaults;
+//! - `imported.rs` — the options and the result of importing a case, and
+//!   [`FeederInfo`], what a scenario keeps of its network;
+//! - `write.rs` — the scenario TOML with comments giving every choice, and
+//!   the JSON summary of `gridpoll feeder --json`.
+//!
+//! `papers/ieee33-model.md` and `papers/feeder-model.md` derive the model;
+//! the rest of this page is the derivation the code follows.
 //!
 //! # Derivation (LinDistFlow)
 //!
@@ -46,10 +61,12 @@
 //! LinDistFlow actually predicts; the first-order magnitude profile
 //! `1 − Σ_k (R_ik p_k + X_ik q_k)` is reported alongside it.
 //!
-//! # Dynamic model
+//! # Dynamic models
 //!
-//! LinDistFlow is static; the seed paper's `A` is a stylised discrete-time
-//! linearisation. The choice made here is
+//! LinDistFlow is static, and two dynamics are on offer.
+//!
+//! **Stylised** (`scenarios/ieee33.toml`): the seed paper's `A` is a
+//! stylised discrete-time linearisation, and so is
 //! `A = a·I + c·X / λ_max(X)`: a local, damped term `a < 1` plus network
 //! positive feedback through the reactance sensitivities (a deviation at `k`
 //! changes the draw of voltage-sensitive load at `k`, which moves every bus
@@ -59,6 +76,13 @@
 //! of the trunk and of the 26–33 lateral are unstable. See [`FeederOptions`]
 //! for `B`, `Q`, `x0`, `P0`, `D`, `E` and the sensors, and
 //! `papers/ieee33-model.md` in gridpoll.
+//!
+//! **Load walk** (the default for MATPOWER cases): every bus load follows
+//! `δp_{k+1} = ρ δp_k + ε_k` with per-bus standard deviation `step·|p_i|`,
+//! so the voltage deviation `x = −(R δp + X δq) + X_D c` obeys
+//! `x_{k+1} = ρ x_k + X_D u_k + w_k` exactly within LinDistFlow: `A = ρI`,
+//! `B` = the DER columns of `X`, `Q = R Σp Rᵀ + X Σq Xᵀ`
+//! (`papers/feeder-model.md`).
 //!
 //! # Units in the scenario
 //!
@@ -71,7 +95,7 @@
 use std::path::PathBuf;
 
 mod acpf;
-mod csv;
+pub mod csv;
 mod dynamics;
 mod imported;
 pub mod matpower;
@@ -94,7 +118,7 @@ pub use write::{
     ieee33_scenario, imported_scenario_toml, published_min_voltage, scenario_toml, summary_json,
 };
 
-/// Everything that can go wrong between the CSV files and the scenario text.
+/// Everything that can go wrong between the data files and the scenario text.
 #[derive(Debug, thiserror::Error)]
 pub enum FeederError {
     /// A data file could not be read.
