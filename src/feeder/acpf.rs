@@ -160,7 +160,9 @@ impl AcPowerFlow {
 
     /// Solves for constant-power loads `p_load + j q_load` (consumption,
     /// p.u., one per bus index; the slack's entry is ignored), starting from
-    /// the voltages held. Allocates nothing.
+    /// the voltages held. Allocates nothing (tested). Panics only if the
+    /// slices are not `n_buses` long, a caller's bug; every numerical
+    /// outcome, divergence included, is a report.
     pub fn solve(&mut self, p_load: &[f64], q_load: &[f64]) -> PfReport {
         let n = self.n_buses();
         assert!(
