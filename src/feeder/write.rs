@@ -343,7 +343,8 @@ pub fn imported_scenario_toml(imp: &Imported, opts: &ImportOptions, name: &str) 
     }
     let _ = writeln!(
         w,
-        "# Total load {p_total:.4} MW + {q_total:.4} MVAr (negative: net generation); base {} MVA.",
+        "# Total load {p_total:.4} MW + {q_total:.4} MVAr{}; base {} MVA.",
+        if p_total < 0.0 { " (net generation)" } else { "" },
         feeder.base_mva
     );
     let _ = writeln!(w, "# Base case, case loads:");
