@@ -344,7 +344,11 @@ pub fn imported_scenario_toml(imp: &Imported, opts: &ImportOptions, name: &str) 
     let _ = writeln!(
         w,
         "# Total load {p_total:.4} MW + {q_total:.4} MVAr{}; base {} MVA.",
-        if p_total < 0.0 { " (net generation)" } else { "" },
+        if p_total < 0.0 {
+            " (net generation)"
+        } else {
+            ""
+        },
         feeder.base_mva
     );
     let _ = writeln!(w, "# Base case, case loads:");
