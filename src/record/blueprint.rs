@@ -276,6 +276,9 @@ impl Recorder {
         if !detail_cols.is_empty() {
             tabs.push(Horizontal::new(detail_cols).with_name("Details").into());
         }
+        if let Some(f) = &self.feeder {
+            tabs.push(feeder_tab(f, &mut props));
+        }
         tabs.push(scenario.into());
 
         let bp = Blueprint::new(Tabs::new(tabs))
@@ -358,6 +361,58 @@ impl Recorder {
         }
         Ok(())
     }
+}
+
+/// The Feeder tab: per scheduler, the network coloured by the true voltages
+/// and, beside it, by the estimate; the legend on the right.
+fn feeder_tab(f: &super::feeder::FeederTab, props: &mut Props) -> ContainerLike {
+    use rerun::external::re_sdk_types::datatypes::{Range1D, Range2D};
+    // The whole network with a margin for the labels (y grows downwards).
+    let bounds =
+        rerun::external::re_sdk_types::blueprint::archetypes::VisualBounds2D::new(Range2D {
+            x_range: Range1D([-1.5, f64::from(f.extent[0]) + 1.5]),
+            y_range: Range1D([-1.2, f64::from(f.extent[1]) + 1.2]),
+        });
+    let common = [
+        "/feeder/network",
+        "/feeder/substation",
+        "/feeder/ders",
+        "/feeder/meters/**",
+    ];
+    let mut view = |n: &str, what: &str, title: String| -> ContainerLike {
+        let mut contents: Vec<String> = common.iter().map(|s| s.to_string()).collect();
+        contents.push(format!("/feeder/{n}/{what}"));
+        contents.push(format!("/feeder/{n}/polled"));
+        with_props(
+            Spatial2DView::new(title).with_contents(contents),
+            props,
+            &[("VisualBounds2D", &bounds)],
+        )
+    };
+    let rows: Vec<ContainerLike> = f
+        .names
+        .iter()
+        .map(|n| {
+            Horizontal::new([
+                view(
+                    n,
+                    "true",
+                    format!("{n} · true voltages (run 1), polled meter ringed"),
+                ),
+                view(n, "estimate", format!("{n} · Kalman estimate")),
+            ])
+            .into()
+        })
+        .collect();
+    Horizontal::new([
+        Vertical::new(rows).into(),
+        TextDocumentView::new("feeder · legend")
+            .with_contents(["/feeder/legend"])
+            .into(),
+    ])
+    .with_column_shares([5.0, 1.0])
+    .with_name("Feeder")
+    .into()
 }
 
 /// View properties to add to the blueprint: (blueprint entity path, components).

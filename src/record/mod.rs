@@ -84,8 +84,8 @@ use std::time::Duration;
 use rerun::blueprint::components::{Corner2D, PanelState, PlayState, ViewFit};
 use rerun::blueprint::{
     BarChartView, Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Horizontal,
-    SelectionPanel, StateTimelineView, Tabs, TensorView, TextDocumentView, TextLogView, TimePanel,
-    TimeSeriesView, Vertical,
+    SelectionPanel, Spatial2DView, StateTimelineView, Tabs, TensorView, TextDocumentView,
+    TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::external::re_sdk_types::blueprint::archetypes::{
     PlotLegend, ScalarAxis, TensorScalarMapping, TensorViewFit,
@@ -95,6 +95,9 @@ use rerun::log::LogMsg;
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
 mod blueprint;
+mod feeder;
+
+pub use feeder::{branch_strips, deviation_color, tree_layout, FeederLayout, FeederSeries};
 
 /// The timeline every temporal value is logged on: slot k.
 pub const TIMELINE: &str = "step";
@@ -297,6 +300,8 @@ pub struct Recorder {
     relax: Option<RelaxSummary>,
     /// Entity names of the sweep lines, when a sweep was logged.
     sweep: Option<Vec<String>>,
+    /// Scheduler entity names of the Feeder tab, when a feeder was logged.
+    feeder: Option<feeder::FeederTab>,
 }
 
 // ---------------------------------------------------------------------------
@@ -414,6 +419,7 @@ impl Recorder {
             schedulers: Vec::new(),
             relax: None,
             sweep: None,
+            feeder: None,
         };
         recorder.log_meta(meta)?;
         Ok(recorder)

@@ -1,0 +1,558 @@
+//! The Feeder tab of a recording: the radial network drawn as a one-line
+//! diagram, every bus coloured by its voltage deviation at the time cursor
+//! (true and estimated side by side), DER buses and meters marked, and the
+//! meters polled in slot k highlighted, so that scrubbing the timeline shows
+//! the schedule walking over the network.
+//!
+//! The drawing is 2-D points and line strips on a tree layout computed here
+//! ([`tree_layout`]), not a force-directed graph: a feeder has a natural
+//! drawing (the trunk as a straight line, laterals branching off it) and a
+//! force layout of 141 buses moves and tangles. Like the rest of the
+//! recorder, this file depends on no other gridpoll module; the caller maps
+//! its feeder into [`FeederLayout`].
+//!
+//! | entity path | archetype | steps | content |
+//! |---|---|---|---|
+//! | `feeder/network` | LineStrips2D, static | – | the branches (grey) |
+//! | `feeder/substation` | Points2D, static | – | the slack bus, labelled |
+//! | `feeder/ders` | Boxes2D, static | – | a square around every DER bus, labelled `DER j @ bus` |
+//! | `feeder/meters` | Points2D, static | – | a dark ring under every metered bus |
+//! | `feeder/meters/names` | Points2D, static | – | the sensor names, just below their meters |
+//! | `feeder/legend` | TextDocument (markdown), static | – | what the colours mean, the colour scale |
+//! | `feeder/<s>/true` | Points2D | 0..K | every bus, coloured by its true deviation (first Monte Carlo run) |
+//! | `feeder/<s>/estimate` | Points2D | 0..K | every bus, coloured by the Kalman estimate |
+//! | `feeder/<s>/polled` | Points2D | 1..K | a bright ring on the meters reporting in slot k, labelled |
+
+use super::{invalid, RecordError, Recorder, TIMELINE};
+
+/// A feeder as the recorder draws it. Buses are indexed `0..bus_names.len()`.
+#[derive(Debug, Clone, Default)]
+pub struct FeederLayout {
+    /// Bus labels as users know them (the case file's bus numbers).
+    pub bus_names: Vec<String>,
+    /// Parent of every bus towards the substation; `None` for the substation
+    /// itself (exactly one bus).
+    pub parent: Vec<Option<usize>>,
+    /// The state index holding each bus's voltage deviation (`None` for the
+    /// substation, whose voltage is fixed).
+    pub state_of_bus: Vec<Option<usize>>,
+    /// The bus of every DER (index = control input j, 0-based).
+    pub der_buses: Vec<usize>,
+    /// The bus of every meter (index = sensor, 0-based).
+    pub meter_buses: Vec<usize>,
+    /// What one state unit is, for the legend (e.g. "0.01 p.u.").
+    pub state_unit: String,
+}
+
+/// One scheduler's run on the feeder (the trajectories of its example episode).
+#[derive(Debug, Clone, Copy)]
+pub struct FeederSeries<'a> {
+    /// The scheduler's entity name (as in [`super::SchedulerTrace::name`]).
+    pub name: &'a str,
+    /// Sensors (0-based) reporting in slot k, k = 1..K.
+    pub sequence: &'a [Vec<usize>],
+    /// True state, k = 0..K.
+    pub state: &'a [Vec<f64>],
+    /// Kalman estimate, k = 0..K.
+    pub estimate: &'a [Vec<f64>],
+}
+
+/// Distance between rows, in units of the bus spacing along a row: room for
+/// a meter's name between two rows.
+pub const ROW_SPACING: f32 = 1.7;
+
+/// Positions `[x, y]` of a rooted tree given by its parent array: `x` is the
+/// depth (hops from the root), `y` a row times [`ROW_SPACING`]. Every bus continues on
+/// its parent's row through its heaviest child (largest subtree, lowest index
+/// on ties), so the longest feeder runs as one straight trunk; every other
+/// child opens a new row below all rows of its parent's heavier subtrees.
+/// The subtrees hanging off a bus thus occupy disjoint bands of consecutive
+/// rows, and the L-shaped branches of [`branch_strips`] never cross.
+pub fn tree_layout(parent: &[Option<usize>]) -> Result<Vec<[f32; 2]>, String> {
+    let n = parent.len();
+    let roots: Vec<usize> = (0..n).filter(|&b| parent[b].is_none()).collect();
+    if roots.len() != 1 {
+        return Err(format!(
+            "a feeder needs exactly one bus without a parent, found {}",
+            roots.len()
+        ));
+    }
+    let mut children = vec![Vec::new(); n];
+    for (b, p) in parent.iter().enumerate() {
+        if let Some(p) = *p {
+            if p >= n {
+                return Err(format!("bus {b}: parent {p} out of range (0..{n})"));
+            }
+            children[p].push(b);
+        }
+    }
+    // Depth-first order from the root; a bus never reached is on a cycle.
+    let mut order = Vec::with_capacity(n);
+    let mut stack = vec![roots[0]];
+    while let Some(b) = stack.pop() {
+        order.push(b);
+        stack.extend(children[b].iter().rev());
+    }
+    if order.len() != n {
+        return Err(format!(
+            "{} bus(es) are not connected to the substation (a cycle in the parent array)",
+            n - order.len()
+        ));
+    }
+    let mut size = vec![1usize; n];
+    for &b in order.iter().rev() {
+        if let Some(p) = parent[b] {
+            size[p] += size[b];
+        }
+    }
+    for c in &mut children {
+        // Heaviest first; the sort is stable, so ties keep the lower index.
+        c.sort_by(|a, b| size[*b].cmp(&size[*a]));
+    }
+    let mut pos = vec![[0.0f32; 2]; n];
+    let mut depth = vec![0usize; n];
+    let mut next_row = 1usize;
+    // (bus, its row if fixed by its parent); a light child's row is only
+    // taken when it is popped, i.e. after its heavier siblings' subtrees.
+    let mut stack: Vec<(usize, Option<usize>)> = vec![(roots[0], Some(0))];
+    while let Some((b, row)) = stack.pop() {
+        let row = row.unwrap_or_else(|| {
+            next_row += 1;
+            next_row - 1
+        });
+        if let Some(p) = parent[b] {
+            depth[b] = depth[p] + 1;
+        }
+        pos[b] = [depth[b] as f32, ROW_SPACING * row as f32];
+        if let Some((&heavy, light)) = children[b].split_first() {
+            stack.extend(light.iter().rev().map(|&c| (c, None)));
+            stack.push((heavy, Some(row)));
+        }
+    }
+    Ok(pos)
+}
+
+/// One line strip per branch: straight along a row, L-shaped (down the
+/// parent's column, then along the child's row) into a lateral.
+pub fn branch_strips(parent: &[Option<usize>], pos: &[[f32; 2]]) -> Vec<Vec<[f32; 2]>> {
+    parent
+        .iter()
+        .enumerate()
+        .filter_map(|(b, p)| {
+            let (pp, pb) = (pos[(*p)?], pos[b]);
+            Some(if pp[1] == pb[1] {
+                vec![pp, pb]
+            } else {
+                vec![pp, [pp[0], pb[1]], pb]
+            })
+        })
+        .collect()
+}
+
+/// Diverging colour for a deviation `v` on the scale `±scale`: blue below
+/// nominal, near-white at 0, red above (ColorBrewer's RdBu anchors).
+pub fn deviation_color(v: f64, scale: f64) -> [u8; 3] {
+    const ANCHORS: [[f64; 3]; 5] = [
+        [33.0, 102.0, 172.0],
+        [103.0, 169.0, 207.0],
+        [247.0, 247.0, 247.0],
+        [239.0, 138.0, 98.0],
+        [178.0, 24.0, 43.0],
+    ];
+    let t = if scale > 0.0 && v.is_finite() {
+        (v / scale).clamp(-1.0, 1.0)
+    } else {
+        0.0
+    };
+    let x = (t + 1.0) * 2.0; // 0..4 over the anchors
+    let i = (x.floor() as usize).min(3);
+    let f = x - i as f64;
+    let mut c = [0u8; 3];
+    for (ch, out) in c.iter_mut().enumerate() {
+        *out = (ANCHORS[i][ch] * (1.0 - f) + ANCHORS[i + 1][ch] * f).round() as u8;
+    }
+    c
+}
+
+/// Radius of a bus dot, in grid units (buses are one unit apart).
+const BUS_RADIUS: f32 = 0.28;
+
+/// What the blueprint needs to lay out the Feeder tab.
+pub(super) struct FeederTab {
+    /// Scheduler entity names, one row of views each.
+    pub(super) names: Vec<String>,
+    /// Largest x (depth) and y (row) of the layout, for the views' bounds.
+    pub(super) extent: [f32; 2],
+}
+
+fn check_layout(layout: &FeederLayout, n_state: Option<usize>) -> Result<(), RecordError> {
+    let buses = layout.bus_names.len();
+    let bad = |reason: String| Err(invalid("feeder", reason));
+    if layout.parent.len() != buses || layout.state_of_bus.len() != buses {
+        return bad(format!(
+            "{} bus names, {} parents and {} state indices",
+            buses,
+            layout.parent.len(),
+            layout.state_of_bus.len()
+        ));
+    }
+    if let Some(b) = layout
+        .der_buses
+        .iter()
+        .chain(&layout.meter_buses)
+        .find(|&&b| b >= buses)
+    {
+        return bad(format!("DER or meter at bus index {b} of {buses}"));
+    }
+    if let Some(n) = n_state {
+        if let Some(i) = layout.state_of_bus.iter().flatten().find(|&&i| i >= n) {
+            return bad(format!("state index {i} but the state has {n} entries"));
+        }
+    }
+    Ok(())
+}
+
+impl Recorder {
+    /// Logs the Feeder tab: the network once, then per scheduler the bus
+    /// colours at every step and the polled meters. Call once, after the
+    /// schedulers; the layout gets its tab in [`Recorder::finish`].
+    pub fn log_feeder(
+        &mut self,
+        layout: &FeederLayout,
+        series: &[FeederSeries<'_>],
+    ) -> Result<(), RecordError> {
+        let n_state = series.first().and_then(|s| s.state.first()).map(Vec::len);
+        check_layout(layout, n_state)?;
+        let pos = tree_layout(&layout.parent).map_err(|r| invalid("feeder", r))?;
+        for s in series {
+            let k_plus_1 = s.sequence.len() + 1;
+            if s.state.len() != k_plus_1 || s.estimate.len() != k_plus_1 {
+                return Err(invalid(
+                    s.name,
+                    format!(
+                        "feeder series: {} slots but {} states and {} estimates (need K + 1)",
+                        s.sequence.len(),
+                        s.state.len(),
+                        s.estimate.len()
+                    ),
+                ));
+            }
+            if let Some(i) = s
+                .sequence
+                .iter()
+                .flatten()
+                .find(|&&i| i >= layout.meter_buses.len())
+            {
+                return Err(invalid(
+                    s.name,
+                    format!("feeder series: sensor {i} has no meter bus"),
+                ));
+            }
+        }
+        let rec = self.rec();
+        let err = |e: rerun::RecordingStreamError| self.err(e);
+        rec.log_static(
+            "feeder/network",
+            &rerun::LineStrips2D::new(branch_strips(&layout.parent, &pos))
+                .with_colors([rerun::Color::from_rgb(110, 110, 110)])
+                .with_radii([rerun::Radius::new_scene_units(0.04)]),
+        )
+        .map_err(err)?;
+        if let Some(root) = layout.parent.iter().position(Option::is_none) {
+            rec.log_static(
+                "feeder/substation",
+                &rerun::Points2D::new([pos[root]])
+                    .with_radii([BUS_RADIUS * 1.6])
+                    .with_colors([rerun::Color::from_rgb(200, 200, 200)])
+                    .with_labels([format!("substation {}", layout.bus_names[root])]),
+            )
+            .map_err(err)?;
+        }
+        if !layout.der_buses.is_empty() {
+            // Smaller than the bus spacing, so neighbouring squares never merge;
+            // the labels show on hover only (they would cover the meters').
+            let side = 0.8;
+            rec.log_static(
+                "feeder/ders",
+                &rerun::Boxes2D::from_centers_and_sizes(
+                    layout.der_buses.iter().map(|&b| pos[b]),
+                    layout.der_buses.iter().map(|_| [side, side]),
+                )
+                .with_colors([rerun::Color::from_rgb(80, 200, 120)])
+                .with_labels(
+                    layout
+                        .der_buses
+                        .iter()
+                        .enumerate()
+                        .map(|(j, &b)| format!("DER {} at bus {}", j + 1, layout.bus_names[b])),
+                )
+                .with_show_labels(false),
+            )
+            .map_err(err)?;
+        }
+        if !layout.meter_buses.is_empty() {
+            rec.log_static(
+                "feeder/meters",
+                &rerun::Points2D::new(layout.meter_buses.iter().map(|&b| pos[b]))
+                    .with_radii([BUS_RADIUS * 1.5])
+                    .with_colors([rerun::Color::from_rgb(20, 20, 20)])
+                    .with_draw_order(10.0),
+            )
+            .map_err(err)?;
+            // The names sit just below their meters: a label at the meter's
+            // own position would be hidden under the bus dot.
+            rec.log_static(
+                "feeder/meters/names",
+                &rerun::Points2D::new(
+                    layout
+                        .meter_buses
+                        .iter()
+                        .map(|&b| [pos[b][0], pos[b][1] + 0.62]),
+                )
+                .with_radii([0.01])
+                .with_colors([rerun::Color::from_rgb(190, 190, 190)])
+                .with_labels((0..layout.meter_buses.len()).map(|i| self.sensor_label(i)))
+                .with_draw_order(30.0),
+            )
+            .map_err(err)?;
+        }
+
+        // One colour scale for every view, so colours compare across schedulers.
+        let scale = series
+            .iter()
+            .flat_map(|s| s.state.iter().chain(s.estimate.iter()))
+            .flatten()
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        let bus_pos: Vec<[f32; 2]> = pos.clone();
+        for s in series {
+            for (what, values) in [("true", s.state), ("estimate", s.estimate)] {
+                let path = format!("feeder/{}/{what}", s.name);
+                rec.log_static(
+                    path.as_str(),
+                    &rerun::Points2D::new(bus_pos.iter().copied())
+                        .with_radii([BUS_RADIUS])
+                        .with_draw_order(20.0),
+                )
+                .map_err(err)?;
+                let colors: Vec<rerun::Color> = values
+                    .iter()
+                    .flat_map(|x| {
+                        layout.state_of_bus.iter().map(move |i| {
+                            let v = i.map_or(0.0, |i| x[i]);
+                            let [r, g, b] = deviation_color(v, scale);
+                            rerun::Color::from_rgb(r, g, b)
+                        })
+                    })
+                    .collect();
+                let cols = rerun::Points2D::update_fields()
+                    .with_colors(colors)
+                    .columns(std::iter::repeat_n(pos.len(), values.len()))
+                    .map_err(|e| self.err(e))?;
+                rec.send_columns(
+                    path.as_str(),
+                    [rerun::TimeColumn::new_sequence(
+                        TIMELINE,
+                        (0..values.len() as i64).collect::<Vec<_>>(),
+                    )],
+                    cols,
+                )
+                .map_err(err)?;
+            }
+            let polled_pos: Vec<[f32; 2]> = s
+                .sequence
+                .iter()
+                .flatten()
+                .map(|&i| pos[layout.meter_buses[i]])
+                .collect();
+            let labels: Vec<String> = s
+                .sequence
+                .iter()
+                .flatten()
+                .map(|&i| format!("{} reports", self.sensor_label(i)))
+                .collect();
+            let lengths: Vec<usize> = s.sequence.iter().map(Vec::len).collect();
+            let path = format!("feeder/{}/polled", s.name);
+            rec.log_static(
+                path.as_str(),
+                &rerun::Points2D::update_fields()
+                    .with_radii([BUS_RADIUS * 2.2])
+                    .with_colors([rerun::Color::from_rgb(255, 200, 0)])
+                    .with_draw_order(5.0),
+            )
+            .map_err(err)?;
+            let cols = rerun::Points2D::update_fields()
+                .with_positions(polled_pos)
+                .with_labels(labels)
+                .columns(lengths)
+                .map_err(|e| self.err(e))?;
+            rec.send_columns(
+                path.as_str(),
+                [rerun::TimeColumn::new_sequence(
+                    TIMELINE,
+                    (1..=s.sequence.len() as i64).collect::<Vec<_>>(),
+                )],
+                cols,
+            )
+            .map_err(err)?;
+        }
+        let legend = format!(
+            "# Feeder\n\nEach dot is a bus, drawn as a one-line diagram: the longest feeder \
+             runs left to right from the substation, laterals branch downwards.\n\n\
+             * colour: voltage deviation at the time cursor — **blue** below nominal, \
+             **white** nominal, **red** above; full colour at ±{scale:.3} state units \
+             (1 unit = {unit}), the largest deviation of the recording\n\
+             * left view: true voltages of the first Monte Carlo run; right view: the \
+             Kalman estimate\n\
+             * dark ring: a meter (labelled with its sensor); **yellow ring**: the meter \
+             reporting in slot k\n\
+             * green square: a DER\n",
+            unit = if layout.state_unit.is_empty() {
+                "the scenario's state unit"
+            } else {
+                &layout.state_unit
+            }
+        );
+        self.text_static("feeder/legend", &legend, true)?;
+        let extent = pos
+            .iter()
+            .fold([0.0f32; 2], |m, p| [m[0].max(p[0]), m[1].max(p[1])]);
+        self.feeder = Some(FeederTab {
+            names: series.iter().map(|s| s.name.to_owned()).collect(),
+            extent,
+        });
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The IEEE 33-bus feeder's topology (Baran & Wu): trunk 1–18, laterals
+    /// 2–19…22, 3–23…25, 6–26…33; buses 0-based here.
+    fn ieee33_parent() -> Vec<Option<usize>> {
+        // (first bus of a run, its parent): each run continues bus by bus.
+        let runs = [(1, 0, 18), (18, 1, 22), (22, 2, 25), (25, 5, 33)];
+        let mut p = vec![None; 33];
+        for (start, parent, end) in runs {
+            p[start] = Some(parent);
+            for (b, slot) in p.iter_mut().enumerate().take(end).skip(start + 1) {
+                *slot = Some(b - 1);
+            }
+        }
+        p
+    }
+
+    /// Whether two axis-parallel segments cross or overlap anywhere except at
+    /// a shared end point.
+    fn touch(a: ([f32; 2], [f32; 2]), b: ([f32; 2], [f32; 2])) -> bool {
+        let lo = |u: f32, v: f32| u.min(v);
+        let hi = |u: f32, v: f32| u.max(v);
+        let (ax0, ax1, ay0, ay1) = (
+            lo(a.0[0], a.1[0]),
+            hi(a.0[0], a.1[0]),
+            lo(a.0[1], a.1[1]),
+            hi(a.0[1], a.1[1]),
+        );
+        let (bx0, bx1, by0, by1) = (
+            lo(b.0[0], b.1[0]),
+            hi(b.0[0], b.1[0]),
+            lo(b.0[1], b.1[1]),
+            hi(b.0[1], b.1[1]),
+        );
+        let overlap = ax0 <= bx1 && bx0 <= ax1 && ay0 <= by1 && by0 <= ay1;
+        let shared = [a.0, a.1].iter().any(|p| *p == b.0 || *p == b.1);
+        overlap && !shared
+    }
+
+    #[test]
+    fn ieee33_layout_is_a_straight_trunk_with_laterals_below() {
+        let parent = ieee33_parent();
+        let pos = tree_layout(&parent).unwrap();
+        // The trunk (buses 1..18, the heaviest path) is row 0, at depths 0..17.
+        for (b, p) in pos.iter().enumerate().take(18) {
+            assert_eq!(*p, [b as f32, 0.0], "bus {}", b + 1);
+        }
+        // Every other bus is below the trunk, one hop right of its parent.
+        for b in 18..33 {
+            let p = parent[b].unwrap();
+            assert_eq!(pos[b][0], pos[p][0] + 1.0, "bus {}", b + 1);
+            let row = pos[b][1] / ROW_SPACING;
+            assert!(
+                (row - row.round()).abs() < 1e-5,
+                "bus {} is on a row",
+                b + 1
+            );
+            assert!(pos[b][1] > 0.0, "bus {}", b + 1);
+        }
+        // No two buses share a position.
+        for a in 0..33 {
+            for b in a + 1..33 {
+                assert_ne!(pos[a], pos[b], "buses {} and {}", a + 1, b + 1);
+            }
+        }
+    }
+
+    #[test]
+    fn branches_never_cross_on_random_trees() {
+        // Random recursive trees (each bus hangs off an earlier one), from a
+        // fixed linear congruential sequence so the test is reproducible.
+        let mut state = 12345u64;
+        let mut next = |m: usize| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 33) as usize) % m
+        };
+        for trial in 0..40 {
+            let n = 2 + trial * 3;
+            let parent: Vec<Option<usize>> = (0..n).map(|b| (b > 0).then(|| next(b))).collect();
+            let pos = tree_layout(&parent).unwrap();
+            let strips = branch_strips(&parent, &pos);
+            type Segment = ([f32; 2], [f32; 2]);
+            let segs: Vec<(usize, Segment)> = strips
+                .iter()
+                .enumerate()
+                .flat_map(|(e, s)| s.windows(2).map(move |w| (e, (w[0], w[1]))))
+                .collect();
+            for (i, &(ea, sa)) in segs.iter().enumerate() {
+                for &(eb, sb) in &segs[i + 1..] {
+                    // Strips of the same parent share its column: allowed.
+                    let same_parent = parent[ea + 1] == parent[eb + 1];
+                    if ea != eb && !same_parent {
+                        assert!(!touch(sa, sb), "trial {trial}: {sa:?} and {sb:?} cross");
+                    }
+                }
+            }
+            for a in 0..n {
+                for b in a + 1..n {
+                    assert_ne!(pos[a], pos[b], "trial {trial}: buses {a} and {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_trees_are_refused() {
+        assert!(tree_layout(&[None, None])
+            .unwrap_err()
+            .contains("exactly one"));
+        assert!(tree_layout(&[None, Some(5)])
+            .unwrap_err()
+            .contains("out of range"));
+        let e = tree_layout(&[None, Some(2), Some(1)]).unwrap_err();
+        assert!(e.contains("not connected"), "{e}");
+    }
+
+    #[test]
+    fn colours_run_from_blue_through_white_to_red() {
+        assert_eq!(deviation_color(-1.0, 1.0), [33, 102, 172]);
+        assert_eq!(deviation_color(0.0, 1.0), [247, 247, 247]);
+        assert_eq!(deviation_color(1.0, 1.0), [178, 24, 43]);
+        assert_eq!(deviation_color(5.0, 1.0), [178, 24, 43], "clamped");
+        assert_eq!(deviation_color(f64::NAN, 1.0), [247, 247, 247]);
+        let mid = deviation_color(-0.25, 1.0);
+        assert!(mid[2] > mid[0], "below nominal leans blue: {mid:?}");
+    }
+}

@@ -1,0 +1,297 @@
+//! The Feeder tab of a recording, decoded with Rerun's own decoder: a small
+//! feeder with two schedulers, then what a viewer reads back — the network
+//! and markers once, one colour per bus at every step equal to the colour of
+//! that step's deviation, the polled meters at exactly the slots the sequence
+//! says, the Feeder tab in the blueprint — and refusals of bad layouts.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::io::BufReader;
+use std::path::Path;
+
+use gridpoll::record::{
+    deviation_color, tree_layout, FeederLayout, FeederSeries, RecordError, Recorder, RecordingMeta,
+    Sink,
+};
+use rerun::external::re_log_encoding::DecoderApp;
+use rerun::log::{Chunk, LogMsg};
+
+/// A 7-bus feeder: trunk 0–1–2–3, lateral 1–4–5, lateral 2–6.
+fn layout() -> FeederLayout {
+    FeederLayout {
+        bus_names: ["1", "2", "3", "4", "5", "6", "7"]
+            .map(String::from)
+            .to_vec(),
+        parent: vec![None, Some(0), Some(1), Some(2), Some(1), Some(4), Some(2)],
+        state_of_bus: vec![None, Some(0), Some(1), Some(2), Some(3), Some(4), Some(5)],
+        der_buses: vec![3, 5],
+        meter_buses: vec![3, 5, 6],
+        state_unit: "0.01 p.u.".into(),
+    }
+}
+
+fn meta() -> RecordingMeta {
+    RecordingMeta {
+        scenario_name: "feeder-test".into(),
+        scenario_text: "name = \"feeder-test\"".into(),
+        seed: 1,
+        version: "test".into(),
+        sensor_names: vec!["V4".into(), "V6".into(), "V7".into()],
+    }
+}
+
+const K: usize = 5;
+
+/// Deterministic trajectories: state i at step k is a different value for
+/// every (scheduler, i, k), spanning negative and positive deviations.
+fn trajectory(offset: f64) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let state = (0..=K)
+        .map(|k| {
+            (0..6)
+                .map(|i| offset + (k as f64 - 2.0) * 0.7 + i as f64 * 0.3 - 1.0)
+                .collect()
+        })
+        .collect();
+    let est = (0..=K)
+        .map(|k| {
+            (0..6)
+                .map(|i| offset - (k as f64) * 0.4 + i as f64 * 0.1)
+                .collect()
+        })
+        .collect();
+    (state, est)
+}
+
+#[derive(Default)]
+struct Decoded {
+    /// entity → (step, colours as packed RGBA), static data at step -1.
+    colors: BTreeMap<String, Vec<(i64, Vec<u32>)>>,
+    /// entity → (step, labels).
+    labels: BTreeMap<String, Vec<(i64, Vec<String>)>>,
+    /// entity → (step, number of positions).
+    positions: BTreeMap<String, Vec<(i64, usize)>>,
+    blueprint_bytes: Vec<u8>,
+}
+
+fn decode(path: &Path) -> Decoded {
+    let file = fs::File::open(path).expect("recording exists");
+    let step = rerun::TimelineName::from_static_str("step");
+    let color_id = rerun::Points2D::descriptor_colors().component;
+    let label_id = rerun::Points2D::descriptor_labels().component;
+    let pos_id = rerun::Points2D::descriptor_positions().component;
+    let mut out = Decoded::default();
+    for msg in DecoderApp::decode_lazy(BufReader::new(file)) {
+        let LogMsg::ArrowMsg(store, arrow) = msg.expect("the file decodes") else {
+            continue;
+        };
+        let chunk = Chunk::from_arrow_msg(&arrow).expect("a valid chunk");
+        if store.kind() == rerun::StoreKind::Blueprint {
+            // The container and view names and the views' entity paths are
+            // strings in the blueprint's columns; arrow's Debug prints them.
+            for array in chunk.components().list_arrays() {
+                out.blueprint_bytes
+                    .extend(format!("{array:?}").into_bytes());
+            }
+            continue;
+        }
+        let entity = chunk
+            .entity_path()
+            .to_string()
+            .trim_start_matches('/')
+            .to_owned();
+        if !entity.starts_with("feeder/") {
+            continue;
+        }
+        let times: Vec<i64> = match chunk.timelines().get(&step) {
+            Some(col) => col.times_raw().to_vec(),
+            None => vec![-1; chunk.num_rows()],
+        };
+        for (t, vals) in times.iter().zip(chunk.iter_slices::<u32>(color_id)) {
+            out.colors
+                .entry(entity.clone())
+                .or_default()
+                .push((*t, vals.to_vec()));
+        }
+        for (t, vals) in times.iter().zip(chunk.iter_slices::<String>(label_id)) {
+            out.labels
+                .entry(entity.clone())
+                .or_default()
+                .push((*t, vals.iter().map(ToString::to_string).collect()));
+        }
+        if chunk.components().get_array(pos_id).is_some() {
+            for (t, n) in times.iter().zip(chunk.iter_component_offsets(pos_id)) {
+                out.positions
+                    .entry(entity.clone())
+                    .or_default()
+                    .push((*t, n.len));
+            }
+        }
+    }
+    out
+}
+
+fn rgba([r, g, b]: [u8; 3]) -> u32 {
+    u32::from_be_bytes([r, g, b, 255])
+}
+
+#[test]
+fn feeder_tab_decodes_to_what_was_logged() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("feeder.rrd");
+    let l = layout();
+    let (s_a, e_a) = trajectory(0.0);
+    let (s_b, e_b) = trajectory(1.5);
+    let seq_a: Vec<Vec<usize>> = vec![vec![0], vec![1], vec![2], vec![0], vec![1]];
+    let seq_b: Vec<Vec<usize>> = vec![vec![2], vec![2], vec![0], vec![1], vec![2]];
+    let series = [
+        FeederSeries {
+            name: "round-robin",
+            sequence: &seq_a,
+            state: &s_a,
+            estimate: &e_a,
+        },
+        FeederSeries {
+            name: "greedy",
+            sequence: &seq_b,
+            state: &s_b,
+            estimate: &e_b,
+        },
+    ];
+    let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).expect("open");
+    rec.log_feeder(&l, &series).expect("log feeder");
+    rec.finish().expect("finish");
+    let d = decode(&path);
+
+    // One colour scale over every trajectory of the recording.
+    let scale = [&s_a, &e_a, &s_b, &e_b]
+        .iter()
+        .flat_map(|t| t.iter().flatten())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for s in &series {
+        for (what, values) in [("true", s.state), ("estimate", s.estimate)] {
+            let entity = format!("feeder/{}/{what}", s.name);
+            let mut steps: Vec<(i64, Vec<u32>)> = d.colors[&entity]
+                .iter()
+                .filter(|(t, _)| *t >= 0)
+                .cloned()
+                .collect();
+            steps.sort_by_key(|(t, _)| *t);
+            assert_eq!(steps.len(), K + 1, "{entity}: a colour set for k = 0..K");
+            for (k, (t, colors)) in steps.iter().enumerate() {
+                assert_eq!(*t, k as i64);
+                let want: Vec<u32> = l
+                    .state_of_bus
+                    .iter()
+                    .map(|i| rgba(deviation_color(i.map_or(0.0, |i| values[k][i]), scale)))
+                    .collect();
+                assert_eq!(colors, &want, "{entity} at step {k}");
+            }
+            // Positions are static: one set of 7 buses.
+            assert_eq!(d.positions[&entity], vec![(-1, 7)], "{entity}");
+        }
+        // The polled meters: at step k exactly the sensors of slot k.
+        let entity = format!("feeder/{}/polled", s.name);
+        let mut polled: Vec<(i64, Vec<String>)> = d.labels[&entity].clone();
+        polled.sort_by_key(|(t, _)| *t);
+        let want: Vec<(i64, Vec<String>)> = s
+            .sequence
+            .iter()
+            .enumerate()
+            .map(|(k, sel)| {
+                let names = sel
+                    .iter()
+                    .map(|&i| format!("{} reports", meta().sensor_names[i]))
+                    .collect();
+                (k as i64 + 1, names)
+            })
+            .collect();
+        assert_eq!(polled, want, "{entity}");
+    }
+    // Network and markers, once and static.
+    assert_eq!(d.positions["feeder/meters"], vec![(-1, 3)]);
+    assert_eq!(
+        d.labels["feeder/meters/names"],
+        vec![(-1, vec!["V4".to_string(), "V6".into(), "V7".into()])]
+    );
+    assert_eq!(
+        d.labels["feeder/substation"],
+        vec![(-1, vec!["substation 1".to_string()])]
+    );
+    // The blueprint has the Feeder tab with a true and an estimate view per scheduler.
+    let bp = String::from_utf8_lossy(&d.blueprint_bytes);
+    assert!(bp.contains("Feeder"), "no Feeder tab in the blueprint");
+    for name in ["round-robin", "greedy"] {
+        assert!(
+            bp.contains(&format!("/feeder/{name}/true")),
+            "{name}: true view"
+        );
+        assert!(
+            bp.contains(&format!("/feeder/{name}/estimate")),
+            "{name}: estimate view"
+        );
+    }
+}
+
+#[test]
+fn the_layout_puts_the_heaviest_branch_on_the_trunk() {
+    let pos = tree_layout(&layout().parent).expect("a tree");
+    // Trunk 1–2–3–4 (bus 3 has the 2-bus lateral 3–7, bus 2 the 2-bus lateral 2–5–6
+    // and the 3-bus continuation 3…): row 0.
+    for b in [0, 1, 2, 3] {
+        assert_eq!(pos[b][1], 0.0, "bus {}", b + 1);
+    }
+    for b in [4, 5, 6] {
+        assert!(pos[b][1] > 0.0, "bus {} is on a lateral", b + 1);
+    }
+    assert_eq!(pos[4][1], pos[5][1], "the lateral 5–6 is one row");
+}
+
+#[test]
+fn bad_layouts_and_series_are_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (s, e) = trajectory(0.0);
+    let seq = vec![vec![0]; K];
+    let ok = FeederSeries {
+        name: "x",
+        sequence: &seq,
+        state: &s,
+        estimate: &e,
+    };
+    let cases: Vec<(FeederLayout, &str)> = vec![
+        (
+            FeederLayout {
+                parent: vec![None; 7],
+                ..layout()
+            },
+            "exactly one",
+        ),
+        (
+            FeederLayout {
+                meter_buses: vec![3, 5, 60],
+                ..layout()
+            },
+            "meter at bus index 60",
+        ),
+        (
+            FeederLayout {
+                state_of_bus: vec![None, Some(0), Some(1), Some(2), Some(3), Some(4), Some(9)],
+                ..layout()
+            },
+            "state index 9",
+        ),
+    ];
+    for (i, (bad, needle)) in cases.into_iter().enumerate() {
+        let path = dir.path().join(format!("bad{i}.rrd"));
+        let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).expect("open");
+        let err = rec.log_feeder(&bad, &[ok]).expect_err("must be refused");
+        assert!(matches!(err, RecordError::InvalidInput { .. }), "{err}");
+        assert!(err.to_string().contains(needle), "{err}");
+    }
+    let short = &s[..K];
+    let path = dir.path().join("short.rrd");
+    let mut rec = Recorder::open(Sink::File(path), false, &meta()).expect("open");
+    let err = rec
+        .log_feeder(&layout(), &[FeederSeries { state: short, ..ok }])
+        .expect_err("K states for K slots must be refused");
+    assert!(err.to_string().contains("need K + 1"), "{err}");
+}
