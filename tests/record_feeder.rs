@@ -295,3 +295,52 @@ fn bad_layouts_and_series_are_refused() {
         .expect_err("K states for K slots must be refused");
     assert!(err.to_string().contains("need K + 1"), "{err}");
 }
+
+/// A committed feeder scenario maps onto the Feeder tab consistently with its
+/// own model: every meter's bus is the state its measurement row reads, and
+/// every DER's bus is where its B column (the reactance sensitivities X_{·j})
+/// peaks, since X_jj is the largest entry of column j on a radial feeder.
+#[test]
+fn a_feeder_scenario_maps_onto_the_tab_consistently_with_its_model() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/case33bw.toml");
+    let s = gridpoll::scenario::Scenario::load(Path::new(root)).expect("case33bw loads");
+    let info = s
+        .feeder
+        .as_ref()
+        .expect("a [feeder] scenario keeps its network");
+    let l = info.recording_layout();
+    let n = s.model.a.nrows();
+    assert_eq!(l.bus_names.len(), n + 1, "the slack has no state");
+    assert!(tree_layout(&l.parent).is_ok(), "a radial tree");
+    assert_eq!(l.state_of_bus.iter().flatten().count(), n);
+    assert_eq!(l.meter_buses.len(), s.model.sensors.len());
+    for (i, (sensor, &bus)) in s.model.sensors.iter().zip(&l.meter_buses).enumerate() {
+        let state = l.state_of_bus[bus].expect("meters are not at the slack");
+        let row = sensor.h.row(0);
+        let (argmax, _) =
+            row.iter().enumerate().fold(
+                (0, 0.0),
+                |m, (j, v)| if v.abs() > m.1 { (j, v.abs()) } else { m },
+            );
+        assert_eq!(
+            argmax,
+            state,
+            "sensor {} ({}) reads bus {}",
+            i + 1,
+            sensor.name,
+            l.bus_names[bus]
+        );
+    }
+    assert_eq!(l.der_buses.len(), s.model.b.ncols());
+    for (j, &bus) in l.der_buses.iter().enumerate() {
+        let col = s.model.b.column(j);
+        let argmax = col.iamax();
+        assert_eq!(
+            Some(argmax),
+            l.state_of_bus[bus],
+            "DER {} at bus {}",
+            j + 1,
+            l.bus_names[bus]
+        );
+    }
+}

@@ -17,6 +17,7 @@
 //!   meter defaults;
 //! - `imported.rs` — the options and the result of importing a case, and
 //!   [`FeederInfo`], what a scenario keeps of its network;
+//! - `view.rs` — the network as the recording's Feeder tab draws it;
 //! - `write.rs` — the scenario TOML with comments giving every choice, and
 //!   the JSON summary of `gridpoll feeder --json`.
 //!
@@ -100,6 +101,7 @@ mod dynamics;
 mod imported;
 pub mod matpower;
 mod network;
+mod view;
 mod write;
 
 pub use acpf::{AcPowerFlow, PfReport, PfSettings};
