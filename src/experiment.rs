@@ -211,7 +211,8 @@ pub fn trace_of(
     });
     let bands = sim.and_then(|m| {
         m.bands.as_ref().map(|b| MonteCarloBands {
-            runs: m.costs.len(),
+            // The first `b.runs` runs (at most simulate::BAND_RUNS).
+            runs: b.runs,
             cost_mean: b.cost.iter().map(|c| c.0).collect(),
             cost_p05: b.cost.iter().map(|c| c.1).collect(),
             cost_p95: b.cost.iter().map(|c| c.2).collect(),
@@ -329,7 +330,12 @@ pub fn figures_of(
             .iter()
             .find_map(|r| relax_trace_of(&r.sim.planned))
             .map(|t| t.weights),
-        runs: cfg.runs,
+        // The bands and RMS curves summarise the first runs only
+        // (simulate::band_runs); every row has the same number.
+        runs: rows
+            .iter()
+            .find_map(|r| r.sim.mc.bands.as_ref().map(|b| b.runs))
+            .unwrap_or(cfg.runs),
         seed: cfg.seed,
     }
 }

@@ -15,6 +15,13 @@
 //! the episode loop never allocates; small systems get a kernel with the
 //! dimensions fixed at compile time. Both change speed only, never a number.
 //!
+//! Bands for a recording or the figures ([`SimConfig::keep_bands`]) are the
+//! statistics of a bounded prefix of the runs, the first [`band_runs`] (at
+//! most [`BAND_RUNS`]): those runs are simulated with their trajectories and
+//! folded into a [`Bands`] accumulator in run order, the others only yield
+//! their cost, so memory does not grow with the number of runs. Runs are
+//! independent streams of one seed, so the prefix is a seeded random sample.
+//!
 //! Scripted events ([`crate::events`]): noise changes and load steps enter
 //! the same kernel (per-slot `Q^{1/2}`, whitened rows and a jump of the true
 //! state). Under packet loss the gains depend on which reports arrived, so
@@ -42,8 +49,27 @@ pub struct SimConfig {
     pub seed: u64,
     /// Keep the first run's full trajectory.
     pub keep_example: bool,
-    /// Keep per-slot percentile bands across runs (costs memory `M·K·n`).
+    /// Compute per-slot bands (mean, 5 %, 95 %, RMS error) over the first
+    /// [`band_runs`] runs: `8·K·(n + 1)` bytes for each of those runs, and
+    /// nothing that grows with `M` beyond the 8 bytes of each run's cost.
     pub keep_bands: bool,
+}
+
+/// Most runs the bands summarise (the 5 % and 95 % quantiles need every
+/// value of the runs they cover, so those runs' trajectories are kept).
+pub const BAND_RUNS: usize = 10_000;
+
+/// Memory the bands may hold (the kept trajectories, and a block of whole
+/// episodes in flight): caps the runs behind the bands of very large models.
+const BAND_BYTES: usize = 256 << 20;
+
+/// The runs the bands of an `M = runs` Monte Carlo summarise: the first
+/// `min(M, BAND_RUNS)`, fewer only if `K·(n + 1)` values per run would need
+/// more than 256 MiB (never below one run). Depends on the sizes alone, so
+/// the same scenario always gets the same bands.
+pub fn band_runs(runs: usize, horizon: usize, n: usize) -> usize {
+    let per_run = 8 * (horizon + (horizon + 1) * n).max(1);
+    runs.min(BAND_RUNS).min((BAND_BYTES / per_run).max(1))
 }
 
 /// The precomputed filter of one schedule: for each slot, the whitened rows
@@ -99,9 +125,11 @@ pub struct Episode {
     pub cumulative_cost: Vec<f64>,
 }
 
-/// Percentile bands across runs, per slot.
+/// Bands across the first [`Bands::runs`] runs, per slot.
 #[derive(Clone, Debug, Default)]
 pub struct Bands {
+    /// Runs summarised: the first `runs` of the Monte Carlo ([`band_runs`]).
+    pub runs: usize,
     /// Cumulative cost `k = 1..K`: (mean, 5 %, 95 %).
     pub cost: Vec<(f64, f64, f64)>,
     /// State `k = 0..K`, per component: (mean, 5 %, 95 %).
@@ -119,7 +147,7 @@ pub struct McResult {
     pub mean: stats::Estimate,
     /// The first run, when asked for.
     pub example: Option<Episode>,
-    /// Bands across runs, when asked for.
+    /// Bands across the first [`band_runs`] runs, when asked for.
     pub bands: Option<Bands>,
     /// Ctrl-C stopped the runs: `costs` holds the first runs only (a whole
     /// number of chunks), exactly those an uninterrupted Monte Carlo with
@@ -133,7 +161,10 @@ const CHUNK: usize = 4096;
 
 /// Runs `0..runs` through `f` in parallel, chunk by chunk in run order, and
 /// stops after the chunk during which Ctrl-C was pressed.
-fn chunked<T: Send>(runs: usize, f: impl Fn(std::ops::Range<usize>) -> Vec<T>) -> (Vec<T>, bool) {
+fn chunked<T: Send>(
+    runs: usize,
+    mut f: impl FnMut(std::ops::Range<usize>) -> Vec<T>,
+) -> (Vec<T>, bool) {
     let mut out = Vec::with_capacity(runs);
     let mut start = 0;
     while start < runs {
@@ -232,39 +263,17 @@ fn planned_runs(
 ) -> McResult {
     let plan = FilterPlan::new(problem, slots);
     let cl = ClosedLoop::new(problem, lqr, &plan);
-    let record = cfg.keep_bands;
     // One workspace per rayon job (map_init), so the episode loop never
     // allocates; every run depends only on (seed, run), and collect keeps
-    // run order, so any thread count gives the same numbers.
-    let interrupted;
-    let (costs, episodes): (Vec<f64>, Vec<Episode>) = if record {
-        let (outcomes, stop) = chunked(cfg.runs, |runs| {
-            runs.into_par_iter()
-                .map_init(
-                    || cl.workspace(),
-                    |ws, r| cl.episode(ws, cfg.seed, r as u64),
-                )
-                .collect()
-        });
-        interrupted = stop;
-        let costs = outcomes
-            .iter()
-            .map(|e| e.cumulative_cost.last().copied().unwrap_or(0.0))
-            .collect();
-        (costs, outcomes)
-    } else {
-        let (costs, stop) = chunked(cfg.runs, |runs| {
-            runs.into_par_iter()
-                .map_init(|| cl.workspace(), |ws, r| cl.cost(ws, cfg.seed, r as u64))
-                .collect()
-        });
-        interrupted = stop;
-        // The example is run 0 again through the same kernel: same numbers.
-        let example = (cfg.keep_example && cfg.runs > 0)
-            .then(|| cl.episode(&mut cl.workspace(), cfg.seed, 0));
-        (costs, example.into_iter().collect())
-    };
-    finish(problem, cfg, costs, episodes, interrupted)
+    // run order, so any thread count gives the same numbers. The trajectory
+    // kernel gives the same cost as the cost-only one.
+    traced_runs(
+        problem,
+        cfg,
+        || cl.workspace(),
+        |ws, r| cl.cost(ws, cfg.seed, r as u64),
+        |ws, r| cl.episode(ws, cfg.seed, r as u64),
+    )
 }
 
 /// Reports may be lost: every run propagates its own covariance, and with a
@@ -277,20 +286,77 @@ fn lossy_runs(
     replan: Option<(&dyn Scheduler, usize)>,
 ) -> McResult {
     let noise = Noise::new(problem);
-    let record = cfg.keep_bands;
-    let (outcomes, interrupted) = chunked(cfg.runs, |runs| {
-        runs.into_par_iter()
-            .map(|r| {
-                let keep = record || (cfg.keep_example && r == 0);
-                lossy_episode(
-                    problem, lqr, slots, replan, &noise, cfg.seed, r as u64, keep,
-                )
-            })
-            .collect::<Vec<(f64, Option<Episode>)>>()
+    let run = |r: usize, keep: bool| {
+        lossy_episode(
+            problem, lqr, slots, replan, &noise, cfg.seed, r as u64, keep,
+        )
+    };
+    traced_runs(
+        problem,
+        cfg,
+        || (),
+        |_, r| run(r, false).0,
+        |_, r| run(r, true).1.expect("kept when asked"),
+    )
+}
+
+/// The Monte Carlo loop shared by both channels: runs `0..cfg.runs` in
+/// parallel, chunk by chunk (Ctrl-C), costs in run order. The first runs that
+/// the example and the bands need are simulated with their trajectories, in
+/// blocks small enough for [`BAND_BYTES`], and folded into the bands in run
+/// order; the rest only through `cost`.
+fn traced_runs<W>(
+    problem: &Problem,
+    cfg: &SimConfig,
+    init: impl Fn() -> W + Sync + Send,
+    cost: impl Fn(&mut W, usize) -> f64 + Sync + Send,
+    episode: impl Fn(&mut W, usize) -> Episode + Sync + Send,
+) -> McResult {
+    let (horizon, n) = (problem.horizon(), problem.n());
+    let band_runs = if cfg.keep_bands {
+        band_runs(cfg.runs, horizon, n)
+    } else {
+        0
+    };
+    let traced = band_runs.max(usize::from(cfg.keep_example)).min(cfg.runs);
+    let episode_bytes = 8 * ((horizon + 1) * 2 * n + horizon * (problem.model.m() + 1)) + 64;
+    let block = (BAND_BYTES / episode_bytes).clamp(1, CHUNK);
+    let mut bands = BandAccumulator::new(horizon, n, band_runs);
+    let mut example = None;
+    let (costs, interrupted) = chunked(cfg.runs, |runs| {
+        let mut out = Vec::with_capacity(runs.len());
+        let mut start = runs.start;
+        while start < traced.min(runs.end) {
+            let end = (start + block).min(traced).min(runs.end);
+            let eps: Vec<Episode> = (start..end)
+                .into_par_iter()
+                .map_init(&init, |ws, r| episode(ws, r))
+                .collect();
+            for (r, e) in (start..end).zip(eps) {
+                out.push(e.cumulative_cost.last().copied().unwrap_or(0.0));
+                if r < band_runs {
+                    bands.push(&e);
+                }
+                if r == 0 && cfg.keep_example {
+                    example = Some(e);
+                }
+            }
+            start = end;
+        }
+        out.par_extend(
+            (start..runs.end)
+                .into_par_iter()
+                .map_init(&init, |ws, r| cost(ws, r)),
+        );
+        out
     });
-    let costs: Vec<f64> = outcomes.iter().map(|o| o.0).collect();
-    let episodes: Vec<Episode> = outcomes.into_iter().filter_map(|o| o.1).collect();
-    finish(problem, cfg, costs, episodes, interrupted)
+    McResult {
+        mean: stats::mean_ci(&costs),
+        costs,
+        example,
+        bands: cfg.keep_bands.then(|| bands.finish()),
+        interrupted,
+    }
 }
 
 fn run_all(
@@ -309,70 +375,86 @@ fn run_all(
     }
 }
 
-/// Mean, example and bands of a finished Monte Carlo (`episodes`: all runs
-/// when bands are kept, else at most run 0).
-fn finish(
-    problem: &Problem,
-    cfg: &SimConfig,
-    costs: Vec<f64>,
-    episodes: Vec<Episode>,
-    interrupted: bool,
-) -> McResult {
-    let mean = stats::mean_ci(&costs);
-    let example = if cfg.keep_example {
-        episodes.first().cloned()
-    } else {
-        None
-    };
-    let bands = if cfg.keep_bands {
-        let eps: Vec<&Episode> = episodes.iter().collect();
-        Some(bands_of(&eps, problem.horizon(), problem.n()))
-    } else {
-        None
-    };
-    McResult {
-        costs,
-        mean,
-        example,
-        bands,
-        interrupted,
-    }
+/// The bands of the first runs, folded in one run at a time in run order:
+/// the states and cumulative costs of every run it covers are kept (the 5 %
+/// and 95 % quantiles need them all), the squared estimation errors summed.
+/// Memory `8·runs·(K + (K + 1)·n)` bytes, fixed when it is created.
+struct BandAccumulator {
+    horizon: usize,
+    n: usize,
+    runs: usize,
+    /// Run-major: `cost[r·K + k−1]` is run r's cumulative cost after slot k.
+    cost: Vec<f64>,
+    /// Run-major: `state[(r·(K+1) + k)·n + i]` is `Δx_k[i]` of run r.
+    state: Vec<f64>,
+    /// `Σ_r (Δx_k[i] − Δx̂_k[i])²`, `k·n + i`.
+    err_sq: Vec<f64>,
 }
 
-fn bands_of(eps: &[&Episode], horizon: usize, n: usize) -> Bands {
-    let band = |mut xs: Vec<f64>| {
-        let mean = xs.iter().sum::<f64>() / xs.len().max(1) as f64;
-        let lo = stats::quantile(&mut xs, 0.05);
-        let hi = stats::quantile(&mut xs, 0.95);
-        (mean, lo, hi)
-    };
-    let cost = (0..horizon)
-        .map(|k| band(eps.iter().map(|e| e.cumulative_cost[k]).collect()))
-        .collect();
-    let state = (0..=horizon)
-        .map(|k| {
-            (0..n)
-                .map(|i| band(eps.iter().map(|e| e.state[k][i]).collect()))
-                .collect()
-        })
-        .collect();
-    let error_rms = (0..=horizon)
-        .map(|k| {
-            (0..n)
-                .map(|i| {
-                    let ss: f64 = eps
-                        .iter()
-                        .map(|e| (e.state[k][i] - e.estimate[k][i]).powi(2))
-                        .sum();
-                    (ss / eps.len().max(1) as f64).sqrt()
-                })
-                .collect()
-        })
-        .collect();
-    Bands {
-        cost,
-        state,
-        error_rms,
+impl BandAccumulator {
+    fn new(horizon: usize, n: usize, runs: usize) -> BandAccumulator {
+        BandAccumulator {
+            horizon,
+            n,
+            runs: 0,
+            cost: Vec::with_capacity(runs * horizon),
+            state: Vec::with_capacity(runs * (horizon + 1) * n),
+            err_sq: vec![0.0; (horizon + 1) * n],
+        }
+    }
+
+    /// Adds the next run (in run order).
+    fn push(&mut self, e: &Episode) {
+        self.runs += 1;
+        self.cost
+            .extend_from_slice(&e.cumulative_cost[..self.horizon]);
+        for (k, (x, xh)) in e.state.iter().zip(&e.estimate).enumerate() {
+            self.state.extend_from_slice(&x[..self.n]);
+            for i in 0..self.n {
+                self.err_sq[k * self.n + i] += (x[i] - xh[i]).powi(2);
+            }
+        }
+    }
+
+    fn finish(self) -> Bands {
+        let (horizon, n, runs) = (self.horizon, self.n, self.runs);
+        let band = |mut xs: Vec<f64>| {
+            let mean = xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+            let lo = stats::quantile(&mut xs, 0.05);
+            let hi = stats::quantile(&mut xs, 0.95);
+            (mean, lo, hi)
+        };
+        let cost = (0..horizon)
+            .map(|k| band((0..runs).map(|r| self.cost[r * horizon + k]).collect()))
+            .collect();
+        let state = (0..=horizon)
+            .map(|k| {
+                (0..n)
+                    .map(|i| {
+                        band(
+                            (0..runs)
+                                .map(|r| self.state[(r * (horizon + 1) + k) * n + i])
+                                .collect(),
+                        )
+                    })
+                    .collect()
+            })
+            .collect();
+        let error_rms = self
+            .err_sq
+            .chunks(n.max(1))
+            .map(|row| {
+                row.iter()
+                    .map(|ss| (ss / runs.max(1) as f64).sqrt())
+                    .collect()
+            })
+            .collect();
+        Bands {
+            runs,
+            cost,
+            state,
+            error_rms,
+        }
     }
 }
 

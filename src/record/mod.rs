@@ -15,8 +15,8 @@
 //!                   example: Option<EpisodeTrace>, bands: Option<MonteCarloBands> }
 //! EpisodeTrace    { state[k] k=0..K, estimate[k] k=0..K, control[k] k=0..K-1,
 //!                   cumulative_cost[k-1] k=1..K }
-//! MonteCarloBands { runs, cost_{mean,p05,p95}[k-1] k=1..K,
-//!                   state_{mean,p05,p95}[k] k=0..K }
+//! MonteCarloBands { runs (the first runs of the Monte Carlo the bands summarise),
+//!                   cost_{mean,p05,p95}[k-1] k=1..K, state_{mean,p05,p95}[k] k=0..K }
 //! RelaxTrace      { weights[i][k-1] (N rows x K columns), lower_bound }
 //! Sink            File(PathBuf) | Connect(Option<String>)
 //!
@@ -65,8 +65,8 @@
 //! | `<s>/allocation/table` | TextDocument (markdown), static | – | slots and share per sensor |
 //! | `<s>/control/u{j}` | Scalars + SeriesLines | 0..K-1 | control input of the example episode |
 //! | `<s>/cost/cumulative` | Scalars + SeriesLines | 1..K | cumulative LQR cost of the example episode |
-//! | `<s>/mc/cost/{mean,p05,p95}` | Scalars + SeriesLines | 1..K | Monte Carlo cumulative cost band |
-//! | `<s>/mc/state/v{i}/{mean,p05,p95}` | Scalars + SeriesLines | 0..K | Monte Carlo state band |
+//! | `<s>/mc/cost/{mean,p05,p95}` | Scalars + SeriesLines | 1..K | Monte Carlo cumulative cost band over the first `runs` runs (named so) |
+//! | `<s>/mc/state/v{i}/{mean,p05,p95}` | Scalars + SeriesLines | 0..K | Monte Carlo state band, same runs |
 //! | `relaxed/weights` | Tensor N×K, static | – | relaxed weights π_{i,k} (heatmap; rows = sensors, columns = slots) |
 //! | `relaxed/weights/S{i}` | Scalars + SeriesLines | 1..K | π_{i,k} |
 //! | `relaxed/lower_bound` | Scalars + SeriesLines (1..K), TextDocument (static) | 1..K | lower bound on Σ_k trace(P_k), constant |
@@ -182,6 +182,9 @@ pub struct EpisodeTrace {
 /// Percentile bands over Monte Carlo runs.
 #[derive(Debug, Clone, Default)]
 pub struct MonteCarloBands {
+    /// Runs the bands summarise: the first `runs` runs of the Monte Carlo
+    /// (gridpoll keeps at most 10 000, so the bands' memory is bounded; the
+    /// series and the summary say so).
     pub runs: usize,
     /// Cumulative cost, k = 1..K.
     pub cost_mean: Vec<f64>,
@@ -909,7 +912,7 @@ impl Recorder {
             ] {
                 self.styled_line(
                     &format!("{s}/mc/cost/{stat}"),
-                    &format!("{s}: cost {stat}"),
+                    &format!("{s}: cost {stat}, first {} runs", b.runs),
                     rgba(c, alpha),
                     width,
                     steps(1, k_len),
@@ -925,7 +928,7 @@ impl Recorder {
                 ] {
                     self.styled_line(
                         &format!("{s}/mc/state/v{}/{stat}", i + 1),
-                        &format!("v{} {stat}", i + 1),
+                        &format!("v{} {stat}, first {} runs", i + 1, b.runs),
                         rgba(c, alpha),
                         width,
                         steps(0, k_len + 1),
@@ -1297,7 +1300,10 @@ impl Recorder {
             .filter_map(|s| s.mc_final.map(|(r, ..)| format!("{} {r}", s.name)))
             .collect();
         if !runs.is_empty() {
-            md.push_str(&format!("\nMonte Carlo runs: {}.\n", runs.join(", ")));
+            md.push_str(&format!(
+                "\nMonte Carlo bands (mean and 5–95 %) over the first runs of each scheduler: {}.\n",
+                runs.join(", ")
+            ));
         }
         if let Some(r) = &self.relax {
             md.push_str(&format!(
