@@ -60,7 +60,9 @@ pub fn temp_name(path: &Path) -> PathBuf {
     parent(path).join(format!(".{name}.partial-{}", std::process::id()))
 }
 
-/// Writes `bytes` to a temporary file next to `path`, then renames it.
+/// Writes `bytes` to a temporary file next to `path`, syncs it, renames it
+/// and syncs the directory, so once this returns the file survives a crash
+/// (a sweep deletes its journal only after its outputs are written).
 pub fn write(path: &Path, bytes: &[u8]) -> Result<(), String> {
     let tmp = temp_name(path);
     let res = std::fs::File::create(&tmp)
@@ -69,5 +71,11 @@ pub fn write(path: &Path, bytes: &[u8]) -> Result<(), String> {
     res.map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
         format!("gridpoll: cannot write {}: {e}", path.display())
-    })
+    })?;
+    // Best effort: some file systems cannot open or sync a directory; the
+    // data itself is synced already.
+    if let Ok(d) = std::fs::File::open(parent(path)) {
+        let _ = d.sync_all();
+    }
+    Ok(())
 }

@@ -1,5 +1,6 @@
 //! `gridpoll sweep` and `gridpoll merge`: the grid of scenario values, its
-//! outputs (JSON, CSV, plot, recording), shards and their merge.
+//! outputs (JSON, CSV, plot, recording), its crash journal and `--resume`,
+//! shards and their merge.
 
 use super::common::{emit, load, record_err, Failure};
 use clap::Args;
@@ -37,6 +38,11 @@ pub(super) struct SweepArgs {
     /// Save a Rerun recording (.rrd) of cost against the parameter.
     #[arg(long, value_name = "FILE.rrd")]
     pub(super) record: Option<PathBuf>,
+    /// Continue a sweep that was killed or interrupted from its journal
+    /// (FILE.journal next to the first output file); without a journal, start
+    /// from the first point.
+    #[arg(long)]
+    pub(super) resume: bool,
     #[command(flatten)]
     pub(super) out: SweepOutputs,
 }
@@ -60,10 +66,11 @@ pub(super) struct SweepOutputs {
     pub(super) quiet: bool,
 }
 
-/// `gridpoll sweep`: validate the grid, check every output path, run the
-/// points (stopping cleanly on Ctrl-C), write the outputs.
+/// `gridpoll sweep`: validate the grid, check every output path, open (or
+/// resume) the journal, run the points (stopping cleanly on Ctrl-C), write
+/// the outputs, delete the journal.
 pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
-    use crate::sweep;
+    use crate::sweep::{self, journal};
     let base = load(&a.scenario)?;
     let sets = a
         .set
@@ -90,10 +97,61 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
     };
     let sw = sweep::Sweep::new(base.clone(), spec).map_err(sweep_failure)?;
     let protect = [a.scenario.as_path()];
-    a.out.check(&protect)?;
+    let quiet = a.out.quiet;
+
+    // The journal lives next to the first output file.
+    let journal_path = [&a.out.json, &a.out.csv, &a.out.plot, &a.record]
+        .into_iter()
+        .find_map(|p| p.as_deref())
+        .map(journal::path_for);
+    let header = sw.journal_header(shard);
+    let journal_exists = journal_path.as_ref().is_some_and(|p| p.exists());
+    match &journal_path {
+        None if a.resume => {
+            return Err(Failure::input(
+                "gridpoll: --resume needs an output file (--json, --csv, --plot or --record): the journal is kept next to it",
+            ))
+        }
+        Some(j) if journal_exists && !a.resume && !a.out.force => {
+            let done = journal::read(j).map_or(String::new(), |(_, p)| {
+                match p.records.len().saturating_sub(1) {
+                    1 => " (1 point journaled)".to_string(),
+                    k => format!(" ({k} points journaled)"),
+                }
+            });
+            return Err(Failure::input(format!(
+                "gridpoll: {} exists: a sweep writing these outputs did not finish{done}; pass --resume to continue it, or --force to start over",
+                j.display()
+            )));
+        }
+        _ => {}
+    }
+    if a.resume && !journal_exists {
+        if let Some(doc) = a
+            .out
+            .json
+            .as_deref()
+            .and_then(|p| complete_document(p, &sw, shard))
+        {
+            // A sweep that already finished (a batch job run again).
+            emit(&sweep::table_text(&doc))?;
+            if !quiet {
+                eprintln!(
+                    "gridpoll sweep: {} already holds this sweep, complete ({} points); nothing to do",
+                    a.out.json.as_deref().map_or(String::new(), |p| p.display().to_string()),
+                    doc["points_done"]
+                );
+            }
+            return Ok(());
+        }
+    }
+    // Resuming may replace the outputs of the run it continues (a Ctrl-C
+    // writes them, a kill may leave some written before the journal's end).
+    let replace = a.out.force || (a.resume && journal_exists);
+    a.out.check(&protect, replace)?;
     let mut recorder = match &a.record {
         Some(p) => {
-            crate::output::check(p, a.out.force, &protect, "--record").map_err(Failure::input)?;
+            crate::output::check(p, replace, &protect, "--record").map_err(Failure::input)?;
             let meta = crate::record::RecordingMeta {
                 scenario_name: base.name.clone(),
                 scenario_text: base.source.clone(),
@@ -102,25 +160,60 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
                 sensor_names: base.model.sensors.iter().map(|x| x.name.clone()).collect(),
             };
             Some(
-                crate::record::Recorder::open(
-                    crate::record::Sink::File(p.clone()),
-                    a.out.force,
-                    &meta,
-                )
-                .map_err(|e| Failure::input(format!("gridpoll: {e}")))?,
+                crate::record::Recorder::open(crate::record::Sink::File(p.clone()), replace, &meta)
+                    .map_err(|e| Failure::input(format!("gridpoll: {e}")))?,
             )
         }
         None => None,
     };
+    let (mut journal, recovered) = match &journal_path {
+        None => (None, Vec::new()),
+        Some(p) if a.resume && journal_exists => {
+            let (j, r) = journal::Journal::resume(p, &header, &sw.shard_points(shard))
+                .map_err(sweep_failure)?;
+            if !quiet {
+                eprintln!(
+                    "gridpoll sweep: resuming from {}: {} of {} points already done{}",
+                    p.display(),
+                    r.points.len(),
+                    sw.shard_points(shard).len(),
+                    if r.torn_bytes > 0 {
+                        format!(
+                            "; dropped a torn last record ({} bytes), its point runs again",
+                            r.torn_bytes
+                        )
+                    } else {
+                        String::new()
+                    }
+                );
+            }
+            (Some(j), r.points)
+        }
+        Some(p) => {
+            if a.resume && !quiet {
+                eprintln!(
+                    "gridpoll sweep: no journal {}; starting from the first point",
+                    p.display()
+                );
+            }
+            (
+                Some(journal::Journal::create(p, &header).map_err(sweep_failure)?),
+                Vec::new(),
+            )
+        }
+    };
     crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
     let todo = sw.shard_points(shard).len();
-    let bar = progress_bar(a.out.quiet, todo as u64);
-    let quiet = a.out.quiet;
+    let resumed = recovered.len();
+    let bar = progress_bar(quiet, todo as u64);
+    bar.set_position(resumed as u64);
     let log_lines = !quiet && !std::io::IsTerminal::is_terminal(&std::io::stderr());
     let started = std::time::Instant::now();
     let run = sw
-        .run(
+        .run_resumed(
             shard,
+            recovered,
+            |point| journal.as_mut().map_or(Ok(()), |j| j.append(point)),
             |done, of, label| {
                 bar.set_position(done as u64);
                 bar.set_message(label.to_string());
@@ -139,18 +232,36 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
         r.log_sweep(&sweep_trace(doc)).map_err(record_err)?;
         r.finish().map_err(record_err)?;
     }
+    // Every output is on disk: the journal has served its purpose. An
+    // interrupted sweep keeps it for --resume.
+    let journal_note = match journal {
+        Some(j) if run.interrupted() => format!(
+            "; continue with the same command and --resume (journal {})",
+            j.path().display()
+        ),
+        Some(j) => {
+            j.remove().map_err(sweep_failure)?;
+            String::new()
+        }
+        None => String::new(),
+    };
     emit(&sweep::table_text(doc))?;
     let mut files: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
     files.extend(a.record.iter().map(|p| p.display().to_string()));
     if !quiet {
         eprintln!(
-            "gridpoll sweep: {} of {} points{} in {:.1} s{}",
+            "gridpoll sweep: {} of {} points{}{} in {:.1} s{}",
             run.done(),
             run.planned,
             shard.map_or(String::new(), |(i, n)| format!(
                 " (shard {i}/{n} of {})",
                 sw.len()
             )),
+            if resumed > 0 {
+                format!(", {resumed} of them from the journal,")
+            } else {
+                String::new()
+            },
             started.elapsed().as_secs_f64(),
             if files.is_empty() {
                 String::new()
@@ -163,7 +274,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
         return Err(Failure {
             code: crate::interrupt::EXIT_CODE,
             message: format!(
-                "gridpoll sweep: interrupted after {} of {} points; the completed points are in {} (marked \"interrupted\": true)",
+                "gridpoll sweep: interrupted after {} of {} points; the completed points are in {} (marked \"interrupted\": true){journal_note}",
                 run.done(),
                 run.planned,
                 if files.is_empty() { "the table above".to_string() } else { files.join(", ") }
@@ -171,6 +282,25 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
         });
     }
     Ok(())
+}
+
+/// The document at `path` if it is this sweep's (same fingerprint and
+/// shard), complete and not interrupted.
+fn complete_document(
+    path: &std::path::Path,
+    sw: &crate::sweep::Sweep,
+    shard: Option<(usize, usize)>,
+) -> Option<serde_json::Value> {
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+    let shard_json = shard.map_or(
+        serde_json::Value::Null,
+        |(i, n)| serde_json::json!({"index": i, "count": n}),
+    );
+    let ok = doc["fingerprint"] == sw.fingerprint()
+        && doc["shard"] == shard_json
+        && doc["interrupted"] == false
+        && doc["points_done"].as_u64() == Some(sw.shard_points(shard).len() as u64);
+    ok.then_some(doc)
 }
 
 fn sweep_failure(e: crate::sweep::SweepError) -> Failure {
@@ -181,15 +311,16 @@ fn sweep_failure(e: crate::sweep::SweepError) -> Failure {
 }
 
 impl SweepOutputs {
-    /// Checks every output path before any work.
-    fn check(&self, protect: &[&std::path::Path]) -> Result<(), Failure> {
+    /// Checks every output path before any work; `force`: existing files
+    /// may be replaced.
+    fn check(&self, protect: &[&std::path::Path], force: bool) -> Result<(), Failure> {
         for (flag, p) in [
             ("--json", &self.json),
             ("--csv", &self.csv),
             ("--plot", &self.plot),
         ] {
             if let Some(p) = p {
-                crate::output::check(p, self.force, protect, flag).map_err(Failure::input)?;
+                crate::output::check(p, force, protect, flag).map_err(Failure::input)?;
             }
         }
         Ok(())
@@ -265,7 +396,7 @@ fn sweep_trace(doc: &serde_json::Value) -> crate::record::SweepTrace {
 /// `gridpoll merge`: read every shard, check they belong together, write.
 pub(super) fn merge_command(shards: &[PathBuf], out: &SweepOutputs) -> Result<(), Failure> {
     let protect: Vec<&std::path::Path> = shards.iter().map(PathBuf::as_path).collect();
-    out.check(&protect)?;
+    out.check(&protect, out.force)?;
     let mut docs = Vec::with_capacity(shards.len());
     for p in shards {
         let text = std::fs::read_to_string(p)

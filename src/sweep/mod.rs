@@ -30,6 +30,13 @@
 //! fingerprint (a hash of the gridpoll version, the scenario text, the grid,
 //! the schedulers, runs, seed and search limits); [`merge`] refuses shards of
 //! different sweeps, duplicates, gaps and interrupted shards.
+//!
+//! Every finished point is also appended to a crash journal
+//! ([`journal`], `FILE.journal` next to the first output), so a sweep or
+//! shard killed outright continues with `--resume` where it stopped, and
+//! gives the same bytes as if it had never been killed.
+
+pub mod journal;
 
 use crate::experiment;
 use crate::report;
@@ -511,8 +518,10 @@ impl Sweep {
     }
 
     /// Runs point `p` (an index into the grid): every scheduler, planned,
-    /// simulated and compared with the baseline.
-    pub fn run_point(&self, p: usize) -> Result<Value, SweepError> {
+    /// simulated and compared with the baseline. `None`: Ctrl-C stopped one of
+    /// its Monte Carlo runs early ([`crate::interrupt`]), so the point is not
+    /// done (its numbers would be those of fewer runs) and is dropped.
+    pub fn run_point(&self, p: usize) -> Result<Option<Value>, SweepError> {
         let (values, s) = &self.points[p];
         let problem = s
             .problem()
@@ -539,11 +548,13 @@ impl Sweep {
         for name in &self.schedulers {
             // A refusal (too large, unsupported objective, solver failure) is a
             // result of this point, not a reason to stop the sweep.
-            sims.push(
-                experiment::plan(&problem, name, &opts)
-                    .and_then(|planned| experiment::simulate(&problem, &lqr, planned, &cfg))
-                    .map_err(|e| e.to_string()),
-            );
+            let sim = experiment::plan(&problem, name, &opts)
+                .and_then(|planned| experiment::simulate(&problem, &lqr, planned, &cfg))
+                .map_err(|e| e.to_string());
+            if sim.as_ref().is_ok_and(|s| s.mc.interrupted) {
+                return Ok(None);
+            }
+            sims.push(sim);
         }
         let base = sims.iter().find_map(|r| {
             r.as_ref()
@@ -609,7 +620,7 @@ impl Sweep {
                 }),
             })
             .collect();
-        Ok(json!({
+        Ok(Some(json!({
             "index": p,
             "label": point_label(&self.spec.sets, values),
             "values": values.iter().map(|v| v.json()).collect::<Vec<_>>(),
@@ -617,7 +628,7 @@ impl Sweep {
             "runs": cfg.runs,
             "seed": cfg.seed,
             "rows": rows,
-        }))
+        })))
     }
 
     /// Runs the points of `shard` in order, calling `progress(done, of, label)`
@@ -625,18 +636,50 @@ impl Sweep {
     pub fn run(
         &self,
         shard: Option<(usize, usize)>,
+        progress: impl FnMut(usize, usize, &str),
+        stop: impl Fn() -> bool,
+    ) -> Result<SweepRun, SweepError> {
+        self.run_resumed(shard, Vec::new(), |_| Ok(()), progress, stop)
+    }
+
+    /// The journal header of shard `shard` of this sweep.
+    pub fn journal_header(&self, shard: Option<(usize, usize)>) -> journal::JournalHeader {
+        journal::JournalHeader {
+            fingerprint: self.fingerprint.clone(),
+            shard,
+            points_total: self.len(),
+        }
+    }
+
+    /// Like [`Sweep::run`], continuing from `done` (points finished by an
+    /// earlier run of the same sweep and shard, e.g. from its
+    /// [`journal::Journal`]): those are not computed again. `finished` sees
+    /// every newly computed point before `progress` does (the journal appends
+    /// it there, so a point reported done is on disk). The document is the one
+    /// an uninterrupted run gives, byte for byte.
+    pub fn run_resumed(
+        &self,
+        shard: Option<(usize, usize)>,
+        done: Vec<Value>,
+        mut finished: impl FnMut(&Value) -> Result<(), SweepError>,
         mut progress: impl FnMut(usize, usize, &str),
         stop: impl Fn() -> bool,
     ) -> Result<SweepRun, SweepError> {
         let todo = self.shard_points(shard);
-        let mut points = Vec::with_capacity(todo.len());
+        let have: std::collections::BTreeSet<u64> =
+            done.iter().filter_map(|p| p["index"].as_u64()).collect();
+        let mut points = done;
         let mut interrupted = false;
-        for &p in &todo {
+        for &p in todo.iter().filter(|&&p| !have.contains(&(p as u64))) {
             if stop() {
                 interrupted = true;
                 break;
             }
-            let v = self.run_point(p)?;
+            let Some(v) = self.run_point(p)? else {
+                interrupted = true;
+                break;
+            };
+            finished(&v)?;
             points.push(v);
             progress(
                 points.len(),
@@ -644,6 +687,7 @@ impl Sweep {
                 &point_label(&self.spec.sets, &self.points[p].0),
             );
         }
+        points.sort_by_key(|p| p["index"].as_u64());
         Ok(SweepRun {
             document: assemble(&self.header(), shard, interrupted, points),
             planned: todo.len(),

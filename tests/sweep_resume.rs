@@ -1,0 +1,479 @@
+//! Crash-safe sweeps, tested by killing the process for real: a sweep is
+//! started as a child process, `SIGKILL`ed at several points of its progress
+//! (and, through a file-size limit, in the middle of a journal record), then
+//! resumed with `--resume`; its JSON and CSV must equal an uninterrupted
+//! sweep's byte for byte. Also: resumed points come from the journal (a
+//! journaled value edited by hand survives the resume), a foreign or other
+//! shard's journal is refused and left alone, a resumed shard merges into the
+//! unsharded output, Ctrl-C keeps the journal, and a finished sweep resumed
+//! again does nothing.
+//!
+//! No test waits for the clock: each waits for a progress line (a point is
+//! journaled before its line is printed) or for the process to end.
+
+#![cfg(unix)]
+
+mod common;
+
+use gridpoll::sweep::journal;
+use std::io::{BufRead, BufReader};
+use std::os::unix::process::ExitStatusExt;
+use std::path::Path;
+use std::process::{Child, ChildStderr, Command, Output, Stdio};
+use std::sync::OnceLock;
+
+/// 8 points of ≈ 0.4 s each on one thread (3 schedulers × 20 000 runs), so a
+/// kill sent after a progress line lands well before the sweep ends.
+const SWEEP: [&str; 10] = [
+    "sweep",
+    "scenarios/paper.toml",
+    "--set",
+    "schedule.window=1:8:1",
+    "--runs",
+    "20000",
+    "--threads",
+    "1",
+    "--schedulers",
+    "round-robin,greedy,sliding",
+];
+const POINTS: usize = 8;
+
+fn args(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = SWEEP.iter().map(|s| s.to_string()).collect();
+    a.extend(
+        [
+            "--json".to_string(),
+            path_str(&out.join("r.json")),
+            "--csv".into(),
+            path_str(&out.join("r.csv")),
+        ]
+        .into_iter()
+        .chain(extra.iter().map(|s| s.to_string())),
+    );
+    a
+}
+
+fn path_str(p: &Path) -> String {
+    p.to_str().expect("utf-8 temp path").to_string()
+}
+
+fn command(args: &[String]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gridpoll"));
+    c.args(args)
+        .current_dir(common::root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    c
+}
+
+fn run(args: &[String]) -> Output {
+    command(args)
+        .stdout(Stdio::piped())
+        .output()
+        .expect("binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The uninterrupted sweep's JSON and CSV bytes, computed once per test binary.
+fn full() -> &'static (Vec<u8>, Vec<u8>) {
+    static FULL: OnceLock<(Vec<u8>, Vec<u8>)> = OnceLock::new();
+    FULL.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let o = run(&args(dir.path(), &["--quiet"]));
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(
+            !journal::path_for(&dir.path().join("r.json")).exists(),
+            "a finished sweep deletes its journal"
+        );
+        (
+            std::fs::read(dir.path().join("r.json")).expect("json written"),
+            std::fs::read(dir.path().join("r.csv")).expect("csv written"),
+        )
+    })
+}
+
+/// A sweep child whose stderr is read line by line.
+struct Sweep {
+    child: Child,
+    err: BufReader<ChildStderr>,
+    seen: Vec<String>,
+}
+
+impl Sweep {
+    fn start(args: &[String]) -> Sweep {
+        let mut child = command(args).spawn().expect("binary starts");
+        let err = BufReader::new(child.stderr.take().expect("piped"));
+        Sweep {
+            child,
+            err,
+            seen: Vec::new(),
+        }
+    }
+
+    /// Reads stderr until a line containing `needle`; returns that line.
+    fn wait_for(&mut self, needle: &str) -> String {
+        loop {
+            let mut line = String::new();
+            let n = self.err.read_line(&mut line).expect("stderr readable");
+            assert!(n > 0, "ended before {needle:?}; stderr: {:?}", self.seen);
+            self.seen.push(line.clone());
+            if line.contains(needle) {
+                return line;
+            }
+        }
+    }
+
+    /// SIGKILL, and check that it was the kill that ended the process.
+    fn kill9(mut self) -> Vec<String> {
+        self.child.kill().expect("kill");
+        let status = self.child.wait().expect("reaped");
+        assert_eq!(status.signal(), Some(9), "{status:?}; {:?}", self.seen);
+        self.rest()
+    }
+
+    /// Everything left on stderr (after the process ended).
+    fn rest(mut self) -> Vec<String> {
+        let mut all = String::new();
+        std::io::Read::read_to_string(&mut self.err, &mut all).expect("stderr readable");
+        self.seen.extend(all.lines().map(|l| format!("{l}\n")));
+        self.seen
+    }
+
+    fn finish(mut self) -> (std::process::ExitStatus, Vec<String>) {
+        let status = self.child.wait().expect("reaped");
+        (status, self.rest())
+    }
+}
+
+/// The number in `resuming from …: K of N points already done`.
+fn resumed_count(lines: &[String]) -> usize {
+    let line = lines
+        .iter()
+        .find(|l| l.contains("resuming from"))
+        .unwrap_or_else(|| panic!("no resume line in {lines:?}"));
+    let (_, tail) = line.split_once(": ").expect("message");
+    let tail = tail.rsplit(": ").next().expect("count");
+    tail.split_whitespace()
+        .next()
+        .and_then(|k| k.parse().ok())
+        .unwrap_or_else(|| panic!("no count in {line:?}"))
+}
+
+/// Window values of the points a run reports as computed (its progress lines).
+fn computed(lines: &[String]) -> Vec<String> {
+    lines
+        .iter()
+        .flat_map(|l| l.split_inclusive('\n'))
+        .filter(|l| l.contains(" done (schedule.window="))
+        .map(|l| {
+            let w = l.rsplit('=').next().unwrap();
+            w.trim_end().trim_end_matches(')').to_string()
+        })
+        .collect()
+}
+
+fn assert_resumed_equals_full(dir: &Path) {
+    let (json, csv) = full();
+    assert!(
+        std::fs::read(dir.join("r.json")).unwrap() == *json,
+        "JSON differs"
+    );
+    assert!(
+        std::fs::read(dir.join("r.csv")).unwrap() == *csv,
+        "CSV differs"
+    );
+    assert!(
+        !journal::path_for(&dir.join("r.json")).exists(),
+        "journal deleted after the outputs"
+    );
+}
+
+#[test]
+fn killed_at_several_points_and_resumed_gives_the_uninterrupted_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let journal = journal::path_for(&dir.path().join("r.json"));
+
+    // Killed at once: at most an empty or header-only journal.
+    Sweep::start(&args(dir.path(), &[])).kill9();
+    // Killed after its second point (the third is under way).
+    let mut s = Sweep::start(&args(dir.path(), &["--resume"]));
+    s.wait_for(&format!("point 2/{POINTS} done"));
+    s.kill9();
+    let (_, p) = journal::read(&journal).unwrap();
+    assert!(p.records.len() > 2, "header + 2 points at least");
+    // Resumed, killed again after point 5.
+    let mut s = Sweep::start(&args(dir.path(), &["--resume"]));
+    s.wait_for(&format!("point 5/{POINTS} done"));
+    let lines = s.kill9();
+    let first = resumed_count(&lines);
+    assert!((2..5).contains(&first), "{lines:?}");
+    // Only the points not journaled were computed.
+    let expect: Vec<String> = (first + 1..=5).map(|w| w.to_string()).collect();
+    assert_eq!(computed(&lines)[..expect.len()], expect[..], "{lines:?}");
+    // Resumed to the end.
+    let (status, lines) = Sweep::start(&args(dir.path(), &["--resume"])).finish();
+    assert!(status.success(), "{lines:?}");
+    let second = resumed_count(&lines);
+    assert!((5..POINTS).contains(&second), "{lines:?}");
+    let expect: Vec<String> = (second + 1..=POINTS).map(|w| w.to_string()).collect();
+    assert_eq!(computed(&lines), expect, "{lines:?}");
+    assert_resumed_equals_full(dir.path());
+
+    // A finished sweep resumed again (a batch job run twice) does nothing.
+    let o = run(&args(dir.path(), &["--resume"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nothing to do"), "{}", stderr(&o));
+    assert!(computed(&[stderr(&o)]).is_empty());
+    assert_resumed_equals_full(dir.path());
+}
+
+/// `setrlimit(RLIMIT_FSIZE)`: a write past the limit is cut short at the
+/// limit and the next one gets SIGXFSZ, which kills the process — a real kill
+/// in the middle of writing a journal record. (Declared here to need no
+/// crate; the constants and `rlimit` layout are Linux's.)
+#[cfg(target_os = "linux")]
+mod rlimit {
+    #[repr(C)]
+    pub struct Rlimit {
+        pub cur: u64,
+        pub max: u64,
+    }
+    extern "C" {
+        pub fn setrlimit(resource: i32, limit: *const Rlimit) -> i32;
+    }
+    pub const FSIZE: i32 = 1;
+    pub const CORE: i32 = 4;
+    pub const SIGXFSZ: i32 = 25;
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_record_torn_by_a_kill_mid_write_is_dropped_and_its_point_recomputed() {
+    use std::os::unix::process::CommandExt;
+    let dir = tempfile::tempdir().unwrap();
+    let journal = journal::path_for(&dir.path().join("r.json"));
+    // Header (~110 bytes) + two points (~1.7 kB each), then into the third.
+    const LIMIT: u64 = 4400;
+    let mut cmd = command(&args(dir.path(), &[]));
+    // SAFETY: only async-signal-safe setrlimit calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            let cut = rlimit::Rlimit {
+                cur: LIMIT,
+                max: LIMIT,
+            };
+            let no_core = rlimit::Rlimit { cur: 0, max: 0 };
+            if rlimit::setrlimit(rlimit::FSIZE, &cut) != 0
+                || rlimit::setrlimit(rlimit::CORE, &no_core) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let out = cmd.output().expect("binary runs");
+    assert_eq!(
+        out.status.signal(),
+        Some(rlimit::SIGXFSZ),
+        "{:?} {}",
+        out.status,
+        stderr(&out)
+    );
+    let bytes = std::fs::read(&journal).unwrap();
+    assert_eq!(bytes.len() as u64, LIMIT, "cut at the limit");
+    assert_ne!(bytes.last(), Some(&b'\n'), "the last record is torn");
+    let p = journal::parse(&bytes).unwrap();
+    assert_eq!(p.records.len(), 3, "header + 2 whole points");
+    let torn_at = p.torn_at.expect("a torn tail") as u64;
+
+    let o = run(&args(dir.path(), &["--resume"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("2 of 8 points already done"), "{e}");
+    assert!(
+        e.contains(&format!(
+            "dropped a torn last record ({} bytes)",
+            LIMIT - torn_at
+        )),
+        "{e}"
+    );
+    assert_eq!(
+        computed(std::slice::from_ref(&e)).first().map(String::as_str),
+        Some("3"),
+        "{e}"
+    );
+    assert_resumed_equals_full(dir.path());
+}
+
+#[test]
+fn resumed_points_are_read_from_the_journal_not_recomputed() {
+    let dir = tempfile::tempdir().unwrap();
+    let journal = journal::path_for(&dir.path().join("r.json"));
+    let mut s = Sweep::start(&args(dir.path(), &[]));
+    s.wait_for(&format!("point 2/{POINTS} done"));
+    s.kill9();
+    // Edit point 2's first mean cost in the journal, with a valid checksum:
+    // a resume that recomputed the point would not show the edit.
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let mut lines: Vec<String> = text.split_inclusive('\n').map(str::to_string).collect();
+    let (_, p) = journal::read(&journal).unwrap();
+    let (_, mut point) = p.records[2].clone();
+    assert_eq!(point["index"], 1);
+    point["rows"][0]["mean_cost"] = serde_json::json!(12345.5);
+    lines[2] = journal::record_line(&point);
+    std::fs::write(&journal, lines.concat()).unwrap();
+
+    let o = run(&args(dir.path(), &["--resume"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let got: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+    let want: serde_json::Value = serde_json::from_slice(&full().0).unwrap();
+    assert_eq!(got["points"][1]["rows"][0]["mean_cost"], 12345.5);
+    let mut fixed = got.clone();
+    fixed["points"][1]["rows"][0]["mean_cost"] = want["points"][1]["rows"][0]["mean_cost"].clone();
+    assert_eq!(fixed, want, "everything else as computed");
+}
+
+#[test]
+fn a_journal_of_another_sweep_or_shard_is_refused_and_left_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let journal = journal::path_for(&dir.path().join("r.json"));
+    let want: serde_json::Value = serde_json::from_slice(&full().0).unwrap();
+    let fingerprint = want["fingerprint"].as_str().unwrap().to_string();
+    let one_line = |o: &Output, needles: &[&str]| {
+        let e = stderr(o);
+        assert_eq!(o.status.code(), Some(2), "{e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+        for n in needles {
+            assert!(e.contains(n), "{n:?} not in {e}");
+        }
+    };
+    for (header, needle) in [
+        (
+            journal::JournalHeader {
+                fingerprint: "0123456789abcdef".into(),
+                shard: None,
+                points_total: POINTS,
+            },
+            "fingerprint 0123456789abcdef, unsharded",
+        ),
+        (
+            journal::JournalHeader {
+                fingerprint: fingerprint.clone(),
+                shard: Some((1, 2)),
+                points_total: POINTS,
+            },
+            "shard 1/2",
+        ),
+    ] {
+        let mut j = journal::Journal::create(&journal, &header).unwrap();
+        j.append(&want["points"][0]).unwrap();
+        drop(j);
+        let before = std::fs::read(&journal).unwrap();
+        let o = run(&args(dir.path(), &["--resume"]));
+        one_line(
+            &o,
+            &["r.json.journal", "journal of a different sweep", needle],
+        );
+        assert_eq!(std::fs::read(&journal).unwrap(), before, "left alone");
+        assert!(!dir.path().join("r.json").exists());
+    }
+    // Without --resume a journal is never silently overwritten either.
+    let o = run(&args(dir.path(), &[]));
+    one_line(
+        &o,
+        &[
+            "r.json.journal exists",
+            "1 point journaled",
+            "--resume",
+            "--force",
+        ],
+    );
+    // --force starts over.
+    let o = run(&args(dir.path(), &["--force", "--quiet"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_resumed_equals_full(dir.path());
+    // --resume without an output file has nowhere to find a journal.
+    let mut bare: Vec<String> = SWEEP.iter().map(|s| s.to_string()).collect();
+    bare.push("--resume".into());
+    one_line(&run(&bare), &["--resume needs an output file"]);
+}
+
+#[test]
+fn a_killed_shard_resumes_and_merges_into_the_unsharded_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let shard = |i: usize, extra: &[&str]| {
+        let mut a: Vec<String> = SWEEP.iter().map(|s| s.to_string()).collect();
+        a.extend(
+            [
+                "--shard".to_string(),
+                format!("{i}/2"),
+                "--json".into(),
+                path_str(&dir.path().join(format!("s{i}.json"))),
+            ]
+            .into_iter()
+            .chain(extra.iter().map(|s| s.to_string())),
+        );
+        a
+    };
+    let mut s = Sweep::start(&shard(1, &[]));
+    s.wait_for("point 1/4 done");
+    s.kill9();
+    let o = run(&shard(2, &["--quiet"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&shard(1, &["--resume"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("of 4 points already done"),
+        "{}",
+        stderr(&o)
+    );
+    let merged = dir.path().join("m.json");
+    let o = run(&[
+        "merge".to_string(),
+        path_str(&dir.path().join("s1.json")),
+        path_str(&dir.path().join("s2.json")),
+        "--json".into(),
+        path_str(&merged),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(&merged).unwrap() == full().0,
+        "merged differs"
+    );
+}
+
+#[test]
+fn ctrl_c_keeps_the_journal_and_resume_replaces_the_partial_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Sweep::start(&args(dir.path(), &[]));
+    s.wait_for(&format!("point 2/{POINTS} done"));
+    let killed = Command::new("kill")
+        .args(["-INT", &s.child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let (status, lines) = s.finish();
+    assert_eq!(status.code(), Some(130), "{lines:?}");
+    let last = lines.last().unwrap();
+    assert!(
+        last.contains("--resume") && last.contains("r.json.journal"),
+        "{last}"
+    );
+    let partial: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+    assert_eq!(partial["interrupted"], true);
+    let done = partial["points_done"].as_u64().unwrap() as usize;
+    // The partial outputs belong to the journaled run: no --force needed.
+    let o = run(&args(dir.path(), &["--resume"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&format!("{done} of 8 points already done")),
+        "{}",
+        stderr(&o)
+    );
+    assert_resumed_equals_full(dir.path());
+}
