@@ -1,7 +1,8 @@
 //! `gridpoll sweep` and `gridpoll merge` through the binary: outputs,
 //! determinism across thread counts, sharded + merged = unsharded byte for
 //! byte, refusals kept in rows, path and value errors naming the field, output
-//! files never clobbered, and Ctrl-C keeping the points already done.
+//! files never clobbered, and Ctrl-C keeping the points already done (kills
+//! and `--resume` are in `sweep_resume.rs`).
 
 mod common;
 
@@ -426,14 +427,42 @@ fn ctrl_c_stops_the_sweep_and_keeps_the_completed_points() {
     assert_eq!(v["points"][0]["rows"][0]["status"], "ok");
 }
 
+/// Waits until process `pid` catches SIGINT, i.e. gridpoll's Ctrl-C handler
+/// is installed: bit 2 − 1 of `SigCgt` in `/proc/PID/status`. An observable
+/// event instead of a fixed sleep, which on a loaded machine may end before
+/// the handler is there (and the SIGINT then kills the process).
+#[cfg(target_os = "linux")]
+fn wait_for_sigint_handler(child: &mut std::process::Child) {
+    let status = format!("/proc/{}/status", child.id());
+    loop {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the process ended before installing its Ctrl-C handler"
+        );
+        let text = std::fs::read_to_string(&status).unwrap();
+        let caught = text
+            .lines()
+            .find_map(|l| l.strip_prefix("SigCgt:"))
+            .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+            .expect("SigCgt in /proc/PID/status");
+        if caught & (1 << (2 - 1)) != 0 {
+            return;
+        }
+        // Polling an event, not timing one: any period works.
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
 /// Ctrl-C during a compare's Monte Carlo: exit 130, and the output holds
 /// the first runs of each finished scheduler — exactly what a compare asked
 /// for that many runs prints (common random numbers make the prefix valid).
-#[cfg(unix)]
+/// At least one chunk of 4096 runs is always finished before the flag is
+/// looked at, so the SIGINT may come at any time once the handler is there.
+#[cfg(target_os = "linux")]
 #[test]
 fn ctrl_c_during_a_monte_carlo_keeps_the_finished_runs() {
     use std::process::Stdio;
-    let child = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
         .args([
             "compare",
             "scenarios/paper.toml",
@@ -449,8 +478,7 @@ fn ctrl_c_during_a_monte_carlo_keeps_the_finished_runs() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("binary starts");
-    // The handler is installed right after the scenario is read.
-    std::thread::sleep(std::time::Duration::from_secs(3));
+    wait_for_sigint_handler(&mut child);
     let killed = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
