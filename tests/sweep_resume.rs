@@ -301,7 +301,9 @@ fn a_record_torn_by_a_kill_mid_write_is_dropped_and_its_point_recomputed() {
         "{e}"
     );
     assert_eq!(
-        computed(std::slice::from_ref(&e)).first().map(String::as_str),
+        computed(std::slice::from_ref(&e))
+            .first()
+            .map(String::as_str),
         Some("3"),
         "{e}"
     );
