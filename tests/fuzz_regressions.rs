@@ -1,14 +1,19 @@
-//! Regression cases from fuzzing `Scenario::parse` (fuzz/, target `scenario`;
-//! see fuzz/README.md). Each test is one input the fuzzer or its budget
-//! analysis turned up, minimised, with the outcome the scenario contract asks
-//! for: a rejection is one line `FILE: field: message`, an accepted file can
-//! be planned without a panic, and nothing accepted needs unbounded memory.
+//! Regression cases from fuzzing (fuzz/; see fuzz/README.md): the targets
+//! `scenario` (`Scenario::parse`), `sweep_set` (the `--set` grammar of
+//! `sweep`) and `feeder` (feeder data to scenario text). Each test is one
+//! input the fuzzer or the analysis behind a target turned up, minimised,
+//! with the outcome the contract asks for: a rejection is one line naming
+//! the field (or the flag, or the CSV file), an accepted input runs without a
+//! panic, and nothing accepted needs unbounded memory.
 //!
-//! The fixes are described in fuzz/PROPOSED_FIXES.md (now applied); every
-//! case stops at `parse` or planning a tiny problem, so none can hang.
+//! Fixes 1–4 are described in fuzz/PROPOSED_FIXES.md (applied); fix 5 (the
+//! feeder's CSV messages) is proposed there, its test ignored until it lands.
+//! Every case stops at parsing or a tiny problem, so none can hang.
 
+use gridpoll::feeder;
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{self, SchedulerOptions};
+use gridpoll::sweep::{self, Num};
 
 /// A valid one-state scenario with horizon `horizon`, `A = [[a]]` and
 /// `sensors` identical one-row sensors; `extra` (TOML tables) is appended.
@@ -164,4 +169,117 @@ fn horizon_times_state_size_is_refused() {
     // The same state over the paper's K = 40 is fine.
     let short = text.replace("horizon = 1000000", "horizon = 40");
     Scenario::parse("fuzz.toml", &short).unwrap();
+}
+
+fn assert_one_line(msg: &str) {
+    assert!(
+        !msg.contains(['\n', '\r', '\u{2028}', '\u{2029}', '\u{85}']),
+        "one line: {msg:?}"
+    );
+}
+
+/// Every line of every `sweep_set` seed is a `--set` that parses, and each
+/// seed is a sweep of `scenarios/paper-events.toml` that validates (the
+/// target's base), so the fuzzer starts from inputs that get past parsing.
+#[test]
+fn sweep_set_seeds_parse_and_validate() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let base = Scenario::load(&root.join("scenarios/paper-events.toml")).unwrap();
+    let mut seen = 0;
+    for entry in std::fs::read_dir(root.join("fuzz/seeds-sweep_set")).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let sets = text
+            .lines()
+            .map(|l| sweep::parse_set(l).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+            .collect();
+        let spec = sweep::SweepSpec {
+            sets,
+            schedulers: Some(vec!["round-robin".into()]),
+            runs: Some(1),
+            max_nodes: 1000,
+            time_limit: None,
+        };
+        if let Err(e) = sweep::Sweep::new(base.clone(), spec) {
+            panic!("{}: {e}", path.display());
+        }
+        seen += 1;
+    }
+    assert!(seen >= 5, "fuzz/seeds-sweep_set has {seen} files");
+}
+
+/// Every `feeder` seed (buses CSV, `%%`, lines CSV, `%%`, options) parses.
+#[test]
+fn feeder_seeds_parse() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut seen = 0;
+    for entry in std::fs::read_dir(root.join("fuzz/seeds-feeder")).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let parts: Vec<&str> = text.splitn(3, "\n%%\n").collect();
+        assert_eq!(parts.len(), 3, "{}", path.display());
+        let buses = feeder::parse_buses(parts[0], "buses.csv").unwrap();
+        let lines = feeder::parse_lines(parts[1], "lines.csv").unwrap();
+        feeder::Feeder::new(&buses, &lines, 12.66, 10.0, "buses.csv", "lines.csv").unwrap();
+        seen += 1;
+    }
+    assert!(seen >= 3, "fuzz/seeds-feeder has {seen} files");
+}
+
+/// Found by `sweep_set` in its first seconds (22 crash files of campaign 1,
+/// all this class): `parse_set` echoed the argument, and a carriage return in
+/// it split the message: `--set model.Q[2][2]: '1e\r9' is not a finite number`.
+#[test]
+fn set_messages_escape_line_breaks() {
+    for arg in [
+        "model.Q[2][2]=1e\r9,2.5E2",
+        "schedul\r\0\0\0ots_per_stdp=4,2",
+        "sched[5].unti[\0\0\0\r30:9",
+        "sch\u{2028}x.window=1",
+        "horizon=1:2:3\u{85}x",
+    ] {
+        let e = sweep::parse_set(arg).expect_err("rejected");
+        assert_one_line(&e);
+        assert!(e.starts_with("--set "), "{e:?}");
+    }
+}
+
+/// Found writing the `sweep_set` target's exact oracle for integer ranges:
+/// the count of `lo:hi:step` was computed in f64, so near the ends of i64
+/// `lo + i·step` overflowed (a panic: gridpoll is built with overflow checks)
+/// or went past `hi` — `simulation.seed=9223372036854775000:…807:100` gave
+/// 11 values, 9 of them real.
+#[test]
+fn integer_ranges_are_exact_near_the_ends_of_i64() {
+    let v = sweep::parse_set("simulation.seed=9223372036854775000:9223372036854775807:100")
+        .unwrap()
+        .values;
+    assert_eq!(v.len(), 9);
+    assert_eq!(v[8], Num::Int(9223372036854775800));
+    let v = sweep::parse_set(
+        "schedule.window=-9223372036854775808:9223372036854775807:9223372036854775807",
+    )
+    .unwrap()
+    .values;
+    assert_eq!(v, [i64::MIN, -1, i64::MAX - 1].map(Num::Int).to_vec());
+}
+
+/// Found by `feeder` in campaign 1 (9 crash files): the CSV reader echoes
+/// the header (and field values) into its messages, so a carriage return
+/// inside a line gives a two-line error:
+/// `buses.csv:1: column bus: missing from the header (found: b\rs,p_kw,q_kvar)`.
+#[test]
+#[ignore = "needs fix 5 in src/feeder.rs (fuzz/PROPOSED_FIXES.md)"]
+fn feeder_messages_escape_line_breaks() {
+    let header = feeder::parse_buses("b\rs,p_kw,q_kvar\n1,0,0\n", "buses.csv").unwrap_err();
+    let value = feeder::parse_buses("bus,p_kw,q_kvar\n1,0\r5,0\n", "buses.csv").unwrap_err();
+    let twice = feeder::parse_lines("from,to,x\u{2028}y,x\u{2028}y\n", "lines.csv").unwrap_err();
+    for e in [header, value, twice] {
+        let m = e.to_string();
+        assert_one_line(&m);
+        assert!(
+            m.starts_with("buses.csv:") || m.starts_with("lines.csv:"),
+            "{m}"
+        );
+    }
 }

@@ -98,26 +98,45 @@ pub struct SetSpec {
     pub values: Vec<Num>,
 }
 
+/// `s` as it may appear inside a one-line message: control characters and
+/// Unicode line and paragraph separators escaped (`\r`, `\u{2028}`), the
+/// rest as typed. (A shell argument may contain a carriage return.)
+fn shown(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_control() || matches!(c, '\u{2028}' | '\u{2029}') {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 /// Parses `PATH=v1,v2,…` (values may be `lo:hi:step` ranges).
 pub fn parse_set(arg: &str) -> Result<SetSpec, String> {
     let (path, list) = arg.split_once('=').ok_or_else(|| {
-        format!("--set {arg}: expected PATH=v1,v2,… (e.g. schedule.window=1:8:1)")
+        format!(
+            "--set {}: expected PATH=v1,v2,… (e.g. schedule.window=1:8:1)",
+            shown(arg)
+        )
     })?;
     let path = path.trim().to_string();
-    let segs = parse_path(&path).map_err(|m| format!("--set {path}: {m}"))?;
+    let named = shown(&path);
+    let segs = parse_path(&path).map_err(|m| format!("--set {named}: {m}"))?;
     let mut values = Vec::new();
     for item in list.split(',') {
         let item = item.trim();
         if item.is_empty() {
-            return Err(format!("--set {path}: empty value in '{list}'"));
+            return Err(format!("--set {named}: empty value in '{}'", shown(list)));
         }
         if item.contains(':') {
-            values.extend(parse_range(item).map_err(|m| format!("--set {path}: {m}"))?);
+            values.extend(parse_range(item).map_err(|m| format!("--set {named}: {m}"))?);
         } else {
-            values.push(parse_num(item).map_err(|m| format!("--set {path}: {m}"))?);
+            values.push(parse_num(item).map_err(|m| format!("--set {named}: {m}"))?);
         }
         if values.len() > MAX_POINTS {
-            return Err(format!("--set {path}: more than {MAX_POINTS} values"));
+            return Err(format!("--set {named}: more than {MAX_POINTS} values"));
         }
     }
     Ok(SetSpec { path, segs, values })
@@ -136,7 +155,8 @@ fn parse_path(path: &str) -> Result<Vec<Seg>, String> {
                 .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
         {
             return Err(format!(
-                "'{part}' is not a key (paths look like schedule.window or sensors[2].R[0][0])"
+                "'{}' is not a key (paths look like schedule.window or sensors[2].R[0][0])",
+                shown(part)
             ));
         }
         segs.push(Seg::Key(key.to_string()));
@@ -144,11 +164,12 @@ fn parse_path(path: &str) -> Result<Vec<Seg>, String> {
             let close = rest
                 .find(']')
                 .filter(|_| rest.starts_with('['))
-                .ok_or_else(|| format!("'{part}': malformed index (write name[0][1])"))?;
+                .ok_or_else(|| format!("'{}': malformed index (write name[0][1])", shown(part)))?;
             let idx: usize = rest[1..close].parse().map_err(|_| {
                 format!(
-                    "'{part}': index '{}' is not a number from 0",
-                    &rest[1..close]
+                    "'{}': index '{}' is not a number from 0",
+                    shown(part),
+                    shown(&rest[1..close])
                 )
             })?;
             segs.push(Seg::Index(idx));
@@ -164,7 +185,7 @@ fn parse_num(s: &str) -> Result<Num, String> {
     }
     match s.parse::<f64>() {
         Ok(f) if f.is_finite() => Ok(Num::Float(f)),
-        _ => Err(format!("'{s}' is not a finite number")),
+        _ => Err(format!("'{}' is not a finite number", shown(s))),
     }
 }
 
@@ -179,31 +200,47 @@ fn decimals(s: &str) -> Option<usize> {
 fn parse_range(s: &str) -> Result<Vec<Num>, String> {
     let parts: Vec<&str> = s.split(':').map(str::trim).collect();
     if parts.len() != 3 {
-        return Err(format!("range '{s}' must be lo:hi:step"));
+        return Err(format!("range '{}' must be lo:hi:step", shown(s)));
     }
     let (lo, hi, step) = (
         parse_num(parts[0])?,
         parse_num(parts[1])?,
         parse_num(parts[2])?,
     );
-    let (l, h, st) = (lo.as_f64(), hi.as_f64(), step.as_f64());
-    if st == 0.0 || (h - l) * st < 0.0 {
-        return Err(format!(
-            "range '{s}': step {} never reaches {}",
+    let never = || {
+        format!(
+            "range '{}': step {} never reaches {}",
+            shown(s),
             step.text(),
             hi.text()
-        ));
+        )
+    };
+    let too_many = || format!("range '{}' has more than {MAX_POINTS} values", shown(s));
+    if let (Num::Int(l), Num::Int(h), Num::Int(st)) = (lo, hi, step) {
+        // Exactly, in i128: in f64, 2^63 − 1000 and 2^63 − 1 are the same
+        // number, and lo + i·step may overflow i64 on the way.
+        let (l, h, st) = (i128::from(l), i128::from(h), i128::from(st));
+        if st == 0 || (h - l) * st.signum() < 0 {
+            return Err(never());
+        }
+        let count = (h - l) / st + 1;
+        if count > MAX_POINTS as i128 {
+            return Err(too_many());
+        }
+        // Every value lies between lo and hi, so it fits in an i64.
+        return Ok((0..count)
+            .map(|i| Num::Int(i64::try_from(l + i * st).expect("between lo and hi")))
+            .collect());
+    }
+    let (l, h, st) = (lo.as_f64(), hi.as_f64(), step.as_f64());
+    if st == 0.0 || (h - l) * st < 0.0 {
+        return Err(never());
     }
     let count = ((h - l) / st + 1e-9).floor() + 1.0;
     if count > MAX_POINTS as f64 {
-        return Err(format!("range '{s}' has more than {MAX_POINTS} values"));
+        return Err(too_many());
     }
     let count = count as usize;
-    if let (Num::Int(l), Num::Int(st)) = (lo, step) {
-        if matches!(hi, Num::Int(_)) {
-            return Ok((0..count as i64).map(|i| Num::Int(l + i * st)).collect());
-        }
-    }
     // lo + i·step, rounded to the decimals the user wrote, so 0:0.5:0.1 gives
     // 0.3 and not 0.30000000000000004.
     let dec = parts
@@ -340,7 +377,12 @@ pub enum SweepError {
 
 /// `I/N` with `1 ≤ I ≤ N`.
 pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
-    let bad = || format!("--shard {s}: expected I/N with 1 ≤ I ≤ N (e.g. 3/8)");
+    let bad = || {
+        format!(
+            "--shard {}: expected I/N with 1 ≤ I ≤ N (e.g. 3/8)",
+            shown(s)
+        )
+    };
     let (i, n) = s.split_once('/').ok_or_else(bad)?;
     let (i, n): (usize, usize) = (
         i.trim().parse().map_err(|_| bad())?,
@@ -1080,6 +1122,54 @@ mod tests {
         assert!(parse_set("w=1:8:0").is_err());
         assert!(parse_set("w=1:8:-1").is_err());
         assert!(parse_set("w=1:8").is_err());
+    }
+
+    #[test]
+    fn integer_ranges_are_exact_to_the_ends_of_i64() {
+        // Found writing the sweep_set fuzz target's range oracle (see
+        // fuzz/README.md): the count was computed in f64, so these
+        // overflowed i64 (a panic) or gave values past hi.
+        let max = i64::MAX;
+        assert_eq!(
+            parse_set(&format!("s={}:{max}:{max}", i64::MIN))
+                .unwrap()
+                .values,
+            vec![Num::Int(i64::MIN), Num::Int(-1), Num::Int(max - 1)]
+        );
+        let v = parse_set(&format!("s={}:{max}:100", max - 807))
+            .unwrap()
+            .values;
+        assert_eq!(v.len(), 9);
+        assert_eq!(v[8], Num::Int(max - 7));
+        assert!(parse_set(&format!("s={max}:{}:1", max - 5)).is_err());
+        assert!(
+            parse_set(&format!("s={}:{max}:1", i64::MIN)).is_err(),
+            "2^64 values"
+        );
+    }
+
+    #[test]
+    fn messages_escape_control_characters() {
+        // Found by fuzzing (sweep_set): a carriage return in the argument
+        // split the error message.
+        for arg in [
+            "sch\redule.window=1",
+            "w=1\r2",
+            "w\u{2028}x=1",
+            "a[\r]=1",
+            "w=1:2:1\rx",
+        ] {
+            let e = parse_set(arg).unwrap_err();
+            assert!(
+                !e.contains(['\n', '\r', '\u{2028}', '\u{2029}', '\u{85}']),
+                "{e:?}"
+            );
+            assert!(e.starts_with("--set "), "{e:?}");
+        }
+        assert!(parse_set("sch\redule.window=1")
+            .unwrap_err()
+            .contains("sch\\redule"));
+        assert!(!parse_shard("1\rx/2").unwrap_err().contains('\r'));
     }
 
     #[test]
