@@ -208,7 +208,7 @@ fn sharded_then_merged_equals_the_unsharded_sweep_byte_for_byte() {
     let cut = d("cut.json");
     std::fs::write(&cut, serde_json::to_string(&v).unwrap()).unwrap();
     let o = gridpoll(&["merge", p(&d("s1.json")), p(&d("s2.json")), p(&cut)]);
-    input_error(&o, &["interrupted", "run it again"]);
+    input_error(&o, &["interrupted", "again with --resume"]);
     let o = gridpoll(&["merge", "scenarios/paper.toml"]);
     input_error(&o, &["paper.toml", "not a gridpoll sweep output"]);
     // merge never overwrites without --force.

@@ -398,6 +398,24 @@ fn a_journal_of_another_sweep_or_shard_is_refused_and_left_alone() {
     let o = run(&args(dir.path(), &["--force", "--quiet"]));
     assert!(o.status.success(), "{}", stderr(&o));
     assert_resumed_equals_full(dir.path());
+    // Without --json the journal is named after the next output (--csv).
+    let csv_journal = journal::path_for(&dir.path().join("only.csv"));
+    journal::Journal::create(
+        &csv_journal,
+        &journal::JournalHeader {
+            fingerprint: "0123456789abcdef".into(),
+            shard: None,
+            points_total: POINTS,
+        },
+    )
+    .unwrap();
+    let mut csv_only: Vec<String> = SWEEP.iter().map(|s| s.to_string()).collect();
+    csv_only.extend([
+        "--csv".into(),
+        path_str(&dir.path().join("only.csv")),
+        "--resume".into(),
+    ]);
+    one_line(&run(&csv_only), &["only.csv.journal", "different sweep"]);
     // --resume without an output file has nowhere to find a journal.
     let mut bare: Vec<String> = SWEEP.iter().map(|s| s.to_string()).collect();
     bare.push("--resume".into());

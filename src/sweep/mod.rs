@@ -861,7 +861,7 @@ pub fn merge(docs: &[(String, Value)]) -> Result<Value, String> {
         seen[i - 1] = Some(file.as_str());
         if d["interrupted"] == json!(true) {
             return Err(format!(
-                "{file}: shard {i}/{n} was interrupted after {} points; run it again",
+                "{file}: shard {i}/{n} was interrupted after {} points; finish it: run its command again with --resume",
                 d["points_done"]
             ));
         }
