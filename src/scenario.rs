@@ -1185,9 +1185,10 @@ fn events(
 type ErrFn<'a> = dyn Fn(&str, String) -> ScenarioError + 'a;
 
 /// Messages echo what the user wrote (an unknown objective, a scheduler
-/// name, a TOML key); escape control characters and line separators so that
-/// every error stays one line.
-fn one_line(text: &str) -> String {
+/// name, a TOML key, a `--set` path, a CSV field); escape control characters
+/// and line separators so that every error stays one line. The one place
+/// this rule is written: scenario, sweep and feeder messages all use it.
+pub fn one_line(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for c in text.chars() {
         if c.is_control() || matches!(c, '\u{2028}' | '\u{2029}') {

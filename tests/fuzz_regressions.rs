@@ -6,8 +6,7 @@
 //! the field (or the flag, or the CSV file), an accepted input runs without a
 //! panic, and nothing accepted needs unbounded memory.
 //!
-//! Fixes 1–4 are described in fuzz/PROPOSED_FIXES.md (applied); fix 5 (the
-//! feeder's CSV messages) is proposed there, its test ignored until it lands.
+//! Fixes 1–5 are described in fuzz/PROPOSED_FIXES.md (all applied).
 //! Every case stops at parsing or a tiny problem, so none can hang.
 
 use gridpoll::feeder;
@@ -269,7 +268,6 @@ fn integer_ranges_are_exact_near_the_ends_of_i64() {
 /// inside a line gives a two-line error:
 /// `buses.csv:1: column bus: missing from the header (found: b\rs,p_kw,q_kvar)`.
 #[test]
-#[ignore = "needs fix 5 in src/feeder.rs (fuzz/PROPOSED_FIXES.md)"]
 fn feeder_messages_escape_line_breaks() {
     let header = feeder::parse_buses("b\rs,p_kw,q_kvar\n1,0,0\n", "buses.csv").unwrap_err();
     let value = feeder::parse_buses("bus,p_kw,q_kvar\n1,0\r5,0\n", "buses.csv").unwrap_err();

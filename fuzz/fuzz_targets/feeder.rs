@@ -102,16 +102,6 @@ fuzz_target!(|data: &[u8]| {
     let mut parts = text.splitn(3, "\n%%\n");
     let (bus_text, line_text) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
     let opts = options(parts.next().unwrap_or(""));
-    // Known (campaign 1, fuzz/PROPOSED_FIXES.md fix 5): src/feeder.rs echoes
-    // CSV headers and fields into its messages, so a line-breaking character
-    // inside a line gives a two-line error. Skipped until that fix lands, so
-    // the fuzzer gets past the CSV into the model; CRLF line ends stay in.
-    if [bus_text, line_text].iter().any(|t| {
-        t.replace("\r\n", "\n")
-            .contains(['\r', '\u{2028}', '\u{2029}', '\u{85}'])
-    }) {
-        return;
-    }
     let buses = match feeder::parse_buses(bus_text, "buses.csv") {
         Ok(b) => b,
         Err(e) => {

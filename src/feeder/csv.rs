@@ -3,6 +3,7 @@
 //! line and column.
 
 use super::{FeederError, Result};
+use crate::scenario::one_line;
 
 /// One row of `buses.csv`.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,7 +57,7 @@ fn read_table<'a>(text: &'a str, file: &'a str, required: &[&str]) -> Result<Tab
                         return Err(FeederError::Field {
                             file: file.to_string(),
                             line: line_no,
-                            column: n.clone(),
+                            column: one_line(n),
                             message: "appears twice in the header".into(),
                         });
                     }
@@ -95,7 +96,10 @@ fn read_table<'a>(text: &'a str, file: &'a str, required: &[&str]) -> Result<Tab
                     file: file.to_string(),
                     line: header_line,
                     column: (*want).to_string(),
-                    message: format!("missing from the header (found: {})", names.join(",")),
+                    message: format!(
+                        "missing from the header (found: {})",
+                        one_line(&names.join(","))
+                    ),
                 })
             }
         }
@@ -124,7 +128,7 @@ impl Table<'_> {
             _ => Err(self.field_err(
                 line,
                 column,
-                format!("`{s}` is not a bus number (a positive integer)"),
+                format!("`{}` is not a bus number (a positive integer)", one_line(s)),
             )),
         }
     }
@@ -133,8 +137,10 @@ impl Table<'_> {
         let s = fields[self.columns[k]];
         match s.parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
-            Ok(_) => Err(self.field_err(line, column, format!("`{s}` is not finite"))),
-            Err(_) => Err(self.field_err(line, column, format!("`{s}` is not a number"))),
+            Ok(_) => Err(self.field_err(line, column, format!("`{}` is not finite", one_line(s)))),
+            Err(_) => {
+                Err(self.field_err(line, column, format!("`{}` is not a number", one_line(s))))
+            }
         }
     }
 }
@@ -175,7 +181,11 @@ pub fn parse_lines(text: &str, file: &str) -> Result<Vec<BranchRecord>> {
             "1" => true,
             "0" => false,
             _ => {
-                return Err(t.field_err(*line, COLS[4], format!("`{s}` is not 0 or 1")));
+                return Err(t.field_err(
+                    *line,
+                    COLS[4],
+                    format!("`{}` is not 0 or 1", one_line(s)),
+                ));
             }
         };
         out.push(BranchRecord {

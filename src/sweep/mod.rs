@@ -40,7 +40,7 @@ pub mod journal;
 
 use crate::experiment;
 use crate::report;
-use crate::scenario::Scenario;
+use crate::scenario::{one_line, Scenario};
 use crate::schedule::{self, SchedulerOptions};
 use crate::simulate::SimConfig;
 use crate::stats;
@@ -98,37 +98,25 @@ pub struct SetSpec {
     pub values: Vec<Num>,
 }
 
-/// `s` as it may appear inside a one-line message: control characters and
-/// Unicode line and paragraph separators escaped (`\r`, `\u{2028}`), the
-/// rest as typed. (A shell argument may contain a carriage return.)
-fn shown(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_control() || matches!(c, '\u{2028}' | '\u{2029}') {
-                c.escape_default().to_string()
-            } else {
-                c.to_string()
-            }
-        })
-        .collect()
-}
-
 /// Parses `PATH=v1,v2,…` (values may be `lo:hi:step` ranges).
 pub fn parse_set(arg: &str) -> Result<SetSpec, String> {
     let (path, list) = arg.split_once('=').ok_or_else(|| {
         format!(
             "--set {}: expected PATH=v1,v2,… (e.g. schedule.window=1:8:1)",
-            shown(arg)
+            one_line(arg)
         )
     })?;
     let path = path.trim().to_string();
-    let named = shown(&path);
+    let named = one_line(&path);
     let segs = parse_path(&path).map_err(|m| format!("--set {named}: {m}"))?;
     let mut values = Vec::new();
     for item in list.split(',') {
         let item = item.trim();
         if item.is_empty() {
-            return Err(format!("--set {named}: empty value in '{}'", shown(list)));
+            return Err(format!(
+                "--set {named}: empty value in '{}'",
+                one_line(list)
+            ));
         }
         if item.contains(':') {
             values.extend(parse_range(item).map_err(|m| format!("--set {named}: {m}"))?);
@@ -156,7 +144,7 @@ fn parse_path(path: &str) -> Result<Vec<Seg>, String> {
         {
             return Err(format!(
                 "'{}' is not a key (paths look like schedule.window or sensors[2].R[0][0])",
-                shown(part)
+                one_line(part)
             ));
         }
         segs.push(Seg::Key(key.to_string()));
@@ -164,12 +152,14 @@ fn parse_path(path: &str) -> Result<Vec<Seg>, String> {
             let close = rest
                 .find(']')
                 .filter(|_| rest.starts_with('['))
-                .ok_or_else(|| format!("'{}': malformed index (write name[0][1])", shown(part)))?;
+                .ok_or_else(|| {
+                    format!("'{}': malformed index (write name[0][1])", one_line(part))
+                })?;
             let idx: usize = rest[1..close].parse().map_err(|_| {
                 format!(
                     "'{}': index '{}' is not a number from 0",
-                    shown(part),
-                    shown(&rest[1..close])
+                    one_line(part),
+                    one_line(&rest[1..close])
                 )
             })?;
             segs.push(Seg::Index(idx));
@@ -185,7 +175,7 @@ fn parse_num(s: &str) -> Result<Num, String> {
     }
     match s.parse::<f64>() {
         Ok(f) if f.is_finite() => Ok(Num::Float(f)),
-        _ => Err(format!("'{}' is not a finite number", shown(s))),
+        _ => Err(format!("'{}' is not a finite number", one_line(s))),
     }
 }
 
@@ -200,7 +190,7 @@ fn decimals(s: &str) -> Option<usize> {
 fn parse_range(s: &str) -> Result<Vec<Num>, String> {
     let parts: Vec<&str> = s.split(':').map(str::trim).collect();
     if parts.len() != 3 {
-        return Err(format!("range '{}' must be lo:hi:step", shown(s)));
+        return Err(format!("range '{}' must be lo:hi:step", one_line(s)));
     }
     let (lo, hi, step) = (
         parse_num(parts[0])?,
@@ -210,12 +200,12 @@ fn parse_range(s: &str) -> Result<Vec<Num>, String> {
     let never = || {
         format!(
             "range '{}': step {} never reaches {}",
-            shown(s),
+            one_line(s),
             step.text(),
             hi.text()
         )
     };
-    let too_many = || format!("range '{}' has more than {MAX_POINTS} values", shown(s));
+    let too_many = || format!("range '{}' has more than {MAX_POINTS} values", one_line(s));
     if let (Num::Int(l), Num::Int(h), Num::Int(st)) = (lo, hi, step) {
         // Exactly, in i128: in f64, 2^63 − 1000 and 2^63 − 1 are the same
         // number, and lo + i·step may overflow i64 on the way.
@@ -380,7 +370,7 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     let bad = || {
         format!(
             "--shard {}: expected I/N with 1 ≤ I ≤ N (e.g. 3/8)",
-            shown(s)
+            one_line(s)
         )
     };
     let (i, n) = s.split_once('/').ok_or_else(bad)?;
