@@ -1,82 +1,47 @@
-//! Level-3 BLAS: `dgemm_`, `dsyrk_` and `dsyr2k_`.
+//! Level-3 BLAS: `dgemm_`, `dsyrk_` and `dsyr2k_`, as shims over faer.
 //!
 //! Clarabel's PSD cone uses these for its Nesterov–Todd scaling products
 //! (`gemm` in general, `syrk`/`syr2k` for the symmetric updates it keeps in
-//! the upper triangle).  The products run on nalgebra's `gemm`, which hands
-//! dynamically sized operands to the `matrixmultiply` kernels; leading
-//! dimensions are expressed as view strides, so untransposed operands are
-//! never copied.
-//!
-//! Transposed operands *are* copied into a contiguous matrix (O(size), cheap
-//! next to the O(size·k) product): nalgebra 0.35's small-size path (`gemv` →
-//! `axcpy`, taken whenever a dimension is <= 5) sizes a vector by the span of
-//! its storage rather than its length, so a view whose row stride is not 1
-//! is read and written out of bounds.  Every view handed to nalgebra here
-//! therefore has unit row stride, which the `DMatrixView` type enforces.
+//! the upper triangle).  This file only decodes and checks the Fortran
+//! arguments; the products are faer's `matmul` (dense) and
+//! `matmul::triangular::matmul` (one triangle of C computed and written,
+//! the other never touched).  Leading dimensions become column strides and
+//! transposes become transposed views, so no operand is copied.  Everything
+//! runs sequentially (`Par::Seq`): Clarabel calls these from one thread on
+//! matrices of order 2n (≤ 66 here), far below where threads pay off.
+//! Against the nalgebra/matrixmultiply code this replaces (medians,
+//! `examples/relax_scaling.rs kernels`): `dgemm` 0.4–0.65× the time at
+//! order 10, 0.75–0.9× at 20 and 66 (`NN` at 24 and 66 within ±10 %),
+//! `dsyrk`/`dsyr2k` 0.46–0.71× at every order.
 //!
 //! Semantics follow reference BLAS, including the parts callers rely on:
-//! `beta == 0` never reads C (so NaN garbage in C is overwritten),
-//! `alpha == 0` never reads A or B, only the `uplo` triangle of C is touched
-//! by `dsyrk`/`dsyr2k`, and illegal arguments leave C untouched and are
+//! `beta == 0` never reads C (so NaN garbage in C is overwritten; faer's
+//! `Accum::Replace` does not read its destination), `alpha == 0` never
+//! reads A or B, only the `uplo` triangle of C is touched by
+//! `dsyrk`/`dsyr2k`, and illegal arguments leave C untouched and are
 //! reported like `XERBLA` with reference BLAS's argument numbers.
 
 use std::ffi::{c_char, c_int};
 
-use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut, Dyn, U1};
+use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::reborrow::ReborrowMut;
+use faer::{Accum, MatMut, MatRef, Par};
 
 use super::ffi::{blas_guard, read_char, read_f64, read_int, slice, slice_mut, span, to_usize};
 
-/// Column-block width for the triangular updates: diagonal blocks go through
-/// a small dense temporary, everything else straight into C.
-const TRI_BLOCK: usize = 64;
-
-/// `op(X)` for a caller's column-major `rows × cols` array: a view when no
-/// transpose is needed, otherwise a contiguous transposed copy (see the
-/// module docs for why strides are not used for that).
-enum OpMat<'a> {
-    Borrowed(DMatrixView<'a, f64>),
-    Owned(DMatrix<f64>),
-}
-
-impl OpMat<'_> {
-    fn new(data: &[f64], rows: usize, cols: usize, ld: usize, trans: bool) -> OpMat<'_> {
-        if trans {
-            OpMat::Owned(DMatrix::from_fn(cols, rows, |i, j| data[i * ld + j]))
-        } else {
-            OpMat::Borrowed(DMatrixView::from_slice_with_strides_generic(
-                data,
-                Dyn(rows),
-                Dyn(cols),
-                U1,
-                Dyn(ld),
-            ))
-        }
-    }
-
-    fn view(&self) -> DMatrixView<'_, f64> {
-        match self {
-            OpMat::Borrowed(v) => v.view((0, 0), v.shape()),
-            OpMat::Owned(m) => m.view((0, 0), m.shape()),
-        }
+/// `op(X)` of a caller's column-major `rows × cols` array with leading
+/// dimension `ld`: a strided view, transposed when asked.
+fn op_view(data: &[f64], rows: usize, cols: usize, ld: usize, trans: bool) -> MatRef<'_, f64> {
+    let v = MatRef::from_column_major_slice_with_stride(data, rows, cols, ld);
+    if trans {
+        v.transpose()
+    } else {
+        v
     }
 }
 
-/// An `n × k` operand `op(A)` together with its `k × n` transpose; exactly
-/// one of the two is a copy.
-struct Operand<'a> {
-    v: OpMat<'a>,
-    t: OpMat<'a>,
-}
-
-fn operand(data: &[f64], rows: usize, cols: usize, ld: usize, trans: bool) -> Operand<'_> {
-    Operand {
-        v: OpMat::new(data, rows, cols, ld, trans),
-        t: OpMat::new(data, rows, cols, ld, !trans),
-    }
-}
-
-fn c_view(data: &mut [f64], rows: usize, cols: usize, ld: usize) -> DMatrixViewMut<'_, f64> {
-    DMatrixViewMut::from_slice_with_strides_generic(data, Dyn(rows), Dyn(cols), U1, Dyn(ld))
+fn c_view(data: &mut [f64], rows: usize, cols: usize, ld: usize) -> MatMut<'_, f64> {
+    MatMut::from_column_major_slice_with_stride_mut(data, rows, cols, ld)
 }
 
 /// BLAS's `C := beta*C` on the selected part of C, with `beta == 0` writing
@@ -87,6 +52,20 @@ fn scale(c: &mut [f64], ldc: usize, rows: usize, cols: usize, beta: f64, part: P
         for x in &mut c[j * ldc + lo..j * ldc + hi] {
             *x = if beta == 0.0 { 0.0 } else { beta * *x };
         }
+    }
+}
+
+/// How `C := beta*C + (product)` is carried out: `beta == 0` replaces
+/// without reading C, `beta == 1` accumulates, anything else scales the
+/// selected part of C first and then accumulates.
+fn prepare(c: &mut [f64], ldc: usize, rows: usize, cols: usize, beta: f64, part: Part) -> Accum {
+    if beta == 0.0 {
+        Accum::Replace
+    } else {
+        if beta != 1.0 {
+            scale(c, ldc, rows, cols, beta, part);
+        }
+        Accum::Add
     }
 }
 
@@ -105,6 +84,14 @@ impl Part {
             Part::Full => (0, rows),
             Part::Upper => (0, (j + 1).min(rows)),
             Part::Lower => (j.min(rows), rows),
+        }
+    }
+
+    fn structure(self) -> BlockStructure {
+        match self {
+            Part::Full => BlockStructure::Rectangular,
+            Part::Upper => BlockStructure::TriangularUpper,
+            Part::Lower => BlockStructure::TriangularLower,
         }
     }
 }
@@ -201,18 +188,23 @@ pub(super) unsafe fn gemm(
         }
         let a = slice(a, span(nrowa, ncola, lda).ok_or(8)?).ok_or(7)?;
         let b = slice(b, span(nrowb, ncolb, ldb).ok_or(10)?).ok_or(9)?;
-        let av = OpMat::new(a, nrowa, ncola, lda, ta);
-        let bv = OpMat::new(b, nrowb, ncolb, ldb, tb);
-        c_view(c, m, n, ldc).gemm(alpha, &av.view(), &bv.view(), beta);
+        let accum = prepare(c, ldc, m, n, beta, Part::Full);
+        faer::linalg::matmul::matmul(
+            c_view(c, m, n, ldc),
+            accum,
+            op_view(a, nrowa, ncola, lda, ta),
+            op_view(b, nrowb, ncolb, ldb, tb),
+            alpha,
+            Par::Seq,
+        );
         Ok(())
     }
 }
 
-/// `C := alpha * sum_p X_p * Y_p^T + beta * C` on one triangle of the
-/// `n × n` matrix C, where each `X_p`, `Y_p` is `n × k`.  Off-diagonal
-/// blocks are written directly by `gemm`; diagonal blocks are formed in a
-/// temporary so the other triangle is never written.
-#[allow(clippy::too_many_arguments)]
+/// `C := alpha * sum_p X_p * Y_p^T + beta * C` on the `part` triangle of
+/// the `n × n` matrix C (each `X_p`, `Y_p` an `n × k` view), by faer's
+/// triangular-destination product, which neither reads nor writes the
+/// other triangle.
 fn triangular_update(
     part: Part,
     n: usize,
@@ -220,42 +212,23 @@ fn triangular_update(
     beta: f64,
     c: &mut [f64],
     ldc: usize,
-    pairs: &[(&Operand<'_>, &Operand<'_>)],
+    pairs: &[(MatRef<'_, f64>, MatRef<'_, f64>)],
 ) {
-    let k = pairs.first().map_or(0, |(x, _)| x.v.view().ncols());
-    let mut diag = DMatrix::<f64>::zeros(TRI_BLOCK.min(n), TRI_BLOCK.min(n));
-    for j0 in (0..n).step_by(TRI_BLOCK) {
-        let nb = TRI_BLOCK.min(n - j0);
-        // Rectangle strictly above (Upper) or below (Lower) the diagonal block.
-        let (r0, nr) = match part {
-            Part::Upper => (0, j0),
-            _ => (j0 + nb, n - j0 - nb),
-        };
-        if nr > 0 {
-            let mut cv = c_view(c, n, n, ldc);
-            let mut block = cv.view_mut((r0, j0), (nr, nb));
-            for (p, (x, y)) in pairs.iter().enumerate() {
-                let (xv, yv) = (x.v.view(), y.t.view());
-                let xr = xv.view((r0, 0), (nr, k));
-                let yt = yv.view((0, j0), (k, nb));
-                block.gemm(alpha, &xr, &yt, if p == 0 { beta } else { 1.0 });
-            }
-        }
-        let mut d = diag.view_mut((0, 0), (nb, nb));
-        for (p, (x, y)) in pairs.iter().enumerate() {
-            let (xv, yv) = (x.v.view(), y.t.view());
-            let xd = xv.view((j0, 0), (nb, k));
-            let yt = yv.view((0, j0), (k, nb));
-            d.gemm(alpha, &xd, &yt, if p == 0 { 0.0 } else { 1.0 });
-        }
-        for jj in 0..nb {
-            let (lo, hi) = part.rows_of_column(jj, nb);
-            let col = &mut c[(j0 + jj) * ldc + j0..];
-            for ii in lo..hi {
-                let prior = if beta == 0.0 { 0.0 } else { beta * col[ii] };
-                col[ii] = d[(ii, jj)] + prior;
-            }
-        }
+    let mut accum = prepare(c, ldc, n, n, beta, part);
+    let mut cv = c_view(c, n, n, ldc);
+    for (x, y) in pairs {
+        triangular::matmul(
+            cv.rb_mut(),
+            part.structure(),
+            accum,
+            *x,
+            BlockStructure::Rectangular,
+            y.transpose(),
+            BlockStructure::Rectangular,
+            alpha,
+            Par::Seq,
+        );
+        accum = Accum::Add;
     }
 }
 
@@ -325,8 +298,8 @@ pub(super) unsafe fn syrk(
         }
         let a = slice(a, span(nrowa, ncola, lda).ok_or(7)?).ok_or(6)?;
         // op(A) is n × k whichever way A is stored.
-        let x = operand(a, nrowa, ncola, lda, tr);
-        triangular_update(part, n, alpha, beta, c, ldc, &[(&x, &x)]);
+        let x = op_view(a, nrowa, ncola, lda, tr);
+        triangular_update(part, n, alpha, beta, c, ldc, &[(x, x)]);
         Ok(())
     }
 }
@@ -402,9 +375,9 @@ pub(super) unsafe fn syr2k(
         }
         let a = slice(a, span(nrowa, ncola, lda).ok_or(7)?).ok_or(6)?;
         let b = slice(b, span(nrowa, ncola, ldb).ok_or(9)?).ok_or(8)?;
-        let x = operand(a, nrowa, ncola, lda, tr);
-        let y = operand(b, nrowa, ncola, ldb, tr);
-        triangular_update(part, n, alpha, beta, c, ldc, &[(&x, &y), (&y, &x)]);
+        let x = op_view(a, nrowa, ncola, lda, tr);
+        let y = op_view(b, nrowa, ncola, ldb, tr);
+        triangular_update(part, n, alpha, beta, c, ldc, &[(x, y), (y, x)]);
         Ok(())
     }
 }

@@ -1,14 +1,37 @@
-//! Cholesky factorisation and solve: `dpotrf_` and `dpotrs_`.
+//! Cholesky factorisation and solve: `dpotrf_` (kept by hand) and
+//! `dpotrs_` (a shim over faer).
 //!
 //! Clarabel factors the PSD-cone iterates with `dpotrf` (lower triangle,
 //! `A = L L^T`) and uses the factor's `info` as its positive-definiteness
 //! test, so `info` must be exactly LAPACK's: the order of the first leading
-//! minor that is not positive (NaN counts as not positive).  These are
-//! hand-written column-oriented loops (the unblocked `dpotf2` algorithm)
-//! rather than nalgebra's `Cholesky`, which neither reports that order nor
-//! works in place on a strided caller array.
+//! minor that is not positive (NaN counts as not positive).
+//!
+//! `dpotrf` stays a hand-written column loop (LAPACK's unblocked `dpotf2`)
+//! for two measured reasons.  faer's `cholesky_in_place` writes the strictly
+//! upper triangle of the matrix it factors (it scales whole columns), where
+//! LAPACK leaves the other triangle untouched — and Clarabel's PSD cone
+//! relies on that: it keeps its factor `L` in a matrix whose upper triangle
+//! it never clears and then multiplies `L` as a full matrix (with faer there
+//! Clarabel stops with `NumericalError` at its first iteration).  Working
+//! around it takes a copy in and out; and faer is slower at every order
+//! Clarabel calls anyway: 3.0 µs against 0.43 µs here at order 10, 7.1
+//! against 2.1 at order 20, 36 against 30 at order 66 (medians,
+//! `examples/relax_scaling.rs kernels`, the copy-in included in both).
+//! nalgebra's `Cholesky` neither reports the failing order nor works in
+//! place on a strided caller array.
+//!
+//! `dpotrs` is faer's two triangular solves on strided views of the factor
+//! (they read only the factor's triangle), sequential (`Par::Seq`): 0.17–
+//! 0.26× the time of the hand-written column loops it replaces, for `d`
+//! right-hand sides at orders 10 to 66.
 
 use std::ffi::{c_char, c_int};
+
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::reborrow::ReborrowMut;
+use faer::{MatMut, MatRef, Par};
 
 use super::ffi::{lapack_guard, read_char, read_int, slice, slice_mut, span, to_usize};
 
@@ -68,38 +91,6 @@ fn factor(a: &mut [f64], n: usize, lda: usize, upper: bool) -> Result<(), usize>
         }
     }
     Ok(())
-}
-
-/// Solves `A X = B` in place for one right-hand side `x`, given the factor.
-fn solve_one(f: &[f64], n: usize, ldf: usize, upper: bool, x: &mut [f64]) {
-    if upper {
-        // U^T y = b, then U x = y.
-        for j in 0..n {
-            let s = dot(&f[j * ldf..j * ldf + j], &x[..j]);
-            x[j] = (x[j] - s) / f[j * ldf + j];
-        }
-        for j in (0..n).rev() {
-            x[j] /= f[j * ldf + j];
-            let xj = x[j];
-            for (xi, u) in x[..j].iter_mut().zip(&f[j * ldf..j * ldf + j]) {
-                *xi -= xj * u;
-            }
-        }
-    } else {
-        // L y = b, then L^T x = y.
-        for j in 0..n {
-            x[j] /= f[j * ldf + j];
-            let xj = x[j];
-            let col = &f[j * ldf + j + 1..j * ldf + n];
-            for (xi, l) in x[j + 1..n].iter_mut().zip(col) {
-                *xi -= xj * l;
-            }
-        }
-        for j in (0..n).rev() {
-            let s = dot(&f[j * ldf + j + 1..j * ldf + n], &x[j + 1..n]);
-            x[j] = (x[j] - s) / f[j * ldf + j];
-        }
-    }
 }
 
 /// Cholesky factorisation `A = U^T U` (`uplo = 'U'`) or `A = L L^T`
@@ -166,9 +157,12 @@ pub unsafe extern "C" fn dpotrs_(
             }
             let f = slice(a, span(n, n, lda).ok_or(-5)?).ok_or(-4)?;
             let b = slice_mut(b, span(n, nrhs, ldb).ok_or(-7)?).ok_or(-6)?;
-            for r in 0..nrhs {
-                solve_one(f, n, lda, upper, &mut b[r * ldb..r * ldb + n]);
-            }
+            let f = MatRef::from_column_major_slice_with_stride(f, n, n, lda);
+            let l = if upper { f.transpose() } else { f };
+            let mut x = MatMut::from_column_major_slice_with_stride_mut(b, n, nrhs, ldb);
+            // A = L Lᵀ: L y = b, then Lᵀ x = y.
+            solve_lower_triangular_in_place(l, x.rb_mut(), Par::Seq);
+            solve_upper_triangular_in_place(l.transpose(), x, Par::Seq);
             Ok(())
         });
     }
@@ -260,13 +254,32 @@ mod tests {
         for n in [1, 2, 5, 17, 60] {
             let spd = random_spd(&mut rng, n);
             for upper in [true, false] {
-                let mut a = Mat::from_fn(n, n, 3, |i, j| spd[(i, j)]);
+                // A finite sentinel in the other triangle: NaN poison (as in
+                // the hand-worked test) shows it is not read into the factor,
+                // this shows it is not written either (scaling a NaN leaves
+                // a NaN, so NaN poison alone cannot).
+                let other = |i: usize, j: usize| if upper { i > j } else { i < j };
+                let sentinel = |i: usize, j: usize| 1000.0 + (i * n + j) as f64;
+                let mut a = Mat::from_fn(n, n, 3, |i, j| {
+                    if other(i, j) {
+                        sentinel(i, j)
+                    } else {
+                        spd[(i, j)]
+                    }
+                });
                 let lda = a.ld_i32();
                 let uplo = if upper { b'U' } else { b'L' };
                 assert_eq!(potrf(uplo, n as i32, &mut a.data, lda), 0);
                 let err = max_diff(&reconstruct(&factor_of(&a, upper), upper), &spd);
                 assert!(err < 1e-12 * spd.amax(), "n={n} upper={upper} err={err}");
                 assert!(a.pad_intact());
+                for j in 0..n {
+                    for i in 0..n {
+                        if other(i, j) {
+                            assert_eq!(a.get(i, j), sentinel(i, j), "n={n}: ({i},{j}) written");
+                        }
+                    }
+                }
             }
         }
     }

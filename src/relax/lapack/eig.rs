@@ -9,6 +9,13 @@
 //! `(vl, vu]`) and `'I'` (indices `il..=iu`) are supported too; `abstol` is
 //! accepted and ignored because QR always converges to full precision.
 //!
+//! Not faer's `self_adjoint_evd`, which gives the same decomposition but is
+//! two to four times slower at the orders Clarabel calls (medians,
+//! `examples/relax_scaling.rs kernels`, copy-in included): eigenvalues only
+//! 27 µs against 9.2 µs at order 10, 94 against 38 at order 20, 0.85 ms
+//! against 0.59 at order 66; with vectors 177 µs against 40 at order 20 —
+//! and `dsyevr` runs for every PSD cone at every step-length search.
+//!
 //! `info > 0` ("internal error" in LAPACK) is 1 when A holds a NaN/Inf and
 //! 2 when the QR iteration hit its iteration cap.  A is left unmodified,
 //! which LAPACK permits (it documents A as destroyed).

@@ -2,11 +2,20 @@
 //!
 //! Clarabel's PSD-cone scaling takes an economy SVD (`jobz = 'S'`) of
 //! `L2^T L1` every iteration through `dgesdd` (`dgesvd` with `'S','S'` is its
-//! alternative engine).  Both drivers share one core: nalgebra's
-//! Golub–Kahan SVD (Householder bidiagonalisation + implicit-shift QR),
-//! sorted descending.  Full factors (`'A'`) extend the thin ones with an
-//! orthonormal complement from a Householder QR, because nalgebra only
-//! produces `min(m, n)` singular vectors.  All job options are supported.
+//! alternative engine).  Both drivers share one core, a shim over two
+//! libraries:
+//!
+//! * thin factors and values only (`'S'`, `'O'`, `'N'`, Clarabel's calls):
+//!   nalgebra's Golub–Kahan SVD (Householder bidiagonalisation +
+//!   implicit-shift QR), sorted descending.  faer's `svd` gives the same
+//!   factors but is slower at the orders Clarabel runs by default (medians,
+//!   `examples/relax_scaling.rs kernels`, copy-in included): 36 µs against
+//!   16 µs at order 10, 98 against 61 at order 20, 160 against 95 at order
+//!   24; it wins only at order 66 (1.22 ms against 1.37), which Clarabel
+//!   meets only when forced onto n = 33;
+//! * full orthogonal factors (`'A'`): faer's `svd` with
+//!   `ComputeSvdVectors::Full`, since nalgebra computes only `min(m, n)`
+//!   singular vectors.
 //!
 //! Workspace minima are LAPACK's own (`MINWRK` of the current reference
 //! drivers, path by path), so a size LAPACK accepts is accepted here and the
@@ -19,7 +28,10 @@
 
 use std::ffi::{c_char, c_int};
 
-use nalgebra::{linalg::QR, DMatrix, SVD};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::svd::{svd_scratch, ComputeSvdVectors};
+use faer::{Mat, MatRef, Par};
+use nalgebra::{DMatrix, SVD};
 
 use super::ffi::{lapack_guard, read_char, read_int, slice_mut, span, store_work_size, to_usize};
 
@@ -31,6 +43,25 @@ enum Want {
     Thin,
     /// A full orthogonal factor (`m × m` for U, `n × n` for V^T).
     Full,
+}
+
+impl Want {
+    fn faer(self) -> ComputeSvdVectors {
+        match self {
+            Want::No => ComputeSvdVectors::No,
+            Want::Thin => ComputeSvdVectors::Thin,
+            Want::Full => ComputeSvdVectors::Full,
+        }
+    }
+
+    /// Columns of the factor of a side with `rows` rows.
+    fn cols(self, rows: usize, mn: usize) -> usize {
+        match self {
+            Want::No => 0,
+            Want::Thin => mn,
+            Want::Full => rows,
+        }
+    }
 }
 
 struct Factors {
@@ -45,25 +76,12 @@ enum Failure {
     NoConvergence,
 }
 
-/// Extends `q` (orthonormal columns, `rows × k`) to a `rows × rows`
-/// orthogonal matrix whose first `k` columns are exactly `q`.
-fn complete_columns(q: DMatrix<f64>) -> DMatrix<f64> {
-    let (rows, k) = q.shape();
-    if k >= rows {
-        return q;
-    }
-    // Q from the QR of q spans range(q) in its first k columns, so its
-    // trailing columns are an orthonormal basis of the complement.
-    let mut qt = DMatrix::<f64>::identity(rows, rows);
-    QR::new(q.clone()).q_tr_mul(&mut qt);
-    let mut full = qt.transpose();
-    full.view_mut((0, 0), (rows, k)).copy_from(&q);
-    full
-}
-
 fn factorize(a: DMatrix<f64>, want_u: Want, want_vt: Want) -> Result<Factors, Failure> {
     if a.iter().any(|x| !x.is_finite()) {
         return Err(Failure::NotFinite);
+    }
+    if want_u == Want::Full || want_vt == Want::Full {
+        return factorize_full(&a, want_u, want_vt);
     }
     let mn = a.nrows().min(a.ncols());
     // nalgebra treats 0 as "iterate forever"; typical runs need ~2·mn steps.
@@ -76,20 +94,46 @@ fn factorize(a: DMatrix<f64>, want_u: Want, want_vt: Want) -> Result<Factors, Fa
         max_iter,
     )
     .ok_or(Failure::NoConvergence)?;
-    let s = svd.singular_values.iter().copied().collect();
-    let u = match want_u {
-        Want::No => None,
-        Want::Thin => svd.u,
-        Want::Full => svd.u.map(complete_columns),
-    };
-    let vt = match want_vt {
-        Want::No => None,
-        Want::Thin => svd.v_t,
-        Want::Full => svd
-            .v_t
-            .map(|vt| complete_columns(vt.transpose()).transpose()),
-    };
-    Ok(Factors { s, u, vt })
+    Ok(Factors {
+        s: svd.singular_values.iter().copied().collect(),
+        u: svd.u,
+        vt: svd.v_t,
+    })
+}
+
+/// faer's SVD, for jobs with a full orthogonal factor on either side
+/// (faer returns `V`, stored here as `V^T`).
+fn factorize_full(a: &DMatrix<f64>, want_u: Want, want_vt: Want) -> Result<Factors, Failure> {
+    let (m, n) = a.shape();
+    let mn = m.min(n);
+    let view = MatRef::from_column_major_slice(a.as_slice(), m, n);
+    let params = Default::default();
+    let mut mem = MemBuffer::new(svd_scratch::<f64>(
+        m,
+        n,
+        want_u.faer(),
+        want_vt.faer(),
+        Par::Seq,
+        params,
+    ));
+    let mut s = faer::diag::Diag::<f64>::zeros(mn);
+    let mut u = (want_u != Want::No).then(|| Mat::<f64>::zeros(m, want_u.cols(m, mn)));
+    let mut v = (want_vt != Want::No).then(|| Mat::<f64>::zeros(n, want_vt.cols(n, mn)));
+    faer::linalg::svd::svd(
+        view,
+        s.as_mut(),
+        u.as_mut().map(|u| u.as_mut()),
+        v.as_mut().map(|v| v.as_mut()),
+        Par::Seq,
+        MemStack::new(&mut mem),
+        params,
+    )
+    .map_err(|_| Failure::NoConvergence)?;
+    Ok(Factors {
+        s: (0..mn).map(|i| s[i]).collect(),
+        u: u.map(|u| DMatrix::from_fn(u.nrows(), u.ncols(), |i, j| u[(i, j)])),
+        vt: v.map(|v| DMatrix::from_fn(v.ncols(), v.nrows(), |i, j| v[(j, i)])),
+    })
 }
 
 /// Copies `src` into the column-major `dst` with leading dimension `ld`.
