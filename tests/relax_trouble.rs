@@ -1,12 +1,14 @@
 //! Issue 9: solver trouble gives a clear error and no bound — Clarabel
 //! stopped by its iteration or time limit, NaN in the model, NaN weights
 //! reaching the rounding — through the library and through the binary
-//! (non-zero exit, one message, no schedule printed).
+//! (non-zero exit, one message, no schedule printed); and the trouble
+//! Clarabel meets without iterative refinement is caught by the second
+//! attempt of `Refinement::Fallback`.
 
 mod common;
 
 use gridpoll::problem::Problem;
-use gridpoll::relax::sdp::{self, RelaxSpec, SolveSettings, Solver};
+use gridpoll::relax::sdp::{self, Refinement, RelaxSpec, SolveSettings, Solver};
 use gridpoll::relax::RelaxError;
 use gridpoll::schedule::relaxed::{Relaxed, Rounding};
 use gridpoll::schedule::{from_name, SchedulerOptions};
@@ -132,4 +134,51 @@ fn the_binary_exits_non_zero_without_a_bound_when_clarabel_stops_early() {
     assert!(err.contains("MaxTime"), "{err}");
     assert!(err.contains("no lower bound"), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "one-line message: {err}");
+}
+
+/// The one problem of a scan (47 random problems, `n` 2–10, `K` 5–40, and
+/// 920 smaller ones) on which Clarabel without iterative refinement stops
+/// with `NumericalError` (at iteration 4, whatever the thread count). If a
+/// Clarabel or faer update makes it solve, the first assertion says so and
+/// a new witness is needed for the second half.
+#[test]
+fn the_fallback_solves_again_with_refinement_where_clarabel_fails_without() {
+    let p = common::random_problem_scaled(107, 9, 4, 40);
+    let spec = RelaxSpec::whole(&p);
+    let with = |refinement| SolveSettings {
+        solver: Solver::Clarabel,
+        refinement,
+        ..SolveSettings::default()
+    };
+    let first = match sdp::solve(&p, &spec, &with(Refinement::Never)) {
+        Err(e @ RelaxError::Solver { .. }) => {
+            assert!(e.to_string().contains("NumericalError"), "{e}");
+            match e {
+                RelaxError::Solver { iterations, .. } => iterations,
+                _ => unreachable!("matched above"),
+            }
+        }
+        other => panic!("expected NumericalError without refinement, got {other:?}"),
+    };
+    let r = sdp::solve(&p, &spec, &with(Refinement::Fallback)).expect("the retry solves it");
+    assert_eq!(r.status, "Solved");
+    // Both attempts are counted.
+    assert!(r.iterations > first, "{} ≤ {first}", r.iterations);
+    // Its certificate is valid and useful: below the first-order method's
+    // objective at its final weights — a feasible value of the same
+    // relaxation, so an upper bound on its optimum (1e-12: that value is
+    // evaluated in floating point) — and not far below it. On a problem this
+    // ill-conditioned Clarabel's 1e-8 tolerances leave its certificate
+    // 4.2e-6 (relative) below that value (measured; 3.1e-6 below the
+    // first-order bound itself), so 1e-5 is the check.
+    let fo_settings = SolveSettings {
+        solver: Solver::FirstOrder,
+        ..SolveSettings::default()
+    };
+    let fo = sdp::solve(&p, &spec, &fo_settings).expect("first-order");
+    let rr: Vec<Vec<usize>> = (0..p.horizon()).map(|k| vec![k % p.n_sensors()]).collect();
+    let b = r.certified_bound(&p, &rr).expect("certificate").bound;
+    let f = fo.primal_objective;
+    assert!(b <= f * (1.0 + 1e-12), "Clarabel bound {b} > feasible {f}");
+    assert!(f - b <= 1e-5 * f, "Clarabel bound {b} far below {f}");
 }

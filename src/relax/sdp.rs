@@ -248,9 +248,81 @@ pub struct SolveSettings {
     /// it, `Some(method)` merges cliques by `"clique_graph"` (Clarabel's
     /// default), `"parent_child"` or `"none"`.
     pub chordal: Option<&'static str>,
+    /// Clarabel's sparse LDL factorisation of the KKT system.
+    pub kkt: KktSolver,
+    /// When Clarabel refines its KKT solves iteratively.
+    pub refinement: Refinement,
+}
+
+/// Clarabel's iterative refinement of each KKT solve (a residual `K x − b`
+/// and a correction per step, against the error its static regularisation
+/// `ε = 1e-8` leaves in the factorisation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Refinement {
+    /// Clarabel's default: refine every solve.
+    Always,
+    /// No refinement; if the solve then ends in numerical trouble
+    /// (`NumericalError`, `InsufficientProgress`, `AlmostSolved`), solve
+    /// again with refinement, reusing the setup, within what is left of the
+    /// time limit. A status is only ever `Solved` on Clarabel's own
+    /// residual tests of the final iterate, so skipping refinement can cost
+    /// iterations or that second attempt, never a wrong `Solved`; and the
+    /// bound is certified from the dual independently anyway.
+    Fallback,
+    /// No refinement and no second attempt (for measurements and tests of
+    /// what [`Refinement::Fallback`] catches).
+    Never,
+}
+
+/// Clarabel's sparse LDL solver for its KKT systems
+/// (`DefaultSettings::direct_solve_method`). Both are pure Rust and both
+/// are always compiled in, so this is a run-time choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KktSolver {
+    /// QDLDL: simplicial (column by column) LDLᵀ.
+    Qdldl,
+    /// faer's supernodal LDLᵀ (dense kernels on the supernodes).
+    Faer,
+    /// Clarabel's own rule: faer when the AMD ordering predicts at least 40
+    /// flops per factor nonzero, QDLDL otherwise.
+    Auto,
+}
+
+impl KktSolver {
+    /// The name `DefaultSettings::direct_solve_method` takes.
+    pub fn clarabel_name(self) -> &'static str {
+        match self {
+            KktSolver::Qdldl => "qdldl",
+            KktSolver::Faer => "faer",
+            KktSolver::Auto => "auto",
+        }
+    }
 }
 
 impl Default for SolveSettings {
+    /// Clarabel's settings are its defaults except three, measured side by
+    /// side with `examples/relax_scaling.rs sdp {paper | 10 40}
+    /// kkt=qdldl,faer chordal=clique_graph,off refine=always,fallback reps=3`
+    /// (one run each; at n = 20 two runs, `kkt=qdldl,faer
+    /// chordal=clique_graph,off refine=always`, then `kkt=faer
+    /// refine=always,fallback`). Wall seconds, medians of 3, CPU seconds in
+    /// brackets; load average 5–8 on 2 cores:
+    ///
+    /// | setting          | paper         | n = N = 10  | n = N = 20  |
+    /// |------------------|---------------|-------------|-------------|
+    /// | qdldl, always    | 0.051 (0.03)  | 5.00 (3.33) | 205 (121)   |
+    /// | faer, always     | 0.051 (0.03)  | 4.46 (2.93) | 80 (45)     |
+    /// | faer, fallback   | 0.042 (0.03)  | 2.94 (2.00) | 48 (31)     |
+    /// | same, chordal off| 0.027 (0.02)  | 4.02 (2.68) | 81 (49)¹    |
+    ///
+    /// (¹ with refinement always.) Hence `kkt: Faer` (1.1× faster than QDLDL
+    /// at n = 10, 2.6× at n = 20, a tie on the paper; Clarabel's `auto`
+    /// picks faer at n = 10 and 20 and QDLDL on the paper, after an AMD
+    /// ordering of its own to decide), `refinement: Fallback` (1.5× at n = 10, 1.7× at n = 20, the
+    /// same iterations and bounds; one problem in 967 scanned needed the
+    /// second attempt, `tests/relax_trouble.rs`), and the chordal
+    /// decomposition kept on (15 iterations instead of 18 at n = 10; off
+    /// wins only on problems as small as the paper's, by milliseconds).
     fn default() -> Self {
         SolveSettings {
             solver: Solver::Auto,
@@ -260,6 +332,8 @@ impl Default for SolveSettings {
             fo_rel_gap: 1e-6,
             fo_max_iter: 20_000,
             chordal: Some("clique_graph"),
+            kkt: KktSolver::Faer,
+            refinement: Refinement::Fallback,
         }
     }
 }
@@ -1021,6 +1095,7 @@ pub fn solve(
     let mut x = vec![0.0; a_csc.n];
     if relaxed > 0 {
         crate::relax::lapack::ensure_linked();
+        let refine_first = settings.refinement == Refinement::Always;
         let cl_settings = DefaultSettings {
             verbose: settings.verbose,
             max_iter: settings.max_iter,
@@ -1030,24 +1105,68 @@ pub fn solve(
                 .chordal
                 .unwrap_or("clique_graph")
                 .to_string(),
+            direct_solve_method: settings.kkt.clarabel_name().to_string(),
+            iterative_refinement_enable: refine_first,
             ..DefaultSettings::default()
         };
         let p = CscMatrix::zeros((a_csc.n, a_csc.n));
-        let mut solver = DefaultSolver::new(&p, &c, &a_csc, &b, &cones, cl_settings)
+        let mut solver = DefaultSolver::new(&p, &c, &a_csc, &b, &cones, cl_settings.clone())
             .map_err(|e| RelaxError::Setup(format!("{e:?}")))?;
         solver.solve();
+        let mut iterations = solver.solution.iterations;
+        let first_status = solver.solution.status;
+        let trouble = matches!(
+            first_status,
+            SolverStatus::NumericalError
+                | SolverStatus::InsufficientProgress
+                | SolverStatus::AlmostSolved
+        );
+        let remaining = settings
+            .time_limit
+            .map_or(f64::INFINITY, |t| t - start.elapsed().as_secs_f64());
+        let retry = settings.refinement == Refinement::Fallback;
+        if retry && trouble && remaining > 0.0 {
+            // The second attempt reuses the setup (ordering, symbolic
+            // factorisation); only settings Clarabel allows to change do.
+            let again = DefaultSettings {
+                iterative_refinement_enable: true,
+                time_limit: remaining,
+                ..cl_settings
+            };
+            solver
+                .update_settings(again)
+                .map_err(|e| RelaxError::Setup(format!("{e:?}")))?;
+            solver.solve();
+            iterations += solver.solution.iterations;
+            if settings.verbose {
+                println!("retried with iterative refinement after {:?}", first_status);
+            }
+        }
+        if settings.verbose {
+            // Clarabel's own breakdown: setup (chordal decomposition,
+            // equilibration, KKT symbolic factorisation) and per-phase solve
+            // time (of the last attempt).
+            if let Some(timers) = &solver.timers {
+                timers.print();
+            }
+            let ls = &solver.info.linsolver;
+            println!(
+                "KKT: {} ({} threads), nnz(KKT) = {}, nnz(L) = {}",
+                ls.name, ls.threads, ls.nnzA, ls.nnzL
+            );
+        }
         let sol = &solver.solution;
         if sol.status != SolverStatus::Solved {
             return Err(RelaxError::Solver {
                 status: format!("{:?}", sol.status),
-                iterations: sol.iterations,
+                iterations,
                 seconds: start.elapsed().as_secs_f64(),
                 advice: advice(sol.status),
             });
         }
         x.copy_from_slice(&sol.x);
         out.status = format!("{:?}", sol.status);
-        out.iterations = sol.iterations;
+        out.iterations = iterations;
         out.primal_objective = sol.obj_val;
         out.dual_objective = sol.obj_val_dual;
         out.z = sol.z.clone();
