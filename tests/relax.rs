@@ -2,32 +2,79 @@
 //! against brute force on random small systems (trace, weighted, per-slot
 //! objectives, outages, several sensors per slot), tightness with fixed 0/1
 //! weights, the roundings' admissibility and determinism, the polish's local
-//! optimality, the singular-Q error, and the paper-scenario floor.
+//! optimality, the singular-Q error, and the paper-scenario floor — for both
+//! solvers of the relaxation (Clarabel's SDP, `relaxed-sdp…`, and the
+//! first-order method, `relaxed-fo…`; `relaxed…` is whichever
+//! `Solver::Auto` picks).
 //!
 //! Nothing here compares against numbers produced by this code: references
 //! are brute force, `Problem::cost_of`, or independent re-enumerations.
+//! A certified bound is a promise, so `LB ≤ optimum` is checked with no
+//! slack at all; "the bound equals the cost" is checked to what each
+//! solver's stopping rule justifies ([`sdp_tight`], [`fo_tight`]).
 
 mod common;
 
 use gridpoll::model::Objective;
 use gridpoll::problem::{Problem, Selection};
 use gridpoll::relax::polish::polish;
-use gridpoll::relax::sdp::{self, RelaxSpec, SolveSettings};
+use gridpoll::relax::sdp::{self, RelaxSpec, SolveSettings, Solver};
 use gridpoll::schedule::{from_name, Schedule, ScheduleError, SchedulerOptions};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// Every relaxed variant whose cost is checked against brute force.
-const RELAXED: &[&str] = &[
-    "relaxed",
-    "relaxed-argmax",
-    "relaxed-sigma-delta",
-    "relaxed-random",
-    "relaxed-best",
-    "relaxed-polish",
-    "relaxed-sigma-delta-polish",
+/// Every relaxed rounding whose cost is checked against brute force, as a
+/// name suffix after `relaxed` and the solver's infix.
+const ROUNDINGS: &[&str] = &[
+    "",
+    "-argmax",
+    "-sigma-delta",
+    "-random",
+    "-best",
+    "-polish",
+    "-sigma-delta-polish",
 ];
+
+/// The solver infixes of the scheduler names: Clarabel, first-order, auto.
+const SOLVERS: &[&str] = &["-sdp", "-fo", ""];
+
+/// Clarabel's stopping tolerances, its defaults, which `sdp.rs` keeps: it
+/// reports `Solved` once the duality gap is below `tol_gap_abs +
+/// tol_gap_rel·|objective|` and the residuals below `tol_feas`, all 1e-8.
+const CLARABEL_TOL: f64 = 1e-8;
+
+/// How far below a schedule's exact cost `c` Clarabel's certified bound may
+/// lie when the relaxation is tight: the gap tolerance, plus what the
+/// certificate charges for the remaining dual residual over the region the
+/// optimum lies in. Measured here at most 8 times the gap tolerance (7.8e-8
+/// relative at `c = 3.6`, `fixing_the_weights…`; 6.1e-8 absolute at
+/// `c = 0.04`, the sandwich cases), so 20 times it leaves a margin of 2.5.
+fn sdp_tight(c: f64) -> f64 {
+    20.0 * CLARABEL_TOL * (1.0 + c.abs())
+}
+
+/// The same for the first-order method: it stops when
+/// `F_best − LB ≤ fo_rel_gap · F_best`, so that is its promise.
+fn fo_tight(c: f64) -> f64 {
+    SolveSettings::default().fo_rel_gap * c.abs()
+}
+
+/// The tightness tolerance at cost `c` of the solver a scheduler name uses.
+fn tight_for(problem: &Problem, name: &str, c: f64) -> f64 {
+    let clarabel = if name.starts_with("relaxed-sdp") {
+        true
+    } else if name.starts_with("relaxed-fo") {
+        false
+    } else {
+        SolveSettings::default().solver_for(problem) == Solver::Clarabel
+    };
+    if clarabel {
+        sdp_tight(c)
+    } else {
+        fo_tight(c)
+    }
+}
 
 fn run(problem: &Problem, name: &str) -> Schedule {
     from_name(name, &SchedulerOptions::default())
@@ -60,34 +107,49 @@ fn assert_admissible(problem: &Problem, slots: &[Selection], who: &str) {
 }
 
 /// LB ≤ brute-force optimum ≤ cost of every scheduler, and every schedule
-/// admissible; returns (LB, optimum).
+/// admissible; every rounding of one solver reports that solver's one
+/// bound, and the two solvers' bounds agree to their tolerances. Returns
+/// (the bound of the automatic choice, optimum).
 fn check_sandwich(problem: &Problem, what: &str) -> (f64, f64) {
     let opt = cost(problem, &run(problem, "brute-force"));
-    let mut lb: Option<f64> = None;
-    for name in RELAXED
-        .iter()
-        .chain(&["round-robin", "greedy", "sliding-d2"])
-    {
+    for name in ["round-robin", "greedy", "sliding-d2"] {
         let s = run(problem, name);
         assert_admissible(problem, &s.slots, name);
         let c = cost(problem, &s);
         assert!(opt <= c + tol(c), "{what}: brute force {opt} > {name} {c}");
-        if let Some(b) = s.lower_bound {
-            assert!(
-                b <= opt + tol(opt),
-                "{what}: {name} bound {b} > optimum {opt}"
-            );
-            // Every relaxed variant solves the same SDP.
+    }
+    let mut bounds = Vec::new();
+    for solver in SOLVERS {
+        let mut lb: Option<f64> = None;
+        for rounding in ROUNDINGS {
+            let name = format!("relaxed{solver}{rounding}");
+            let s = run(problem, &name);
+            assert_admissible(problem, &s.slots, &name);
+            let c = cost(problem, &s);
+            assert!(opt <= c + tol(c), "{what}: brute force {opt} > {name} {c}");
+            let b = s.lower_bound.expect("relaxed schedules carry a bound");
+            assert!(b <= opt, "{what}: {name} bound {b} > optimum {opt}");
+            // Every rounding of one solver rounds the same solve (Clarabel's
+            // certificate charges its residual over a region sized by the
+            // rounded schedule's cost, hence the small slack).
             if let Some(prev) = lb {
                 assert!(
                     (b - prev).abs() <= 1e-9 * opt.max(1.0),
-                    "{what}: {b} vs {prev}"
+                    "{what}: {name} {b} vs {prev}"
                 );
             }
             lb = Some(b);
         }
+        bounds.push(lb.expect("at least one rounding"));
     }
-    (lb.expect("relaxed schedules carry a bound"), opt)
+    // Both bound the same relaxed optimum from below, each within its
+    // stopping tolerance of it.
+    let (sdp, fo) = (bounds[0], bounds[1]);
+    assert!(
+        (sdp - fo).abs() <= sdp_tight(opt) + fo_tight(opt),
+        "{what}: Clarabel bound {sdp} vs first-order {fo}"
+    );
+    (bounds[2], opt)
 }
 
 #[test]
@@ -114,11 +176,16 @@ fn with_one_sensor_the_bound_equals_the_cost() {
     for seed in 0..6u64 {
         let n = 1 + (seed % 3) as usize;
         let p = common::random_problem(900 + seed, n, 1, 6);
-        let s = run(&p, "relaxed");
-        let c = cost(&p, &s);
-        let lb = s.lower_bound.expect("bound");
-        assert!(lb <= c + tol(c), "seed {seed}: {lb} > {c}");
-        assert!((c - lb) <= 1e-6 * c, "seed {seed}: bound {lb} vs cost {c}");
+        for name in ["relaxed-sdp", "relaxed-fo", "relaxed"] {
+            let s = run(&p, name);
+            let c = cost(&p, &s);
+            let lb = s.lower_bound.expect("bound");
+            assert!(lb <= c, "seed {seed} {name}: {lb} > {c}");
+            assert!(
+                (c - lb) <= tight_for(&p, name, c),
+                "seed {seed} {name}: bound {lb} vs cost {c}"
+            );
+        }
     }
 }
 
@@ -152,24 +219,30 @@ fn fixed_relaxation_matches_cost(problem: &Problem, slots: &[Selection], what: &
     }
 }
 
+/// The SDP with every weight fixed (the formulation itself, so Clarabel).
 fn fixed_spec_matches_cost(problem: &Problem, spec: &RelaxSpec, slots: &[Selection], what: &str) {
-    let r = sdp::solve(problem, spec, &SolveSettings::default()).expect("solved");
+    let settings = SolveSettings {
+        solver: Solver::Clarabel,
+        ..SolveSettings::default()
+    };
+    let r = sdp::solve(problem, spec, &settings).expect("solved");
     let exact = problem.cost_of(slots);
     assert!(
-        (r.primal_objective - exact).abs() <= 1e-6 * exact.max(1e-9),
+        (r.primal_objective - exact).abs() <= sdp_tight(exact),
         "{what}: relaxed {} vs exact {exact}",
         r.primal_objective
     );
     let cert = r.certified_bound(problem, slots).expect("certificate");
     assert!(
-        cert.bound <= exact + tol(exact),
+        cert.bound <= exact,
         "{what}: bound {} > {exact}",
         cert.bound
     );
     assert!(
-        exact - cert.bound <= 1e-6 * exact.max(1e-9),
-        "{what}: bound {} far below {exact}",
-        cert.bound
+        exact - cert.bound <= sdp_tight(exact),
+        "{what}: bound {} far below {exact} ({:.2e} relative)",
+        cert.bound,
+        (exact - cert.bound) / exact
     );
     // The fixed weights are reported as given.
     for (k, sel) in slots.iter().enumerate() {
@@ -224,19 +297,21 @@ fn a_dominant_sensor_takes_all_the_free_weight_and_the_bound_is_tight() {
         ];
         let p = Problem::new(model, Objective::Trace, 1, vec![0, 1], None).expect("problem");
         let always = vec![vec![1usize]; 5];
-        let s = run(&p, "relaxed-argmax");
         let exact = p.cost_of(&always);
-        let lb = s.lower_bound.expect("bound");
-        assert!(lb <= exact + tol(exact));
-        assert!(
-            exact - lb <= 1e-6 * exact,
-            "seed {seed}: bound {lb} vs {exact}"
-        );
-        assert_eq!(s.slots, always);
-        let w = s.info["relaxed_weights"].as_array().expect("array");
-        let all = w[1].as_array().expect("sensor row");
-        for (k, v) in all.iter().enumerate() {
-            assert!(v.as_f64().expect("number") > 1.0 - 1e-6, "slot {k}");
+        for name in ["relaxed-sdp-argmax", "relaxed-fo-argmax"] {
+            let s = run(&p, name);
+            let lb = s.lower_bound.expect("bound");
+            assert!(lb <= exact, "seed {seed} {name}: bound {lb} > {exact}");
+            assert!(
+                exact - lb <= tight_for(&p, name, exact),
+                "seed {seed} {name}: bound {lb} vs {exact}"
+            );
+            assert_eq!(s.slots, always, "{name}");
+            let w = s.info["relaxed_weights"].as_array().expect("array");
+            let all = w[1].as_array().expect("sensor row");
+            for (k, v) in all.iter().enumerate() {
+                assert!(v.as_f64().expect("number") > 1.0 - 1e-6, "{name} slot {k}");
+            }
         }
     }
 }
@@ -418,30 +493,40 @@ fn polish_never_raises_the_cost_and_stops_at_a_local_optimum() {
 #[test]
 fn every_relaxed_schedule_reports_the_documented_info() {
     let p = common::random_problem(2400, 2, 3, 5);
-    for name in RELAXED.iter().chain(&["relaxed-receding"]) {
-        let sched = from_name(name, &SchedulerOptions::default()).expect("known name");
-        let label = sched.label();
-        assert!(
-            label.chars().all(|c| c.is_ascii_alphanumeric() || c == '-'),
-            "label {label} is not entity-path safe"
-        );
-        let s = sched.schedule(&p).expect("schedule");
-        assert_eq!(s.scheduler, label);
-        assert!(s.lower_bound.is_some());
-        for key in [
-            "relaxed_weights",
-            "rounding",
-            "solver_status",
-            "solver_iterations",
-            "solve_seconds",
-            "relaxed_objective",
-        ] {
-            assert!(s.info.contains_key(key), "{name}: no {key}");
+    for solver in SOLVERS {
+        for rounding in ROUNDINGS.iter().chain(&["-receding"]) {
+            let name = format!("relaxed{solver}{rounding}");
+            let sched = from_name(&name, &SchedulerOptions::default()).expect("known name");
+            let label = sched.label();
+            assert!(
+                label.chars().all(|c| c.is_ascii_alphanumeric() || c == '-'),
+                "label {label} is not entity-path safe"
+            );
+            let s = sched.schedule(&p).expect("schedule");
+            assert_eq!(s.scheduler, label);
+            assert!(s.lower_bound.is_some());
+            for key in [
+                "relaxed_weights",
+                "rounding",
+                "solver_status",
+                "solver_iterations",
+                "solve_seconds",
+                "relaxed_objective",
+                "relaxation_solver",
+            ] {
+                assert!(s.info.contains_key(key), "{name}: no {key}");
+            }
+            // Each solver's status for a finished solve.
+            let status = match s.info["relaxation_solver"].as_str() {
+                Some("clarabel") => "Solved",
+                Some("first-order") => "Converged",
+                other => panic!("{name}: relaxation_solver {other:?}"),
+            };
+            assert_eq!(s.info["solver_status"], status, "{name}");
+            let w = s.info["relaxed_weights"].as_array().expect("array");
+            assert_eq!(w.len(), 3, "sensor rows");
+            assert!(w.iter().all(|r| r.as_array().map(|r| r.len()) == Some(5)));
         }
-        assert_eq!(s.info["solver_status"], "Solved");
-        let w = s.info["relaxed_weights"].as_array().expect("array");
-        assert_eq!(w.len(), 3, "sensor rows");
-        assert!(w.iter().all(|r| r.as_array().map(|r| r.len()) == Some(5)));
     }
     assert!(matches!(
         from_name("relaxed-nonsense", &SchedulerOptions::default()),
