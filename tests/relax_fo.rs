@@ -339,19 +339,26 @@ fn per_slot_weights_with_a_zero_tail_are_handled_like_the_sdp() {
 }
 
 #[test]
-fn automatic_choice_uses_clarabel_for_small_and_first_order_for_large_n() {
-    let small = common::random_problem_scaled(1, 3, 3, 4);
-    let s = run(&small, "relaxed");
-    assert_eq!(s.info["relaxation_solver"], "clarabel");
-    let n = sdp::AUTO_FIRST_ORDER_ABOVE + 1;
-    let large = common::random_problem_scaled(2, n, 3, 3);
-    let s = run(&large, "relaxed-argmax");
-    assert_eq!(s.info["relaxation_solver"], "first-order");
-    assert_eq!(s.scheduler, "relaxed-argmax");
-    assert_eq!(
-        run(&small, "relaxed-fo-polish").scheduler,
-        "relaxed-fo-polish"
-    );
-    assert_eq!(run(&small, "relaxed-sdp").scheduler, "relaxed-sdp");
+fn automatic_choice_follows_the_threshold_and_names_force_a_solver() {
+    // `Solver::Auto` hands n > AUTO_FIRST_ORDER_ABOVE to the first-order
+    // method (every n, with the measured threshold 0) and the rest to
+    // Clarabel; the `-sdp` / `-fo` names force one whatever n is.
+    for n in [1, 2, 3, 5, 13] {
+        let p = common::random_problem_scaled(n as u64, n, 3, 3);
+        let want = if n > sdp::AUTO_FIRST_ORDER_ABOVE {
+            "first-order"
+        } else {
+            "clarabel"
+        };
+        let s = run(&p, "relaxed-argmax");
+        assert_eq!(s.info["relaxation_solver"], want, "n = {n}");
+        assert_eq!(s.scheduler, "relaxed-argmax");
+        let s = run(&p, "relaxed-sdp");
+        assert_eq!(s.info["relaxation_solver"], "clarabel", "n = {n}");
+        assert_eq!(s.scheduler, "relaxed-sdp");
+        let s = run(&p, "relaxed-fo-polish");
+        assert_eq!(s.info["relaxation_solver"], "first-order", "n = {n}");
+        assert_eq!(s.scheduler, "relaxed-fo-polish");
+    }
     assert!(from_name("relaxed-fox", &SchedulerOptions::default()).is_err());
 }

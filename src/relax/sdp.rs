@@ -3,7 +3,8 @@
 //! `s = b − Ax ∈ K` in CSC form, solved, and certified as a lower bound.
 //!
 //! [`solve`] runs Clarabel, or — per [`SolveSettings::solver`], by default
-//! for `n >` [`AUTO_FIRST_ORDER_ABOVE`] — hands the same relaxation to
+//! for every `n >` [`AUTO_FIRST_ORDER_ABOVE`] (`= 0`, measured there) —
+//! hands the same relaxation to
 //! [`super::first_order`], which minimises it over the weights alone (same
 //! optimum, proof there) at `O(K n³)` per iteration: Clarabel's KKT systems
 //! grow with the `2n`-order cones and take minutes per iteration at
@@ -214,7 +215,7 @@ impl RelaxSpec {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Solver {
     /// Clarabel for `n ≤ AUTO_FIRST_ORDER_ABOVE`, the first-order method
-    /// above (where the interior-point SDP takes minutes to hours).
+    /// above; with the measured threshold 0, the first-order method always.
     Auto,
     /// Clarabel's interior-point method on the SDP built here.
     Clarabel,
@@ -223,10 +224,28 @@ pub enum Solver {
     FirstOrder,
 }
 
-/// Largest state dimension `n` that [`Solver::Auto`] hands to Clarabel.
-/// At `n = N = 10, K = 40` Clarabel takes seconds; at `n = N = 33` minutes
-/// (measurements in `examples/relax_scaling.rs`).
-pub const AUTO_FIRST_ORDER_ABOVE: usize = 12;
+/// Largest state dimension `n` that [`Solver::Auto`] hands to Clarabel:
+/// none. Both methods solve the same relaxation, each to its own tolerance,
+/// and the first-order method is the faster at every size measured, by a
+/// factor that grows with `n`, for a bound at most `fo_rel_gap = 1e-6`
+/// looser (`examples/relax_scaling.rs both N 40 reps=3`, random `n = N`
+/// systems, `K = 40`, Clarabel with this file's defaults; wall seconds,
+/// medians of 3, load average 6–7 on 2 cores):
+///
+/// | n = N      | Clarabel | first-order | first-order bound lower by |
+/// |------------|----------|-------------|----------------------------|
+/// | 2          | 0.010    | 0.001       | 7.2e-7 (relative)          |
+/// | 3 (paper)  | 0.080    | 0.020       | 8.0e-7                     |
+/// | 6          | 0.49     | 0.015       | 5.8e-7                     |
+/// | 10         | 3.6      | 0.057       | 5.4e-7                     |
+/// | 12         | 6.8      | 0.056       | 5.4e-7                     |
+///
+/// (and over 47 random problems, `n` 2–10, `K` 5–40: 34 s against 0.32 s,
+/// the first-order method converging on every one). Clarabel stays what
+/// [`Solver::Clarabel`] (`relaxed-sdp…`) runs: the interior-point reference
+/// with the tighter certificate, and the second formulation the tests
+/// check the first-order method against.
+pub const AUTO_FIRST_ORDER_ABOVE: usize = 0;
 
 /// Solver settings for the relaxation.
 #[derive(Clone, Debug)]
