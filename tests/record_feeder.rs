@@ -344,3 +344,53 @@ fn a_feeder_scenario_maps_onto_the_tab_consistently_with_its_model() {
         );
     }
 }
+
+/// `compare --record` on a scenario that names its feeder draws the Feeder
+/// tab with every compared scheduler's episode; a scenario given as matrices
+/// (no network) records no feeder entity and no Feeder tab.
+#[test]
+fn compare_records_the_feeder_tab_for_feeder_scenarios_only() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let run = |scenario: &str, out: &Path| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+            .args(["compare", scenario, "--runs", "3", "--quiet", "--record"])
+            .arg(out)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("the binary runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        decode(out)
+    };
+    let feeder = run("scenarios/case33bw.toml", &dir.path().join("f.rrd"));
+    assert_eq!(
+        feeder.positions["feeder/meters"],
+        vec![(-1, 8)],
+        "the eight meters, static"
+    );
+    let scheds: Vec<&str> = feeder
+        .colors
+        .keys()
+        .filter_map(|e| e.strip_prefix("feeder/")?.strip_suffix("/true"))
+        .collect();
+    assert_eq!(scheds.len(), 3, "round-robin, greedy, sliding: {scheds:?}");
+    for s in scheds {
+        let steps = &feeder.colors[&format!("feeder/{s}/true")];
+        assert_eq!(steps.len(), 97, "{s}: one colouring per step 0..K");
+        assert!(
+            steps.iter().all(|(_, c)| c.len() == 33),
+            "{s}: every bus coloured"
+        );
+        assert!(
+            feeder.colors.contains_key(&format!("feeder/{s}/estimate")),
+            "{s}"
+        );
+    }
+    assert!(String::from_utf8_lossy(&feeder.blueprint_bytes).contains("Feeder"));
+    let plain = run("scenarios/paper.toml", &dir.path().join("p.rrd"));
+    assert!(plain
+        .colors
+        .keys()
+        .chain(plain.positions.keys())
+        .all(|e| !e.starts_with("feeder/")));
+    assert!(!String::from_utf8_lossy(&plain.blueprint_bytes).contains("Feeder"));
+}

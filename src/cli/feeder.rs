@@ -2,10 +2,12 @@
 //! CSV data (stylised dynamics, `scenarios/ieee33.toml`) or any radial
 //! MATPOWER case (`--matpower`, load-walk dynamics by default).
 
-use super::common::{emit, json_text, Failure};
+use super::common::{emit, json_text, record_err, Failure};
 use crate::feeder::{
     Dynamics, FeederError, ImportOptions, MeterClass, MeterSet, DEFAULT_METER_STD_PU,
 };
+use crate::record::{FeederSeries, Recorder, SchedulerTrace};
+use crate::scenario::Scenario;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -332,4 +334,34 @@ fn matpower_scenario(
         crate::feeder::summary_json(&imp.feeder, &imp.model, &file, "matpower", Some(&imp))
             .map_err(fail)?;
     Ok((text, summary))
+}
+
+/// The recording's Feeder tab, for a scenario that names its feeder
+/// (`[feeder] matpower = …`): the network, and each scheduler's example
+/// episode coloured onto it. Scenarios given as matrices have no network to
+/// draw, and a plan without a simulation no episode: both log nothing.
+pub(super) fn record_feeder(
+    r: &mut Recorder,
+    s: &Scenario,
+    traces: &[SchedulerTrace],
+) -> Result<(), Failure> {
+    let Some(info) = &s.feeder else {
+        return Ok(());
+    };
+    let series: Vec<FeederSeries<'_>> = traces
+        .iter()
+        .filter_map(|t| {
+            t.example.as_ref().map(|e| FeederSeries {
+                name: &t.name,
+                sequence: &t.sequence,
+                state: &e.state,
+                estimate: &e.estimate,
+            })
+        })
+        .collect();
+    if series.is_empty() {
+        return Ok(());
+    }
+    r.log_feeder(&info.recording_layout(), &series)
+        .map_err(record_err)
 }

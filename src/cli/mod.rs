@@ -246,12 +246,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             bar.finish_and_clear();
             let result = result?;
             if let Some(mut r) = recorder.take() {
-                r.log_scheduler(&experiment::trace_of(
-                    &problem,
-                    &result.planned,
-                    Some(&result.mc),
-                ))
-                .map_err(record_err)?;
+                let trace = experiment::trace_of(&problem, &result.planned, Some(&result.mc));
+                r.log_scheduler(&trace).map_err(record_err)?;
+                feeder::record_feeder(&mut r, &s, std::slice::from_ref(&trace))?;
                 if let Some(rt) = experiment::relax_trace_of(&result.planned) {
                     r.log_relaxation(&rt).map_err(record_err)?;
                 }
@@ -429,11 +426,14 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             // After Ctrl-C every row holds the same first runs (paired).
             let runs = rows.first().map_or(cfg.runs, |r| r.sim.mc.costs.len());
             if let Some(mut r) = recorder {
-                for row in &rows {
-                    let p = &row.sim.planned;
-                    r.log_scheduler(&experiment::trace_of(&problem, p, Some(&row.sim.mc)))
-                        .map_err(record_err)?;
+                let traces: Vec<_> = rows
+                    .iter()
+                    .map(|row| experiment::trace_of(&problem, &row.sim.planned, Some(&row.sim.mc)))
+                    .collect();
+                for t in &traces {
+                    r.log_scheduler(t).map_err(record_err)?;
                 }
+                feeder::record_feeder(&mut r, &s, &traces)?;
                 if let Some(rt) = rows
                     .iter()
                     .find_map(|row| experiment::relax_trace_of(&row.sim.planned))

@@ -62,12 +62,15 @@ pub struct FeederSeries<'a> {
 pub const ROW_SPACING: f32 = 1.7;
 
 /// Positions `[x, y]` of a rooted tree given by its parent array: `x` is the
-/// depth (hops from the root), `y` a row times [`ROW_SPACING`]. Every bus continues on
-/// its parent's row through its heaviest child (largest subtree, lowest index
-/// on ties), so the longest feeder runs as one straight trunk; every other
-/// child opens a new row below all rows of its parent's heavier subtrees.
-/// The subtrees hanging off a bus thus occupy disjoint bands of consecutive
-/// rows, and the L-shaped branches of [`branch_strips`] never cross.
+/// depth (hops from the root), `y` a row times [`ROW_SPACING`]. Every bus
+/// continues on its parent's row through its heaviest child (largest subtree,
+/// lowest index on ties), so the longest feeder runs as one straight trunk.
+/// Every other child starts a lateral, drawn as a block of rows hung below
+/// its parent's row at the first depth where it fits: rows are shared by
+/// laterals whose depth ranges leave a free bus between them, and the
+/// lateral's connector (down its parent's column) crosses nothing. Packing
+/// instead of one new row per lateral keeps a 141-bus feeder about as wide as
+/// it is deep, which a wide viewer pane can show at a readable size.
 pub fn tree_layout(parent: &[Option<usize>]) -> Result<Vec<[f32; 2]>, String> {
     let n = parent.len();
     let roots: Vec<usize> = (0..n).filter(|&b| parent[b].is_none()).collect();
@@ -100,6 +103,12 @@ pub fn tree_layout(parent: &[Option<usize>]) -> Result<Vec<[f32; 2]>, String> {
         ));
     }
     let mut size = vec![1usize; n];
+    let mut depth = vec![0usize; n];
+    for &b in &order {
+        if let Some(p) = parent[b] {
+            depth[b] = depth[p] + 1;
+        }
+    }
     for &b in order.iter().rev() {
         if let Some(p) = parent[b] {
             size[p] += size[b];
@@ -109,27 +118,124 @@ pub fn tree_layout(parent: &[Option<usize>]) -> Result<Vec<[f32; 2]>, String> {
         // Heaviest first; the sort is stable, so ties keep the lower index.
         c.sort_by(|a, b| size[*b].cmp(&size[*a]));
     }
+    let tree = Tree { children, depth };
+    let block = tree.block(roots[0]);
     let mut pos = vec![[0.0f32; 2]; n];
-    let mut depth = vec![0usize; n];
-    let mut next_row = 1usize;
-    // (bus, its row if fixed by its parent); a light child's row is only
-    // taken when it is popped, i.e. after its heavier siblings' subtrees.
-    let mut stack: Vec<(usize, Option<usize>)> = vec![(roots[0], Some(0))];
-    while let Some((b, row)) = stack.pop() {
-        let row = row.unwrap_or_else(|| {
-            next_row += 1;
-            next_row - 1
-        });
-        if let Some(p) = parent[b] {
-            depth[b] = depth[p] + 1;
-        }
-        pos[b] = [depth[b] as f32, ROW_SPACING * row as f32];
-        if let Some((&heavy, light)) = children[b].split_first() {
-            stack.extend(light.iter().rev().map(|&c| (c, None)));
-            stack.push((heavy, Some(row)));
-        }
+    for (b, row) in block.buses {
+        pos[b] = [tree.depth[b] as f32, ROW_SPACING * row as f32];
     }
     Ok(pos)
+}
+
+struct Tree {
+    /// Heaviest child first.
+    children: Vec<Vec<usize>>,
+    depth: Vec<usize>,
+}
+
+/// A subtree drawn on rows 0.. (its heavy path on row 0): what each row
+/// occupies, as closed depth intervals (buses, the horizontal foot of a
+/// lateral, and single columns where a connector passes) with the bus whose
+/// connector drew it, if any, and each bus's row.
+struct Block {
+    rows: Vec<Vec<Span>>,
+    buses: Vec<(usize, usize)>,
+}
+
+/// Depths `a..=z` of a row; the parent bus whose lateral's connector or
+/// foot it is (siblings share their parent's column, which is no crossing);
+/// the distance it keeps: 2 (a free bus) between buses, 1 (no overlap) from
+/// a connector passing through.
+#[derive(Clone, Copy)]
+struct Span {
+    a: usize,
+    z: usize,
+    from: Option<usize>,
+    gap: usize,
+}
+
+impl Tree {
+    /// The recursion descends one level per light edge, at most log2(n).
+    fn block(&self, head: usize) -> Block {
+        let mut path = vec![head];
+        while let Some(&h) = self.children[*path.last().expect("non-empty")].first() {
+            path.push(h);
+        }
+        let last = *path.last().expect("non-empty");
+        let mut block = Block {
+            rows: vec![vec![Span {
+                a: self.depth[head],
+                z: self.depth[last],
+                from: None,
+                gap: 2,
+            }]],
+            buses: path.iter().map(|&b| (b, 0)).collect(),
+        };
+        // Laterals nearest the path's far end first: a lateral only reaches
+        // right of its parent, so those placed earlier never lie on the
+        // column of a connector placed later further left.
+        for &b in path.iter().rev() {
+            let col = self.depth[b];
+            for &c in self.children[b].iter().skip(1) {
+                let mut sub = self.block(c);
+                // The foot of the L from the parent's column.
+                sub.rows[0][0].a = col;
+                sub.rows[0][0].from = Some(b);
+                // Below the block's last row nothing is in the way; above it,
+                // a connector can only meet its siblings' (laterals placed
+                // earlier start right of this column).
+                let row = (1..=block.rows.len())
+                    .find(|&r| block.fits(&sub, r, b, col))
+                    .expect("the row below the block's last one always fits");
+                for t in 1..row {
+                    block.row_mut(t).push(Span {
+                        a: col,
+                        z: col,
+                        from: Some(b),
+                        gap: 1,
+                    });
+                }
+                for (j, spans) in sub.rows.into_iter().enumerate() {
+                    block.row_mut(row + j).extend(spans);
+                }
+                block
+                    .buses
+                    .extend(sub.buses.into_iter().map(|(b, r)| (b, r + row)));
+            }
+        }
+        block
+    }
+}
+
+impl Block {
+    fn row_mut(&mut self, r: usize) -> &mut Vec<Span> {
+        if self.rows.len() <= r {
+            self.rows.resize_with(r + 1, Vec::new);
+        }
+        &mut self.rows[r]
+    }
+
+    /// Whether `sub`, a lateral of bus `parent` at depth `col`, can hang at
+    /// row `row`: its connector passes rows 1..row touching nothing but its
+    /// siblings', and on each of its rows a free bus separates it from what
+    /// is there already.
+    fn fits(&self, sub: &Block, row: usize, parent: usize, col: usize) -> bool {
+        let at = |r: usize| self.rows.get(r).map_or(&[][..], |v| &v[..]);
+        let connector_clear = (1..row).all(|t| {
+            at(t)
+                .iter()
+                .all(|s| col < s.a || s.z < col || s.from == Some(parent))
+        });
+        connector_clear
+            && sub.rows.iter().enumerate().all(|(j, spans)| {
+                spans.iter().all(|x| {
+                    at(row + j).iter().all(|s| {
+                        let gap = s.gap.min(x.gap);
+                        x.z + gap <= s.a || s.z + gap <= x.a
+                    })
+                })
+            })
+    }
 }
 
 /// One line strip per branch: straight along a row, L-shaped (down the
@@ -531,6 +637,20 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn short_laterals_share_a_row_and_long_ones_go_below() {
+        // Trunk 0..=9; one-bus laterals 10 at bus 1 and 11 at bus 5 fit side
+        // by side on row 1; the three-bus lateral 12-13-14 at bus 3 would
+        // reach bus 11's column, so it hangs below, on row 2.
+        let mut parent: Vec<Option<usize>> = (0..10usize).map(|b| b.checked_sub(1)).collect();
+        parent.extend([Some(1), Some(5), Some(3), Some(12), Some(13)]);
+        let pos = tree_layout(&parent).unwrap();
+        let row = |b: usize| (pos[b][1] / ROW_SPACING).round() as usize;
+        assert!((0..10).all(|b| row(b) == 0), "{pos:?}");
+        assert_eq!((row(10), row(11)), (1, 1), "{pos:?}");
+        assert_eq!([row(12), row(13), row(14)], [2, 2, 2], "{pos:?}");
     }
 
     #[test]

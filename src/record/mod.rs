@@ -821,11 +821,14 @@ impl Recorder {
             )?;
         }
         for (k, p) in trace.covariances.iter().enumerate() {
-            // Input is column-major; the tensor is row-major.
-            let row_major: Vec<f64> = (0..n * n).map(|r| p[(r % n) * n + r / n]).collect();
+            // Input is column-major; the tensor is row-major. f32 halves the
+            // recording's largest item (n² per slot: 30 of 46 MB at n = 140),
+            // and a colour map shows no more; the exact P_k(i,i) are the
+            // `var{i}` series and the JSON.
+            let row_major: Vec<f32> = (0..n * n).map(|r| p[(r % n) * n + r / n] as f32).collect();
             let data = rerun::TensorData::new(
                 vec![n as u64, n as u64],
-                rerun::TensorBuffer::F64(row_major.into()),
+                rerun::TensorBuffer::F32(row_major.into()),
             )
             .with_dim_names(["row", "col"]);
             self.rec().set_time_sequence(TIMELINE, (k + 1) as i64);
