@@ -10,6 +10,7 @@ use crate::problem::Problem;
 use crate::schedule::{self, Schedule, ScheduleError, SchedulerOptions};
 use crate::simulate::{self, McResult, SimConfig};
 use crate::stats::{self, Estimate};
+use crate::truth::{PfFailure, Plant, TruthKind};
 use std::time::Instant;
 
 /// A planned schedule with its exact covariance costs.
@@ -87,9 +88,24 @@ pub fn simulate(
     planned: Planned,
     cfg: &SimConfig,
 ) -> Result<Simulated, ScheduleError> {
+    simulate_on(&Plant::model(), problem, lqr, planned, cfg)
+}
+
+/// [`simulate`] on the linear truth of `plant` with its DER limits (the AC
+/// truth, if any, is [`compare_on`]'s: this is the model's world, which the
+/// exact `E[J]` describes when no limit binds).
+pub fn simulate_on(
+    plant: &Plant,
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    planned: Planned,
+    cfg: &SimConfig,
+) -> Result<Simulated, ScheduleError> {
     let t = Instant::now();
     let slots = &planned.schedule.slots;
-    let mc = if problem.has_loss() && problem.loss_planning() == LossPlanning::Realised {
+    let mc = if plant.limits.is_some() {
+        simulate::monte_carlo_on(problem, lqr, slots, cfg, &plant.linear_twin())?
+    } else if problem.has_loss() && problem.loss_planning() == LossPlanning::Realised {
         // The label names the strategy with its parameters ("sliding-d5").
         let planner =
             schedule::from_name(&planned.schedule.scheduler, &SchedulerOptions::default())?;
@@ -134,6 +150,61 @@ pub fn compare(
     baseline: &str,
     opts: &SchedulerOptions,
     cfg: &SimConfig,
+    progress: impl FnMut(&str),
+) -> Result<Vec<CompareRow>, ScheduleError> {
+    compare_rows_on(
+        &Plant::model(),
+        problem,
+        lqr,
+        names,
+        baseline,
+        opts,
+        cfg,
+        progress,
+    )
+}
+
+/// [`compare`] on a scenario's plant ([`Plant::of`]): the rows are the
+/// linear truth with the DER limits; with limits or an AC truth the
+/// [`TruthCompare`] gives, per schedule, the linear and the plant's cost,
+/// saturation, power-flow failures and whether the ranking holds.
+#[allow(clippy::too_many_arguments)]
+pub fn compare_on(
+    plant: &Plant,
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    names: &[String],
+    baseline: &str,
+    opts: &SchedulerOptions,
+    cfg: &SimConfig,
+    mut progress: impl FnMut(&str),
+) -> Result<(Vec<CompareRow>, Option<TruthCompare>), ScheduleError> {
+    let rows = compare_rows_on(
+        plant,
+        problem,
+        lqr,
+        names,
+        baseline,
+        opts,
+        cfg,
+        &mut progress,
+    )?;
+    if plant.limits.is_none() && plant.ac.is_none() {
+        return Ok((rows, None));
+    }
+    let truth = truth_compare(plant, problem, lqr, &rows, cfg, progress)?;
+    Ok((rows, Some(truth)))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn compare_rows_on(
+    plant: &Plant,
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    names: &[String],
+    baseline: &str,
+    opts: &SchedulerOptions,
+    cfg: &SimConfig,
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<CompareRow>, ScheduleError> {
     // The user's order, duplicates (by label) dropped, baseline prepended
@@ -155,7 +226,7 @@ pub fn compare(
     for name in &order {
         progress(name);
         let planned = plan(problem, name, opts)?;
-        sims.push(simulate(problem, lqr, planned, cfg)?);
+        sims.push(simulate_on(plant, problem, lqr, planned, cfg)?);
         if sims.last().is_some_and(|s| s.mc.interrupted) {
             break;
         }
@@ -338,4 +409,207 @@ pub fn figures_of(
             .unwrap_or(cfg.runs),
         seed: cfg.seed,
     }
+}
+
+/// One schedule under a plant: its cost on the linear truth and on the
+/// scenario's truth, both with the DER limits.
+#[derive(Clone, Debug)]
+pub struct TruthRow {
+    /// Scheduler label.
+    pub scheduler: String,
+    /// Exact `E[J]` of the linear model without limits (moment propagation).
+    pub expected_cost: Option<f64>,
+    /// Monte Carlo on the linear truth with the limits (the compare row's).
+    pub linear: Estimate,
+    /// Monte Carlo on the scenario's truth over its converged runs (the
+    /// linear one again for `truth = "linear"`).
+    pub truth: Estimate,
+    /// Paired gains over the baseline, percent: on the linear truth, and on
+    /// the scenario's truth over the runs every schedule solved.
+    pub linear_gain_vs_baseline: Estimate,
+    pub truth_gain_vs_baseline: Estimate,
+    /// (slot, DER) pairs clipped by the limits, on each truth.
+    pub linear_saturated: u64,
+    pub truth_saturated: u64,
+    /// Runs whose power flow failed (run, slot, mismatch), in run order.
+    pub failures: Vec<PfFailure>,
+    /// Runs simulated (fewer than asked only after Ctrl-C).
+    pub runs: usize,
+    /// Wall time of the truth's Monte Carlo (0 when it is the linear one).
+    pub truth_seconds: f64,
+    /// Run 0 on the scenario's truth, per slot `k = 0..K`: true and estimated
+    /// bus voltage magnitudes (p.u., state order), for the Feeder tab.
+    pub example_true_pu: Option<Vec<Vec<f64>>>,
+    pub example_estimated_pu: Option<Vec<Vec<f64>>>,
+}
+
+/// A comparison under a plant ([`compare_on`]).
+#[derive(Clone, Debug)]
+pub struct TruthCompare {
+    /// The scenario's truth.
+    pub kind: TruthKind,
+    pub runs: usize,
+    pub seed: u64,
+    /// `K` and the number of DERs `m` (saturation fractions are of
+    /// `runs·K·m` pairs).
+    pub horizon: usize,
+    pub ders: usize,
+    /// DER buses and limits `(q_min, q_max)` in MVAr.
+    pub der_buses: Vec<usize>,
+    pub limits_mvar: Vec<(f64, f64)>,
+    /// In the comparison's row order.
+    pub rows: Vec<TruthRow>,
+    /// Index of the baseline row.
+    pub baseline: usize,
+    /// Runs every schedule's power flow solved (the truth's paired sample).
+    pub paired_runs: usize,
+    /// Row indices from cheapest to dearest: by the linear-truth mean and by
+    /// the truth's mean over the paired runs.
+    pub ranking_linear: Vec<usize>,
+    pub ranking_truth: Vec<usize>,
+    /// The two rankings are the same order.
+    pub same_order: bool,
+    /// Every pair of rows the two truths order differently: `(a, b, both)`
+    /// where `a` is cheaper than `b` on the linear truth and dearer on the
+    /// scenario's, and `both` says whether both paired differences are
+    /// significant (95 % CIs excluding 0).
+    pub reversals: Vec<(usize, usize, bool)>,
+    /// No significant reversal: the ranking survives the truth (an order
+    /// swapped within the noise does not break it).
+    pub ranking_holds: bool,
+}
+
+impl TruthCompare {
+    /// Failed runs over all schedules.
+    pub fn failure_count(&self) -> usize {
+        self.rows.iter().map(|r| r.failures.len()).sum()
+    }
+}
+
+fn ranking(means: &[f64]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..means.len()).collect();
+    // Stable: ties keep the row order.
+    idx.sort_by(|&a, &b| means[a].total_cmp(&means[b]));
+    idx
+}
+
+/// Re-simulates `rows`' schedules on `plant`'s truth (the AC power flow) and
+/// puts both truths side by side; for a linear plant the rows are the truth.
+fn truth_compare(
+    plant: &Plant,
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    rows: &[CompareRow],
+    cfg: &SimConfig,
+    mut progress: impl FnMut(&str),
+) -> Result<TruthCompare, ScheduleError> {
+    let truth_cfg = SimConfig {
+        keep_example: true,
+        keep_bands: false,
+        ..cfg.clone()
+    };
+    let mut truth_mc: Vec<(McResult, f64)> = Vec::with_capacity(rows.len());
+    for row in rows {
+        if plant.ac.is_some() {
+            progress(&format!(
+                "{} on the AC truth",
+                row.sim.planned.schedule.scheduler
+            ));
+            let t = Instant::now();
+            let mc = simulate::monte_carlo_on(
+                problem,
+                lqr,
+                &row.sim.planned.schedule.slots,
+                &truth_cfg,
+                plant,
+            )?;
+            truth_mc.push((mc, t.elapsed().as_secs_f64()));
+        } else {
+            truth_mc.push((row.sim.mc.clone(), 0.0));
+        }
+    }
+    // Pair on the runs every row has and every row's power flow solved.
+    let runs = truth_mc
+        .iter()
+        .map(|(m, _)| m.costs.len())
+        .chain(rows.iter().map(|r| r.sim.mc.costs.len()))
+        .min()
+        .unwrap_or(0);
+    let ok: Vec<bool> = (0..runs)
+        .map(|r| truth_mc.iter().all(|(m, _)| m.costs[r].is_finite()))
+        .collect();
+    let paired = |costs: &[f64]| -> Vec<f64> {
+        costs[..runs]
+            .iter()
+            .zip(&ok)
+            .filter(|(_, ok)| **ok)
+            .map(|(c, _)| *c)
+            .collect()
+    };
+    let baseline = rows.iter().position(|r| r.is_baseline).unwrap_or(0);
+    let base_truth = paired(&truth_mc[baseline].0.costs);
+    let base_linear = &rows[baseline].sim.mc.costs[..runs];
+    let mut out_rows = Vec::with_capacity(rows.len());
+    let mut truth_means = Vec::with_capacity(rows.len());
+    for (row, (mc, secs)) in rows.iter().zip(&truth_mc) {
+        let mine = paired(&mc.costs);
+        truth_means.push(stats::mean_ci(&mine).mean);
+        let to_pu = |xs: &Vec<Vec<f64>>| -> Vec<Vec<f64>> {
+            xs.iter().map(|x| plant.magnitudes(x)).collect()
+        };
+        let example = mc.example.as_ref().filter(|_| !plant.v_op.is_empty());
+        out_rows.push(TruthRow {
+            scheduler: row.sim.planned.schedule.scheduler.clone(),
+            expected_cost: row.sim.expected_cost,
+            linear: stats::mean_ci(&row.sim.mc.costs[..runs]),
+            truth: mc.mean,
+            linear_gain_vs_baseline: stats::paired_gain_pct(&row.sim.mc.costs[..runs], base_linear),
+            truth_gain_vs_baseline: stats::paired_gain_pct(&mine, &base_truth),
+            linear_saturated: row.sim.mc.saturated,
+            truth_saturated: mc.saturated,
+            failures: mc.failures.clone(),
+            runs,
+            truth_seconds: *secs,
+            example_true_pu: example.map(|e| to_pu(&e.state)),
+            example_estimated_pu: example.map(|e| to_pu(&e.estimate)),
+        });
+    }
+    let linear_means: Vec<f64> = out_rows.iter().map(|r| r.linear.mean).collect();
+    let ranking_linear = ranking(&linear_means);
+    let ranking_truth = ranking(&truth_means);
+    let pos = |order: &[usize], i: usize| order.iter().position(|&r| r == i).unwrap_or(i);
+    let diff = |a: &[f64], b: &[f64]| {
+        let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+        stats::mean_ci(&d)
+    };
+    let significant = |e: Estimate| e.lo > 0.0 || e.hi < 0.0;
+    let mut reversals = Vec::new();
+    for a in 0..rows.len() {
+        for b in 0..rows.len() {
+            let cheaper_linear = pos(&ranking_linear, a) < pos(&ranking_linear, b);
+            let dearer_truth = pos(&ranking_truth, a) > pos(&ranking_truth, b);
+            if cheaper_linear && dearer_truth {
+                let lin = diff(&rows[a].sim.mc.costs[..runs], &rows[b].sim.mc.costs[..runs]);
+                let tru = diff(&paired(&truth_mc[a].0.costs), &paired(&truth_mc[b].0.costs));
+                reversals.push((a, b, significant(lin) && significant(tru)));
+            }
+        }
+    }
+    Ok(TruthCompare {
+        kind: plant.kind,
+        runs,
+        seed: cfg.seed,
+        horizon: problem.horizon(),
+        ders: problem.model.m(),
+        der_buses: plant.der_buses.clone(),
+        limits_mvar: plant.limits_mvar.clone(),
+        rows: out_rows,
+        baseline,
+        paired_runs: ok.iter().filter(|o| **o).count(),
+        same_order: ranking_linear == ranking_truth,
+        ranking_holds: !reversals.iter().any(|r| r.2),
+        reversals,
+        ranking_linear,
+        ranking_truth,
+    })
 }

@@ -30,3 +30,4 @@ pub mod simulate;
 pub mod stats;
 pub mod study;
 pub mod sweep;
+pub mod truth;

@@ -86,6 +86,16 @@ struct RawFeeder {
     load_step: Option<f64>,
     deviation_weight: Option<f64>,
     der_cost: Option<f64>,
+    /// DER reactive capability, MVAr each way: one number or one per DER.
+    q_max_mvar: Option<RawNumbers>,
+}
+
+/// One number, or a list of them.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RawNumbers {
+    One(f64),
+    Many(Vec<f64>),
 }
 
 /// One `[[feeder.meters]]` class: meters sharing a noise level.
@@ -191,6 +201,8 @@ struct RawSimulation {
     runs: i64,
     #[serde(default = "default_one")]
     seed: i64,
+    /// What the closed loop's plant is: `"linear"` (the model) or `"ac"`.
+    truth: Option<String>,
 }
 
 impl Default for RawSimulation {
@@ -198,6 +210,7 @@ impl Default for RawSimulation {
         RawSimulation {
             runs: default_runs(),
             seed: 1,
+            truth: None,
         }
     }
 }
@@ -266,6 +279,9 @@ pub struct Scenario {
     /// The feeder a `[feeder]` section named: its tree, loads and
     /// impedances (for an AC power flow), bus numbers, DER and meter buses.
     pub feeder: Option<crate::feeder::FeederInfo>,
+    /// `[simulation] truth`: what the closed loop's plant is
+    /// (`crate::truth::Plant::of` builds it).
+    pub truth: crate::truth::TruthKind,
 }
 
 impl Scenario {
@@ -541,6 +557,34 @@ fn validate(
     if raw.name.trim().is_empty() {
         return Err(err("name", "must not be empty".into()));
     }
+    let truth = match sim.truth.as_deref() {
+        None => crate::truth::TruthKind::Linear,
+        Some(word) => crate::truth::TruthKind::parse(word).ok_or_else(|| {
+            err(
+                "simulation.truth",
+                format!("must be \"linear\" or \"ac\" (\"{word}\")"),
+            )
+        })?,
+    };
+    if truth == crate::truth::TruthKind::Ac {
+        match &feeder {
+            None => {
+                return Err(err(
+                    "simulation.truth",
+                    "\"ac\" needs a [feeder] section (the AC power flow runs on its network)"
+                        .into(),
+                ))
+            }
+            Some(info) if !matches!(info.spec.dynamics, crate::feeder::Dynamics::LoadWalk { .. }) => {
+                return Err(err(
+                    "simulation.truth",
+                    "\"ac\" needs dynamics = \"load-walk\" (the stylised A has no physical load model to put through the AC power flow)"
+                        .into(),
+                ))
+            }
+            Some(_) => {}
+        }
+    }
 
     let loss_planning = match sch.loss_planning.as_str() {
         "expected" => LossPlanning::Expected,
@@ -561,6 +605,20 @@ fn validate(
         sch.slots_per_step as usize,
         loss_planning,
     )?;
+    if truth == crate::truth::TruthKind::Ac {
+        if timeline.loss.is_some() {
+            return Err(err(
+                "simulation.truth",
+                "\"ac\" cannot be combined with packet_loss events yet (the lossy filter runs on the linear truth only)".into(),
+            ));
+        }
+        if timeline.regimes.iter().any(|r| r.q != q) {
+            return Err(err(
+                "simulation.truth",
+                "\"ac\" cannot follow an event that changes Q (the AC truth draws its process noise as the load walk of [feeder]); change R only, or use truth = \"linear\"".into(),
+            ));
+        }
+    }
     if timeline.loss.is_some() && objective == ObjectiveSpec::Lqg {
         return Err(err(
             "schedule.objective",
@@ -597,6 +655,7 @@ fn validate(
         seed: sim.seed as u64,
         timeline,
         feeder,
+        truth,
     })
 }
 
@@ -896,7 +955,15 @@ fn feeder_model(
         debug_assert!((s.r[(0, 0)] - (s.noise_std_pu * unit).powi(2)).abs() <= 1e-12);
         sensors.push(sensor);
     }
-    let (info, m) = fd::FeederInfo::from_imported(imp, path);
+    let (mut info, m) = fd::FeederInfo::from_imported(imp, path);
+    if let Some(q) = &f.q_max_mvar {
+        let per_der = match q {
+            RawNumbers::One(v) => vec![*v; info.spec.der_buses.len()],
+            RawNumbers::Many(v) => v.clone(),
+        };
+        info.set_q_max(&per_der)
+            .map_err(|m| err("feeder.q_max_mvar", m))?;
+    }
     Ok((
         (m.a, m.b, m.q, m.x0, m.x0_hat, m.p0, m.d, m.e, sensors),
         Some(info),

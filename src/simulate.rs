@@ -29,11 +29,14 @@
 //! per-run filter); arrivals come from a second ChaCha8 stream per run, so
 //! the noise of a run is the same whatever the loss probabilities.
 
+use crate::feeder::PfReport;
 use crate::kalman::CovWorkspace;
 use crate::lqr::FiniteLqr;
 use crate::problem::{Problem, Selection};
 use crate::schedule::{Online, ScheduleError, Scheduler};
 use crate::stats;
+use crate::truth::linear::{affine, diagonal_of, dot, LinearPlant};
+use crate::truth::{DerLimits, LinearTruth, PfFailure, Plant, Truth};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -153,6 +156,12 @@ pub struct McResult {
     /// number of chunks), exactly those an uninterrupted Monte Carlo with
     /// that many runs would give.
     pub interrupted: bool,
+    /// (slot, DER) pairs whose command the DER limits clipped, over all runs
+    /// (0 without limits, [`monte_carlo_on`]).
+    pub saturated: u64,
+    /// Runs whose plant could not be solved, in run order (never with the
+    /// linear truth); their `costs` entry is NaN and `mean` leaves them out.
+    pub failures: Vec<PfFailure>,
 }
 
 /// Runs per chunk between two looks at Ctrl-C ([`crate::interrupt`]): large
@@ -271,8 +280,74 @@ fn planned_runs(
         problem,
         cfg,
         || cl.workspace(),
-        |ws, r| cl.cost(ws, cfg.seed, r as u64),
-        |ws, r| cl.episode(ws, cfg.seed, r as u64),
+        |ws, r| RunOutcome::of_cost(cl.cost(ws, cfg.seed, r as u64)),
+        |ws, r| {
+            let e = cl.episode(ws, cfg.seed, r as u64);
+            let cost = e.cumulative_cost.last().copied().unwrap_or(0.0);
+            (e, RunOutcome::of_cost(cost))
+        },
+    )
+}
+
+/// Simulates `cfg.runs` closed-loop episodes of one schedule on `plant`
+/// (its truth and DER limits; [`Plant::model`] gives [`monte_carlo`]'s
+/// numbers). Runs whose power flow fails are listed in
+/// [`McResult::failures`], their cost NaN, and left out of
+/// [`McResult::mean`]; bands are not computed (`keep_bands` is ignored: a
+/// failed run has no full trajectory). Packet loss is refused with a
+/// plant that has limits or an AC truth (the lossy filter runs the model's
+/// own plant only).
+pub fn monte_carlo_on(
+    problem: &Problem,
+    lqr: &FiniteLqr,
+    slots: &[Selection],
+    cfg: &SimConfig,
+    plant: &Plant,
+) -> Result<McResult, ScheduleError> {
+    if plant.limits.is_none() && plant.ac.is_none() {
+        return Ok(monte_carlo(problem, lqr, slots, cfg));
+    }
+    if problem.has_loss() {
+        return Err(ScheduleError::Failed(
+            "DER limits and the AC truth are simulated with every report arriving only; this \
+             scenario has packet_loss events"
+                .into(),
+        ));
+    }
+    let cfg = SimConfig {
+        keep_bands: false,
+        ..cfg.clone()
+    };
+    let plan = FilterPlan::new(problem, slots);
+    let cl = ClosedLoop::new(problem, lqr, &plan);
+    let unlimited;
+    let limits = match &plant.limits {
+        Some(l) => l,
+        None => {
+            // An AC truth without limits still needs the set-points.
+            unlimited = DerLimits::unlimited(problem.model.m(), 1.0);
+            &unlimited
+        }
+    };
+    Ok(match &plant.ac {
+        Some(ac) => runs_on(problem, &cfg, &cl, ac, limits),
+        None => runs_on(problem, &cfg, &cl, &cl.linear, limits),
+    })
+}
+
+fn runs_on<T: Truth>(
+    problem: &Problem,
+    cfg: &SimConfig,
+    cl: &ClosedLoop,
+    truth: &T,
+    limits: &DerLimits,
+) -> McResult {
+    traced_runs(
+        problem,
+        cfg,
+        || (cl.workspace(), truth.plant()),
+        |(ws, plant), r| cl.outcome(truth, limits, plant, ws, cfg.seed, r as u64),
+        |(ws, plant), r| cl.episode_on(truth, limits, plant, ws, cfg.seed, r as u64),
     )
 }
 
@@ -295,8 +370,11 @@ fn lossy_runs(
         problem,
         cfg,
         || (),
-        |_, r| run(r, false).0,
-        |_, r| run(r, true).1.expect("kept when asked"),
+        |_, r| RunOutcome::of_cost(run(r, false).0),
+        |_, r| {
+            let (cost, e) = run(r, true);
+            (e.expect("kept when asked"), RunOutcome::of_cost(cost))
+        },
     )
 }
 
@@ -304,13 +382,14 @@ fn lossy_runs(
 /// parallel, chunk by chunk (Ctrl-C), costs in run order. The first runs that
 /// the example and the bands need are simulated with their trajectories, in
 /// blocks small enough for [`BAND_BYTES`], and folded into the bands in run
-/// order; the rest only through `cost`.
+/// order; the rest only through `cost`. A failed run (only a plant's) keeps
+/// no example and enters no band.
 fn traced_runs<W>(
     problem: &Problem,
     cfg: &SimConfig,
     init: impl Fn() -> W + Sync + Send,
-    cost: impl Fn(&mut W, usize) -> f64 + Sync + Send,
-    episode: impl Fn(&mut W, usize) -> Episode + Sync + Send,
+    cost: impl Fn(&mut W, usize) -> RunOutcome + Sync + Send,
+    episode: impl Fn(&mut W, usize) -> (Episode, RunOutcome) + Sync + Send,
 ) -> McResult {
     let (horizon, n) = (problem.horizon(), problem.n());
     let band_runs = if cfg.keep_bands {
@@ -323,17 +402,25 @@ fn traced_runs<W>(
     let block = (BAND_BYTES / episode_bytes).clamp(1, CHUNK);
     let mut bands = BandAccumulator::new(horizon, n, band_runs);
     let mut example = None;
+    // Only the costs are kept per run (8 bytes); a chunk's outcomes are
+    // folded into the saturation count and the (rare) failures.
+    let mut saturated = 0u64;
+    let mut failures = Vec::new();
     let (costs, interrupted) = chunked(cfg.runs, |runs| {
+        let first = runs.start;
         let mut out = Vec::with_capacity(runs.len());
         let mut start = runs.start;
         while start < traced.min(runs.end) {
             let end = (start + block).min(traced).min(runs.end);
-            let eps: Vec<Episode> = (start..end)
+            let eps: Vec<(Episode, RunOutcome)> = (start..end)
                 .into_par_iter()
                 .map_init(&init, |ws, r| episode(ws, r))
                 .collect();
-            for (r, e) in (start..end).zip(eps) {
-                out.push(e.cumulative_cost.last().copied().unwrap_or(0.0));
+            for (r, (e, o)) in (start..end).zip(eps) {
+                out.push(o);
+                if o.failure.is_some() {
+                    continue;
+                }
                 if r < band_runs {
                     bands.push(&e);
                 }
@@ -348,10 +435,32 @@ fn traced_runs<W>(
                 .into_par_iter()
                 .map_init(&init, |ws, r| cost(ws, r)),
         );
-        out
+        let mut chunk_costs = Vec::with_capacity(out.len());
+        for (i, o) in out.iter().enumerate() {
+            saturated += u64::from(o.saturated);
+            if let Some((slot, report)) = o.failure {
+                failures.push(PfFailure {
+                    run: first + i,
+                    slot,
+                    report,
+                });
+            }
+            chunk_costs.push(o.cost);
+        }
+        chunk_costs
     });
+    // A copy of the costs only when some runs failed (memory stays 8 bytes
+    // a run otherwise).
+    let mean = if failures.is_empty() {
+        stats::mean_ci(&costs)
+    } else {
+        let finite: Vec<f64> = costs.iter().copied().filter(|c| c.is_finite()).collect();
+        stats::mean_ci(&finite)
+    };
     McResult {
-        mean: stats::mean_ci(&costs),
+        mean,
+        saturated,
+        failures,
         costs,
         example,
         bands: cfg.keep_bands.then(|| bands.finish()),
@@ -461,22 +570,24 @@ impl BandAccumulator {
 /// The closed loop of one schedule, flattened for the episode kernel: every
 /// matrix the per-slot loop reads as a contiguous slice in the order it is
 /// read, and the schedule's precomputed filter gains, shared by all episodes.
+/// The plant is a [`Truth`]: [`ClosedLoop::cost`] and [`ClosedLoop::episode`]
+/// run the model's own ([`LinearTruth`]), [`ClosedLoop::outcome`] any.
 #[derive(Clone, Debug)]
 pub struct ClosedLoop {
     n: usize,
     m: usize,
     horizon: usize,
-    /// `A`, `B`, `Q^{1/2}` row-major (the loops run over a row); one
-    /// `Q^{1/2}` per noise regime, `q_offset[k]` is slot `k`'s.
+    /// The filter's `A` (row-major, or its diagonal when it has nothing
+    /// off it) and `B` row-major.
     a: Vec<f64>,
+    a_diag: Option<Vec<f64>>,
     b: Vec<f64>,
-    q_half: Vec<f64>,
-    q_offset: Vec<usize>,
-    /// Load steps: slot indices (sorted) and their `δ`, `n` each.
-    load_slot: Vec<usize>,
-    load_delta: Vec<f64>,
-    /// `D`, `E` column-major (as [`quad`] reads them).
+    /// The model as the plant.
+    linear: LinearTruth,
+    /// `D`, `E` column-major (as [`quad`] reads them), and `D`'s diagonal
+    /// when it is diagonal (same sum, `n` terms instead of `n²`).
     d: Vec<f64>,
+    d_diag: Option<Vec<f64>>,
     e: Vec<f64>,
     /// `L_k` row-major, `k = 0..K−1`, `m·n` each.
     l: Vec<f64>,
@@ -488,7 +599,6 @@ pub struct ClosedLoop {
     upd_gain: Vec<f64>,
     upd_noise: Vec<usize>,
     total_rows: usize,
-    x0: Vec<f64>,
     x0_hat: Vec<f64>,
 }
 
@@ -499,9 +609,33 @@ pub struct EpisodeWorkspace {
     x: Vec<f64>,
     xh: Vec<f64>,
     u: Vec<f64>,
-    z: Vec<f64>,
+    /// DER set-points (with limits only).
+    c: Vec<f64>,
     v: Vec<f64>,
     tmp: Vec<f64>,
+    linear: LinearPlant,
+}
+
+/// What one run of a plant gave.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunOutcome {
+    /// `J`; NaN when the plant failed.
+    pub cost: f64,
+    /// (slot, DER) pairs whose command was clipped.
+    pub saturated: u32,
+    /// The plant could not be solved: the slot (`1..=K`, 0 for `Δx_0`) and
+    /// what the power flow reported. The run stops there.
+    pub failure: Option<(usize, PfReport)>,
+}
+
+impl RunOutcome {
+    fn of_cost(cost: f64) -> RunOutcome {
+        RunOutcome {
+            cost,
+            saturated: 0,
+            failure: None,
+        }
+    }
 }
 
 fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
@@ -536,16 +670,11 @@ impl ClosedLoop {
             m,
             horizon,
             a: row_major(&model.a),
+            a_diag: diagonal_of(&model.a),
             b: row_major(&model.b),
-            q_half: noise.q_half.iter().flat_map(row_major).collect(),
-            q_offset: (0..horizon).map(|k| problem.regime_at(k) * n * n).collect(),
-            load_slot: problem.load_steps().iter().map(|l| l.slot).collect(),
-            load_delta: problem
-                .load_steps()
-                .iter()
-                .flat_map(|l| l.delta.iter().copied())
-                .collect(),
+            linear: LinearTruth::new(problem),
             d: model.d.as_slice().to_vec(),
+            d_diag: diagonal_of(&model.d),
             e: model.e.as_slice().to_vec(),
             l: lqr.l.iter().take(horizon).flat_map(row_major).collect(),
             upd_start,
@@ -553,7 +682,6 @@ impl ClosedLoop {
             upd_gain,
             upd_noise,
             total_rows: noise.total_rows,
-            x0: model.x0.as_slice().to_vec(),
             x0_hat: model.x0_hat.as_slice().to_vec(),
         }
     }
@@ -564,49 +692,106 @@ impl ClosedLoop {
             x: vec![0.0; self.n],
             xh: vec![0.0; self.n],
             u: vec![0.0; self.m],
-            z: vec![0.0; self.n],
+            c: vec![0.0; self.m],
             v: vec![0.0; self.total_rows],
             tmp: vec![0.0; self.n],
+            linear: self.linear.plant(),
         }
     }
 
-    /// Cost `J` of run `run`; allocates nothing.
+    /// Cost `J` of run `run` on the model's own plant; allocates nothing.
     pub fn cost(&self, ws: &mut EpisodeWorkspace, seed: u64, run: u64) -> f64 {
-        self.dispatch(ws, seed, run, |_, _| {})
+        let mut plant = std::mem::take(&mut ws.linear);
+        let out = self.dispatch(&self.linear, None, &mut plant, ws, seed, run, |_, _| {});
+        ws.linear = plant;
+        out.cost
     }
 
     /// Run `run` with its whole trajectory (same numbers as [`ClosedLoop::cost`]).
     pub fn episode(&self, ws: &mut EpisodeWorkspace, seed: u64, run: u64) -> Episode {
-        let mut ep = Episode {
-            state: vec![self.x0.clone()],
-            estimate: vec![self.x0_hat.clone()],
-            ..Episode::default()
-        };
-        self.dispatch(ws, seed, run, |ws, cost| {
-            ep.state.push(ws.x.clone());
-            ep.estimate.push(ws.xh.clone());
-            ep.control.push(ws.u.clone());
-            ep.cumulative_cost.push(cost);
-        });
+        let mut plant = std::mem::take(&mut ws.linear);
+        let (ep, _) = self.traced(&self.linear, None, &mut plant, ws, seed, run);
+        ws.linear = plant;
         ep
+    }
+
+    /// Run `run` on `truth` with the DER `limits` (which also say how the
+    /// set-points follow the inputs, so a truth that reads them sees them;
+    /// [`DerLimits::unlimited`] for none): its cost, saturation count and
+    /// failure, if any.
+    pub fn outcome<T: Truth>(
+        &self,
+        truth: &T,
+        limits: &DerLimits,
+        plant: &mut T::Plant,
+        ws: &mut EpisodeWorkspace,
+        seed: u64,
+        run: u64,
+    ) -> RunOutcome {
+        self.dispatch(truth, Some(limits), plant, ws, seed, run, |_, _| {})
+    }
+
+    /// [`ClosedLoop::outcome`] with the trajectory (up to a failure).
+    pub fn episode_on<T: Truth>(
+        &self,
+        truth: &T,
+        limits: &DerLimits,
+        plant: &mut T::Plant,
+        ws: &mut EpisodeWorkspace,
+        seed: u64,
+        run: u64,
+    ) -> (Episode, RunOutcome) {
+        self.traced(truth, Some(limits), plant, ws, seed, run)
+    }
+
+    fn traced<T: Truth>(
+        &self,
+        truth: &T,
+        limits: Option<&DerLimits>,
+        plant: &mut T::Plant,
+        ws: &mut EpisodeWorkspace,
+        seed: u64,
+        run: u64,
+    ) -> (Episode, RunOutcome) {
+        let mut ep = Episode::default();
+        let out = self.dispatch(truth, limits, plant, ws, seed, run, |ws, cost| {
+            match cost {
+                // The initial state, before the first slot.
+                None => {
+                    ep.state.push(ws.x.clone());
+                    ep.estimate.push(ws.xh.clone());
+                }
+                Some(cost) => {
+                    ep.state.push(ws.x.clone());
+                    ep.estimate.push(ws.xh.clone());
+                    ep.control.push(ws.u.clone());
+                    ep.cumulative_cost.push(cost);
+                }
+            }
+        });
+        (ep, out)
     }
 
     /// Picks a kernel with the dimensions fixed at compile time for small
     /// systems (the loops then unroll and lose their bounds checks); the
     /// arithmetic, and so every result, is the same in all of them.
-    fn dispatch<O: FnMut(&EpisodeWorkspace, f64)>(
+    #[allow(clippy::too_many_arguments)]
+    fn dispatch<T: Truth, O: FnMut(&EpisodeWorkspace, Option<f64>)>(
         &self,
+        truth: &T,
+        limits: Option<&DerLimits>,
+        plant: &mut T::Plant,
         ws: &mut EpisodeWorkspace,
         seed: u64,
         run: u64,
         observe: O,
-    ) -> f64 {
+    ) -> RunOutcome {
         macro_rules! fixed {
             ($($n:literal),*) => {
                 match (self.n, self.m) {
-                    $(($n, $n) => self.run::<$n, $n, O>(ws, seed, run, observe),)*
-                    $(($n, _) => self.run::<$n, 0, O>(ws, seed, run, observe),)*
-                    _ => self.run::<0, 0, O>(ws, seed, run, observe),
+                    $(($n, $n) => self.run::<$n, $n, T, O>(truth, limits, plant, ws, seed, run, observe),)*
+                    $(($n, _) => self.run::<$n, 0, T, O>(truth, limits, plant, ws, seed, run, observe),)*
+                    _ => self.run::<0, 0, T, O>(truth, limits, plant, ws, seed, run, observe),
                 }
             };
         }
@@ -614,68 +799,81 @@ impl ClosedLoop {
     }
 
     /// The episode loop; `N`, `M` are the state and input dimensions, or 0
-    /// for "read them at run time". `observe` sees the state after each slot.
+    /// for "read them at run time". `observe` sees the initial state (with
+    /// `None`), then the state after each slot with the running cost.
     #[inline(always)]
-    fn run<const N: usize, const M: usize, O: FnMut(&EpisodeWorkspace, f64)>(
+    #[allow(clippy::too_many_arguments)]
+    fn run<const N: usize, const M: usize, T: Truth, O: FnMut(&EpisodeWorkspace, Option<f64>)>(
         &self,
+        truth: &T,
+        limits: Option<&DerLimits>,
+        plant: &mut T::Plant,
         ws: &mut EpisodeWorkspace,
         seed: u64,
         run: u64,
         mut observe: O,
-    ) -> f64 {
+    ) -> RunOutcome {
         let n = if N == 0 { self.n } else { N };
         let m = if M == 0 { self.m } else { M };
         debug_assert!(n == self.n && m == self.m);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(run);
-        ws.x.copy_from_slice(&self.x0);
         ws.xh.copy_from_slice(&self.x0_hat);
+        ws.c.fill(0.0);
+        let mut out = RunOutcome::of_cost(0.0);
+        if let Err(report) = truth.start(plant, &mut ws.x[..n]) {
+            out.cost = f64::NAN;
+            out.failure = Some((0, report));
+            return out;
+        }
+        observe(ws, None);
         let mut cost = 0.0;
-        let mut next_load = 0;
         for k in 0..self.horizon {
             let EpisodeWorkspace {
                 x,
                 xh,
                 u,
-                z,
+                c,
                 v,
                 tmp,
+                ..
             } = &mut *ws;
-            let (x, xh, u, z, tmp) = (
+            let (x, xh, u, c, tmp) = (
                 &mut x[..n],
                 &mut xh[..n],
                 &mut u[..m],
-                &mut z[..n],
+                &mut c[..m],
                 &mut tmp[..n],
             );
-            // u_k = −L_k x̂_k (Eq. ctrlInput), cost uᵀEu.
+            // u_k = −L_k x̂_k (Eq. ctrlInput), clipped to the DERs'
+            // capability; the cost uᵀEu is of the input applied.
             let l = &self.l[k * m * n..(k + 1) * m * n];
             for (j, uj) in u.iter_mut().enumerate() {
                 *uj = -dot(&l[j * n..(j + 1) * n], xh);
             }
+            if let Some(lim) = limits {
+                out.saturated += lim.apply(u, c);
+            }
             cost += quad(&self.e[..m * m], u);
-            // Common random numbers: always the same draws in the same order.
-            for zi in z.iter_mut() {
-                *zi = rng.sample(StandardNormal);
+            // Common random numbers: the truth draws its process noise,
+            // then a measurement noise for every sensor, always in the same
+            // order.
+            if let Err(report) = truth.advance(plant, &mut rng, k, u, c, x) {
+                out.cost = f64::NAN;
+                out.failure = Some((k + 1, report));
+                return out;
             }
             for vi in v.iter_mut() {
                 *vi = rng.sample(StandardNormal);
             }
-            // Δx_{k+1} = A Δx_k + B u_k + Q_k^{1/2} z (+ a load step the
-            // centre is not told about).
-            affine(&self.a[..n * n], &self.b[..n * m], x, u, tmp);
-            let q_half = &self.q_half[self.q_offset[k]..self.q_offset[k] + n * n];
-            for i in 0..n {
-                x[i] = tmp[i] + dot(&q_half[i * n..(i + 1) * n], z);
-            }
-            while next_load < self.load_slot.len() && self.load_slot[next_load] == k {
-                let delta = &self.load_delta[next_load * n..(next_load + 1) * n];
-                for (xi, di) in x.iter_mut().zip(delta) {
-                    *xi += di;
-                }
-                next_load += 1;
-            }
-            affine(&self.a[..n * n], &self.b[..n * m], xh, u, tmp);
+            affine(
+                &self.a[..n * n],
+                self.a_diag.as_deref(),
+                &self.b[..n * m],
+                xh,
+                u,
+                tmp,
+            );
             xh.copy_from_slice(tmp);
             // Whitened measurements ỹ = H̃ x + ṽ, processed row by row with the
             // precomputed gains (Eq. measUpdate).
@@ -688,10 +886,14 @@ impl ClosedLoop {
                     *xi += gi * innov;
                 }
             }
-            cost += quad(&self.d[..n * n], x);
-            observe(ws, cost);
+            cost += match &self.d_diag {
+                Some(d) => quad_diag(&d[..n], x),
+                None => quad(&self.d[..n * n], x),
+            };
+            observe(ws, Some(cost));
         }
-        cost
+        out.cost = cost;
+        out
     }
 }
 
@@ -748,7 +950,7 @@ fn lossy_episode(
         for vi in v.iter_mut() {
             *vi = rng.sample(StandardNormal);
         }
-        affine(&a, &b, &x, &u, &mut tmp);
+        affine(&a, None, &b, &x, &u, &mut tmp);
         let qh = &q_half[problem.regime_at(k)];
         for i in 0..n {
             x[i] = tmp[i] + dot(&qh[i * n..(i + 1) * n], &z);
@@ -758,7 +960,7 @@ fn lossy_episode(
                 *xi += di;
             }
         }
-        affine(&a, &b, &xh, &u, &mut tmp);
+        affine(&a, None, &b, &xh, &u, &mut tmp);
         xh.copy_from_slice(&tmp);
         // Arrivals of every sensor, reporting or not (paired across schedules).
         for (i, li) in lost.iter_mut().enumerate() {
@@ -805,28 +1007,6 @@ fn lossy_episode(
     (cost, ep)
 }
 
-/// `out = A x + B u` with `A`, `B` row-major (Eq. processUpdate); the same
-/// summation order as [`crate::kalman::predict_mean`].
-#[inline(always)]
-fn affine(a: &[f64], b: &[f64], x: &[f64], u: &[f64], out: &mut [f64]) {
-    let (n, m) = (x.len(), u.len());
-    for (i, o) in out.iter_mut().enumerate() {
-        let mut v = 0.0;
-        for j in 0..n {
-            v += a[i * n + j] * x[j];
-        }
-        for j in 0..m {
-            v += b[i * m + j] * u[j];
-        }
-        *o = v;
-    }
-}
-
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 /// `xᵀ W x`, `W` column-major.
 #[inline(always)]
 fn quad(w: &[f64], x: &[f64]) -> f64 {
@@ -838,6 +1018,17 @@ fn quad(w: &[f64], x: &[f64]) -> f64 {
             col += w[c * n + r] * x[r];
         }
         s += col * x[c];
+    }
+    s
+}
+
+/// `xᵀ W x` for a diagonal `W` given by its diagonal: the terms [`quad`]
+/// adds, without its exact zeros.
+#[inline(always)]
+fn quad_diag(w: &[f64], x: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for (wi, xi) in w.iter().zip(x) {
+        s += (wi * xi) * xi;
     }
     s
 }

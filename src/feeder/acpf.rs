@@ -151,6 +151,13 @@ impl AcPowerFlow {
         &self.v
     }
 
+    /// Sets the iterate the next solve starts from (a warm start kept from
+    /// an earlier solve); `v` must be `n_buses` long (a caller's bug
+    /// otherwise, and it panics).
+    pub fn set_voltages(&mut self, v: &[C]) {
+        self.v.copy_from_slice(v);
+    }
+
     /// Writes `|V_k|` into `out` (length `n_buses`).
     pub fn magnitudes_into(&self, out: &mut [f64]) {
         for (o, v) in out.iter_mut().zip(&self.v) {

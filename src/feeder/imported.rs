@@ -20,6 +20,14 @@ use super::{read_case, FeederError, Result};
 pub const DEFAULT_DER_COUNT: usize = 6;
 /// Default relative per-slot step of every bus load in the load walk.
 pub const DEFAULT_WALK_STEP: f64 = 0.02;
+/// Default reactive capability of a DER not on a generator bus, MVAr each
+/// way (`[feeder] q_max_mvar` overrides it): a 1 MVA inverter, the size of
+/// the largest loads it sits at on case33bw and case69 and above the 0.5–0.75
+/// MVA loads of case141's DER buses. With it the shipped scenarios' closed
+/// loops clip 0 % (case33bw), 0.5 % (case69) and 17 % (case141) of the
+/// (slot, DER) commands (`papers/ac-truth.md`). See
+/// [`FeederInfo::der_q_limits_mvar`].
+pub const DEFAULT_Q_MAX_MVAR: f64 = 1.0;
 /// Default noise of a meter named without its own (an AMI-grade meter,
 /// 0.5 % of nominal).
 pub const DEFAULT_METER_STD_PU: f64 = 0.005;
@@ -179,22 +187,84 @@ pub struct FeederInfo {
     pub notes: ImportNotes,
     /// The model's choices, DER and meter buses resolved.
     pub spec: ModelSpec,
+    /// Reactive capability `(q_min, q_max)` of every DER, MVAr of injection,
+    /// in input order: the generator's `QMIN`/`QMAX` when the DER sits on a
+    /// bus with an in-service generator, else `±q_max_mvar` (the scenario's
+    /// option, default ±[`DEFAULT_Q_MAX_MVAR`]).
+    pub der_q_limits_mvar: Vec<(f64, f64)>,
+    /// Where each DER's limits came from (`"gen"` or `"option"`).
+    pub der_q_limit_source: Vec<&'static str>,
+    /// In-service generators off the slack bus: `(bus, QMIN, QMAX)`, MVAr.
+    pub gen_limits: Vec<(usize, f64, f64)>,
 }
 
 impl FeederInfo {
     /// Splits an import into the network kept and the model (which becomes
     /// the scenario's).
+    /// The DER limits start at the default ([`FeederInfo::set_q_max`] applies
+    /// a scenario's option).
     pub fn from_imported(imp: Imported, path: std::path::PathBuf) -> (FeederInfo, LinearModel) {
-        (
-            FeederInfo {
-                path,
-                case_name: imp.case.name,
-                feeder: imp.feeder,
-                notes: imp.notes,
-                spec: imp.spec,
-            },
-            imp.model,
-        )
+        let gens: Vec<(usize, f64, f64)> = imp
+            .case
+            .gens
+            .iter()
+            .filter(|g| g.in_service && Some(g.bus) != imp.feeder.bus_ids.first().copied())
+            .map(|g| (g.bus, g.qmin, g.qmax))
+            .collect();
+        let mut info = FeederInfo {
+            path,
+            case_name: imp.case.name,
+            feeder: imp.feeder,
+            notes: imp.notes,
+            spec: imp.spec,
+            der_q_limits_mvar: Vec::new(),
+            der_q_limit_source: Vec::new(),
+            gen_limits: Vec::new(),
+        };
+        let m = info.spec.der_buses.len();
+        info.gen_limits = gens;
+        info.set_q_max(&vec![DEFAULT_Q_MAX_MVAR; m])
+            .expect("the default is positive and has one entry per DER");
+        (info, imp.model)
+    }
+
+    /// Resolves the DER limits with `q_max_mvar` (one per DER, positive) for
+    /// the DERs not on a generator bus; a message saying what is wrong
+    /// otherwise.
+    pub fn set_q_max(&mut self, q_max_mvar: &[f64]) -> std::result::Result<(), String> {
+        let m = self.spec.der_buses.len();
+        if q_max_mvar.len() != m {
+            return Err(format!(
+                "{} values for {m} DERs (give one number, or one per DER)",
+                q_max_mvar.len()
+            ));
+        }
+        if let Some((j, q)) = q_max_mvar
+            .iter()
+            .enumerate()
+            .find(|(_, q)| q.is_nan() || **q <= 0.0)
+        {
+            return Err(format!(
+                "must be positive (DER {} at bus {}: {q})",
+                j + 1,
+                self.spec.der_buses[j]
+            ));
+        }
+        self.der_q_limits_mvar.clear();
+        self.der_q_limit_source.clear();
+        for (j, &bus) in self.spec.der_buses.iter().enumerate() {
+            match self.gen_limits.iter().find(|g| g.0 == bus) {
+                Some(&(_, lo, hi)) => {
+                    self.der_q_limits_mvar.push((lo.min(0.0), hi.max(0.0)));
+                    self.der_q_limit_source.push("gen");
+                }
+                None => {
+                    self.der_q_limits_mvar.push((-q_max_mvar[j], q_max_mvar[j]));
+                    self.der_q_limit_source.push("option");
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Bus number of every state, in state order.

@@ -112,7 +112,7 @@ pub use dynamics::{
 };
 pub use imported::{
     import_case, import_file, FeederInfo, ImportOptions, Imported, DEFAULT_DER_COUNT,
-    DEFAULT_METER_STD_PU, DEFAULT_WALK_STEP,
+    DEFAULT_METER_STD_PU, DEFAULT_Q_MAX_MVAR, DEFAULT_WALK_STEP,
 };
 pub use matpower::{feeder_from_case, parse_case, Case, CaseError, ImportNotes};
 pub use network::{min_voltage, Feeder, LinearProfile, Sensitivities};

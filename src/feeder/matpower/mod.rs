@@ -96,6 +96,10 @@ pub struct CaseGen {
     /// `PG`, `QG` (MW, MVAr).
     pub pg: f64,
     pub qg: f64,
+    /// `QMAX`, `QMIN` (MVAr): the reactive capability, which the closed
+    /// loop's DER limits take for a DER on this bus (`crate::truth`).
+    pub qmax: f64,
+    pub qmin: f64,
     /// `VG`: voltage set-point (p.u.); for the reference bus, the slack voltage.
     pub vg: f64,
     /// `GEN_STATUS > 0`.

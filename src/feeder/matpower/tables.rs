@@ -120,6 +120,8 @@ pub(super) fn tables(p: Parsed, file: &str) -> Result<Case, Fail> {
             bus: bus_number(row[0], line, "mpc.gen", "GEN_BUS")?,
             pg: get(2, "PG")?,
             qg: get(3, "QG")?,
+            qmax: get(4, "QMAX")?,
+            qmin: get(5, "QMIN")?,
             vg: get(6, "VG")?,
             in_service: get(8, "GEN_STATUS")? > 0.0,
             line,
