@@ -103,6 +103,16 @@ pub fn simulate_on(
 ) -> Result<Simulated, ScheduleError> {
     let t = Instant::now();
     let slots = &planned.schedule.slots;
+    if plant.limits.is_some()
+        && problem.has_loss()
+        && problem.loss_planning() == LossPlanning::Realised
+    {
+        return Err(ScheduleError::Failed(
+            "DER limits with loss_planning = \"realised\" are not simulated (the re-planning \
+             loop runs without limits); use loss_planning = \"expected\""
+                .into(),
+        ));
+    }
     let mc = if plant.limits.is_some() {
         simulate::monte_carlo_on(problem, lqr, slots, cfg, &plant.linear_twin())?
     } else if problem.has_loss() && problem.loss_planning() == LossPlanning::Realised {

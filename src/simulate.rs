@@ -294,9 +294,9 @@ fn planned_runs(
 /// numbers). Runs whose power flow fails are listed in
 /// [`McResult::failures`], their cost NaN, and left out of
 /// [`McResult::mean`]; bands are not computed (`keep_bands` is ignored: a
-/// failed run has no full trajectory). Packet loss is refused with a
-/// plant that has limits or an AC truth (the lossy filter runs the model's
-/// own plant only).
+/// failed run has no full trajectory). Under packet loss the limits apply
+/// on the linear truth with the planned schedule (no re-planning); the AC
+/// truth is refused there.
 pub fn monte_carlo_on(
     problem: &Problem,
     lqr: &FiniteLqr,
@@ -308,10 +308,27 @@ pub fn monte_carlo_on(
         return Ok(monte_carlo(problem, lqr, slots, cfg));
     }
     if problem.has_loss() {
-        return Err(ScheduleError::Failed(
-            "DER limits and the AC truth are simulated with every report arriving only; this \
-             scenario has packet_loss events"
-                .into(),
+        if plant.ac.is_some() {
+            return Err(ScheduleError::Failed(
+                "the AC truth is simulated with every report arriving only; this scenario has \
+                 packet_loss events"
+                    .into(),
+            ));
+        }
+        // The lossy filter on the linear truth, with the DER limits (the
+        // expected-loss plan; `loss_planning = "realised"` re-plans on the
+        // model's own plant only).
+        let cfg = SimConfig {
+            keep_bands: false,
+            ..cfg.clone()
+        };
+        return Ok(lossy_runs(
+            problem,
+            lqr,
+            slots,
+            &cfg,
+            None,
+            plant.limits.as_ref(),
         ));
     }
     let cfg = SimConfig {
@@ -359,21 +376,22 @@ fn lossy_runs(
     slots: &[Selection],
     cfg: &SimConfig,
     replan: Option<(&dyn Scheduler, usize)>,
+    limits: Option<&DerLimits>,
 ) -> McResult {
     let noise = Noise::new(problem);
     let run = |r: usize, keep: bool| {
         lossy_episode(
-            problem, lqr, slots, replan, &noise, cfg.seed, r as u64, keep,
+            problem, lqr, slots, replan, limits, &noise, cfg.seed, r as u64, keep,
         )
     };
     traced_runs(
         problem,
         cfg,
         || (),
-        |_, r| RunOutcome::of_cost(run(r, false).0),
+        |_, r| run(r, false).0,
         |_, r| {
-            let (cost, e) = run(r, true);
-            (e.expect("kept when asked"), RunOutcome::of_cost(cost))
+            let (out, e) = run(r, true);
+            (e.expect("kept when asked"), out)
         },
     )
 }
@@ -476,7 +494,7 @@ fn run_all(
     replan: Option<(&dyn Scheduler, usize)>,
 ) -> McResult {
     if problem.has_loss() {
-        lossy_runs(problem, lqr, slots, cfg, replan)
+        lossy_runs(problem, lqr, slots, cfg, replan, None)
     } else {
         // Without loss the realised covariance is the planned one, so a
         // re-planner would only repeat its own plan.
@@ -907,11 +925,12 @@ fn lossy_episode(
     lqr: &FiniteLqr,
     slots: &[Selection],
     replan: Option<(&dyn Scheduler, usize)>,
+    limits: Option<&DerLimits>,
     noise: &Noise,
     seed: u64,
     run: u64,
     keep: bool,
-) -> (f64, Option<Episode>) {
+) -> (RunOutcome, Option<Episode>) {
     let model = &problem.model;
     let (n, m) = (model.n(), model.m());
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -932,6 +951,8 @@ fn lossy_episode(
     let mut next = vec![0.0; n * n];
     let mut gain = vec![0.0; n];
     let mut lost = vec![false; problem.n_sensors()];
+    let mut c = vec![0.0; m];
+    let mut saturated = 0u32;
     let mut cost = 0.0;
     let mut ep = keep.then(|| Episode {
         state: vec![x.clone()],
@@ -942,6 +963,9 @@ fn lossy_episode(
         let l = row_major(&lqr.l[k]);
         for (j, uj) in u.iter_mut().enumerate() {
             *uj = -dot(&l[j * n..(j + 1) * n], &xh);
+        }
+        if let Some(lim) = limits {
+            saturated += lim.apply(&mut u, &mut c);
         }
         cost += quad(model.e.as_slice(), &u);
         for zi in z.iter_mut() {
@@ -1004,7 +1028,14 @@ fn lossy_episode(
             e.cumulative_cost.push(cost);
         }
     }
-    (cost, ep)
+    (
+        RunOutcome {
+            cost,
+            saturated,
+            failure: None,
+        },
+        ep,
+    )
 }
 
 /// `xᵀ W x`, `W` column-major.

@@ -491,3 +491,31 @@ fn scenario_fields_of_the_truth_are_checked() {
     assert_eq!(s.truth, TruthKind::Linear);
     assert_eq!(scenario("case33bw_ac", &[]).truth, TruthKind::Ac);
 }
+
+#[test]
+fn limits_apply_under_packet_loss_and_the_ac_truth_is_refused_there() {
+    let lossy = "\n[[events]]\nkind = \"packet_loss\"\np = 0.3\n";
+    let s = scenario(
+        "case33bw",
+        &[
+            ("walk_step = 0.02", "walk_step = 0.02\nq_max_mvar = 0.15"),
+            ("\n[simulation]\n", &format!("{lossy}\n[simulation]\n")),
+        ],
+    );
+    let plant = Plant::of(&s).expect("plant");
+    let problem = s.problem().expect("problem");
+    let lqr = s.lqr().expect("lqr");
+    let planned = experiment::plan(&problem, "round-robin", &opts(&s)).expect("plans");
+    let limited = experiment::simulate_on(&plant, &problem, &lqr, planned.clone(), &cfg(30))
+        .expect("simulates");
+    assert!(limited.mc.saturated > 0);
+    let free = experiment::simulate(&problem, &lqr, planned, &cfg(30)).expect("simulates");
+    assert_eq!(free.mc.saturated, 0);
+    assert_ne!(limited.mc.costs, free.mc.costs);
+    let e = parse_err(
+        "case33bw_ac",
+        &[("\n[simulation]\n", &format!("{lossy}\n[simulation]\n"))],
+    );
+    assert_eq!(e.field, "simulation.truth");
+    assert!(e.message.contains("packet_loss"), "{}", e.message);
+}
