@@ -2,6 +2,10 @@
 //! sampling: the first and second moments of the joint state
 //! `z_k = (Δx_k, Δx̂_k)` are propagated through the loop.
 //!
+//! It is the *linear model's* `E[J]`, without DER limits: the Monte Carlo
+//! on a scenario's plant ([`crate::truth`]: DER saturation, the AC truth)
+//! may differ, and the reports label it so.
+//!
 //! With the schedule fixed, the filter's gains are known in advance
 //! ([`FilterPlan`]), so one slot is an affine map of `z` plus Gaussian noise:
 //!

@@ -447,8 +447,13 @@ pub struct TruthRow {
     pub runs: usize,
     /// Wall time of the truth's Monte Carlo (0 when it is the linear one).
     pub truth_seconds: f64,
-    /// Run 0 on the scenario's truth, per slot `k = 0..K`: true and estimated
-    /// bus voltage magnitudes (p.u., state order), for the Feeder tab.
+    /// Run 0 on the scenario's truth (when it converged and the comparison
+    /// kept an example; always for the AC truth): `state` is the true voltage
+    /// deviation `Δx_k` (the AC one for `ac`), `estimate` the filter's
+    /// `Δx̂_k`, both in state units, `k = 0..K` — what the Feeder tab colours.
+    pub example: Option<simulate::Episode>,
+    /// The same run as bus voltage magnitudes, p.u. (operating point plus
+    /// deviation), true and estimated.
     pub example_true_pu: Option<Vec<Vec<f64>>>,
     pub example_estimated_pu: Option<Vec<Vec<f64>>>,
 }
@@ -580,6 +585,7 @@ fn truth_compare(
             failures: mc.failures.clone(),
             runs,
             truth_seconds: *secs,
+            example: mc.example.clone(),
             example_true_pu: example.map(|e| to_pu(&e.state)),
             example_estimated_pu: example.map(|e| to_pu(&e.estimate)),
         });

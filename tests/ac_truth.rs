@@ -445,6 +445,15 @@ fn truth_report_matches_the_comparison() {
         tc.rows[0].example_estimated_pu.as_ref().expect("est").len(),
         97
     );
+    // The deviations the Feeder tab colours are the magnitudes' offsets
+    // from the operating point, in state units.
+    let ep = tc.rows[0].example.as_ref().expect("episode");
+    let plant = Plant::of(&s).expect("plant");
+    for (x, v) in ep.state.iter().zip(ex) {
+        for ((xi, vi), op) in x.iter().zip(v).zip(&plant.v_op) {
+            assert!((op + 0.01 * xi - vi).abs() < 1e-12);
+        }
+    }
 }
 
 #[test]
@@ -518,4 +527,28 @@ fn limits_apply_under_packet_loss_and_the_ac_truth_is_refused_there() {
     );
     assert_eq!(e.field, "simulation.truth");
     assert!(e.message.contains("packet_loss"), "{}", e.message);
+}
+
+#[test]
+fn every_shipped_feeder_scenario_has_a_plant() {
+    for name in [
+        "case33bw",
+        "case69",
+        "case141",
+        "case533mt_lo",
+        "case33bw_ac",
+        "case69_ac",
+        "case141_ac",
+    ] {
+        let s = scenario(name, &[]);
+        let plant = Plant::of(&s).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let m = s.model.b.ncols();
+        let lim = plant.limits.as_ref().expect("feeder scenarios have limits");
+        assert_eq!((lim.lo.len(), lim.hi.len()), (m, m), "{name}");
+        assert_eq!(plant.v_op.len(), s.model.a.nrows(), "{name}");
+        assert_eq!(plant.ac.is_some(), name.ends_with("_ac"), "{name}");
+    }
+    // A scenario without a feeder runs the model as its own plant.
+    let p = Plant::of(&common::paper()).expect("plant");
+    assert!(p.limits.is_none() && p.ac.is_none());
 }

@@ -195,12 +195,26 @@ impl Plant {
             lo: info.der_q_limits_mvar.iter().map(|l| l.0 / step).collect(),
             hi: info.der_q_limits_mvar.iter().map(|l| l.1 / step).collect(),
         };
-        let ac = AcTruth::new(&info.feeder, spec, s.timeline.load_steps.clone())?;
+        let ac = match AcTruth::new(&info.feeder, spec, s.timeline.load_steps.clone()) {
+            Ok(ac) => Some(ac),
+            Err(e) if s.truth == TruthKind::Ac => return Err(e),
+            // The linear truth needs the AC operating point only to draw bus
+            // voltages; LinDistFlow's profile stands in.
+            Err(_) => None,
+        };
+        let v_op = match &ac {
+            Some(ac) => ac.v_op().to_vec(),
+            None => info
+                .feeder
+                .lindistflow_profile(1.0)
+                .map(|p| p.v_magnitude[1..].to_vec())
+                .map_err(|e| e.to_string())?,
+        };
         Ok(Plant {
             kind: s.truth,
             limits: Some(limits),
-            v_op: ac.v_op().to_vec(),
-            ac: (s.truth == TruthKind::Ac).then_some(ac),
+            v_op,
+            ac: ac.filter(|_| s.truth == TruthKind::Ac),
             der_buses: spec.der_buses.clone(),
             limits_mvar: info.der_q_limits_mvar.clone(),
             voltage_unit_pu: spec.voltage_unit_pu,
