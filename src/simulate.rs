@@ -293,8 +293,9 @@ fn planned_runs(
 /// (its truth and DER limits; [`Plant::model`] gives [`monte_carlo`]'s
 /// numbers). Runs whose power flow fails are listed in
 /// [`McResult::failures`], their cost NaN, and left out of
-/// [`McResult::mean`]; bands are not computed (`keep_bands` is ignored: a
-/// failed run has no full trajectory). Under packet loss the limits apply
+/// [`McResult::mean`]; with the AC truth bands are not computed
+/// (`keep_bands` is ignored there: a failed run has no full trajectory),
+/// with the linear truth they are as usual. Under packet loss the limits apply
 /// on the linear truth with the planned schedule (no re-planning); the AC
 /// truth is refused there.
 pub fn monte_carlo_on(
@@ -318,21 +319,17 @@ pub fn monte_carlo_on(
         // The lossy filter on the linear truth, with the DER limits (the
         // expected-loss plan; `loss_planning = "realised"` re-plans on the
         // model's own plant only).
-        let cfg = SimConfig {
-            keep_bands: false,
-            ..cfg.clone()
-        };
         return Ok(lossy_runs(
             problem,
             lqr,
             slots,
-            &cfg,
+            cfg,
             None,
             plant.limits.as_ref(),
         ));
     }
     let cfg = SimConfig {
-        keep_bands: false,
+        keep_bands: cfg.keep_bands && plant.ac.is_none(),
         ..cfg.clone()
     };
     let plan = FilterPlan::new(problem, slots);

@@ -187,9 +187,19 @@ fn no_binding_limit_changes_nothing_on_the_linear_truth() {
     let lqr = s.lqr().expect("lqr");
     let planned = experiment::plan(&problem, "greedy", &opts(&s)).expect("plans");
     let slots = &planned.schedule.slots;
-    let a = simulate::monte_carlo(&problem, &lqr, slots, &cfg(300));
-    let b = simulate::monte_carlo_on(&problem, &lqr, slots, &cfg(300), &plant).expect("runs");
+    let banded = SimConfig {
+        keep_bands: true,
+        keep_example: true,
+        ..cfg(300)
+    };
+    let a = simulate::monte_carlo(&problem, &lqr, slots, &banded);
+    let b = simulate::monte_carlo_on(&problem, &lqr, slots, &banded, &plant).expect("runs");
     assert_eq!(b.saturated, 0);
+    // Bands and the example are kept on the linear truth with limits.
+    let (ba, bb) = (a.bands.expect("bands"), b.bands.expect("bands"));
+    assert_eq!(ba.runs, bb.runs);
+    assert_eq!(ba.cost, bb.cost);
+    assert_eq!(a.example.expect("ex").state, b.example.expect("ex").state);
     assert_eq!(
         a.costs.iter().map(|c| c.to_bits()).collect::<Vec<_>>(),
         b.costs.iter().map(|c| c.to_bits()).collect::<Vec<_>>()
