@@ -386,6 +386,18 @@ fn compare_records_the_feeder_tab_for_feeder_scenarios_only() {
         );
     }
     assert!(String::from_utf8_lossy(&feeder.blueprint_bytes).contains("Feeder"));
+    // On the AC truth the tab shows the AC episode: same shape, other colours.
+    let ac = run("scenarios/case33bw_ac.toml", &dir.path().join("ac.rrd"));
+    for (e, steps) in &feeder.colors {
+        if e.ends_with("/true") {
+            let on_ac = &ac.colors[e];
+            assert_eq!(on_ac.len(), steps.len(), "{e}");
+            assert_ne!(
+                on_ac, steps,
+                "{e}: the AC truth's voltages are not the linear ones"
+            );
+        }
+    }
     let plain = run("scenarios/paper.toml", &dir.path().join("p.rrd"));
     assert!(plain
         .colors

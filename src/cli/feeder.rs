@@ -3,11 +3,13 @@
 //! MATPOWER case (`--matpower`, load-walk dynamics by default).
 
 use super::common::{emit, json_text, record_err, Failure};
+use crate::experiment::TruthCompare;
 use crate::feeder::{
     Dynamics, FeederError, ImportOptions, MeterClass, MeterSet, DEFAULT_METER_STD_PU,
 };
 use crate::record::{FeederSeries, Recorder, SchedulerTrace};
 use crate::scenario::Scenario;
+use crate::truth::TruthKind;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -338,24 +340,39 @@ fn matpower_scenario(
 
 /// The recording's Feeder tab, for a scenario that names its feeder
 /// (`[feeder] matpower = …`): the network, and each scheduler's example
-/// episode coloured onto it. Scenarios given as matrices have no network to
-/// draw, and a plan without a simulation no episode: both log nothing.
+/// episode coloured onto it — on the AC truth when the scenario runs on it
+/// (`truth` holds that comparison), else the linear one. Scenarios given as
+/// matrices have no network to draw, and a plan without a simulation no
+/// episode: both log nothing.
 pub(super) fn record_feeder(
     r: &mut Recorder,
     s: &Scenario,
     traces: &[SchedulerTrace],
+    truth: Option<&TruthCompare>,
 ) -> Result<(), Failure> {
     let Some(info) = &s.feeder else {
         return Ok(());
     };
+    let ac = truth.filter(|tc| tc.kind == TruthKind::Ac);
     let series: Vec<FeederSeries<'_>> = traces
         .iter()
-        .filter_map(|t| {
-            t.example.as_ref().map(|e| FeederSeries {
+        .enumerate()
+        .filter_map(|(i, t)| {
+            let (state, estimate) = match ac {
+                Some(tc) => {
+                    let e = tc.rows.get(i)?.example.as_ref()?;
+                    (&e.state, &e.estimate)
+                }
+                None => {
+                    let e = t.example.as_ref()?;
+                    (&e.state, &e.estimate)
+                }
+            };
+            Some(FeederSeries {
                 name: &t.name,
                 sequence: &t.sequence,
-                state: &e.state,
-                estimate: &e.estimate,
+                state,
+                estimate,
             })
         })
         .collect();

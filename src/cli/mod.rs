@@ -233,6 +233,22 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let mut cfg = sim_config(&s, &sim)?;
+            if s.truth == crate::truth::TruthKind::Ac {
+                return Err(Failure::input(format!(
+                    "gridpoll: {}: simulation.truth: \"ac\" is simulated by compare (each \
+                     schedule on the linear and the AC truth side by side); run simulates the \
+                     linear truth only",
+                    s.file
+                )));
+            }
+            // DER limits of a feeder scenario apply to the linear truth too.
+            let plant = crate::truth::Plant::of(&s).map_err(|m| {
+                Failure::input(format!(
+                    "gridpoll: {}: simulation.truth: {}",
+                    s.file,
+                    crate::scenario::one_line(&m)
+                ))
+            })?;
             let mut recorder = rec.open(&s, cfg.seed)?;
             cfg.keep_example = recorder.is_some();
             cfg.keep_bands = recorder.is_some();
@@ -242,13 +258,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
             let planned = experiment::plan(&problem, &scheduler, &opts)?;
             let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
-            let result = experiment::simulate(&problem, &lqr, planned, &cfg);
+            let result = experiment::simulate_on(&plant, &problem, &lqr, planned, &cfg);
             bar.finish_and_clear();
             let result = result?;
             if let Some(mut r) = recorder.take() {
                 let trace = experiment::trace_of(&problem, &result.planned, Some(&result.mc));
                 r.log_scheduler(&trace).map_err(record_err)?;
-                feeder::record_feeder(&mut r, &s, std::slice::from_ref(&trace))?;
+                feeder::record_feeder(&mut r, &s, std::slice::from_ref(&trace), None)?;
                 if let Some(rt) = experiment::relax_trace_of(&result.planned) {
                     r.log_relaxation(&rt).map_err(record_err)?;
                 }
@@ -312,7 +328,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                         .map_err(Failure::input)?;
                 }
             }
-            let rows = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
+            let (rows, _) = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
             let set = experiment::figures_of(&s, &problem, &rows, &cfg);
             let files =
                 crate::plot::write_figures_with(&set, &out, force).map_err(|e| match e {
@@ -421,7 +437,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             cfg.keep_example = recorder.is_some();
             cfg.keep_bands = recorder.is_some();
             crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-            let rows = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
+            let (rows, truth) = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
             let interrupted = rows.iter().any(|r| r.sim.mc.interrupted);
             // After Ctrl-C every row holds the same first runs (paired).
             let runs = rows.first().map_or(cfg.runs, |r| r.sim.mc.costs.len());
@@ -433,7 +449,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 for t in &traces {
                     r.log_scheduler(t).map_err(record_err)?;
                 }
-                feeder::record_feeder(&mut r, &s, &traces)?;
+                feeder::record_feeder(&mut r, &s, &traces, truth.as_ref())?;
                 if let Some(rt) = rows
                     .iter()
                     .find_map(|row| experiment::relax_trace_of(&row.sim.planned))
@@ -443,13 +459,25 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 r.finish().map_err(record_err)?;
             }
             let timing = Timing(!plan.no_timing);
-            let text = match format {
+            let mut text = match format {
                 Format::Table => report::compare_table(&problem, &rows, runs, cfg.seed, timing),
-                Format::Json => json_text(&report::compare_json(
-                    &problem, &rows, runs, cfg.seed, timing,
-                )),
+                Format::Json => {
+                    let rows_json = report::compare_json(&problem, &rows, runs, cfg.seed, timing);
+                    json_text(&match &truth {
+                        // Feeder scenarios: the rows and the plant comparison.
+                        Some(tc) => serde_json::json!({
+                            "schedulers": rows_json,
+                            "truth": crate::truth::report::truth_json(tc, timing.0),
+                        }),
+                        None => rows_json,
+                    })
+                }
                 Format::Csv => report::compare_csv(&problem, &rows, runs, cfg.seed, timing),
             };
+            if let (Some(tc), Format::Table) = (&truth, &format) {
+                text.push('\n');
+                text.push_str(&crate::truth::report::truth_table(tc));
+            }
             emit(&text)?;
             if interrupted {
                 return Err(interrupted_failure(rows.len(), runs, cfg.runs));
@@ -461,6 +489,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
 
 /// Plans and simulates the named strategies (default: the scenario's
 /// `schedule.compare`) with a progress spinner; shared by compare and report.
+/// For feeder scenarios the runs are on the scenario's plant (DER limits,
+/// and `truth = "ac"`), and the plant comparison comes back beside the rows.
 fn compare_rows(
     s: &Scenario,
     problem: &crate::problem::Problem,
@@ -468,15 +498,35 @@ fn compare_rows(
     opts: &SchedulerOptions,
     cfg: &SimConfig,
     quiet: bool,
-) -> Result<Vec<experiment::CompareRow>, Failure> {
+) -> Result<
+    (
+        Vec<experiment::CompareRow>,
+        Option<experiment::TruthCompare>,
+    ),
+    Failure,
+> {
     let lqr = s
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
+    let plant = crate::truth::Plant::of(s).map_err(|m| {
+        Failure::input(format!(
+            "gridpoll: {}: simulation.truth: {}",
+            s.file,
+            crate::scenario::one_line(&m)
+        ))
+    })?;
     let names = schedulers.unwrap_or_else(|| s.compare.clone());
     let bar = spinner(quiet, "comparing");
-    let rows = experiment::compare(problem, &lqr, &names, &s.baseline, opts, cfg, |name| {
-        bar.set_message(format!("{name}: planning and {} runs", cfg.runs));
-    })?;
+    let out = experiment::compare_on(
+        &plant,
+        problem,
+        &lqr,
+        &names,
+        &s.baseline,
+        opts,
+        cfg,
+        |name| bar.set_message(format!("{name}: planning and {} runs", cfg.runs)),
+    )?;
     bar.finish_and_clear();
-    Ok(rows)
+    Ok(out)
 }
