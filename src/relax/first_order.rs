@@ -107,17 +107,17 @@ pub const FO_REL_MARGIN: f64 = 1e-8;
 
 /// One relaxed slot.
 #[derive(Clone, Debug)]
-struct Slot {
+pub(super) struct Slot {
     /// `(sensor, lo, hi)` of each free weight, in sensor order.
-    free: Vec<(usize, f64, f64)>,
+    pub(super) free: Vec<(usize, f64, f64)>,
     /// What the free weights must sum to.
-    rem: f64,
+    pub(super) rem: f64,
     /// `Σ_{fixed} v G_i`.
     s_fixed: DMatrix<f64>,
     /// `W_k = V_k V_kᵀ`.
     w: DMatrix<f64>,
     /// Offset of the slot's free weights in the variable vector.
-    off: usize,
+    pub(super) off: usize,
 }
 
 /// The relaxation on the weights.
@@ -128,10 +128,19 @@ pub struct WeightProblem {
     at: DMatrix<f64>,
     /// `Q_k` and `G_{i,k}` per relaxed slot (noise changes, packet loss).
     q: Vec<DMatrix<f64>>,
-    prior: DMatrix<f64>,
+    /// `J = (A P_start Aᵀ + Q)⁻¹`, the information before the first slot's
+    /// reports.
+    prior_info: DMatrix<f64>,
     gram: Vec<Vec<DMatrix<f64>>>,
-    slots: Vec<Slot>,
+    pub(super) slots: Vec<Slot>,
     vars: usize,
+}
+
+impl WeightProblem {
+    /// Number of free weights (variables).
+    pub(super) fn vars(&self) -> usize {
+        self.vars
+    }
 }
 
 /// Buffers of one evaluation.
@@ -147,10 +156,20 @@ struct Work {
     t1: DMatrix<f64>,
     t2: DMatrix<f64>,
     lam: DMatrix<f64>,
+    /// The prior information of the first slot (the problem's own, or a
+    /// node's for [`TailRelaxation::solve`]).
+    prior_info: DMatrix<f64>,
+    /// `Z_1 = P_1 Λ_1 P_1` of the last gradient: `−∂F/∂J` for the prior
+    /// information `J` of the first slot (see [`TailCut`]).
+    z_first: DMatrix<f64>,
 }
 
 /// `m⁻¹` for symmetric positive definite `m`, symmetrised.
-fn spd_inverse(m: &DMatrix<f64>, what: &str, slot: usize) -> Result<DMatrix<f64>, String> {
+pub(super) fn spd_inverse(
+    m: &DMatrix<f64>,
+    what: &str,
+    slot: usize,
+) -> Result<DMatrix<f64>, String> {
     if m.iter().any(|v| !v.is_finite()) {
         return Err(format!("{what} of slot {} is not finite", slot + 1));
     }
@@ -163,14 +182,17 @@ fn spd_inverse(m: &DMatrix<f64>, what: &str, slot: usize) -> Result<DMatrix<f64>
 }
 
 /// `⟨a, b⟩ = trace(aᵀ b)`.
-fn dot(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+pub(super) fn dot(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
     a.iter().zip(b.iter()).map(|(x, y)| x * y).sum()
 }
 
 impl WeightProblem {
     /// The relaxation of `spec` on its free weights; also returns the
     /// checked weights (fixed ones folded) and the relaxed slot count.
-    fn new(problem: &Problem, spec: &RelaxSpec) -> Result<(Self, Vec<Vec<Weight>>), RelaxError> {
+    pub(super) fn new(
+        problem: &Problem,
+        spec: &RelaxSpec,
+    ) -> Result<(Self, Vec<Vec<Weight>>), RelaxError> {
         sdp::check_spec(problem, spec)?;
         let weights = sdp::presolve_weights(problem, spec)?;
         // Q ≻ 0 makes every P_k ≻ 0 (the proof uses J_k = P_k⁻¹); the same
@@ -189,8 +211,13 @@ impl WeightProblem {
         let q: Vec<DMatrix<f64>> = (0..relaxed)
             .map(|j| svec::symmetrised(problem.q_at(spec.first_slot + j)))
             .collect();
-        let prior = svec::symmetrised(&(&a * svec::symmetrised(&spec.p_start) * a.transpose()))
-            + svec::symmetrised(problem.q_at(spec.first_slot));
+        let prior = prior_of(&a, problem.q_at(spec.first_slot), &spec.p_start);
+        let prior_info = spd_inverse(&prior, "the prediction A P Aᵀ + Q", 0).map_err(|what| {
+            RelaxError::FirstOrder {
+                what,
+                iterations: 0,
+            }
+        })?;
         let gram = sdp::slot_grams(problem, spec.first_slot, relaxed)?;
         let s = problem.slots_per_step as f64;
         let mut slots = Vec::with_capacity(relaxed);
@@ -226,7 +253,7 @@ impl WeightProblem {
                 at: a.transpose(),
                 a,
                 q,
-                prior,
+                prior_info,
                 gram,
                 slots,
                 vars,
@@ -245,7 +272,9 @@ impl WeightProblem {
             m: z.clone(),
             t1: z.clone(),
             t2: z.clone(),
-            lam: z,
+            lam: z.clone(),
+            prior_info: self.prior_info.clone(),
+            z_first: z,
         }
     }
 
@@ -253,14 +282,16 @@ impl WeightProblem {
     fn forward(&self, x: &[f64], w: &mut Work) -> Result<f64, String> {
         let mut total = 0.0;
         for (j, slot) in self.slots.iter().enumerate() {
-            if j == 0 {
-                w.m.copy_from(&self.prior);
+            let minv = if j == 0 {
+                // Inverted once in `new` (the same function on the same
+                // matrix as the other slots, so the same bits).
+                w.prior_info.clone()
             } else {
                 w.t1.gemm(1.0, &self.a, &w.p[j - 1], 0.0);
                 w.m.copy_from(&self.q[j]);
                 w.m.gemm(1.0, &w.t1, &self.at, 1.0);
-            }
-            let minv = spd_inverse(&svec::symmetrised(&w.m), "the prediction A P Aᵀ + Q", j)?;
+                spd_inverse(&svec::symmetrised(&w.m), "the prediction A P Aᵀ + Q", j)?
+            };
             w.minv_a[j].gemm(1.0, &minv, &self.a, 0.0);
             let info = &mut w.info[j];
             info.copy_from(&minv);
@@ -287,6 +318,7 @@ impl WeightProblem {
         let f = self.forward(x, w)?;
         let k = self.slots.len();
         if k == 0 {
+            w.z_first.fill(0.0);
             return Ok(f);
         }
         w.lam.copy_from(&self.slots[k - 1].w);
@@ -297,6 +329,9 @@ impl WeightProblem {
             let slot = &self.slots[j];
             for (t, &(i, _, _)) in slot.free.iter().enumerate() {
                 grad[slot.off + t] = -dot(&w.t2, &self.gram[j][i]);
+            }
+            if j == 0 {
+                w.z_first.copy_from(&w.t2);
             }
             if j > 0 {
                 // Λ_{j−1} = W_{j−1} + B_jᵀ Λ_j B_j, B_j = P_j M_j⁻¹ A.
@@ -348,7 +383,7 @@ impl WeightProblem {
     }
 
     /// The uniform feasible point of every slot.
-    fn start(&self) -> Vec<f64> {
+    pub(super) fn start(&self) -> Vec<f64> {
         let mut x = vec![0.0; self.vars];
         for slot in &self.slots {
             for (t, &(_, lo, hi)) in slot.free.iter().enumerate() {
@@ -416,197 +451,33 @@ pub fn solve_traced(
     problem: &Problem,
     spec: &RelaxSpec,
     settings: &SolveSettings,
-    mut trace: Option<&mut Trace>,
+    trace: Option<&mut Trace>,
 ) -> Result<Relaxation, RelaxError> {
     let start = Instant::now();
     let (wp, weights) = WeightProblem::new(problem, spec)?;
-    let m = wp.vars;
-    let mut w = wp.work();
-    let fail = |what: String, it: u32| RelaxError::FirstOrder {
-        what,
-        iterations: it,
-    };
-
-    let mut x = wp.start();
-    let mut g = vec![0.0; m];
-    let mut fx = wp.value_grad(&x, &mut w, &mut g).map_err(|e| fail(e, 0))?;
-    let mut best_x = x.clone();
-    let mut best_f = fx;
-    let mut best_info = w.info.clone();
-    let mut lb_best = f64::NEG_INFINITY;
-    let mut lb_raw = f64::NEG_INFINITY;
-    let mut lb_margin = 0.0;
-    let mut take_bound = |f: f64, g: &[f64], x: &[f64], lb_best: &mut f64| {
-        let (lin, abs) = wp.linear_min(g, x);
-        let margin = FO_REL_MARGIN * (f.abs() + abs);
-        let lb = f + lin - margin;
-        if lb > *lb_best {
-            *lb_best = lb;
-            lb_raw = f + lin;
-            lb_margin = margin;
-        }
-    };
-    take_bound(fx, &g, &x, &mut lb_best);
-
-    // Lipschitz estimate from a second gradient along the projected step.
-    let mut lip = {
-        let mut x1: Vec<f64> = x.iter().zip(&g).map(|(a, b)| a - b * 1e-3).collect();
-        wp.project(&mut x1);
-        let mut g1 = vec![0.0; m];
-        wp.value_grad(&x1, &mut w, &mut g1)
-            .map_err(|e| fail(e, 0))?;
-        let dx: f64 = x1.iter().zip(&x).map(|(a, b)| (a - b).powi(2)).sum();
-        let dg: f64 = g1.iter().zip(&g).map(|(a, b)| (a - b).powi(2)).sum();
-        if dx > 0.0 && dg > 0.0 {
-            (dg / dx).sqrt()
-        } else {
-            1.0
-        }
-    };
-
-    let mut x_prev = x.clone();
-    let mut t = 1.0f64;
-    let mut y = vec![0.0; m];
-    let mut xn = vec![0.0; m];
-    let mut status = "IterationLimit";
-    let mut it = 0u32;
-    let gap_ok =
-        |best_f: f64, lb: f64| best_f - lb <= settings.fo_rel_gap * best_f.abs().max(1e-300);
-    loop {
-        if m == 0 || gap_ok(best_f, lb_best) {
-            status = "Converged";
-            break;
-        }
-        if it >= settings.fo_max_iter {
-            break;
-        }
-        if settings
-            .time_limit
-            .is_some_and(|tl| start.elapsed().as_secs_f64() > tl)
-        {
-            status = "TimeLimit";
-            break;
-        }
-        it += 1;
-        // y = x + β (x − x_prev), β shrunk so y stays in the box (the sum
-        // is kept: both points have the slot sums of Π).
-        let t_next = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
-        let mut beta = (t - 1.0) / t_next;
-        for slot in &wp.slots {
-            for (k, &(_, lo, hi)) in slot.free.iter().enumerate() {
-                let i = slot.off + k;
-                let d = x[i] - x_prev[i];
-                if d > 0.0 {
-                    beta = beta.min((hi - x[i]) / d);
-                } else if d < 0.0 {
-                    beta = beta.min((lo - x[i]) / d);
-                }
-            }
-        }
-        let beta = beta.max(0.0);
-        for ((yi, xi), pi) in y.iter_mut().zip(&x).zip(&x_prev) {
-            *yi = xi + beta * (xi - pi);
-        }
-        for slot in &wp.slots {
-            for (k, &(_, lo, hi)) in slot.free.iter().enumerate() {
-                let i = slot.off + k;
-                y[i] = y[i].clamp(lo, hi);
-            }
-        }
-        let fy = wp.value_grad(&y, &mut w, &mut g).map_err(|e| fail(e, it))?;
-        take_bound(fy, &g, &y, &mut lb_best);
-        if fy < best_f {
-            best_f = fy;
-            best_x.copy_from_slice(&y);
-            best_info.clone_from(&w.info);
-        }
-        // Backtracking on the quadratic upper model.
-        let mut fnew;
-        let mut tries = 0;
-        loop {
-            for ((xi, yi), gi) in xn.iter_mut().zip(&y).zip(&g) {
-                *xi = yi - gi / lip;
-            }
-            wp.project(&mut xn);
-            fnew = wp.forward(&xn, &mut w).map_err(|e| fail(e, it))?;
-            let mut lin = 0.0;
-            let mut sq = 0.0;
-            for ((xi, yi), gi) in xn.iter().zip(&y).zip(&g) {
-                let d = xi - yi;
-                lin += gi * d;
-                sq += d * d;
-            }
-            // The small absolute term keeps rounding in F from doubling L
-            // forever once the steps are at rounding level.
-            if fnew <= fy + lin + 0.5 * lip * sq + 1e-13 * fy.abs() || tries >= 60 {
-                break;
-            }
-            lip *= 2.0;
-            tries += 1;
-        }
-        if fnew < best_f {
-            best_f = fnew;
-            best_x.copy_from_slice(&xn);
-            best_info.clone_from(&w.info);
-        }
-        if fnew > fx {
-            // Function-value restart: drop the momentum.
-            t = 1.0;
-            x_prev.copy_from_slice(&xn);
-        } else {
-            t = t_next;
-            x_prev.copy_from_slice(&x);
-        }
-        x.copy_from_slice(&xn);
-        fx = fnew;
-        lip *= 0.8;
-        if let Some(tr) = trace.as_deref_mut() {
-            tr.history.push((it, best_f, lb_best));
-        }
-        if settings.verbose && it.is_multiple_of(100) {
-            eprintln!(
-                "first-order it {it}: F_best {best_f:.10e} LB {lb_best:.10e} gap {:.2e}",
-                (best_f - lb_best) / best_f.abs().max(1e-300)
-            );
-        }
-    }
-    if !lb_best.is_finite() || !best_f.is_finite() {
-        return Err(fail("the bound is not finite".into(), it));
-    }
-    // Never report a bound above a point's value (a rounding artefact at
-    // convergence would be the only way): the bound is the smaller.
-    let bound = lb_best.min(best_f);
-
-    let out_w = sdp::expand_weights(problem, &weights, |j, i| {
-        wp.slots.get(j).map(|slot| {
-            let t = slot
-                .free
-                .iter()
-                .position(|f| f.0 == i)
-                .expect("every free weight of a relaxed slot is a variable");
-            best_x[slot.off + t]
-        })
-    });
+    let x = wp.start();
+    let run = wp.run(x, settings, Stop::never(), trace, start, None)?;
+    let out_w = wp.expanded_weights(problem, &weights, &run.best_x);
     let relaxed = wp.slots.len();
     let cert = Certificate {
-        bound,
-        dual_objective: lb_raw,
+        bound: run.bound,
+        dual_objective: run.lb_raw,
         residual_term: 0.0,
-        fp_slack: lb_margin,
+        fp_slack: run.lb_margin,
         residual_inf: 0.0,
         max_shift: 0.0,
     };
     Ok(Relaxation {
         first_slot: spec.first_slot,
         weights: out_w,
-        information: best_info,
-        status: status.into(),
-        iterations: it,
+        information: run.best_info,
+        status: run.status.into(),
+        iterations: run.iterations,
         seconds: start.elapsed().as_secs_f64(),
-        primal_objective: best_f,
-        dual_objective: bound,
+        primal_objective: run.best_f,
+        dual_objective: run.bound,
         sizes: Sizes {
-            variables: m,
+            variables: wp.vars,
             rows: relaxed,
             nonzeros: 0,
             psd_orders: Vec::new(),
@@ -621,6 +492,319 @@ pub fn solve_traced(
         info_upper: Vec::new(),
         first_order: Some(cert),
     })
+}
+
+/// When a run may stop before its gap tolerance, besides the iteration and
+/// time limits: both leave the bound valid (it is valid at every iterate).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stop {
+    /// Stop once the bound exceeds this value (the caller only needs to
+    /// know that it does, e.g. to prune a node).
+    pub bound_above: f64,
+    /// Stop once the best relaxed value `F_best` is at most this value: the
+    /// relaxation's optimum, hence every later bound, is then at most
+    /// `F_best`, so it can never exceed a threshold above it.
+    pub value_below: f64,
+}
+
+impl Stop {
+    /// Only the tolerance and the limits stop the run.
+    pub fn never() -> Stop {
+        Stop {
+            bound_above: f64::INFINITY,
+            value_below: f64::NEG_INFINITY,
+        }
+    }
+}
+
+/// The outcome of one run of the method.
+pub(super) struct Run {
+    pub(super) best_x: Vec<f64>,
+    pub(super) best_f: f64,
+    pub(super) best_info: Vec<DMatrix<f64>>,
+    /// Best Frank–Wolfe bound, margin subtracted, never above `best_f`.
+    pub(super) bound: f64,
+    pub(super) lb_raw: f64,
+    pub(super) lb_margin: f64,
+    /// The cut taken where the bound was taken.
+    pub(super) cut: CutData,
+    /// The point and gradient where the bound was taken.
+    pub(super) lin: LinData,
+    pub(super) status: &'static str,
+    pub(super) iterations: u32,
+}
+
+/// `c`, `Σ|·|` and `Z` of a cut (`super::tail::TailCut`).
+#[derive(Clone, Debug)]
+pub(super) struct CutData {
+    pub(super) constant: f64,
+    pub(super) abs: f64,
+    pub(super) z: DMatrix<f64>,
+}
+
+/// The linearisation behind the best bound: `F(π)`, `π` and `∇F(π)`.
+#[derive(Clone, Debug, Default)]
+pub(super) struct LinData {
+    pub(super) f: f64,
+    pub(super) x: Vec<f64>,
+    pub(super) g: Vec<f64>,
+}
+
+impl WeightProblem {
+    /// The method from the feasible point `x` (see the module doc).
+    pub(super) fn run(
+        &self,
+        x: Vec<f64>,
+        settings: &SolveSettings,
+        stop: Stop,
+        mut trace: Option<&mut Trace>,
+        start: Instant,
+        prior_info: Option<&DMatrix<f64>>,
+    ) -> Result<Run, RelaxError> {
+        let wp = self;
+        let m = wp.vars;
+        let mut w = wp.work();
+        if let Some(j) = prior_info {
+            w.prior_info.copy_from(j);
+        }
+        let fail = |what: String, it: u32| RelaxError::FirstOrder {
+            what,
+            iterations: it,
+        };
+        let mut x = x;
+        let mut g = vec![0.0; m];
+        let mut fx = wp.value_grad(&x, &mut w, &mut g).map_err(|e| fail(e, 0))?;
+        let mut best_x = x.clone();
+        let mut best_f = fx;
+        let mut best_info = w.info.clone();
+        let mut lb_best = f64::NEG_INFINITY;
+        let mut lb_raw = f64::NEG_INFINITY;
+        let mut lb_margin = 0.0;
+        let mut cut = CutData {
+            constant: f64::NEG_INFINITY,
+            abs: 0.0,
+            z: DMatrix::zeros(wp.n, wp.n),
+        };
+        let mut lin_at = LinData::default();
+        // The bound at a point and, from the same gradient, the cut in the
+        // prior information (module doc, "Bounds for every node").
+        let mut take_bound = |f: f64,
+                              g: &[f64],
+                              x: &[f64],
+                              w: &Work,
+                              lb_best: &mut f64,
+                              cut: &mut CutData,
+                              lin_at: &mut LinData| {
+            let (lin, abs) = wp.linear_min(g, x);
+            let margin = FO_REL_MARGIN * (f.abs() + abs);
+            let lb = f + lin - margin;
+            if lb > *lb_best {
+                *lb_best = lb;
+                lb_raw = f + lin;
+                lb_margin = margin;
+                let zj = dot(&w.z_first, &w.prior_info);
+                cut.constant = f + lin + zj;
+                cut.abs = f.abs() + abs + zj.abs();
+                cut.z.copy_from(&w.z_first);
+                lin_at.f = f;
+                lin_at.x.clear();
+                lin_at.x.extend_from_slice(x);
+                lin_at.g.clear();
+                lin_at.g.extend_from_slice(g);
+            }
+        };
+        take_bound(fx, &g, &x, &w, &mut lb_best, &mut cut, &mut lin_at);
+
+        // Lipschitz estimate from a second gradient along the projected step.
+        let mut lip = {
+            let mut x1: Vec<f64> = x.iter().zip(&g).map(|(a, b)| a - b * 1e-3).collect();
+            wp.project(&mut x1);
+            let mut g1 = vec![0.0; m];
+            wp.value_grad(&x1, &mut w, &mut g1)
+                .map_err(|e| fail(e, 0))?;
+            let dx: f64 = x1.iter().zip(&x).map(|(a, b)| (a - b).powi(2)).sum();
+            let dg: f64 = g1.iter().zip(&g).map(|(a, b)| (a - b).powi(2)).sum();
+            if dx > 0.0 && dg > 0.0 {
+                (dg / dx).sqrt()
+            } else {
+                1.0
+            }
+        };
+
+        let mut x_prev = x.clone();
+        let mut t = 1.0f64;
+        let mut y = vec![0.0; m];
+        let mut xn = vec![0.0; m];
+        let mut status = "IterationLimit";
+        let mut it = 0u32;
+        let gap_ok =
+            |best_f: f64, lb: f64| best_f - lb <= settings.fo_rel_gap * best_f.abs().max(1e-300);
+        loop {
+            if m == 0 || gap_ok(best_f, lb_best) {
+                status = "Converged";
+                break;
+            }
+            if lb_best > stop.bound_above {
+                status = "BoundAbove";
+                break;
+            }
+            if best_f <= stop.value_below {
+                status = "ValueBelow";
+                break;
+            }
+            if it >= settings.fo_max_iter {
+                break;
+            }
+            if settings
+                .time_limit
+                .is_some_and(|tl| start.elapsed().as_secs_f64() > tl)
+            {
+                status = "TimeLimit";
+                break;
+            }
+            it += 1;
+            // y = x + β (x − x_prev), β shrunk so y stays in the box (the sum
+            // is kept: both points have the slot sums of Π).
+            let t_next = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
+            let mut beta = (t - 1.0) / t_next;
+            for slot in &wp.slots {
+                for (k, &(_, lo, hi)) in slot.free.iter().enumerate() {
+                    let i = slot.off + k;
+                    let d = x[i] - x_prev[i];
+                    if d > 0.0 {
+                        beta = beta.min((hi - x[i]) / d);
+                    } else if d < 0.0 {
+                        beta = beta.min((lo - x[i]) / d);
+                    }
+                }
+            }
+            let beta = beta.max(0.0);
+            for ((yi, xi), pi) in y.iter_mut().zip(&x).zip(&x_prev) {
+                *yi = xi + beta * (xi - pi);
+            }
+            for slot in &wp.slots {
+                for (k, &(_, lo, hi)) in slot.free.iter().enumerate() {
+                    let i = slot.off + k;
+                    y[i] = y[i].clamp(lo, hi);
+                }
+            }
+            let fy = wp.value_grad(&y, &mut w, &mut g).map_err(|e| fail(e, it))?;
+            take_bound(fy, &g, &y, &w, &mut lb_best, &mut cut, &mut lin_at);
+            if fy < best_f {
+                best_f = fy;
+                best_x.copy_from_slice(&y);
+                best_info.clone_from(&w.info);
+            }
+            // Backtracking on the quadratic upper model.
+            let mut fnew;
+            let mut tries = 0;
+            loop {
+                for ((xi, yi), gi) in xn.iter_mut().zip(&y).zip(&g) {
+                    *xi = yi - gi / lip;
+                }
+                wp.project(&mut xn);
+                fnew = wp.forward(&xn, &mut w).map_err(|e| fail(e, it))?;
+                let mut lin = 0.0;
+                let mut sq = 0.0;
+                for ((xi, yi), gi) in xn.iter().zip(&y).zip(&g) {
+                    let d = xi - yi;
+                    lin += gi * d;
+                    sq += d * d;
+                }
+                // The small absolute term keeps rounding in F from doubling L
+                // forever once the steps are at rounding level.
+                if fnew <= fy + lin + 0.5 * lip * sq + 1e-13 * fy.abs() || tries >= 60 {
+                    break;
+                }
+                lip *= 2.0;
+                tries += 1;
+            }
+            if fnew < best_f {
+                best_f = fnew;
+                best_x.copy_from_slice(&xn);
+                best_info.clone_from(&w.info);
+            }
+            if fnew > fx {
+                // Function-value restart: drop the momentum.
+                t = 1.0;
+                x_prev.copy_from_slice(&xn);
+            } else {
+                t = t_next;
+                x_prev.copy_from_slice(&x);
+            }
+            x.copy_from_slice(&xn);
+            fx = fnew;
+            lip *= 0.8;
+            if let Some(tr) = trace.as_deref_mut() {
+                tr.history.push((it, best_f, lb_best));
+            }
+            if settings.verbose && it.is_multiple_of(100) {
+                eprintln!(
+                    "first-order it {it}: F_best {best_f:.10e} LB {lb_best:.10e} gap {:.2e}",
+                    (best_f - lb_best) / best_f.abs().max(1e-300)
+                );
+            }
+        }
+        if !lb_best.is_finite() || !best_f.is_finite() {
+            return Err(fail("the bound is not finite".into(), it));
+        }
+        // Never report a bound above a point's value (a rounding artefact at
+        // convergence would be the only way): the bound is the smaller.
+        let bound = lb_best.min(best_f);
+        Ok(Run {
+            best_x,
+            best_f,
+            best_info,
+            bound,
+            lb_raw,
+            lb_margin,
+            cut,
+            lin: lin_at,
+            status,
+            iterations: it,
+        })
+    }
+
+    /// The `N × K'` weights of the variables `x` (fixed weights as given).
+    pub(super) fn expanded_weights(
+        &self,
+        problem: &Problem,
+        weights: &[Vec<Weight>],
+        x: &[f64],
+    ) -> Vec<Vec<f64>> {
+        sdp::expand_weights(problem, weights, |j, i| {
+            self.slots.get(j).map(|slot| {
+                let t = slot
+                    .free
+                    .iter()
+                    .position(|f| f.0 == i)
+                    .expect("every free weight of a relaxed slot is a variable");
+                x[slot.off + t]
+            })
+        })
+    }
+
+    /// A feasible point near `warm[i][j]` (sensor `i`, relaxed slot `j`;
+    /// missing columns start uniform), by projection onto `Π`.
+    pub(super) fn start_near(&self, warm: &[Vec<f64>]) -> Vec<f64> {
+        let mut x = self.start();
+        for (j, slot) in self.slots.iter().enumerate() {
+            for (t, &(i, lo, hi)) in slot.free.iter().enumerate() {
+                if let Some(&v) = warm.get(i).and_then(|row| row.get(j)) {
+                    if v.is_finite() {
+                        x[slot.off + t] = v.clamp(lo, hi);
+                    }
+                }
+            }
+        }
+        self.project(&mut x);
+        x
+    }
+}
+
+/// `A P Aᵀ + Q`, symmetrised exactly as every relaxed slot forms it.
+pub(super) fn prior_of(a: &DMatrix<f64>, q: &DMatrix<f64>, p: &DMatrix<f64>) -> DMatrix<f64> {
+    svec::symmetrised(&(a * svec::symmetrised(p) * a.transpose())) + svec::symmetrised(q)
 }
 
 /// `F(π)` and `∇F(π)` for the whole horizon, `pi[i][k]` (sensor rows, every

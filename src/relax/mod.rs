@@ -19,6 +19,7 @@ pub mod polish;
 pub mod rounding;
 pub mod sdp;
 pub mod svec;
+pub mod tail;
 
 pub use error::RelaxError;
 // --- end relaxed convex schedule ---
