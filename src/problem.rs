@@ -45,6 +45,9 @@ pub struct Problem {
     loss_planning: LossPlanning,
     /// Load steps (truth only: no scheduler reads them).
     load_steps: Vec<LoadStep>,
+    /// The planning state before the first slot when it is not the model's
+    /// (a tail started from a node of a search), see [`Problem::initial_state`].
+    start: Option<Vec<f64>>,
 }
 
 /// Why a problem could not be formed.
@@ -115,6 +118,7 @@ impl Problem {
             loss: None,
             loss_planning: LossPlanning::Expected,
             load_steps: Vec::new(),
+            start: None,
         })
     }
 
@@ -240,7 +244,71 @@ impl Problem {
             loss: self.loss.as_ref().map(|l| l[slot..end].to_vec()),
             loss_planning: self.loss_planning,
             load_steps: Vec::new(),
+            start: None,
         }
+    }
+
+    /// [`Problem::tail`] from a whole planning state (`P`, or `[P, P̃]` for
+    /// the lqg objective), so the tail's [`Problem::initial_state`] is that
+    /// state: what a search solves from one of its nodes.
+    pub fn tail_from_state(&self, slot: usize, state: &[f64], len: usize) -> Problem {
+        let mut t = self.tail(slot, state, len);
+        t.start = Some(state[..self.state_len()].to_vec());
+        t
+    }
+
+    /// The covariance problem whose costs bound this one's from below, and
+    /// whose bounds (envelopes, relaxations) the searches use. It is the
+    /// problem itself, except for the lqg objective (the true error moment
+    /// `P̃`), where it is `Σ_k trace(Γ_k R_k)` for the Kalman covariances
+    /// `R_k` of the same schedule started from `R_0 = P̃_0` (see
+    /// [`Problem::bounding_state`] for the state a node hands it).
+    ///
+    /// Why it bounds: `P̃` follows the filter's gains `K_k` (computed from
+    /// `P`), `P̃_k = (I − K H) M̃ (I − K H)ᵀ + K R Kᵀ`, `M̃ = A P̃_{k−1} Aᵀ + Q`,
+    /// one row at a time. For a fixed `M̃` that Joseph form is smallest (in the
+    /// PSD order) at the optimal gain for `M̃`, where it is the Kalman update
+    /// of `M̃`; the update is monotone in `M̃`. So, by induction over rows and
+    /// slots, `P̃_k ⪰ R_k` for the Kalman recursion `R` of the same schedule
+    /// from `R_t = P̃_t`, and with `Γ_k ⪰ 0`, `trace(Γ_k P̃_k) ≥ trace(Γ_k R_k)`:
+    /// every completion of a node costs at least its bounding cost from the
+    /// node's `P̃_t`. When the prior is consistent (`P̃_0 = P_0`) the two
+    /// recursions coincide and the bound is exact. (Packet loss never meets
+    /// this objective: the scenario validation refuses the pair.)
+    pub fn bounding_problem(&self) -> Problem {
+        let Objective::Lqg(ws) = &self.objective else {
+            return self.clone();
+        };
+        let nn = self.n() * self.n();
+        let state = self.initial_state();
+        let mut b = self.clone();
+        b.objective = Objective::PerSlot(ws.clone());
+        b.model.p0 = DMatrix::from_column_slice(self.n(), self.n(), &state[nn..2 * nn]);
+        b.start = None;
+        b
+    }
+
+    /// The part of a planning state that [`Problem::bounding_problem`] reads:
+    /// `P̃` for the lqg objective, the whole state otherwise.
+    pub fn bounding_state<'a>(&self, state: &'a [f64]) -> &'a [f64] {
+        let nn = self.n() * self.n();
+        if self.objective.needs_true_error() {
+            &state[nn..2 * nn]
+        } else {
+            &state[..nn]
+        }
+    }
+
+    /// Whether the lqg objective's true error moment equals the filter's own
+    /// covariance before the first slot (`P̃_0 = P_0` entry for entry): then
+    /// `P̃_k = P_k` for every schedule (the same recursion), up to rounding.
+    pub fn consistent_prior(&self) -> bool {
+        if !self.objective.needs_true_error() {
+            return true;
+        }
+        let nn = self.n() * self.n();
+        let s = self.initial_state();
+        s[..nn] == s[nn..2 * nn]
     }
 
     /// Horizon `K`.
@@ -287,6 +355,9 @@ impl Problem {
     /// The planning state before slot 1: `P_0`, and for the true error moment
     /// `P̃_0 = (Δx_0 − Δx̂_0)(Δx_0 − Δx̂_0)ᵀ` (the true `Δx_0` is fixed).
     pub fn initial_state(&self) -> Vec<f64> {
+        if let Some(s) = &self.start {
+            return s.clone();
+        }
         let mut s = self.model.p0.as_slice().to_vec();
         if self.objective.needs_true_error() {
             let e = &self.model.x0 - &self.model.x0_hat;

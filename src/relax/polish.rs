@@ -13,7 +13,8 @@
 //! continues from there; passes repeat until one finds nothing or
 //! `max_passes` is reached. Deterministic. A move at slot `k` is evaluated
 //! from the cached `P_{k−1}` and abandoned as soon as its partial sum
-//! exceeds the incumbent (slot costs are nonnegative for `W_k ⪰ 0`).
+//! exceeds the incumbent (slot costs are nonnegative for `W_k ⪰ 0`). It
+//! works on the planning state of any objective (`[P, P̃]` for lqg).
 //!
 //! It needs no relaxation and polishes any schedule; it lives here because
 //! the relaxed schedulers are its users.
@@ -40,9 +41,11 @@ pub struct Polished {
     pub steps: u64,
 }
 
-/// Cached covariances `P_0..P_K` and cumulative costs of the incumbent.
+/// Cached planning states `P_0..P_K` (`[P, P̃]` for the lqg objective) and
+/// cumulative costs of the incumbent.
 struct Trail {
-    n: usize,
+    /// Length of one planning state.
+    nn: usize,
     covs: Vec<f64>,
     cum: Vec<f64>,
     ws: CovWorkspace,
@@ -53,22 +56,23 @@ struct Trail {
 impl Trail {
     fn new(problem: &Problem) -> Trail {
         let n = problem.n();
+        let nn = problem.state_len();
         let horizon = problem.horizon();
-        let mut covs = vec![0.0; (horizon + 1) * n * n];
-        covs[..n * n].copy_from_slice(problem.model.p0.as_slice());
+        let mut covs = vec![0.0; (horizon + 1) * nn];
+        covs[..nn].copy_from_slice(&problem.initial_state());
         Trail {
-            n,
+            nn,
             covs,
             cum: vec![0.0; horizon + 1],
             ws: CovWorkspace::new(n),
-            scratch: [vec![0.0; n * n], vec![0.0; n * n]],
+            scratch: [vec![0.0; nn], vec![0.0; nn]],
             steps: 0,
         }
     }
 
     /// Recomputes the caches from slot `from` on.
     fn refresh(&mut self, problem: &Problem, slots: &[Selection], from: usize) {
-        let nn = self.n * self.n;
+        let nn = self.nn;
         for (k, sel) in slots.iter().enumerate().skip(from) {
             let (head, tail) = self.covs.split_at_mut((k + 1) * nn);
             let c = problem.step(&mut self.ws, k, &head[k * nn..], sel, &mut tail[..nn]);
@@ -91,7 +95,7 @@ impl Trail {
         alt: impl Fn(usize) -> Option<&'a Selection>,
         limit: f64,
     ) -> Option<f64> {
-        let nn = self.n * self.n;
+        let nn = self.nn;
         let [a, b] = &mut self.scratch;
         a.copy_from_slice(&self.covs[from * nn..(from + 1) * nn]);
         let mut cost = self.cum[from];

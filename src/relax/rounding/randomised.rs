@@ -83,12 +83,18 @@ pub fn round(problem: &Problem, relax: &Relaxation, samples: usize, seed: u64) -
     best.expect("at least one sample").1
 }
 
-/// Exact cost of `tail` run from the relaxation's starting covariance.
+/// Exact cost of `tail` run from the relaxation's starting covariance (from
+/// the problem's own planning state for a whole-horizon relaxation, so the
+/// lqg objective's `[P, P̃]` is judged exactly too).
 fn tail_cost(problem: &Problem, relax: &Relaxation, tail: &[Selection]) -> f64 {
     let n = problem.n();
     let mut ws = crate::kalman::CovWorkspace::new(n);
-    let mut p = relax.start_covariance().as_slice().to_vec();
-    let mut next = vec![0.0; n * n];
+    let mut p = if relax.first_slot == 0 {
+        problem.initial_state()
+    } else {
+        relax.start_covariance().as_slice().to_vec()
+    };
+    let mut next = vec![0.0; p.len()];
     let mut total = 0.0;
     for (j, sel) in tail.iter().enumerate() {
         total += problem.step(&mut ws, relax.first_slot + j, &p, sel, &mut next);

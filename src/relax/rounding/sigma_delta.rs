@@ -13,11 +13,17 @@ use crate::relax::sdp::Relaxation;
 
 /// Rounds the slots `first_slot..K` of `relax`.
 pub fn round(problem: &Problem, relax: &Relaxation) -> Vec<Selection> {
+    round_weights(problem, relax.first_slot, &relax.weights)
+}
+
+/// Rounds weights `weights[i][j]` (sensor `i`, slot `first_slot + j`), e.g.
+/// a node's tail relaxation in the branch and bound.
+pub fn round_weights(problem: &Problem, first_slot: usize, weights: &[Vec<f64>]) -> Vec<Selection> {
     let mut acc = vec![0.0; problem.n_sensors()];
-    (relax.first_slot..problem.horizon())
+    (first_slot..problem.horizon())
         .map(|k| {
-            for (a, w) in acc.iter_mut().zip(relax.slot_weights(k)) {
-                *a += w;
+            for (a, row) in acc.iter_mut().zip(weights) {
+                *a += row.get(k - first_slot).copied().unwrap_or(0.0);
             }
             let sel = top_s(problem, k, &acc);
             for &i in &sel {
