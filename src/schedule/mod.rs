@@ -182,3 +182,18 @@ pub fn fmt_count(count: u64) -> String {
         format!("{:.1e}", count as f64)
     }
 }
+
+/// The gap of a schedule's cost to a lower bound, in percent:
+/// `100·(cost − lower_bound)/lower_bound` — the one definition every report
+/// uses (`gap_pct` in JSON, `gap to LB`, `--gap-tol`). `None` when the bound
+/// is not positive (the ratio is then undefined), except that a zero cost
+/// with a zero bound has gap 0.
+pub fn gap_pct(cost: f64, lower_bound: f64) -> Option<f64> {
+    if lower_bound > 0.0 && cost.is_finite() {
+        Some(100.0 * (cost - lower_bound) / lower_bound)
+    } else if cost == 0.0 && lower_bound == 0.0 {
+        Some(0.0)
+    } else {
+        None
+    }
+}

@@ -86,8 +86,31 @@ pub fn preceq_scaled(p_a: &[f64], p_b: &[f64], s: f64, n: usize, scratch: &mut V
     if m == 0 {
         return true;
     }
-    let idx: &[usize] = if n <= 64 { &idx[..m] } else { &big };
+    let idx: &mut [usize] = if n <= 64 { &mut idx[..m] } else { &mut big };
     let delta = 1e-10 * s * scale;
+    let d_at = |r: usize, c: usize| s * p_b[c * n + r] - p_a[c * n + r];
+    // The factorisation fails at the first leading minor that is not
+    // positive, so the rows with the least relative slack go first: most
+    // failures then cost a few rows instead of m³/6.
+    if m > 2 {
+        idx.sort_by(|&x, &y| {
+            let rx = (d_at(x, x) - delta) / (s * p_b[x * n + x]).abs().max(f64::MIN_POSITIVE);
+            let ry = (d_at(y, y) - delta) / (s * p_b[y * n + y]).abs().max(f64::MIN_POSITIVE);
+            rx.total_cmp(&ry).then(x.cmp(&y))
+        });
+        // Necessary too: every 2 × 2 principal minor is positive. Checking
+        // them costs m² and rejects most non-dominated pairs before any
+        // factorisation.
+        for r in 1..m {
+            let dr = d_at(idx[r], idx[r]) - delta;
+            for c in 0..r {
+                let off = d_at(idx[r], idx[c]);
+                if off * off >= dr * (d_at(idx[c], idx[c]) - delta) {
+                    return false;
+                }
+            }
+        }
+    }
     scratch.clear();
     scratch.resize(m * m, 0.0);
     let l = scratch;
@@ -95,7 +118,7 @@ pub fn preceq_scaled(p_a: &[f64], p_b: &[f64], s: f64, n: usize, scratch: &mut V
     for r in 0..m {
         for c in 0..=r {
             let (ir, ic) = (idx[r], idx[c]);
-            let mut v = s * p_b[ic * n + ir] - p_a[ic * n + ir];
+            let mut v = d_at(ir, ic);
             if r == c {
                 v -= delta;
             }
@@ -150,6 +173,9 @@ pub fn beta_allowed(c_a: f64, c_b: f64, tau: f64, cap: f64) -> Option<f64> {
 /// Whether `a` (at lexicographic position `ia`) makes `b` (at `ib`) safe to
 /// drop, by the rules in the module doc. `tau` is the absolute cost margin,
 /// `cap` the incumbent's cost plus `tau` (infinite without an incumbent).
+/// The covariances are the leading `n × n` blocks of `a.cov`, `b.cov`; the
+/// bit-for-bit tie rule compares the whole states (for the lqg objective
+/// `[P, P̃]`: the same bits give the same completions only if both agree).
 #[allow(clippy::too_many_arguments)]
 pub fn dominates(
     a: Candidate<'_>,
@@ -173,158 +199,322 @@ pub fn dominates(
     a.cost <= b.cost && ia < ib && a.cov == b.cov
 }
 
-/// Removes dominated nodes from one level: returns a keep-mask. Nodes are
+/// Removes dominated nodes from one level: returns a keep-mask. `states`
+/// holds the nodes' planning states, `stride` numbers each, whose leading
+/// `n × n` block is the covariance the order is tested on. Nodes are
 /// visited in increasing cost (ties by position), each checked against the
 /// nodes already kept — enough, because a node dominated by a dropped node
 /// is (up to the test's tolerance) dominated by whatever dropped that one,
-/// and missing a prune is never wrong. A grid on the diagonal restricts the
-/// candidates: `P_a ⪯ s P_b` needs `diag P_a ≤ s diag P_b`. `cap` is the
+/// and missing a prune is never wrong. A k-d tree on the diagonals restricts
+/// the candidates: `P_a ⪯ s P_b` needs `diag P_a ≤ s diag P_b`. `cap` is the
 /// incumbent's cost plus `tau` (infinite without one). Past `deadline` the
 /// remaining nodes are kept unchecked (keeping a node is always safe).
+#[allow(clippy::too_many_arguments)]
 pub fn filter(
-    covs: &[f64],
+    states: &[f64],
+    stride: usize,
     costs: &[f64],
     n: usize,
     tau: f64,
     cap: f64,
     deadline: Option<std::time::Instant>,
 ) -> Vec<bool> {
+    use rayon::prelude::*;
     let count = costs.len();
-    let nn = n * n;
     let mut order: Vec<usize> = (0..count).collect();
     order.sort_by(|&x, &y| costs[x].total_cmp(&costs[y]).then(x.cmp(&y)));
     let c_min = order.first().map_or(0.0, |&x| costs[x]);
     let mut keep = vec![false; count];
-    let mut index = DiagIndex::new(covs, n, count);
-    let mut scratch = Vec::new();
-    let mut out_of_time = false;
-    for (visited, &b) in order.iter().enumerate() {
-        if !out_of_time && visited % 64 == 0 {
-            out_of_time = deadline.is_some_and(|d| std::time::Instant::now() > d);
-        }
-        if out_of_time {
-            keep[b] = true;
-            continue;
-        }
+    let mut index = KdIndex::new(states, stride, n, costs);
+    let state = |x: usize| &states[x * stride..(x + 1) * stride];
+    // Whether b can beat the incumbent at all (if not, it is cut without a
+    // witness), and the scale a node of cost c may be allowed against it.
+    let hopeless =
+        |b: usize| beta_allowed(c_min, costs[b], tau, cap).is_some_and(|beta| beta.is_infinite());
+    let scale_for = |b: usize| Scale::new(costs[b], tau, cap);
+    let test = |a: usize, b: usize, scratch: &mut Vec<f64>| {
+        let ca = Candidate {
+            cov: state(a),
+            cost: costs[a],
+        };
         let cb = Candidate {
-            cov: &covs[b * nn..(b + 1) * nn],
+            cov: state(b),
             cost: costs[b],
         };
-        // The largest scale any kept node could be allowed against b.
-        let s_max = match beta_allowed(c_min, costs[b], tau, cap) {
-            Some(beta) if beta.is_infinite() => {
-                // b cannot beat the incumbent: cut without a witness.
-                continue;
+        dominates(ca, a, cb, b, n, tau, cap, scratch)
+    };
+    // Blocks of the cost order: each node of a block is first tested, in
+    // parallel, against the nodes kept in earlier blocks (the index does not
+    // change meanwhile), then, in order, against those kept earlier in its
+    // own block. Together that is every node kept before it — the same
+    // answer as one node at a time, for any number of threads.
+    for block in order.chunks(FILTER_BLOCK) {
+        if deadline.is_some_and(|d| std::time::Instant::now() > d) {
+            for &b in block {
+                keep[b] = true;
             }
-            Some(beta) => 1.0 + beta,
-            None => 1.0,
-        };
-        let dominated = index.any_below(b, s_max, |a| {
-            let ca = Candidate {
-                cov: &covs[a * nn..(a + 1) * nn],
-                cost: costs[a],
+            continue;
+        }
+        let earlier: Vec<Option<bool>> = block
+            .par_iter()
+            .with_min_len(16)
+            .map_init(
+                || (Vec::new(), Query::default()),
+                |(scratch, buf), &b| {
+                    (!hopeless(b))
+                        .then(|| index.any_below(b, scale_for(b), buf, |a| test(a, b, scratch)))
+                },
+            )
+            .collect();
+        let mut kept_here: Vec<usize> = Vec::new();
+        let mut scratch = Vec::new();
+        for (&b, prior) in block.iter().zip(earlier) {
+            let Some(dominated) = prior else {
+                continue;
             };
-            dominates(ca, a, cb, b, n, tau, cap, &mut scratch)
-        });
-        if !dominated {
-            keep[b] = true;
-            index.insert(b);
+            let scale = scale_for(b);
+            let dominated = dominated
+                || kept_here
+                    .iter()
+                    .any(|&a| index.diag_le(a, b, scale.at(costs[a])) && test(a, b, &mut scratch));
+            if !dominated {
+                keep[b] = true;
+                kept_here.push(b);
+            }
+        }
+        for a in kept_here {
+            index.insert(a);
         }
     }
     keep
 }
 
-/// Buckets of kept nodes by the first two diagonal entries of their
-/// covariance (quantiles of the level), so a query visits only buckets that
-/// can hold a node with a small enough diagonal.
-struct DiagIndex<'a> {
-    covs: &'a [f64],
-    n: usize,
-    /// Bucket edges per axis (ascending); bucket `i` holds values `< edges[i]`.
-    edges: [Vec<f64>; 2],
-    buckets: Vec<Vec<u32>>,
-    dims: usize,
+/// The scale `1 + β` the relative rule allows a node of cost `c` against
+/// `b` ([`beta_allowed`], `1` where it allows none — the bit-for-bit tie rule
+/// needs equal diagonals, which scale 1 admits): a bound for the cheap
+/// diagonal tests, which never reject a pair [`dominates`] accepts.
+#[derive(Clone, Copy)]
+struct Scale {
+    /// `c_b − τ`.
+    cbt: f64,
+    /// `1/U` with `U = cap − c_b` (0 without an incumbent).
+    inv_u: f64,
 }
 
-impl<'a> DiagIndex<'a> {
-    fn new(covs: &'a [f64], n: usize, count: usize) -> Self {
-        let dims = n.min(2);
-        let per_axis = if dims == 0 {
-            1
-        } else {
-            ((count as f64).powf(1.0 / (2.0 * dims as f64)).ceil() as usize).clamp(1, 64)
-        };
-        let nn = n * n;
-        let mut edges: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
-        for (axis, e) in edges.iter_mut().enumerate().take(dims) {
-            let mut v: Vec<f64> = (0..count).map(|x| covs[x * nn + axis * n + axis]).collect();
-            v.sort_by(f64::total_cmp);
-            for q in 1..per_axis {
-                let val = v[q * count / per_axis];
-                if e.last().is_none_or(|&l| val > l) {
-                    e.push(val);
-                }
+impl Scale {
+    fn new(cb: f64, tau: f64, cap: f64) -> Scale {
+        let u = cap - cb;
+        Scale {
+            cbt: cb - tau,
+            inv_u: if u.is_finite() && u > 0.0 {
+                1.0 / u
+            } else {
+                0.0
+            },
+        }
+    }
+
+    #[inline]
+    fn at(self, c: f64) -> f64 {
+        // Slightly above (1 + β) by the rounding of the product, which only
+        // widens the candidate set.
+        1.0 + ((self.cbt - c) * self.inv_u).max(0.0) * (1.0 + 1e-12)
+    }
+}
+
+/// Nodes of the cost order tested together (see [`filter`]).
+const FILTER_BLOCK: usize = 256;
+
+/// Most diagonal entries the k-d tree splits on (the query checks all `n`
+/// on the candidates it visits).
+const KD_DIMS: usize = 8;
+/// Points per leaf of the k-d tree.
+const KD_LEAF: usize = 8;
+
+/// A static k-d tree over the diagonals of one level's nodes (all of them,
+/// built once), in which each subtree keeps, over its *kept* nodes, the
+/// componentwise minimum of their diagonals and their smallest cost: a query
+/// "is some kept `a` with `diag a ≤ s(c_a)·diag b` dominating `b`" (the
+/// scale `s` allowed grows as `c_a` falls, see [`beta_allowed`]) descends
+/// only into subtrees whose minimum is below `s(min cost)·diag b`, so it
+/// visits few nodes even in levels of tens of thousands.
+struct KdIndex {
+    n: usize,
+    /// `diag[x * n + i]`: the diagonal of every node, contiguous.
+    diag: Vec<f64>,
+    cost: Vec<f64>,
+    /// Diagonal entries the tree splits on (those that vary most).
+    dims: Vec<usize>,
+    /// Per tree node (heap order: children of `t` are `2t+1`, `2t+2`): the
+    /// number of level nodes below it (0 for slots never created).
+    size: Vec<u32>,
+    /// Per tree node, `dims.len()` minima over its kept points (`+∞` while
+    /// none is kept), and their smallest cost.
+    mins: Vec<f64>,
+    min_cost: Vec<f64>,
+    /// Per leaf, its kept points.
+    kept_in: Vec<Vec<u32>>,
+    /// Per level node, its leaf.
+    leaf_of: Vec<u32>,
+}
+
+/// Buffers of [`KdIndex::any_below`].
+#[derive(Default)]
+struct Query {
+    stack: Vec<u32>,
+    q: Vec<f64>,
+}
+
+impl KdIndex {
+    fn new(states: &[f64], stride: usize, n: usize, costs: &[f64]) -> Self {
+        let count = costs.len();
+        let mut diag = vec![0.0; count * n];
+        for x in 0..count {
+            for i in 0..n {
+                diag[x * n + i] = states[x * stride + i * n + i];
             }
         }
-        let size = (0..dims)
-            .map(|a| edges[a].len() + 1)
-            .product::<usize>()
-            .max(1);
-        DiagIndex {
-            covs,
+        // Split on the diagonal entries with the largest spread (relative to
+        // their size), at most KD_DIMS of them.
+        let mut spread: Vec<(f64, usize)> = (0..n)
+            .map(|i| {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for x in 0..count {
+                    lo = lo.min(diag[x * n + i]);
+                    hi = hi.max(diag[x * n + i]);
+                }
+                let rel = (hi - lo) / hi.abs().max(lo.abs()).max(f64::MIN_POSITIVE);
+                (if rel.is_finite() { rel } else { 0.0 }, i)
+            })
+            .collect();
+        spread.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let dims: Vec<usize> = spread.iter().take(KD_DIMS.min(n)).map(|v| v.1).collect();
+        let mut perm: Vec<u32> = (0..count as u32).collect();
+        let mut size: Vec<u32> = Vec::new();
+        let mut leaf_of = vec![0u32; count];
+        // Breadth-first construction in heap order.
+        let mut queue = std::collections::VecDeque::new();
+        queue.push_back((0usize, 0usize, count, 0usize));
+        while let Some((t, lo, hi, depth)) = queue.pop_front() {
+            if size.len() <= t {
+                size.resize(t + 1, 0);
+            }
+            size[t] = (hi - lo) as u32;
+            // The same test as the query's: a node is a leaf exactly when
+            // it holds few points (or there is no axis to split on).
+            if hi - lo <= KD_LEAF || dims.is_empty() {
+                for &x in &perm[lo..hi] {
+                    leaf_of[x as usize] = t as u32;
+                }
+                continue;
+            }
+            let axis = dims[depth % dims.len()];
+            let mid = lo + (hi - lo) / 2;
+            perm[lo..hi].select_nth_unstable_by(mid - lo, |&a, &b| {
+                diag[a as usize * n + axis]
+                    .total_cmp(&diag[b as usize * n + axis])
+                    .then(a.cmp(&b))
+            });
+            queue.push_back((2 * t + 1, lo, mid, depth + 1));
+            queue.push_back((2 * t + 2, mid, hi, depth + 1));
+        }
+        let nodes = size.len();
+        KdIndex {
             n,
-            edges,
-            buckets: vec![Vec::new(); size],
+            diag,
+            cost: costs.to_vec(),
+            mins: vec![f64::INFINITY; nodes * dims.len()],
+            min_cost: vec![f64::INFINITY; nodes],
+            kept_in: vec![Vec::new(); nodes],
             dims,
+            size,
+            leaf_of,
         }
     }
 
-    fn coord_of_value(&self, axis: usize, v: f64) -> usize {
-        self.edges[axis].partition_point(|&e| e <= v)
-    }
-
-    fn diag(&self, x: usize, axis: usize) -> f64 {
-        let n = self.n;
-        self.covs[x * n * n + axis * n + axis]
+    fn is_leaf(&self, t: usize) -> bool {
+        self.size[t] as usize <= KD_LEAF || self.dims.is_empty()
     }
 
     fn insert(&mut self, x: usize) {
-        let b = match self.dims {
-            0 => 0,
-            1 => self.coord_of_value(0, self.diag(x, 0)),
-            _ => {
-                self.coord_of_value(0, self.diag(x, 0)) * (self.edges[1].len() + 1)
-                    + self.coord_of_value(1, self.diag(x, 1))
+        let d = self.dims.len();
+        let mut t = self.leaf_of[x] as usize;
+        self.kept_in[t].push(x as u32);
+        loop {
+            for (k, &i) in self.dims.iter().enumerate() {
+                let v = self.diag[x * self.n + i];
+                let m = &mut self.mins[t * d + k];
+                if v < *m {
+                    *m = v;
+                }
             }
-        };
-        self.buckets[b].push(x as u32);
+            if self.cost[x] < self.min_cost[t] {
+                self.min_cost[t] = self.cost[x];
+            }
+            if t == 0 {
+                break;
+            }
+            t = (t - 1) / 2;
+        }
     }
 
-    /// Whether `test` holds for some kept node whose diagonal is at most
-    /// `s` times `b`'s.
-    fn any_below(&self, b: usize, s: f64, mut test: impl FnMut(usize) -> bool) -> bool {
+    /// `diag a ≤ s · diag b`, entry by entry.
+    #[inline]
+    fn diag_le(&self, a: usize, b: usize, s: f64) -> bool {
         let n = self.n;
-        let nn = n * n;
-        let db = &self.covs[b * nn..(b + 1) * nn];
-        let diag_le = |a: usize| {
-            let da = &self.covs[a * nn..(a + 1) * nn];
-            (0..n).all(|i| da[i * n + i] <= s * db[i * n + i])
-        };
-        let mut visit = |bucket: usize| {
-            self.buckets[bucket]
-                .iter()
-                .any(|&a| diag_le(a as usize) && test(a as usize))
-        };
-        match self.dims {
-            0 => visit(0),
-            1 => (0..=self.coord_of_value(0, s * self.diag(b, 0))).any(visit),
-            _ => {
-                let w = self.edges[1].len() + 1;
-                let c0 = self.coord_of_value(0, s * self.diag(b, 0));
-                let c1 = self.coord_of_value(1, s * self.diag(b, 1));
-                (0..=c0).any(|i| (0..=c1).any(|j| visit(i * w + j)))
+        let (da, db) = (
+            &self.diag[a * n..(a + 1) * n],
+            &self.diag[b * n..(b + 1) * n],
+        );
+        for (x, y) in da.iter().zip(db) {
+            if *x > s * y {
+                return false;
             }
         }
+        true
+    }
+
+    /// Whether `test` holds for some kept node `a` whose diagonal is at most
+    /// `scale.at(c_a)` times `b`'s.
+    fn any_below(
+        &self,
+        b: usize,
+        scale: Scale,
+        buf: &mut Query,
+        mut test: impl FnMut(usize) -> bool,
+    ) -> bool {
+        let d = self.dims.len();
+        let n = self.n;
+        buf.q.clear();
+        buf.q
+            .extend(self.dims.iter().map(|&i| self.diag[b * n + i]));
+        buf.stack.clear();
+        buf.stack.push(0);
+        while let Some(t) = buf.stack.pop() {
+            let t = t as usize;
+            let c = self.min_cost[t];
+            if c == f64::INFINITY {
+                // No kept point below.
+                continue;
+            }
+            let s = scale.at(c);
+            let mins = &self.mins[t * d..(t + 1) * d];
+            if mins.iter().zip(&buf.q).any(|(m, q)| *m > s * q) {
+                continue;
+            }
+            if self.is_leaf(t) {
+                for &a in &self.kept_in[t] {
+                    let a = a as usize;
+                    if self.diag_le(a, b, scale.at(self.cost[a])) && test(a) {
+                        return true;
+                    }
+                }
+            } else {
+                buf.stack.push(2 * t as u32 + 2);
+                buf.stack.push(2 * t as u32 + 1);
+            }
+        }
+        false
     }
 }
 
@@ -349,7 +539,7 @@ mod tests {
         assert_eq!(beta_allowed(1.0, 2.0, 0.0, 6.0), Some(0.25));
     }
 
-    /// The grid index must find exactly what a scan of every kept node finds.
+    /// The k-d index must find exactly what a scan of every kept node finds.
     #[test]
     fn the_diagonal_index_agrees_with_a_full_scan() {
         let mut seed = 12345u64;
@@ -368,7 +558,7 @@ mod tests {
             costs.push(next());
         }
         let tau = 1e-9;
-        let keep = filter(&covs, &costs, n, tau, f64::INFINITY, None);
+        let keep = filter(&covs, 9, &costs, n, tau, f64::INFINITY, None);
         // Reference: the same greedy order, checking against every kept node.
         let mut order: Vec<usize> = (0..count).collect();
         order.sort_by(|&x, &y| costs[x].total_cmp(&costs[y]).then(x.cmp(&y)));
