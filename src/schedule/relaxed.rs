@@ -235,8 +235,42 @@ impl Scheduler for Relaxed {
 
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError> {
         let settings = self.settings();
+        if problem.objective.needs_true_error() {
+            return self.schedule_lqg(problem, &settings);
+        }
         let relax = sdp::solve(problem, &RelaxSpec::whole(problem), &settings)?;
         self.round_and_certify(problem, &relax, &settings)
+    }
+}
+
+impl Relaxed {
+    /// The lqg objective `Σ trace(Γ_k P̃_k)`: the bound is the relaxation of
+    /// its bounding problem (`Problem::bounding_problem`: the Kalman cost of
+    /// the same schedule from `P̃_0`, below the lqg cost of every schedule),
+    /// and the roundings start from two relaxations — that one, and the
+    /// Γ-weighted relaxation from the filter's own `P_0` (what the filter
+    /// will actually do early on) — each polished on the exact lqg cost.
+    fn schedule_lqg(
+        &self,
+        problem: &Problem,
+        settings: &SolveSettings,
+    ) -> Result<Schedule, ScheduleError> {
+        let bounding = problem.bounding_problem();
+        let bound = sdp::solve(&bounding, &RelaxSpec::whole(&bounding), settings)?;
+        let mut own = bounding.clone();
+        own.model.p0 = problem.model.p0.clone();
+        let guide = sdp::solve(&own, &RelaxSpec::whole(&own), settings)?;
+        let mut s = self.round_and_certify_with(
+            problem,
+            &[("filter prior", &guide), ("true error", &bound)],
+            (&bounding, &bound),
+            settings,
+        )?;
+        s.info.insert(
+            "bound_problem".into(),
+            json!("Kalman cost of the schedule from the true error moment P~_0"),
+        );
+        Ok(s)
     }
 }
 
@@ -250,10 +284,50 @@ impl Relaxed {
         relax: &Relaxation,
         settings: &SolveSettings,
     ) -> Result<Schedule, ScheduleError> {
-        check_weights(relax)?;
+        self.round_and_certify_with(problem, &[("", relax)], (problem, relax), settings)
+    }
+
+    /// [`Relaxed::round_and_certify`] with candidates rounded from each of
+    /// `guides` (named; a name prefixes its candidates when there are
+    /// several) and the bound certified by `bound`'s relaxation of its
+    /// problem, which must bound `problem`'s objective from below for every
+    /// schedule.
+    fn round_and_certify_with(
+        &self,
+        problem: &Problem,
+        guides: &[(&str, &Relaxation)],
+        bound: (&Problem, &Relaxation),
+        settings: &SolveSettings,
+    ) -> Result<Schedule, ScheduleError> {
+        for (_, relax) in guides {
+            check_weights(relax)?;
+        }
+        check_weights(bound.1)?;
         let mut info = Map::new();
-        // Candidate sequences from the rounding; `best` offers three.
-        let cands: Vec<(&'static str, Vec<Selection>)> = match self.rounding {
+        let mut cands: Vec<(String, Vec<Selection>)> = Vec::new();
+        for (gname, relax) in guides {
+            for (name, slots) in self.candidates(problem, relax, settings, &mut info)? {
+                let name = if guides.len() > 1 {
+                    format!("{gname}: {name}")
+                } else {
+                    name.to_string()
+                };
+                cands.push((name, slots));
+            }
+        }
+        self.finish(problem, cands, bound, info)
+    }
+
+    /// The rounding's candidate sequences from one relaxation; `best`
+    /// offers three.
+    fn candidates(
+        &self,
+        problem: &Problem,
+        relax: &Relaxation,
+        settings: &SolveSettings,
+        info: &mut Map<String, Value>,
+    ) -> Result<Vec<(&'static str, Vec<Selection>)>, ScheduleError> {
+        Ok(match self.rounding {
             Rounding::Argmax => vec![("argmax", argmax::round(problem, relax))],
             Rounding::SigmaDelta => vec![("sigma-delta", sigma_delta::round(problem, relax))],
             Rounding::Random => vec![(
@@ -276,7 +350,18 @@ impl Relaxed {
                     randomised::round(problem, relax, self.samples, self.seed),
                 ),
             ],
-        };
+        })
+    }
+
+    /// Polish, choose, certify, report.
+    fn finish(
+        &self,
+        problem: &Problem,
+        cands: Vec<(String, Vec<Selection>)>,
+        bound: (&Problem, &Relaxation),
+        mut info: Map<String, Value>,
+    ) -> Result<Schedule, ScheduleError> {
+        let (bound_problem, relax) = bound;
         // Each candidate is polished when asked (a multi-start local search
         // for `best`: the starts end in different local optima), and the
         // cheapest result is kept; ties keep the earlier candidate.
@@ -285,10 +370,10 @@ impl Relaxed {
         let mut polished_costs = Map::new();
         for (name, rounded) in cands {
             let rounded_cost = problem.cost_of(&rounded);
-            rounded_costs.insert(name.into(), json!(rounded_cost));
+            rounded_costs.insert(name.clone(), json!(rounded_cost));
             let (slots, cost, p) = if self.polish {
                 let p = polish::polish(problem, rounded, POLISH_PASSES);
-                polished_costs.insert(name.into(), json!(p.cost));
+                polished_costs.insert(name.clone(), json!(p.cost));
                 (p.slots.clone(), p.cost, Some(p))
             } else {
                 (rounded, rounded_cost, None)
@@ -312,7 +397,7 @@ impl Relaxed {
             info.insert("polish_swaps".into(), json!(p.swaps));
             info.insert("polish_steps".into(), json!(p.steps));
         }
-        let cert = relax.certified_bound(problem, &slots)?;
+        let cert = relax.certified_bound(bound_problem, &slots)?;
         // The bound is below the optimum, hence below this schedule's cost;
         // a violation means a bug, and then no bound is better than a wrong one.
         if cert.bound > cost + 1e-9 * cost.abs() {
