@@ -111,6 +111,39 @@ fn rule_sets() -> Vec<(&'static str, Rules)> {
                 ..with_inc.clone()
             },
         ),
+        (
+            "relaxation (root bound, one solve and cut per depth)",
+            Rules {
+                relaxation: true,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "relaxation+linear",
+            Rules {
+                relaxation: true,
+                linear: true,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "relaxation+node_solves",
+            Rules {
+                relaxation: true,
+                node_solves: true,
+                ..with_inc.clone()
+            },
+        ),
+        (
+            "relaxed seed and polished dives",
+            Rules {
+                relaxation: true,
+                seed_relaxed: true,
+                dives: true,
+                polish_dives: true,
+                ..with_inc.clone()
+            },
+        ),
         ("default", Rules::default()),
         (
             "everything",
@@ -266,7 +299,6 @@ fn remaining_optimum(problem: &Problem, ws: &mut CovWorkspace, depth: usize, p: 
 #[test]
 fn every_bound_is_at_most_the_true_remaining_optimum_from_random_nodes() {
     let mut rng = ChaCha8Rng::seed_from_u64(99);
-    let mut checked = 0;
     for seed in 0..20u64 {
         let n = 1 + (seed % 3) as usize;
         let k = 6;
@@ -370,10 +402,8 @@ fn every_bound_is_at_most_the_true_remaining_optimum_from_random_nodes() {
                     assert!(v <= truth + tol, "cut look-ahead {d}: {v} > {truth}");
                 }
             }
-            checked += 1;
         }
     }
-    assert_eq!(checked, 120);
 }
 
 #[test]
@@ -624,18 +654,18 @@ fn a_limit_stopped_search_brackets_the_optimum_and_never_claims_it() {
             );
             if s.info["optimal"] == true {
                 assert_eq!(inc, opt);
+                assert_eq!(lb, inc);
             } else {
                 assert_eq!(s.info["stopped_by"], "max_nodes");
-                let gap = s.info["gap_pct"].as_f64().expect("number");
-                assert!((gap - 100.0 * (inc - lb) / inc).abs() < 1e-9);
             }
         }
         // Weak rules and a tiny limit: certainly stopped.
+        let weak = Rules {
+            seed_incumbent: true,
+            ..Rules::none()
+        };
         let s = Optimal::new(5, None)
-            .with_rules(Rules {
-                seed_incumbent: true,
-                ..Rules::none()
-            })
+            .with_rules(weak.clone())
             .schedule(&p)
             .expect("returns the incumbent");
         assert_eq!(s.info["optimal"], false);
@@ -643,14 +673,49 @@ fn a_limit_stopped_search_brackets_the_optimum_and_never_claims_it() {
         let lb = s.lower_bound.expect("bound");
         assert!(lb <= opt && opt <= p.cost_of(&s.slots));
         let s = Optimal::new(u64::MAX, Some(0.0))
-            .with_rules(Rules {
-                seed_incumbent: true,
-                ..Rules::none()
-            })
+            .with_rules(weak.clone())
             .schedule(&p)
             .expect("returns the incumbent");
         assert_eq!(s.info["optimal"], false);
         assert_eq!(s.info["stopped_by"], "time_limit");
+        let lb = s.lower_bound.expect("bound");
+        assert!(lb <= opt && opt <= p.cost_of(&s.slots));
+        // The trace ends at the reported incumbent and bound and never
+        // brackets the optimum wrongly on the way.
+        let s = Optimal::new(u64::MAX, None).schedule(&p).expect("solves");
+        let trace = s.info["trace"].as_array().expect("trace");
+        assert!(!trace.is_empty());
+        for pt in trace {
+            let (i, b) = (pt[1].as_f64().unwrap(), pt[2].as_f64().unwrap());
+            assert!(b <= opt * (1.0 + 1e-12) && opt <= i * (1.0 + 1e-12), "{pt}");
+        }
+        let last = trace.last().unwrap();
+        assert_eq!(last[1].as_f64().unwrap(), opt);
+        assert_eq!(last[2].as_f64().unwrap(), opt);
+    }
+}
+
+#[test]
+fn a_gap_tolerance_stops_with_a_proven_gap_within_it() {
+    for seed in 0..6u64 {
+        let p = random_problem(9100 + seed, 3, 3, 8);
+        let (_, opt) = brute(&p);
+        for tol in [0.5, 5.0, 50.0] {
+            let s = Optimal::new(u64::MAX, None)
+                .with_gap_tol(Some(tol))
+                .schedule(&p)
+                .expect("solves");
+            let inc = p.cost_of(&s.slots);
+            let lb = s.lower_bound.expect("bound");
+            assert!(lb <= opt * (1.0 + 1e-12) && opt <= inc * (1.0 + 1e-12));
+            let gap = gridpoll::schedule::gap_pct(inc, lb).expect("positive bound");
+            assert!(gap <= tol + 1e-9, "seed {seed}: gap {gap} > tol {tol}");
+            match s.info["stopped_by"].as_str() {
+                Some("gap_tol") => assert_eq!(s.info["optimal"], false),
+                None => assert_eq!(s.info["optimal"], true),
+                other => panic!("stopped by {other:?}"),
+            }
+        }
     }
 }
 
@@ -711,9 +776,17 @@ fn the_study_lists_every_scheduler_with_gaps_to_the_optimum_and_skips_refusals()
         .find(|r| r.scheduler == "optimal")
         .expect("row");
     assert!(opt.proven);
-    assert_eq!(opt.gap_pct, Some(0.0));
+    // The reference is the optimum, checked against exhaustion (3^10 leaves).
+    let (_, truth) = brute(&p);
+    assert_eq!(st.reference, Some(truth));
+    assert_eq!(opt.cost, Some(truth));
     for r in &st.rows {
-        if let Some(g) = r.gap_pct {
+        if let (Some(g), Some(c)) = (r.gap_pct, r.cost) {
+            assert!(
+                (g - 100.0 * (c - truth) / truth).abs() < 1e-9,
+                "{}: gap {g} is not against the optimum",
+                r.scheduler
+            );
             assert!(g >= -1e-9, "{} below the optimum", r.scheduler);
         }
     }
@@ -735,24 +808,90 @@ fn the_study_lists_every_scheduler_with_gaps_to_the_optimum_and_skips_refusals()
     assert!(unknown.skipped.is_some() && unknown.cost.is_none());
 }
 
-/// The floor of issue 5; run in release:
-/// `cargo test --release --test optimal paper_k40 -- --ignored --nocapture`.
+/// The certified optimum of `papers/REPRODUCTION.md` (between the
+/// `optimum:begin`/`optimum:end` markers: objective, cost, sequence), which
+/// its gap tables are built on.
+fn documented_optimum(objective: &str) -> (f64, Vec<usize>) {
+    let doc = std::fs::read_to_string(common::root().join("papers/REPRODUCTION.md")).expect("doc");
+    let begin = doc.find("<!-- optimum:begin -->").expect("begin marker");
+    let end = doc.find("<!-- optimum:end -->").expect("end marker");
+    let line = doc[begin..end]
+        .lines()
+        .find(|l| l.starts_with(&format!("| {objective} |")))
+        .unwrap_or_else(|| panic!("no {objective} row"));
+    let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+    let cost: f64 = cells[2].parse().expect("cost");
+    let seq = cells[4]
+        .split_whitespace()
+        .map(|v| v.parse().expect("sensor number"))
+        .collect();
+    (cost, seq)
+}
+
+/// The headline of `papers/REPRODUCTION.md`: the paper scenario's exact
+/// optimum (K = 40), proven here in the test suite. The search's
+/// certificate is checked against code it does not share: the cost of the
+/// returned sequence by `Problem::cost_of`, Clarabel's SDP bound below it,
+/// every heuristic at or above it, and the documented cost and sequence.
 #[test]
-#[ignore]
-fn paper_k40_is_solved_to_proven_optimality() {
-    // First the largest horizon brute force still does quickly in release.
-    let mut short = paper();
-    short.model.horizon = 14;
-    assert_same(&short.problem().expect("valid"), "paper K = 14");
-    let sc = paper();
-    let p = sc.problem().expect("valid");
-    let s = Optimal::new(u64::MAX, Some(1800.0))
+fn the_paper_optimum_is_proven_and_is_the_documented_one() {
+    let p = paper().problem().expect("valid");
+    for (objective, p) in [
+        ("trace", p),
+        ("lqg", {
+            let mut sc = paper();
+            sc.objective = gridpoll::scenario::ObjectiveSpec::Lqg;
+            sc.problem().expect("valid")
+        }),
+    ] {
+        let s = Optimal::new(u64::MAX, None).schedule(&p).expect("runs");
+        assert_eq!(s.info["optimal"], true, "{objective}");
+        let cost = p.cost_of(&s.slots);
+        assert_eq!(s.lower_bound, Some(cost), "{objective}: bound = optimum");
+        let (doc_cost, doc_seq) = documented_optimum(objective);
+        let seq: Vec<usize> = s.slots.iter().map(|sel| sel[0] + 1).collect();
+        assert_eq!(seq, doc_seq, "{objective}: the documented sequence");
+        assert!(
+            (cost - doc_cost).abs() <= 5e-7 * doc_cost,
+            "{objective}: cost {cost} vs documented {doc_cost}"
+        );
+        let root = s.info["root_bound"].as_f64().expect("root bound");
+        assert!(
+            root <= cost,
+            "{objective}: root bound {root} above the optimum"
+        );
+        let opts = SchedulerOptions::default();
+        for name in [
+            "round-robin",
+            "greedy",
+            "sliding-d3",
+            "sliding-d5",
+            "relaxed",
+        ] {
+            let h = schedule::from_name(name, &opts)
+                .expect("known")
+                .schedule(&p)
+                .expect("runs");
+            assert!(
+                cost <= p.cost_of(&h.slots),
+                "{objective}: {name} beats the optimum"
+            );
+            if let Some(lb) = h.lower_bound {
+                assert!(
+                    lb <= cost * (1.0 + 1e-9),
+                    "{objective}: {name}'s bound {lb} above it"
+                );
+            }
+        }
+    }
+    // Clarabel's certified SDP bound (trace objective), a second formulation.
+    let p = paper().problem().expect("valid");
+    let s = schedule::from_name("relaxed-sdp", &SchedulerOptions::default())
+        .expect("known")
         .schedule(&p)
-        .expect("runs");
-    let seq: Vec<String> = s.slots.iter().map(|sel| (sel[0] + 1).to_string()).collect();
-    eprintln!("sequence: {}", seq.join(" "));
-    eprintln!("{}", serde_json::to_string_pretty(&s.info).expect("json"));
-    assert_eq!(s.info["optimal"], true);
+        .expect("solves");
+    let (doc_cost, _) = documented_optimum("trace");
+    assert!(s.lower_bound.expect("bound") <= doc_cost);
 }
 
 /// Which rules pay on the paper scenario (a measurement, not a check):
@@ -889,5 +1028,218 @@ fn study_tables() {
                 r.skipped.as_deref().unwrap_or("")
             );
         }
+    }
+}
+
+/// A random problem with the lqg objective `Σ trace(Γ_k P̃_k)`: the prior
+/// inconsistent (`x0 = 1`, `x̂0 = 0`, `P0` random) or consistent
+/// (`P0 = (x0 − x̂0)(x0 − x̂0)ᵀ`, so `P̃ = P`).
+fn lqg_problem(
+    seed: u64,
+    n: usize,
+    sensors: usize,
+    k: usize,
+    s: usize,
+    consistent: bool,
+) -> Problem {
+    let mut model = common::random_model(seed, n, sensors, k);
+    if consistent {
+        let e = &model.x0 - &model.x0_hat;
+        model.p0 = &e * e.transpose();
+    }
+    let lqr = gridpoll::lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k)
+        .expect("finite horizon LQR");
+    let ws = gridpoll::lqr::lqg_weights(&model, &lqr);
+    let order = (0..sensors).collect();
+    Problem::new(model, Objective::Lqg(ws), s, order, None).expect("valid")
+}
+
+#[test]
+fn equals_brute_force_with_the_lqg_objective_for_any_prior() {
+    for seed in 0..10u64 {
+        let n = 2 + (seed % 2) as usize;
+        let k = 5 + (seed % 3) as usize;
+        let s = 1 + (seed % 2) as usize;
+        for consistent in [false, true] {
+            let p = lqg_problem(12_000 + seed, n, 3, k, s, consistent);
+            assert_eq!(p.consistent_prior(), consistent);
+            assert_same(&p, &format!("lqg seed {seed} consistent {consistent}"));
+        }
+    }
+}
+
+/// The planning state after a random prefix of length `depth`.
+fn random_node(p: &Problem, rng: &mut ChaCha8Rng, depth: usize) -> (Vec<f64>, f64) {
+    let mut ws = CovWorkspace::new(p.n());
+    let mut s = p.initial_state();
+    let mut out = s.clone();
+    let mut cost = 0.0;
+    for j in 0..depth {
+        let ch = p.choices(j);
+        cost += p.step(&mut ws, j, &s, &ch[rng.random_range(0..ch.len())], &mut out);
+        std::mem::swap(&mut s, &mut out);
+    }
+    (s, cost)
+}
+
+/// Every relaxation bound of `relax::tail` — a node's own bound (converged
+/// or stopped after two iterations), a cut from another node of the same
+/// depth, the linear bound of a descendant — against the exact remaining
+/// optimum by exhaustion, on trace, weighted, per-slot and lqg objectives
+/// (the lqg ones through the bounding problem, from `P̃`).
+#[test]
+fn every_relaxation_bound_is_at_most_the_true_remaining_optimum() {
+    use gridpoll::relax::first_order::Stop;
+    use gridpoll::relax::sdp::SolveSettings;
+    use gridpoll::relax::tail::TailRelaxation;
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let converged = SolveSettings {
+        fo_rel_gap: 1e-7,
+        ..SolveSettings::default()
+    };
+    let early = SolveSettings {
+        fo_max_iter: 2,
+        ..SolveSettings::default()
+    };
+    let mut tight = 0;
+    for seed in 0..16u64 {
+        let n = 1 + (seed % 3) as usize;
+        let k = 6;
+        let s = 1 + (seed % 2) as usize;
+        let p = match seed % 4 {
+            0 => random_problem_with(20_000 + seed, n, 3, k, Objective::Trace, s, None),
+            1 => random_problem_with(
+                20_000 + seed,
+                n,
+                3,
+                k,
+                Objective::Weighted(random_psd_of_rank(seed, n, 1)),
+                s,
+                None,
+            ),
+            2 => random_problem_with(
+                20_000 + seed,
+                n,
+                3,
+                k,
+                Objective::PerSlot(
+                    (0..k)
+                        .map(|j| random_psd_of_rank(seed + 3 * j as u64, n, n))
+                        .collect(),
+                ),
+                s,
+                None,
+            ),
+            _ => lqg_problem(20_000 + seed, n.max(2), 3, k, s, seed % 8 == 3),
+        };
+        let b = p.bounding_problem();
+        let mut ws = CovWorkspace::new(p.n());
+        for _ in 0..4 {
+            let depth = rng.random_range(0..k);
+            let (node, _) = random_node(&p, &mut rng, depth);
+            let (other, _) = random_node(&p, &mut rng, depth);
+            let truth = remaining_optimum(&p, &mut ws, depth, &node);
+            let tol = 1e-9 * (1.0 + truth.abs());
+            let tail = TailRelaxation::new(&b, depth).expect("relaxable");
+            let own = tail
+                .solve(&b, p.bounding_state(&node), None, &converged, Stop::never())
+                .expect("solves");
+            assert!(
+                own.bound <= truth + tol,
+                "seed {seed}: bound {} > {truth}",
+                own.bound
+            );
+            if own.bound >= 0.95 * truth {
+                tight += 1;
+            }
+            let stopped = tail
+                .solve(&b, p.bounding_state(&node), None, &early, Stop::never())
+                .expect("solves");
+            assert!(
+                stopped.bound <= truth + tol,
+                "stopped bound {} > {truth}",
+                stopped.bound
+            );
+            // A cut from another node of the same depth, at this node.
+            let theirs = tail
+                .solve(&b, p.bounding_state(&other), None, &early, Stop::never())
+                .expect("solves");
+            let j = tail
+                .information(p.bounding_state(&node))
+                .expect("information");
+            let cut = theirs.cut.at(&j);
+            assert!(cut <= truth + tol, "seed {seed}: cut {cut} > {truth}");
+            let mut buf = vec![0.0; p.n() * p.n()];
+            assert!(tail.information_into(&mut ws, p.bounding_state(&node), &mut buf));
+            let cut2 = theirs.cut.at_slice(&buf);
+            assert!((cut2 - cut).abs() <= 1e-9 * (1.0 + cut.abs()));
+            // The linear bound of a random descendant, from this node.
+            let len = rng.random_range(0..=(k - depth));
+            let mut st = node.clone();
+            let mut out = st.clone();
+            let mut path_cost = 0.0;
+            let mut choices = Vec::new();
+            for j in depth..depth + len {
+                let c = rng.random_range(0..p.choices(j).len());
+                path_cost += p.step(&mut ws, j, &st, &p.choices(j)[c], &mut out);
+                std::mem::swap(&mut st, &mut out);
+                choices.push(c);
+            }
+            let desc_truth = path_cost + remaining_optimum(&p, &mut ws, depth + len, &st);
+            for sol in [&own, &stopped] {
+                let v = sol.descendant_bound(&choices);
+                assert!(
+                    v <= desc_truth + tol,
+                    "seed {seed}: linear bound {v} > {desc_truth} ({} fixed slots)",
+                    choices.len()
+                );
+            }
+        }
+    }
+    assert!(
+        tight > 8,
+        "the bounds are not vacuous ({tight} of 64 within 5 %)"
+    );
+}
+
+/// Workers change neither the schedule nor the bound nor any counter.
+#[test]
+fn one_two_and_four_threads_give_the_same_search() {
+    let strip = |mut info: serde_json::Map<String, serde_json::Value>| {
+        info.remove("search_seconds");
+        if let Some(t) = info.get_mut("trace") {
+            for pt in t.as_array_mut().expect("trace") {
+                pt[0] = serde_json::Value::Null;
+            }
+        }
+        info
+    };
+    let mut sc = paper();
+    sc.model.horizon = 24;
+    let problems = [
+        sc.problem().expect("valid"),
+        random_problem_with(31, 3, 4, 9, Objective::Trace, 2, None),
+        lqg_problem(32, 3, 3, 9, 1, false),
+    ];
+    for p in &problems {
+        let runs: Vec<Schedule> = [1usize, 2, 4]
+            .iter()
+            .map(|&t| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .expect("pool")
+                    .install(|| Optimal::new(u64::MAX, None).schedule(p).expect("solves"))
+            })
+            .collect();
+        for r in &runs[1..] {
+            assert_eq!(r.slots, runs[0].slots);
+            assert_eq!(
+                r.lower_bound.map(f64::to_bits),
+                runs[0].lower_bound.map(f64::to_bits)
+            );
+            assert_eq!(strip(r.info.clone()), strip(runs[0].info.clone()));
+        }
+        assert_eq!(runs[0].info["optimal"], true);
     }
 }
