@@ -40,8 +40,9 @@
 //!
 //! **Anytime.** The search runs in passes ([`search`]): the exact one first,
 //! under a node budget, then — on trees too large for it — passes that prove
-//! ever higher bounds, each halving the gap, then the exact one (or the one
-//! at `incumbent / (1 + gap_tol)` that proves `--gap-tol`). `max_nodes`,
+//! ever higher bounds (each searching every node below a threshold), then the
+//! exact one (or the one at `incumbent / (1 + gap_tol)` that proves
+//! `--gap-tol`). `max_nodes`,
 //! `time_limit`, `gap_tol` and Ctrl-C stop it with the incumbent and the
 //! proven bound (`optimal = false`, `stopped_by` says which); `trace` holds
 //! the `(seconds, incumbent, bound)` points where either changed. Levels are
@@ -226,6 +227,13 @@ impl Optimal {
         self
     }
 
+    /// The same search, stopped by Ctrl-C (`crate::interrupt`) with its
+    /// incumbent and proven bound (`stopped_by = "interrupted"`).
+    pub fn interruptible(mut self) -> Self {
+        self.interruptible = true;
+        self
+    }
+
     /// The same search, reporting to `observer` after each level.
     pub fn with_observer(mut self, observer: Observer) -> Self {
         self.observer = Some(observer);
@@ -259,7 +267,7 @@ impl Optimal {
 
 impl Scheduler for Optimal {
     fn label(&self) -> String {
-        "optimal".into()
+        super::with_gap_tol("optimal", self.gap_tol)
     }
 
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError> {

@@ -207,8 +207,9 @@ pub fn dominates(
 /// is (up to the test's tolerance) dominated by whatever dropped that one,
 /// and missing a prune is never wrong. A k-d tree on the diagonals restricts
 /// the candidates: `P_a ⪯ s P_b` needs `diag P_a ≤ s diag P_b`. `cap` is the
-/// incumbent's cost plus `tau` (infinite without one). Past `deadline` the
-/// remaining nodes are kept unchecked (keeping a node is always safe).
+/// incumbent's cost plus `tau` (infinite without one). Once `stop` says so
+/// (a time limit, Ctrl-C) the remaining nodes are kept unchecked (keeping a
+/// node is always safe).
 #[allow(clippy::too_many_arguments)]
 pub fn filter(
     states: &[f64],
@@ -217,7 +218,7 @@ pub fn filter(
     n: usize,
     tau: f64,
     cap: f64,
-    deadline: Option<std::time::Instant>,
+    stop: &(dyn Fn() -> bool + Sync),
 ) -> Vec<bool> {
     use rayon::prelude::*;
     let count = costs.len();
@@ -249,7 +250,7 @@ pub fn filter(
     // own block. Together that is every node kept before it — the same
     // answer as one node at a time, for any number of threads.
     for block in order.chunks(FILTER_BLOCK) {
-        if deadline.is_some_and(|d| std::time::Instant::now() > d) {
+        if stop() {
             for &b in block {
                 keep[b] = true;
             }
@@ -558,7 +559,7 @@ mod tests {
             costs.push(next());
         }
         let tau = 1e-9;
-        let keep = filter(&covs, 9, &costs, n, tau, f64::INFINITY, None);
+        let keep = filter(&covs, 9, &costs, n, tau, f64::INFINITY, &|| false);
         // Reference: the same greedy order, checking against every kept node.
         let mut order: Vec<usize> = (0..count).collect();
         order.sort_by(|&x, &y| costs[x].total_cmp(&costs[y]).then(x.cmp(&y)));

@@ -138,6 +138,35 @@ pub(super) fn rounded_completion(
         .collect()
 }
 
+/// The best of `samples` schedules drawn with the root relaxation's weights
+/// as marginals (`relax::rounding::randomised`, seeded, so deterministic).
+pub(super) fn sampled(problem: &Problem, weights: &[Vec<f64>], samples: usize) -> Vec<usize> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut best: Option<(f64, Vec<usize>)> = None;
+    for _ in 0..samples.max(1) {
+        let path: Vec<usize> = (0..problem.horizon())
+            .map(|k| {
+                let w: Vec<f64> = weights
+                    .iter()
+                    .map(|row| row.get(k).copied().unwrap_or(0.0))
+                    .collect();
+                let sel = rounding::randomised::sample_slot(problem, k, &w, rng.random::<f64>());
+                problem
+                    .choices(k)
+                    .iter()
+                    .position(|c| *c == sel)
+                    .expect("sampling returns admissible selections")
+            })
+            .collect();
+        let cost = path_cost(problem, &path);
+        if best.as_ref().is_none_or(|(b, _)| cost < *b) {
+            best = Some((cost, path));
+        }
+    }
+    best.expect("at least one sample").1
+}
+
 /// The exact-cost polish of a full path; `None` when it finds nothing better.
 pub(super) fn polished(problem: &Problem, path: &[usize]) -> Option<(Vec<usize>, f64)> {
     let slots: Vec<Selection> = path

@@ -4,7 +4,7 @@
 //! ([`StopReason`]).
 
 use serde_json::{json, Value};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// One report of a running search.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -51,6 +51,20 @@ impl Progress {
 /// A callback the search calls after each level it completes (and at the
 /// end); it must be cheap (the CLI redraws one line).
 pub type Observer = Arc<dyn Fn(&Progress) + Send + Sync>;
+
+static GLOBAL: Mutex<Option<Observer>> = Mutex::new(None);
+
+/// Attaches `observer` to every search started while it is set, besides
+/// its own: the CLI builds its schedulers by name (`compare`, `study`), so
+/// this is how its progress line reaches them. `None` detaches it.
+pub fn set_global_observer(observer: Option<Observer>) {
+    *GLOBAL.lock().unwrap_or_else(|e| e.into_inner()) = observer;
+}
+
+/// The observer of [`set_global_observer`], if any.
+pub(super) fn global_observer() -> Option<Observer> {
+    GLOBAL.lock().unwrap_or_else(|e| e.into_inner()).clone()
+}
 
 /// The `(seconds, incumbent, bound)` points where the incumbent or the
 /// bound changed, in time order (the first point is the seed).
@@ -102,6 +116,8 @@ pub enum StopReason {
     GapTol,
     /// Ctrl-C.
     Interrupted,
+    /// A level just above the proven bound does not fit in memory.
+    Memory,
 }
 
 impl StopReason {
@@ -112,6 +128,7 @@ impl StopReason {
             StopReason::TimeLimit => "time_limit",
             StopReason::GapTol => "gap_tol",
             StopReason::Interrupted => "interrupted",
+            StopReason::Memory => "memory",
         }
     }
 }

@@ -8,9 +8,14 @@
 //! is at least `min(incumbent, T)`. The exact pass has `T = ∞` and proves
 //! the incumbent optimal. The first pass is the exact one under a node
 //! budget; when the budget is exceeded (a tree too large to finish soon)
-//! passes with `T` between the bound and the target follow, each halving the
-//! proven gap, then the exact pass (or the pass at `incumbent / (1 + gap_tol)`
-//! that proves the requested gap). Relaxation solves are cached by path and
+//! passes with `T` between the bound and the target follow: the first an
+//! eighth of the gap above the bound, each next one at the bound of the
+//! `E`-th smallest node the last one cut by its threshold, `E` the nodes it
+//! expanded — so the work grows by a steady factor and repeating the earlier
+//! passes costs a fraction of the last; then the exact pass (or the pass at
+//! `incumbent / (1 + gap_tol)` that proves the requested gap). A level that
+//! would not fit in memory ends its pass, and the next one takes a quarter
+//! of the way to its threshold. Relaxation solves are cached by path and
 //! cuts kept per depth, so a later pass pays only for the cheap steps of the
 //! nodes an earlier pass saw.
 //!
@@ -27,7 +32,7 @@
 //! returned schedule do not depend on the number of threads — only a time
 //! limit or Ctrl-C, which stop at a point that depends on the clock, do.
 
-use super::bounds::{self, EnvelopeScratch, LookaheadScratch};
+use super::bounds;
 use super::dominance;
 use super::incumbent::{self, Incumbent};
 use super::level::{path_of, Level, NO_MODEL};
@@ -38,15 +43,22 @@ use crate::problem::Problem;
 use crate::relax::first_order::Stop;
 use crate::relax::sdp::SolveSettings;
 use crate::relax::tail::{TailCut, TailRelaxation, TailSolve};
-use rayon::prelude::*;
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
+
+mod expand;
+mod tighten;
+
+use tighten::seed_from_relaxation;
 
 /// Parents per parallel task. Fixed, so that the children — and so every
 /// count — are the same for any number of threads.
 const CHUNK: usize = 64;
+
+/// Nodes of a level the look-ahead is tried on before the rest: it goes on
+/// only if it cut at least 2 % of them.
+const LOOKAHEAD_TRIAL: usize = 256;
 
 /// Relaxation solves started together (fixed for the same reason).
 const SOLVE_BATCH: usize = 4;
@@ -136,7 +148,13 @@ enum PassEnd {
     Stopped,
     /// The node budget of a direct pass ran out.
     OverBudget,
+    /// A level would not fit in [`LEVEL_MEMORY`].
+    OverMemory,
 }
+
+/// Bytes the children of one level may take; a pass whose level would need
+/// more stops and the next one searches with a lower threshold.
+const LEVEL_MEMORY: usize = 1 << 30;
 
 /// A node's relaxation: what a solve (or the cache) gave.
 type Solved = Arc<TailSolve>;
@@ -177,6 +195,11 @@ struct Search<'a> {
     t_pass: f64,
     /// Dives already polished (a path is polished once).
     polished: std::collections::HashSet<Vec<usize>>,
+    /// Bounds of the nodes this pass cut by its threshold alone (below the
+    /// incumbent), from which the next threshold is chosen.
+    exceeded: Vec<f64>,
+    /// The process-wide observer (the CLI's progress line).
+    global_observer: Option<super::progress::Observer>,
 }
 
 /// Flops of one covariance step (prediction `2n³`, updates `4n²` a row).
@@ -248,7 +271,10 @@ impl<'a> Search<'a> {
     fn record(&mut self, depth: usize) {
         let s = self.elapsed();
         self.trace.record(s, self.inc.cost, self.lb);
-        if let Some(obs) = &self.opt.observer {
+        for obs in [&self.opt.observer, &self.global_observer]
+            .into_iter()
+            .flatten()
+        {
             obs(&Progress {
                 seconds: s,
                 incumbent: self.inc.cost,
@@ -363,6 +389,8 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         solve_work: 0.0,
         t_pass: f64::INFINITY,
         polished: Default::default(),
+        exceeded: Vec::new(),
+        global_observer: super::progress::global_observer(),
     };
     if rules.seed_incumbent {
         // A scheduler that refuses the problem seeds nothing; the search
@@ -435,49 +463,64 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         }
         s.pass += 1;
         s.t_pass = next_t;
+        s.exceeded.clear();
+        let expanded_before = s.stats.expanded;
         let pass_budget = if direct { Some(budget) } else { None };
         let end = s.pass_once(root_solve.clone(), pass_budget);
-        match end {
-            PassEnd::Stopped => {
-                passes.push((s.t_pass, false));
+        let expanded = s.stats.expanded - expanded_before;
+        passes.push((s.t_pass, matches!(end, PassEnd::Complete)));
+        let gap = (s.inc.cost - s.lb).max(0.0);
+        next_t = match end {
+            PassEnd::Stopped => break,
+            // The exact pass is too large: start low, an eighth of the gap.
+            PassEnd::OverBudget => s.lb + 0.125 * gap,
+            // A tree too wide for memory at this threshold: a quarter of the
+            // way from the bound to it.
+            PassEnd::OverMemory => {
+                let t = s.t_pass.min(s.inc.cost);
+                s.lb + 0.25 * (t - s.lb).max(0.0)
+            }
+            PassEnd::Complete if s.t_pass == f64::INFINITY => {
+                proven = true;
+                s.lb = s.inc.cost;
+                s.record(horizon);
                 break;
             }
-            PassEnd::OverBudget => {
-                passes.push((s.t_pass, false));
-                direct = false;
-            }
             PassEnd::Complete => {
-                passes.push((s.t_pass, true));
+                // Every schedule cheaper than the threshold was found.
                 let t = s.t_pass;
-                if t == f64::INFINITY {
-                    proven = true;
-                    s.lb = s.inc.cost;
-                    s.record(horizon);
-                    break;
-                }
-                // Every schedule cheaper than t was found.
                 s.raise_bound(t);
                 s.record(horizon);
-                direct = false;
+                if s.exceeded.is_empty() {
+                    // Nothing the threshold cut could beat the incumbent:
+                    // the exact pass comes next.
+                    f64::INFINITY
+                } else {
+                    // Admit four times as many of the nodes the threshold
+                    // cut as this pass expanded, so that the work grows by a
+                    // steady factor from pass to pass and the repeated part
+                    // stays a fraction of the total.
+                    let k = (expanded as usize).max(64).min(s.exceeded.len());
+                    s.exceeded.select_nth_unstable_by(k - 1, f64::total_cmp);
+                    s.exceeded[k - 1]
+                }
             }
+        };
+        direct = false;
+        let target = s.target();
+        if target.is_finite() && next_t >= target {
+            next_t = target;
+        }
+        if next_t >= s.inc.cost || s.inc.cost - s.lb <= 2.0 * s.tau {
+            next_t = f64::INFINITY;
+        }
+        if next_t <= s.lb {
+            // The memory cannot hold even the level just above the bound.
+            s.stop = Some(StopReason::Memory);
+            break;
         }
         if s.stop.is_some() {
             break;
-        }
-        // The next threshold: halve the proven gap, but go straight to the
-        // target once that is closer.
-        let g = (s.inc.cost - s.lb).max(0.0);
-        let half = s.lb + 0.5 * g;
-        let target = s.target();
-        next_t = if target.is_finite() && half >= target {
-            target
-        } else if g <= 2.0 * s.tau || half >= s.inc.cost {
-            f64::INFINITY
-        } else {
-            half
-        };
-        if next_t.is_finite() && next_t <= s.lb {
-            next_t = f64::INFINITY;
         }
     }
     if s.gap_reached() && !proven && s.stop.is_none() {
@@ -521,47 +564,6 @@ fn auto_window(problem: &Problem) -> usize {
         .unwrap_or(1)
         .max(2) as f64;
     ((20_000f64).ln() / c.ln()).floor().max(1.0) as usize
-}
-
-/// Seeds from the root relaxation: its weights rounded (argmax per slot
-/// and cumulative), each polished on the exact objective.
-fn seed_from_relaxation(s: &mut Search<'_>, rs: &TailSolve) {
-    let p = s.p;
-    let argmax: Vec<usize> = (0..p.horizon())
-        .map(|k| {
-            let score: Vec<f64> = rs
-                .weights
-                .iter()
-                .map(|row| row.get(k).copied().unwrap_or(0.0))
-                .collect();
-            let sel = crate::relax::rounding::top_s(p, k, &score);
-            p.choices(k)
-                .iter()
-                .position(|c| *c == sel)
-                .expect("top_s returns an admissible selection")
-        })
-        .collect();
-    let cumulative = incumbent::rounded_completion(p, 0, &rs.weights);
-    for (path, name) in [
-        (argmax, "relaxed-argmax"),
-        (cumulative, "relaxed-sigma-delta"),
-    ] {
-        let cost = incumbent::path_cost(p, &path);
-        s.offer(&path, cost, name);
-        s.stats.polishes += 1;
-        if let Some((pp, pc)) = incumbent::polished(p, &path) {
-            s.offer(&pp, pc, &format!("{name}-polish"));
-        }
-    }
-}
-
-/// What the expansion of part of a level gives.
-struct Expanded {
-    level: Level,
-    stats: Stats,
-    /// Smallest bound of a parent that was not expanded (limits).
-    open_min: f64,
-    halted: bool,
 }
 
 impl<'a> Search<'a> {
@@ -623,14 +625,38 @@ impl<'a> Search<'a> {
                 None
             };
             let thr = self.thr();
-            let limit = (self.opt.max_nodes - self.stats.expanded).min(level.len() as u64) as usize;
-            let ex = self.expand(&level, t, thr, limit, tail.as_deref());
+            // How many parents this level may expand: the node limit, the
+            // direct pass's budget of generated nodes, and the memory of the
+            // children (a level is cut at the first of them, in order, so the
+            // cut does not depend on the threads).
+            let c = self.p.choices(t).len().max(1);
+            let node = Level::node_bytes(self.sl, info_len) as usize;
+            let by_nodes =
+                (self.opt.max_nodes - self.stats.expanded).min(level.len() as u64) as usize;
+            let by_memory = (LEVEL_MEMORY / (c * node)).max(1);
+            let by_budget = budget.map_or(usize::MAX, |b| {
+                let left = b - (self.stats.generated - generated_at_start) as f64;
+                (left.max(0.0) / c as f64) as usize + 1
+            });
+            let limit = by_nodes.min(by_memory).min(by_budget);
+            let mut ex = self.expand(&level, t, thr, limit, tail.as_deref());
             self.stats.add(&ex.stats);
+            self.note_exceeded(std::mem::take(&mut ex.over));
             self.step_work += ex.stats.generated as f64 * step_flops(self.p);
             let mut next = ex.level;
             if ex.halted || limit < level.len() {
+                self.note_open(&next, ex.open_min);
+                if !ex.halted && limit < by_nodes {
+                    // Out of budget or memory: a later pass with a lower
+                    // threshold searches a smaller tree.
+                    return if limit == by_budget && budget.is_some() {
+                        PassEnd::OverBudget
+                    } else {
+                        PassEnd::OverMemory
+                    };
+                }
                 if self.stop.is_none() {
-                    self.stop = Some(if limit < level.len() {
+                    self.stop = Some(if !ex.halted {
                         StopReason::MaxNodes
                     } else if self.interrupted() {
                         StopReason::Interrupted
@@ -638,24 +664,16 @@ impl<'a> Search<'a> {
                         StopReason::TimeLimit
                     });
                 }
-                self.note_open(&next, ex.open_min);
                 return PassEnd::Stopped;
             }
             if self.rules.dominance && next.len() > 1 {
+                // A node dropped against the threshold (not the incumbent)
+                // is one whose every completion is above it: the pass's
+                // bound min(incumbent, threshold) holds all the same.
                 let cap = self.thr();
-                let deadline = self
-                    .opt
-                    .time_limit
-                    .map(|l| self.start + std::time::Duration::from_secs_f64(l.max(0.0)));
-                let mask = dominance::filter(
-                    &next.states,
-                    self.sl,
-                    &next.cost,
-                    n,
-                    self.tau,
-                    cap,
-                    deadline,
-                );
+                let stop = || self.past_time() || self.interrupted();
+                let mask =
+                    dominance::filter(&next.states, self.sl, &next.cost, n, self.tau, cap, &stop);
                 self.stats.pruned_dominance += mask.iter().filter(|&&k| !k).count() as u64;
                 next.retain(&mask);
             }
@@ -701,6 +719,17 @@ impl<'a> Search<'a> {
         PassEnd::Complete
     }
 
+    /// Keeps the bounds of nodes cut by the pass's threshold (the smallest
+    /// million of them: the next threshold is chosen from the bottom).
+    fn note_exceeded(&mut self, mut lbs: Vec<f64>) {
+        self.exceeded.append(&mut lbs);
+        const KEEP: usize = 1 << 20;
+        if self.exceeded.len() > 2 * KEEP {
+            self.exceeded.select_nth_unstable_by(KEEP, f64::total_cmp);
+            self.exceeded.truncate(KEEP);
+        }
+    }
+
     /// Records the bound of a pass stopped with `level` open (and, for
     /// parents not expanded, `open_min`).
     fn note_open(&mut self, level: &Level, open_min: f64) {
@@ -711,449 +740,5 @@ impl<'a> Search<'a> {
             .min(self.thr());
         self.raise_bound(open);
         self.record(0);
-    }
-
-    /// Children of the first `limit` parents of `level` (slot `t`), bounded
-    /// and cut at `thr`, in order.
-    fn expand(
-        &self,
-        level: &Level,
-        t: usize,
-        thr: f64,
-        limit: usize,
-        tail: Option<&TailRelaxation>,
-    ) -> Expanded {
-        let count = limit.min(level.len());
-        let chunks: Vec<(usize, usize)> = (0..count)
-            .step_by(CHUNK)
-            .map(|lo| (lo, (lo + CHUNK).min(count)))
-            .collect();
-        let halt = AtomicBool::new(false);
-        let parts: Vec<Expanded> = chunks
-            .par_iter()
-            .map(|&(lo, hi)| {
-                if halt.load(Ordering::Relaxed) || self.past_time() || self.interrupted() {
-                    halt.store(true, Ordering::Relaxed);
-                    let open_min = level.lb[lo..hi]
-                        .iter()
-                        .fold(f64::INFINITY, |m, &v| m.min(v));
-                    return Expanded {
-                        level: Level::new(level.stride, level.info_len),
-                        stats: Stats::default(),
-                        open_min,
-                        halted: true,
-                    };
-                }
-                self.expand_range(level, t, thr, lo, hi, tail)
-            })
-            .collect();
-        let mut out = Expanded {
-            level: Level::new(level.stride, level.info_len),
-            stats: Stats::default(),
-            open_min: level.lb[count..]
-                .iter()
-                .fold(f64::INFINITY, |m, &v| m.min(v)),
-            halted: false,
-        };
-        for part in parts {
-            out.stats.add(&part.stats);
-            out.open_min = out.open_min.min(part.open_min);
-            out.halted |= part.halted;
-            out.level.append(part.level);
-        }
-        out
-    }
-
-    fn expand_range(
-        &self,
-        level: &Level,
-        t: usize,
-        thr: f64,
-        lo: usize,
-        hi: usize,
-        tail: Option<&TailRelaxation>,
-    ) -> Expanded {
-        let p = self.p;
-        let r = &self.rules;
-        let d = t + 1;
-        let horizon = p.horizon();
-        let sl = self.sl;
-        let mut ws = CovWorkspace::new(self.n);
-        let mut env_scratch = EnvelopeScratch::new(self.n);
-        let mut child = vec![0.0; sl];
-        let mut info = vec![0.0; self.n * self.n];
-        let mut out = Level::new(level.stride, level.info_len);
-        let mut st = Stats::default();
-        let choices = p.choices(t);
-        let cuts = &self.cuts[d.min(horizon)];
-        for x in lo..hi {
-            if level.lb[x] > thr {
-                st.pruned_stale += 1;
-                continue;
-            }
-            st.expanded += 1;
-            let parent = level.state(x);
-            for (c, sel) in choices.iter().enumerate() {
-                st.generated += 1;
-                let cost = level.cost[x] + p.step(&mut ws, t, parent, sel, &mut child);
-                let mut lb = level.lb[x];
-                if r.prefix {
-                    lb = lb.max(cost);
-                    if lb > thr {
-                        st.pruned_prefix += 1;
-                        continue;
-                    }
-                }
-                if let Some(g) = &self.table {
-                    lb = lb.max(cost + g[d]);
-                    if lb > thr {
-                        st.pruned_table += 1;
-                        continue;
-                    }
-                }
-                if (r.all_sensors || r.per_slot) && d < horizon {
-                    let e = bounds::envelope_bounds(
-                        &self.b,
-                        &mut ws,
-                        &mut env_scratch,
-                        &self.all,
-                        self.table.as_deref(),
-                        d,
-                        p.bounding_state(&child),
-                        r.per_slot,
-                        thr - cost,
-                    );
-                    if r.all_sensors {
-                        lb = lb.max(cost + e.all_sensors);
-                        if lb > thr {
-                            st.pruned_all_sensors += 1;
-                            continue;
-                        }
-                    }
-                    if r.per_slot {
-                        lb = lb.max(cost + e.per_slot);
-                        if lb > thr {
-                            st.pruned_per_slot += 1;
-                            continue;
-                        }
-                    }
-                }
-                let mut lin = f64::NEG_INFINITY;
-                let mi = level.model[x];
-                if r.linear && d < horizon && mi != NO_MODEL {
-                    let (md, m) = &self.models[mi as usize];
-                    lin = level.lin[x] + m.reduced.get(t - md).map_or(0.0, |row| row[c]);
-                    lb = lb.max(lin);
-                    if lb > thr {
-                        st.pruned_linear += 1;
-                        continue;
-                    }
-                }
-                let mut have_info = false;
-                if let Some(tail) = tail {
-                    if tail.information_into(&mut ws, p.bounding_state(&child), &mut info) {
-                        have_info = true;
-                        for cut in cuts {
-                            lb = lb.max(cost + cut.at_slice(&info));
-                        }
-                    }
-                    if lb > thr {
-                        st.pruned_cut += 1;
-                        continue;
-                    }
-                }
-                out.states.extend_from_slice(&child);
-                out.cost.push(cost);
-                out.lb.push(lb);
-                out.parent.push(x as u32);
-                out.choice.push(c as u32);
-                out.model.push(if lin.is_finite() { mi } else { NO_MODEL });
-                out.lin.push(lin);
-                out.solved.push(false);
-                if out.info_len > 0 {
-                    if have_info {
-                        out.info.extend_from_slice(&info);
-                    } else {
-                        // NaN: no cut is ever evaluated at this node.
-                        out.info.extend(std::iter::repeat_n(f64::NAN, out.info_len));
-                    }
-                }
-            }
-        }
-        Expanded {
-            level: out,
-            stats: st,
-            open_min: f64::INFINITY,
-            halted: false,
-        }
-    }
-
-    /// The look-ahead bound (and the external one) on every node of a level.
-    fn lookahead(&mut self, level: &mut Level, d: usize) {
-        let depth = self.rules.lookahead;
-        if depth == 0 && self.opt.extra_bound.is_none() {
-            return;
-        }
-        let thr = self.thr();
-        let count = level.len();
-        let chunks: Vec<(usize, usize)> = (0..count)
-            .step_by(CHUNK)
-            .map(|lo| (lo, (lo + CHUNK).min(count)))
-            .collect();
-        let lv = &*level;
-        let results: Vec<Vec<(f64, u8)>> = chunks
-            .par_iter()
-            .map(|&(lo, hi)| {
-                let mut ws = CovWorkspace::new(self.n);
-                let mut scratch = LookaheadScratch::new(self.n, depth);
-                (lo..hi)
-                    .map(|y| {
-                        let cost = lv.cost[y];
-                        let mut lb = lv.lb[y];
-                        if depth > 0 {
-                            let v = bounds::lookahead_bound(
-                                &self.b,
-                                &mut ws,
-                                &mut scratch,
-                                self.table.as_deref(),
-                                d,
-                                self.p.bounding_state(lv.state(y)),
-                                depth,
-                                thr - cost,
-                            );
-                            lb = lb.max(cost + v);
-                            if lb > thr {
-                                return (lb, 1);
-                            }
-                        }
-                        if let Some(b) = &self.opt.extra_bound {
-                            if let Some(v) = b.remaining(self.p, d, lv.state(y)) {
-                                lb = lb.max(cost + v);
-                                if lb > thr {
-                                    return (lb, 2);
-                                }
-                            }
-                        }
-                        (lb, 0)
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut mask = vec![true; count];
-        for (y, (lb, why)) in results.into_iter().flatten().enumerate() {
-            level.lb[y] = lb;
-            match why {
-                1 => {
-                    self.stats.pruned_lookahead += 1;
-                    mask[y] = false;
-                }
-                2 => {
-                    self.stats.pruned_extra += 1;
-                    mask[y] = false;
-                }
-                _ => {}
-            }
-        }
-        level.retain(&mask);
-    }
-
-    /// Relaxation solves at depth `d`: the node with the smallest bound
-    /// (for the level's cuts), then more in order of their bounds while the
-    /// solves' share of the work allows; their cuts are then applied to the
-    /// whole level.
-    fn solve_level(
-        &mut self,
-        level: &mut Level,
-        history: &[(Vec<u32>, Vec<u32>)],
-        d: usize,
-        tail: &Arc<TailRelaxation>,
-    ) {
-        if level.len() == 0 {
-            return;
-        }
-        let mut order: Vec<usize> = (0..level.len()).collect();
-        order.sort_by(|&a, &b| level.lb[a].total_cmp(&level.lb[b]).then(a.cmp(&b)));
-        let mut next = 0usize;
-        let first_cut = self.cuts[d].len();
-        let horizon = self.p.horizon();
-        let fo_cost = fo_slot_flops(self.n) * (horizon - d) as f64;
-        let mut first = self.cuts[d].is_empty();
-        loop {
-            // After the level's first solve (its cut), more only when asked
-            // and while they take at most about as much work as the steps
-            // (a solve may prune a whole subtree, a step is one node).
-            if !first
-                && (!self.rules.node_solves || self.solve_work > self.step_work + 50.0 * fo_cost)
-            {
-                break;
-            }
-            let thr = self.thr();
-            let mut batch = Vec::new();
-            while next < order.len() && batch.len() < if first { 1 } else { SOLVE_BATCH } {
-                let y = order[next];
-                next += 1;
-                if level.solved[y] || level.lb[y] > thr {
-                    continue;
-                }
-                batch.push(y);
-            }
-            if batch.is_empty() {
-                break;
-            }
-            // The paths (cache keys) and warm starts of the batch.
-            let jobs: Vec<(usize, Vec<u32>, Option<Solved>)> = batch
-                .iter()
-                .map(|&y| {
-                    let mut path = Vec::new();
-                    // The level's own parent/choice arrays are still in place.
-                    let mut tmp = Vec::new();
-                    path_of(history, level.parent[y] as usize, &mut tmp);
-                    path.extend(tmp.iter().map(|&c| c as u32));
-                    path.push(level.choice[y]);
-                    let cached = self.cache.get(&path).cloned();
-                    (y, path, cached)
-                })
-                .collect();
-            let settings = if first {
-                self.ref_settings()
-            } else {
-                self.node_settings()
-            };
-            let b = &self.b;
-            let p = self.p;
-            let models = &self.models;
-            let lv = &*level;
-            let results: Vec<Option<(Solved, bool)>> = jobs
-                .par_iter()
-                .map(|(y, _, cached)| {
-                    if let Some(c) = cached {
-                        return Some((c.clone(), true));
-                    }
-                    let cost = lv.cost[*y];
-                    let mi = lv.model[*y];
-                    let warm = (mi != NO_MODEL).then(|| {
-                        let (md, m) = &models[mi as usize];
-                        let shift = d - md;
-                        m.weights
-                            .iter()
-                            .map(|row| row.get(shift..).map_or(Vec::new(), |r| r.to_vec()))
-                            .collect::<Vec<_>>()
-                    });
-                    let stop = if first {
-                        Stop::never()
-                    } else {
-                        Stop {
-                            bound_above: thr - cost,
-                            value_below: thr - cost,
-                        }
-                    };
-                    tail.solve(
-                        b,
-                        p.bounding_state(lv.state(*y)),
-                        warm.as_deref(),
-                        &settings,
-                        stop,
-                    )
-                    .ok()
-                    .map(|s| (Arc::new(s), false))
-                })
-                .collect();
-            for ((y, path, _), res) in jobs.into_iter().zip(results) {
-                let Some((sol, cached)) = res else {
-                    continue;
-                };
-                if cached {
-                    self.stats.solves_cached += 1;
-                } else {
-                    self.stats.solves += 1;
-                    self.stats.solve_iterations += sol.iterations as u64;
-                    self.solve_work += sol.iterations.max(1) as f64 * fo_cost;
-                    self.cache.insert(path, sol.clone());
-                }
-                let cost = level.cost[y];
-                level.lb[y] = level.lb[y].max(cost + sol.bound);
-                if self.rules.linear {
-                    level.lin[y] = cost + sol.lin_base;
-                    level.lb[y] = level.lb[y].max(level.lin[y]);
-                    self.models.push((d, sol.clone()));
-                    level.model[y] = (self.models.len() - 1) as u32;
-                }
-                level.solved[y] = true;
-                if self.cuts[d].len() < 64 {
-                    self.cuts[d].push(sol.cut.clone());
-                    self.stats.cuts += 1;
-                }
-                if self.rules.dives && !sol.weights.is_empty() {
-                    let mut prefix = Vec::new();
-                    path_of(history, level.parent[y] as usize, &mut prefix);
-                    prefix.push(level.choice[y] as usize);
-                    let tail_path = incumbent::rounded_completion(p, d, &sol.weights);
-                    prefix.extend_from_slice(&tail_path);
-                    let c = incumbent::path_cost(p, &prefix);
-                    self.stats.dives += 1;
-                    self.offer(&prefix, c, "relaxation dive");
-                }
-            }
-            first = false;
-        }
-        // The level's new cuts on every node, then the cut.
-        let new_cuts = &self.cuts[d][first_cut..];
-        if !new_cuts.is_empty() && level.info_len > 0 {
-            let nn = level.info_len;
-            let lv = &*level;
-            let lbs: Vec<f64> = (0..lv.len())
-                .into_par_iter()
-                .with_min_len(CHUNK)
-                .map(|y| {
-                    let j = lv.info_of(y);
-                    if j[0].is_nan() {
-                        return lv.lb[y];
-                    }
-                    new_cuts.iter().fold(lv.lb[y], |m, cut| {
-                        m.max(lv.cost[y] + cut.at_slice(&j[..nn]))
-                    })
-                })
-                .collect();
-            level.lb = lbs;
-        }
-        let thr = self.thr();
-        let mask: Vec<bool> = level.lb.iter().map(|&v| v <= thr).collect();
-        for (y, &keep) in mask.iter().enumerate() {
-            if !keep {
-                if level.solved[y] {
-                    self.stats.pruned_solve += 1;
-                } else {
-                    self.stats.pruned_cut += 1;
-                }
-            }
-        }
-        level.retain(&mask);
-    }
-
-    /// Improves the incumbent from the level's most promising node: a
-    /// greedy completion, polished when it comes close.
-    fn dive(&mut self, level: &Level, history: &[(Vec<u32>, Vec<u32>)], d: usize) {
-        let best = (0..level.len())
-            .min_by(|&a, &b| level.lb[a].total_cmp(&level.lb[b]).then(a.cmp(&b)))
-            .expect("nonempty level");
-        let mut path = Vec::new();
-        path_of(history, best, &mut path);
-        let mut ws = CovWorkspace::new(self.n);
-        let (tail, cost) =
-            incumbent::greedy_completion(self.p, &mut ws, d, level.state(best), level.cost[best]);
-        path.extend_from_slice(&tail);
-        self.stats.dives += 1;
-        let before = self.inc.cost;
-        self.offer(&path, cost, "dive");
-        if self.rules.polish_dives
-            && cost <= before * (1.0 + 1e-3)
-            && cost > self.lb
-            && self.polished.insert(path.clone())
-        {
-            self.stats.polishes += 1;
-            if let Some((pp, pc)) = incumbent::polished(self.p, &path) {
-                self.offer(&pp, pc, "dive+polish");
-            }
-        }
     }
 }
