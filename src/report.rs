@@ -77,13 +77,47 @@ pub fn schedule_json(problem: &Problem, p: &Planned, timing: Timing) -> Map<Stri
     let gap = p
         .schedule
         .lower_bound
-        .map(|lb| 100.0 * (p.objective_cost - lb) / lb);
+        .and_then(|lb| crate::schedule::gap_pct(p.objective_cost, lb));
     o.insert("gap_pct".into(), json!(gap));
     o.insert("seconds".into(), timing.secs(p.seconds));
     for (k, v) in &p.schedule.info {
-        o.insert(k.clone(), v.clone());
+        // The documented keys above are the report's own: a strategy's
+        // facts never replace them (one gap definition everywhere).
+        if !o.contains_key(k) {
+            o.insert(k.clone(), timed_fact(k, v, timing));
+        }
     }
     o
+}
+
+/// A strategy fact as reported: wall times (`*_seconds`, the search
+/// `trace`'s first column) become `null` without timing, so the same
+/// inputs give the same bytes.
+fn timed_fact(key: &str, v: &Value, timing: Timing) -> Value {
+    if timing.0 {
+        return v.clone();
+    }
+    if key.ends_with("_seconds") {
+        return Value::Null;
+    }
+    if key == "trace" {
+        if let Value::Array(points) = v {
+            return Value::from(
+                points
+                    .iter()
+                    .map(|pt| match pt {
+                        Value::Array(xs) if !xs.is_empty() => {
+                            let mut xs = xs.clone();
+                            xs[0] = Value::Null;
+                            Value::Array(xs)
+                        }
+                        other => other.clone(),
+                    })
+                    .collect::<Vec<_>>(),
+            );
+        }
+    }
+    v.clone()
 }
 
 /// The `run --json` object.
@@ -159,7 +193,7 @@ pub fn compare_json(
                     o.insert("lower_bound".into(), json!(lb));
                     o.insert(
                         "gap_pct".into(),
-                        json!(100.0 * (r.sim.planned.objective_cost - lb) / lb),
+                        json!(crate::schedule::gap_pct(r.sim.planned.objective_cost, lb)),
                     );
                 }
                 Value::Object(o)
@@ -222,7 +256,10 @@ pub fn compare_table(
             line.push(format!("{:.4}", p.objective_cost));
         }
         if let Some(lb) = lb {
-            line.push(format!("{:.2} %", 100.0 * (p.objective_cost - lb) / lb));
+            line.push(
+                crate::schedule::gap_pct(p.objective_cost, lb)
+                    .map_or("n/a".into(), |g| format!("{g:.2} %")),
+            );
         }
         let m = &r.sim.mc.mean;
         let g = &r.gain_vs_baseline;
@@ -293,7 +330,7 @@ pub fn compare_csv(
             p.trace_cost,
             p.objective_cost,
             opt(lb),
-            opt(lb.map(|lb| 100.0 * (p.objective_cost - lb) / lb)),
+            opt(lb.and_then(|lb| crate::schedule::gap_pct(p.objective_cost, lb))),
             m.mean,
             m.lo,
             m.hi,

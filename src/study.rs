@@ -20,7 +20,8 @@ pub struct StudyRow {
     pub scheduler: String,
     /// Objective `Σ_k trace(W_k P_k)` of its schedule; `None` when skipped.
     pub cost: Option<f64>,
-    /// `100 (cost − reference) / reference`, see [`Study::reference_kind`].
+    /// `100 (cost − reference) / reference` ([`schedule::gap_pct`]), see
+    /// [`Study::reference_kind`].
     pub gap_pct: Option<f64>,
     /// Wall-clock seconds of `schedule()`.
     pub seconds: f64,
@@ -105,9 +106,9 @@ pub fn run(problem: &Problem, names: &[String], opts: &SchedulerOptions) -> Stud
         (None, Some(b)) => (Some(b), "bound"),
         _ => (None, "none"),
     };
-    if let Some(r) = reference.filter(|r| *r > 0.0) {
+    if let Some(r) = reference {
         for row in &mut rows {
-            row.gap_pct = row.cost.map(|c| 100.0 * (c - r) / r);
+            row.gap_pct = row.cost.and_then(|c| schedule::gap_pct(c, r));
         }
     }
     Study {

@@ -538,3 +538,175 @@ fn feeder_command_regenerates_the_committed_ieee33_scenario() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
 }
+
+/// The branch and bound stopped by a limit: the top-level `gap_pct` is the
+/// documented `100·(objective_cost − lower_bound)/lower_bound`, and the
+/// anytime `trace` ends at the reported incumbent and bound.
+#[test]
+fn a_limit_stopped_optimal_reports_the_documented_gap() {
+    let o = gridpoll(&[
+        "schedule",
+        "scenarios/paper.toml",
+        "--scheduler",
+        "optimal",
+        "--max-nodes",
+        "5",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["optimal"], false);
+    assert_eq!(v["stopped_by"], "max_nodes");
+    let cost = v["objective_cost"].as_f64().unwrap();
+    let lb = v["lower_bound"].as_f64().unwrap();
+    let gap = v["gap_pct"].as_f64().unwrap();
+    assert!(lb > 0.0 && lb < cost, "{lb} {cost}");
+    assert!((gap - 100.0 * (cost - lb) / lb).abs() < 1e-9 * gap, "{gap}");
+    let trace = v["trace"].as_array().unwrap();
+    let last = trace.last().unwrap();
+    assert_eq!(last[1].as_f64().unwrap(), cost);
+    assert_eq!(last[2].as_f64().unwrap(), lb);
+    // A proven optimum has gap 0 by the same formula, and with --no-timing
+    // the trace's times are null (the rest is the same bytes on every run).
+    let o = gridpoll(&[
+        "schedule",
+        "scenarios/paper.toml",
+        "--scheduler",
+        "optimal",
+        "--gap-tol",
+        "0.5",
+        "--no-timing",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["scheduler"], "optimal-g0p5");
+    let gap = v["gap_pct"].as_f64().unwrap();
+    assert!((0.0..=0.5).contains(&gap), "{gap}");
+    assert!(v["search_seconds"].is_null());
+    assert!(v["trace"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|p| p[0].is_null()));
+}
+
+#[test]
+fn bad_gap_tol_and_time_limit_are_one_line_errors_naming_the_flag() {
+    for (flag, value) in [
+        ("--gap-tol", "-1"),
+        ("--gap-tol", "abc"),
+        ("--gap-tol", "NaN"),
+        ("--gap-tol", "inf"),
+        ("--time-limit", "0"),
+        ("--time-limit", "-2"),
+        ("--time-limit", "soon"),
+    ] {
+        let o = gridpoll(&[
+            "schedule",
+            "scenarios/paper.toml",
+            "--scheduler",
+            "optimal",
+            flag,
+            value,
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert_eq!(err.trim_end().lines().count(), 1, "{flag} {value}: {err}");
+        assert!(err.contains(flag) && err.contains(value), "{err}");
+        assert!(o.stdout.is_empty());
+    }
+}
+
+/// `compare` plans `optimal` with `--gap-tol`: the row is `optimal-gP` and
+/// its gap to the table's best bound is within P.
+#[test]
+fn compare_accepts_optimal_with_a_gap_tolerance() {
+    let o = gridpoll(&[
+        "compare",
+        "scenarios/paper.toml",
+        "--schedulers",
+        "round-robin,optimal",
+        "--gap-tol",
+        "1",
+        "--runs",
+        "40",
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v.as_array().unwrap();
+    let opt = rows
+        .iter()
+        .find(|r| r["scheduler"] == "optimal-g1")
+        .expect("optimal-g1 row");
+    let gap = opt["gap_pct"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&gap), "{gap}");
+    let rr = rows
+        .iter()
+        .find(|r| r["scheduler"] == "round-robin")
+        .unwrap();
+    assert!(rr["gap_pct"].as_f64().unwrap() > gap);
+}
+
+/// Ctrl-C during the branch and bound: exit 130, and the JSON printed is
+/// the incumbent with its proven bound, marked `stopped_by: interrupted`.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_the_search_and_reports_incumbent_and_bound() {
+    use std::io::{BufRead, BufReader, Read};
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "schedule",
+            "scenarios/ieee33.toml",
+            "--scheduler",
+            "optimal",
+            // A safety net only: should Ctrl-C be ignored the search ends
+            // by this limit and `stopped_by` says so (the test fails).
+            "--time-limit",
+            "300",
+            "--json",
+        ])
+        .current_dir(common::root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("binary starts");
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    // Without a terminal the search logs one line when each pass starts.
+    loop {
+        line.clear();
+        assert!(err.read_line(&mut line).unwrap() > 0, "search ended early");
+        if line.starts_with("optimal:") && line.contains("pass 1") {
+            break;
+        }
+    }
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    let mut rest = String::new();
+    err.read_to_string(&mut rest).unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{rest}");
+    assert!(rest.contains("interrupted (Ctrl-C)"), "{rest}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("JSON on stdout");
+    assert_eq!(v["stopped_by"], "interrupted");
+    assert_eq!(v["optimal"], false);
+    let (cost, lb) = (
+        v["objective_cost"].as_f64().unwrap(),
+        v["lower_bound"].as_f64().unwrap(),
+    );
+    assert!(0.0 < lb && lb <= cost, "{lb} {cost}");
+}

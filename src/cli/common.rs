@@ -21,9 +21,14 @@ pub(super) struct PlanArgs {
     /// scenario's W) or lqg (Γ_k weights); default: the scenario's.
     #[arg(long)]
     pub(super) objective: Option<String>,
-    /// Wall-clock limit for searches that can stop early (seconds).
-    #[arg(long)]
-    pub(super) time_limit: Option<f64>,
+    /// Wall-clock limit for searches that can stop early (seconds, > 0):
+    /// `optimal` then returns its incumbent and the proven bound.
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub(super) time_limit: Option<String>,
+    /// Stop `optimal` as soon as its proven gap 100·(cost − bound)/bound is
+    /// at most PCT percent (≥ 0; 0 proves the optimum).
+    #[arg(long, value_name = "PCT", allow_hyphen_values = true)]
+    pub(super) gap_tol: Option<String>,
     /// Report `seconds` as null, so output is byte-identical across runs.
     #[arg(long)]
     pub(super) no_timing: bool,
@@ -176,17 +181,87 @@ pub(super) fn options(s: &Scenario, plan: &PlanArgs) -> Result<SchedulerOptions,
     if window == 0 {
         return Err(Failure::input("gridpoll: --window must be at least 1"));
     }
-    if plan.time_limit.is_some_and(|t| !(t > 0.0 && t.is_finite())) {
-        return Err(Failure::input(
-            "gridpoll: --time-limit must be a positive number of seconds",
-        ));
-    }
+    let time_limit = match &plan.time_limit {
+        None => None,
+        Some(t) => match t.trim().parse::<f64>() {
+            Ok(v) if v > 0.0 && v.is_finite() => Some(v),
+            _ => {
+                return Err(Failure::input(format!(
+                    "gridpoll: --time-limit must be a positive number of seconds ({t})"
+                )))
+            }
+        },
+    };
+    gap_tol(plan)?;
     Ok(SchedulerOptions {
         window,
         max_nodes: plan.max_nodes,
-        time_limit: plan.time_limit,
+        time_limit,
         seed: s.seed,
     })
+}
+
+/// `--gap-tol`, checked: a percentage `≥ 0`.
+pub(super) fn gap_tol(plan: &PlanArgs) -> Result<Option<f64>, Failure> {
+    match &plan.gap_tol {
+        None => Ok(None),
+        Some(t) => match t.trim().parse::<f64>() {
+            Ok(v) if v >= 0.0 && v.is_finite() => Ok(Some(v)),
+            _ => Err(Failure::input(format!(
+                "gridpoll: --gap-tol must be a percentage ≥ 0 ({t})"
+            ))),
+        },
+    }
+}
+
+/// A scheduler name with `--gap-tol` applied (`optimal` → `optimal-gP`).
+pub(super) fn planned_name(name: &str, plan: &PlanArgs) -> Result<String, Failure> {
+    Ok(crate::schedule::with_gap_tol(name, gap_tol(plan)?))
+}
+
+/// While it lives, every branch and bound reports its progress: on a
+/// terminal in `bar`'s line (incumbent, bound, gap, nodes/s), redrawn after
+/// each level; without one (a batch log) one line on stderr when a pass
+/// starts; nothing with `quiet`.
+pub(super) struct SearchProgress;
+
+impl SearchProgress {
+    pub(super) fn attach(bar: &ProgressBar, quiet: bool) -> SearchProgress {
+        use std::io::IsTerminal;
+        if quiet {
+            return SearchProgress;
+        }
+        let bar = bar.clone();
+        let terminal = std::io::stderr().is_terminal();
+        let last_pass = std::sync::atomic::AtomicU32::new(0);
+        crate::schedule::optimal::progress::set_global_observer(Some(std::sync::Arc::new(
+            move |p: &crate::schedule::optimal::progress::Progress| {
+                if terminal {
+                    bar.set_message(p.line());
+                } else if last_pass.swap(p.pass, std::sync::atomic::Ordering::Relaxed) != p.pass {
+                    eprintln!("{}", p.line());
+                }
+            },
+        )));
+        SearchProgress
+    }
+}
+
+impl Drop for SearchProgress {
+    fn drop(&mut self) {
+        crate::schedule::optimal::progress::set_global_observer(None);
+    }
+}
+
+/// Ctrl-C stopped a search (or a Monte Carlo): the output above holds what
+/// was found, e.g. the branch and bound's incumbent and proven bound.
+pub(super) fn interrupted_search() -> Failure {
+    Failure {
+        code: crate::interrupt::EXIT_CODE,
+        message: "gridpoll: interrupted (Ctrl-C): the output above has the best schedule found \
+                  and, for optimal, its proven lower bound (\"stopped_by\": \"interrupted\" in JSON)"
+            .to_string(),
+    }
 }
 
 pub(super) fn sim_config(s: &Scenario, sim: &SimArgs) -> Result<SimConfig, Failure> {
@@ -245,4 +320,26 @@ pub(super) fn spinner(quiet: bool, msg: &str) -> ProgressBar {
     bar.set_message(msg.to_string());
     bar.enable_steady_tick(std::time::Duration::from_millis(120));
     bar
+}
+
+/// Logs the branch and bound's incumbent-and-bound curve (`info.trace`) of a
+/// schedule into the recording; other schedules have none.
+pub(super) fn log_search(
+    r: &mut crate::record::Recorder,
+    schedule: &crate::schedule::Schedule,
+) -> Result<(), Failure> {
+    let Some(serde_json::Value::Array(points)) = schedule.info.get("trace") else {
+        return Ok(());
+    };
+    let pts: Vec<(f64, f64, f64)> = points
+        .iter()
+        .filter_map(|p| {
+            Some((
+                p.get(0)?.as_f64()?,
+                p.get(1)?.as_f64()?,
+                p.get(2)?.as_f64()?,
+            ))
+        })
+        .collect();
+    r.log_search(&schedule.scheduler, &pts).map_err(record_err)
 }

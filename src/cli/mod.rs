@@ -16,8 +16,9 @@ mod sweep;
 
 pub use common::Failure;
 use common::{
-    emit, interrupted_failure, json_text, load, options, problem_of, record_err, sim_config,
-    spinner, Format, PlanArgs, RecordArgs, SimArgs,
+    emit, interrupted_failure, interrupted_search, json_text, load, log_search, options,
+    planned_name, problem_of, record_err, sim_config, spinner, Format, PlanArgs, RecordArgs,
+    SearchProgress, SimArgs,
 };
 use feeder::{feeder_command, FeederArgs};
 use sweep::{merge_command, sweep_command, SweepArgs, SweepOutputs};
@@ -172,14 +173,23 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let mut s = load(&scenario)?;
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
+            let scheduler = planned_name(&scheduler, &plan)?;
             let mut recorder = rec.open(&s, s.seed)?;
-            let planned = experiment::plan(&problem, &scheduler, &opts)?;
+            crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
+            let bar = spinner(false, &format!("planning {scheduler}"));
+            let planned = {
+                let _progress = SearchProgress::attach(&bar, false);
+                experiment::plan(&problem, &scheduler, &opts)
+            };
+            bar.finish_and_clear();
+            let planned = planned?;
             if let Some(r) = recorder.as_mut() {
                 r.log_scheduler(&experiment::trace_of(&problem, &planned, None))
                     .map_err(record_err)?;
                 if let Some(rt) = experiment::relax_trace_of(&planned) {
                     r.log_relaxation(&rt).map_err(record_err)?;
                 }
+                log_search(r, &planned.schedule)?;
             }
             if let Some(r) = recorder {
                 r.finish().map_err(record_err)?;
@@ -213,13 +223,27 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     ));
                 }
                 if let Some(lb) = planned.schedule.lower_bound {
-                    text.push_str(&format!("  certified lower bound = {lb:.6}\n"));
+                    text.push_str(&format!("  certified lower bound = {lb:.6}"));
+                    if let Some(g) = crate::schedule::gap_pct(planned.objective_cost, lb) {
+                        text.push_str(&format!(" (gap {g:.4} %)"));
+                    }
+                    text.push('\n');
+                }
+                if let Some(v) = planned.schedule.info.get("optimal") {
+                    let why = planned.schedule.info["stopped_by"]
+                        .as_str()
+                        .map_or(String::new(), |w| format!(", stopped by {w}"));
+                    text.push_str(&format!("  proven optimal: {v}{why}\n"));
                 }
                 if timing.0 {
                     text.push_str(&format!("  planned in {:.4} s\n", planned.seconds));
                 }
                 emit(&text)
+            }?;
+            if crate::interrupt::interrupted() {
+                return Err(interrupted_search());
             }
+            Ok(())
         }
         Command::Run {
             scenario,
@@ -240,7 +264,14 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 .lqr()
                 .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
             crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-            let planned = experiment::plan(&problem, &scheduler, &opts)?;
+            let scheduler = planned_name(&scheduler, &plan)?;
+            let bar = spinner(sim.quiet, &format!("planning {scheduler}"));
+            let planned = {
+                let _progress = SearchProgress::attach(&bar, sim.quiet);
+                experiment::plan(&problem, &scheduler, &opts)
+            };
+            bar.finish_and_clear();
+            let planned = planned?;
             let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
             let result = experiment::simulate(&problem, &lqr, planned, &cfg);
             bar.finish_and_clear();
@@ -255,6 +286,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 if let Some(rt) = experiment::relax_trace_of(&result.planned) {
                     r.log_relaxation(&rt).map_err(record_err)?;
                 }
+                log_search(&mut r, &result.planned.schedule)?;
                 r.finish().map_err(record_err)?;
             }
             let timing = Timing(!plan.no_timing);
@@ -340,8 +372,18 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let mut s = load(&scenario)?;
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
-            let names = schedulers.unwrap_or_else(crate::study::default_schedulers);
-            let study = crate::study::run(&problem, &names, &opts);
+            let names = schedulers
+                .unwrap_or_else(crate::study::default_schedulers)
+                .iter()
+                .map(|n| planned_name(n, &plan))
+                .collect::<Result<Vec<_>, _>>()?;
+            crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
+            let bar = spinner(false, "study");
+            let study = {
+                let _progress = SearchProgress::attach(&bar, false);
+                crate::study::run(&problem, &names, &opts)
+            };
+            bar.finish_and_clear();
             let timing = Timing(!plan.no_timing);
             if json {
                 let rows: Vec<serde_json::Value> = study
@@ -385,7 +427,11 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     ));
                 }
                 emit(&t)
+            }?;
+            if crate::interrupt::interrupted() {
+                return Err(interrupted_search());
             }
+            Ok(())
         }
         Command::Reproduce { scenario, json } => {
             let s = load(&scenario)?;
@@ -424,8 +470,16 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             cfg.keep_example = recorder.is_some();
             cfg.keep_bands = recorder.is_some();
             crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
+            let schedulers = schedulers
+                .map(|v| {
+                    v.iter()
+                        .map(|n| planned_name(n, &plan))
+                        .collect::<Result<Vec<_>, _>>()
+                })
+                .transpose()?;
             let rows = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
-            let interrupted = rows.iter().any(|r| r.sim.mc.interrupted);
+            let interrupted =
+                rows.iter().any(|r| r.sim.mc.interrupted) || crate::interrupt::interrupted();
             // After Ctrl-C every row holds the same first runs (paired).
             let runs = rows.first().map_or(cfg.runs, |r| r.sim.mc.costs.len());
             if let Some(mut r) = recorder {
@@ -433,6 +487,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     let p = &row.sim.planned;
                     r.log_scheduler(&experiment::trace_of(&problem, p, Some(&row.sim.mc)))
                         .map_err(record_err)?;
+                    log_search(&mut r, &p.schedule)?;
                 }
                 if let Some(rt) = rows
                     .iter()
@@ -474,6 +529,7 @@ fn compare_rows(
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
     let names = schedulers.unwrap_or_else(|| s.compare.clone());
     let bar = spinner(quiet, "comparing");
+    let _progress = SearchProgress::attach(&bar, quiet);
     let rows = experiment::compare(problem, &lqr, &names, &s.baseline, opts, cfg, |name| {
         bar.set_message(format!("{name}: planning and {} runs", cfg.runs));
     })?;

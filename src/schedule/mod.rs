@@ -61,6 +61,7 @@ pub enum ScheduleError {
     /// The name is not a known strategy.
     #[error(
         "unknown scheduler '{0}' (known: round-robin, greedy, sliding, sliding-dN, brute-force, optimal, \
+         optimal-gP (stop at a proven gap of P %), \
          relaxed[-sdp|-fo][-{{argmax|sigma-delta|random|receding|best}}][-polish])"
     )]
     Unknown(String),
@@ -135,10 +136,21 @@ pub fn from_name(name: &str, opts: &SchedulerOptions) -> Result<Box<dyn Schedule
         "brute-force" | "brute" => Ok(Box::new(brute_force::BruteForce {
             max_nodes: opts.max_nodes,
         })),
-        "optimal" | "branch-and-bound" | "bnb" => Ok(Box::new(optimal::Optimal::new(
-            opts.max_nodes,
-            opts.time_limit,
-        ))),
+        // Built by name means built for a command: Ctrl-C stops the search
+        // with its incumbent and bound (the flag is only ever set once the
+        // CLI installed its handler, or by `interrupt::request`).
+        "optimal" | "branch-and-bound" | "bnb" => Ok(Box::new(
+            optimal::Optimal::new(opts.max_nodes, opts.time_limit).interruptible(),
+        )),
+        other if other.starts_with("optimal-g") => {
+            let gap = parse_gap_tol(&other["optimal-g".len()..])
+                .ok_or_else(|| ScheduleError::Unknown(name.to_string()))?;
+            Ok(Box::new(
+                optimal::Optimal::new(opts.max_nodes, opts.time_limit)
+                    .with_gap_tol(Some(gap))
+                    .interruptible(),
+            ))
+        }
         other if other == "relaxed" || other.starts_with("relaxed-") => {
             relaxed::from_name(other, opts)
         }
@@ -195,5 +207,28 @@ pub fn gap_pct(cost: f64, lower_bound: f64) -> Option<f64> {
         Some(0.0)
     } else {
         None
+    }
+}
+
+/// The gap tolerance of an `optimal-gP` name: `P` percent, written with a
+/// decimal point or a `p` (`optimal-g0.5`, `optimal-g0p5`), a number `≥ 0`.
+fn parse_gap_tol(text: &str) -> Option<f64> {
+    let v: f64 = text.replace('p', ".").parse().ok()?;
+    (v.is_finite() && v >= 0.0).then_some(v)
+}
+
+/// The name of the branch and bound with a gap tolerance, as `from_name`
+/// reads it: `optimal` (and its aliases) becomes `optimal-gP`, with `P`
+/// written with a `p` for the decimal point so the label stays an entity
+/// path of letters, digits and dashes; other names are returned unchanged.
+/// The scheduler is built by name wherever the CLI plans (`compare`,
+/// `study`, `sweep`), so this is how `--gap-tol` reaches it.
+pub fn with_gap_tol(name: &str, gap_tol: Option<f64>) -> String {
+    let lower = name.trim().to_ascii_lowercase();
+    match gap_tol {
+        Some(g) if matches!(lower.as_str(), "optimal" | "branch-and-bound" | "bnb") => {
+            format!("optimal-g{}", format!("{g}").replace('.', "p"))
+        }
+        _ => name.to_string(),
     }
 }
