@@ -4,6 +4,11 @@
 
 use super::*;
 
+// The search curve's logging lives beside the tab that draws it; `record`
+// (mod.rs) declares only this module, so it is reached from here.
+#[path = "search.rs"]
+mod search;
+
 impl Recorder {
     pub(super) fn blueprint(&self) -> (Blueprint, Props) {
         let scheds = &self.schedulers;
@@ -275,6 +280,33 @@ impl Recorder {
         }
         if !detail_cols.is_empty() {
             tabs.push(Horizontal::new(detail_cols).with_name("Details").into());
+        }
+        // The branch and bound's incumbent and bound against time (logged
+        // by `log_search` for every `optimal…` scheduler of a recording).
+        let searches: Vec<ContainerLike> = scheds
+            .iter()
+            .filter(|s| s.name.starts_with("optimal"))
+            .map(|s| {
+                let n = &s.name;
+                Vertical::new([
+                    series(
+                        format!("{n} · incumbent and proven lower bound against search time (s)"),
+                        vec![
+                            format!("/{n}/search/incumbent"),
+                            format!("/{n}/search/bound"),
+                        ],
+                        &mut props,
+                    ),
+                    TextDocumentView::new(format!("{n} · certificate"))
+                        .with_contents([format!("/{n}/search/summary")])
+                        .into(),
+                ])
+                .with_row_shares([4.0, 1.0])
+                .into()
+            })
+            .collect();
+        if !searches.is_empty() {
+            tabs.push(Horizontal::new(searches).with_name("Search").into());
         }
         tabs.push(scenario.into());
 
