@@ -30,10 +30,17 @@
 //! fingerprint (a hash of the gridpoll version, the scenario text, the grid,
 //! the schedulers, runs, seed and search limits); [`merge`] refuses shards of
 //! different sweeps, duplicates, gaps and interrupted shards.
+//!
+//! Every finished point is also appended to a crash journal
+//! ([`journal`], `FILE.journal` next to the first output), so a sweep or
+//! shard killed outright continues with `--resume` where it stopped, and
+//! gives the same bytes as if it had never been killed.
+
+pub mod journal;
 
 use crate::experiment;
 use crate::report;
-use crate::scenario::Scenario;
+use crate::scenario::{one_line, Scenario};
 use crate::schedule::{self, SchedulerOptions};
 use crate::simulate::SimConfig;
 use crate::stats;
@@ -94,23 +101,30 @@ pub struct SetSpec {
 /// Parses `PATH=v1,v2,…` (values may be `lo:hi:step` ranges).
 pub fn parse_set(arg: &str) -> Result<SetSpec, String> {
     let (path, list) = arg.split_once('=').ok_or_else(|| {
-        format!("--set {arg}: expected PATH=v1,v2,… (e.g. schedule.window=1:8:1)")
+        format!(
+            "--set {}: expected PATH=v1,v2,… (e.g. schedule.window=1:8:1)",
+            one_line(arg)
+        )
     })?;
     let path = path.trim().to_string();
-    let segs = parse_path(&path).map_err(|m| format!("--set {path}: {m}"))?;
+    let named = one_line(&path);
+    let segs = parse_path(&path).map_err(|m| format!("--set {named}: {m}"))?;
     let mut values = Vec::new();
     for item in list.split(',') {
         let item = item.trim();
         if item.is_empty() {
-            return Err(format!("--set {path}: empty value in '{list}'"));
+            return Err(format!(
+                "--set {named}: empty value in '{}'",
+                one_line(list)
+            ));
         }
         if item.contains(':') {
-            values.extend(parse_range(item).map_err(|m| format!("--set {path}: {m}"))?);
+            values.extend(parse_range(item).map_err(|m| format!("--set {named}: {m}"))?);
         } else {
-            values.push(parse_num(item).map_err(|m| format!("--set {path}: {m}"))?);
+            values.push(parse_num(item).map_err(|m| format!("--set {named}: {m}"))?);
         }
         if values.len() > MAX_POINTS {
-            return Err(format!("--set {path}: more than {MAX_POINTS} values"));
+            return Err(format!("--set {named}: more than {MAX_POINTS} values"));
         }
     }
     Ok(SetSpec { path, segs, values })
@@ -129,7 +143,8 @@ fn parse_path(path: &str) -> Result<Vec<Seg>, String> {
                 .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
         {
             return Err(format!(
-                "'{part}' is not a key (paths look like schedule.window or sensors[2].R[0][0])"
+                "'{}' is not a key (paths look like schedule.window or sensors[2].R[0][0])",
+                one_line(part)
             ));
         }
         segs.push(Seg::Key(key.to_string()));
@@ -137,11 +152,14 @@ fn parse_path(path: &str) -> Result<Vec<Seg>, String> {
             let close = rest
                 .find(']')
                 .filter(|_| rest.starts_with('['))
-                .ok_or_else(|| format!("'{part}': malformed index (write name[0][1])"))?;
+                .ok_or_else(|| {
+                    format!("'{}': malformed index (write name[0][1])", one_line(part))
+                })?;
             let idx: usize = rest[1..close].parse().map_err(|_| {
                 format!(
-                    "'{part}': index '{}' is not a number from 0",
-                    &rest[1..close]
+                    "'{}': index '{}' is not a number from 0",
+                    one_line(part),
+                    one_line(&rest[1..close])
                 )
             })?;
             segs.push(Seg::Index(idx));
@@ -157,7 +175,7 @@ fn parse_num(s: &str) -> Result<Num, String> {
     }
     match s.parse::<f64>() {
         Ok(f) if f.is_finite() => Ok(Num::Float(f)),
-        _ => Err(format!("'{s}' is not a finite number")),
+        _ => Err(format!("'{}' is not a finite number", one_line(s))),
     }
 }
 
@@ -172,31 +190,47 @@ fn decimals(s: &str) -> Option<usize> {
 fn parse_range(s: &str) -> Result<Vec<Num>, String> {
     let parts: Vec<&str> = s.split(':').map(str::trim).collect();
     if parts.len() != 3 {
-        return Err(format!("range '{s}' must be lo:hi:step"));
+        return Err(format!("range '{}' must be lo:hi:step", one_line(s)));
     }
     let (lo, hi, step) = (
         parse_num(parts[0])?,
         parse_num(parts[1])?,
         parse_num(parts[2])?,
     );
-    let (l, h, st) = (lo.as_f64(), hi.as_f64(), step.as_f64());
-    if st == 0.0 || (h - l) * st < 0.0 {
-        return Err(format!(
-            "range '{s}': step {} never reaches {}",
+    let never = || {
+        format!(
+            "range '{}': step {} never reaches {}",
+            one_line(s),
             step.text(),
             hi.text()
-        ));
+        )
+    };
+    let too_many = || format!("range '{}' has more than {MAX_POINTS} values", one_line(s));
+    if let (Num::Int(l), Num::Int(h), Num::Int(st)) = (lo, hi, step) {
+        // Exactly, in i128: in f64, 2^63 − 1000 and 2^63 − 1 are the same
+        // number, and lo + i·step may overflow i64 on the way.
+        let (l, h, st) = (i128::from(l), i128::from(h), i128::from(st));
+        if st == 0 || (h - l) * st.signum() < 0 {
+            return Err(never());
+        }
+        let count = (h - l) / st + 1;
+        if count > MAX_POINTS as i128 {
+            return Err(too_many());
+        }
+        // Every value lies between lo and hi, so it fits in an i64.
+        return Ok((0..count)
+            .map(|i| Num::Int(i64::try_from(l + i * st).expect("between lo and hi")))
+            .collect());
+    }
+    let (l, h, st) = (lo.as_f64(), hi.as_f64(), step.as_f64());
+    if st == 0.0 || (h - l) * st < 0.0 {
+        return Err(never());
     }
     let count = ((h - l) / st + 1e-9).floor() + 1.0;
     if count > MAX_POINTS as f64 {
-        return Err(format!("range '{s}' has more than {MAX_POINTS} values"));
+        return Err(too_many());
     }
     let count = count as usize;
-    if let (Num::Int(l), Num::Int(st)) = (lo, step) {
-        if matches!(hi, Num::Int(_)) {
-            return Ok((0..count as i64).map(|i| Num::Int(l + i * st)).collect());
-        }
-    }
     // lo + i·step, rounded to the decimals the user wrote, so 0:0.5:0.1 gives
     // 0.3 and not 0.30000000000000004.
     let dec = parts
@@ -333,7 +367,12 @@ pub enum SweepError {
 
 /// `I/N` with `1 ≤ I ≤ N`.
 pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
-    let bad = || format!("--shard {s}: expected I/N with 1 ≤ I ≤ N (e.g. 3/8)");
+    let bad = || {
+        format!(
+            "--shard {}: expected I/N with 1 ≤ I ≤ N (e.g. 3/8)",
+            one_line(s)
+        )
+    };
     let (i, n) = s.split_once('/').ok_or_else(bad)?;
     let (i, n): (usize, usize) = (
         i.trim().parse().map_err(|_| bad())?,
@@ -511,8 +550,10 @@ impl Sweep {
     }
 
     /// Runs point `p` (an index into the grid): every scheduler, planned,
-    /// simulated and compared with the baseline.
-    pub fn run_point(&self, p: usize) -> Result<Value, SweepError> {
+    /// simulated and compared with the baseline. `None`: Ctrl-C stopped one of
+    /// its Monte Carlo runs early ([`crate::interrupt`]), so the point is not
+    /// done (its numbers would be those of fewer runs) and is dropped.
+    pub fn run_point(&self, p: usize) -> Result<Option<Value>, SweepError> {
         let (values, s) = &self.points[p];
         let problem = s
             .problem()
@@ -539,11 +580,13 @@ impl Sweep {
         for name in &self.schedulers {
             // A refusal (too large, unsupported objective, solver failure) is a
             // result of this point, not a reason to stop the sweep.
-            sims.push(
-                experiment::plan(&problem, name, &opts)
-                    .and_then(|planned| experiment::simulate(&problem, &lqr, planned, &cfg))
-                    .map_err(|e| e.to_string()),
-            );
+            let sim = experiment::plan(&problem, name, &opts)
+                .and_then(|planned| experiment::simulate(&problem, &lqr, planned, &cfg))
+                .map_err(|e| e.to_string());
+            if sim.as_ref().is_ok_and(|s| s.mc.interrupted) {
+                return Ok(None);
+            }
+            sims.push(sim);
         }
         let base = sims.iter().find_map(|r| {
             r.as_ref()
@@ -609,7 +652,7 @@ impl Sweep {
                 }),
             })
             .collect();
-        Ok(json!({
+        Ok(Some(json!({
             "index": p,
             "label": point_label(&self.spec.sets, values),
             "values": values.iter().map(|v| v.json()).collect::<Vec<_>>(),
@@ -617,7 +660,7 @@ impl Sweep {
             "runs": cfg.runs,
             "seed": cfg.seed,
             "rows": rows,
-        }))
+        })))
     }
 
     /// Runs the points of `shard` in order, calling `progress(done, of, label)`
@@ -625,18 +668,50 @@ impl Sweep {
     pub fn run(
         &self,
         shard: Option<(usize, usize)>,
+        progress: impl FnMut(usize, usize, &str),
+        stop: impl Fn() -> bool,
+    ) -> Result<SweepRun, SweepError> {
+        self.run_resumed(shard, Vec::new(), |_| Ok(()), progress, stop)
+    }
+
+    /// The journal header of shard `shard` of this sweep.
+    pub fn journal_header(&self, shard: Option<(usize, usize)>) -> journal::JournalHeader {
+        journal::JournalHeader {
+            fingerprint: self.fingerprint.clone(),
+            shard,
+            points_total: self.len(),
+        }
+    }
+
+    /// Like [`Sweep::run`], continuing from `done` (points finished by an
+    /// earlier run of the same sweep and shard, e.g. from its
+    /// [`journal::Journal`]): those are not computed again. `finished` sees
+    /// every newly computed point before `progress` does (the journal appends
+    /// it there, so a point reported done is on disk). The document is the one
+    /// an uninterrupted run gives, byte for byte.
+    pub fn run_resumed(
+        &self,
+        shard: Option<(usize, usize)>,
+        done: Vec<Value>,
+        mut finished: impl FnMut(&Value) -> Result<(), SweepError>,
         mut progress: impl FnMut(usize, usize, &str),
         stop: impl Fn() -> bool,
     ) -> Result<SweepRun, SweepError> {
         let todo = self.shard_points(shard);
-        let mut points = Vec::with_capacity(todo.len());
+        let have: std::collections::BTreeSet<u64> =
+            done.iter().filter_map(|p| p["index"].as_u64()).collect();
+        let mut points = done;
         let mut interrupted = false;
-        for &p in &todo {
+        for &p in todo.iter().filter(|&&p| !have.contains(&(p as u64))) {
             if stop() {
                 interrupted = true;
                 break;
             }
-            let v = self.run_point(p)?;
+            let Some(v) = self.run_point(p)? else {
+                interrupted = true;
+                break;
+            };
+            finished(&v)?;
             points.push(v);
             progress(
                 points.len(),
@@ -644,6 +719,7 @@ impl Sweep {
                 &point_label(&self.spec.sets, &self.points[p].0),
             );
         }
+        points.sort_by_key(|p| p["index"].as_u64());
         Ok(SweepRun {
             document: assemble(&self.header(), shard, interrupted, points),
             planned: todo.len(),
@@ -775,7 +851,7 @@ pub fn merge(docs: &[(String, Value)]) -> Result<Value, String> {
         seen[i - 1] = Some(file.as_str());
         if d["interrupted"] == json!(true) {
             return Err(format!(
-                "{file}: shard {i}/{n} was interrupted after {} points; run it again",
+                "{file}: shard {i}/{n} was interrupted after {} points; finish it: run its command again with --resume",
                 d["points_done"]
             ));
         }
@@ -1036,6 +1112,54 @@ mod tests {
         assert!(parse_set("w=1:8:0").is_err());
         assert!(parse_set("w=1:8:-1").is_err());
         assert!(parse_set("w=1:8").is_err());
+    }
+
+    #[test]
+    fn integer_ranges_are_exact_to_the_ends_of_i64() {
+        // Found writing the sweep_set fuzz target's range oracle (see
+        // fuzz/README.md): the count was computed in f64, so these
+        // overflowed i64 (a panic) or gave values past hi.
+        let max = i64::MAX;
+        assert_eq!(
+            parse_set(&format!("s={}:{max}:{max}", i64::MIN))
+                .unwrap()
+                .values,
+            vec![Num::Int(i64::MIN), Num::Int(-1), Num::Int(max - 1)]
+        );
+        let v = parse_set(&format!("s={}:{max}:100", max - 807))
+            .unwrap()
+            .values;
+        assert_eq!(v.len(), 9);
+        assert_eq!(v[8], Num::Int(max - 7));
+        assert!(parse_set(&format!("s={max}:{}:1", max - 5)).is_err());
+        assert!(
+            parse_set(&format!("s={}:{max}:1", i64::MIN)).is_err(),
+            "2^64 values"
+        );
+    }
+
+    #[test]
+    fn messages_escape_control_characters() {
+        // Found by fuzzing (sweep_set): a carriage return in the argument
+        // split the error message.
+        for arg in [
+            "sch\redule.window=1",
+            "w=1\r2",
+            "w\u{2028}x=1",
+            "a[\r]=1",
+            "w=1:2:1\rx",
+        ] {
+            let e = parse_set(arg).unwrap_err();
+            assert!(
+                !e.contains(['\n', '\r', '\u{2028}', '\u{2029}', '\u{85}']),
+                "{e:?}"
+            );
+            assert!(e.starts_with("--set "), "{e:?}");
+        }
+        assert!(parse_set("sch\redule.window=1")
+            .unwrap_err()
+            .contains("sch\\redule"));
+        assert!(!parse_shard("1\rx/2").unwrap_err().contains('\r'));
     }
 
     #[test]
