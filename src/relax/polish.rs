@@ -37,6 +37,8 @@ pub struct Polished {
     pub replaces: usize,
     /// Swaps taken.
     pub swaps: usize,
+    /// The deadline of [`polish_until`] ended it before a pass found nothing.
+    pub stopped: bool,
     /// Covariance steps evaluated.
     pub steps: u64,
 }
@@ -119,6 +121,22 @@ fn admissible(problem: &Problem, slot: usize, sel: &[usize]) -> bool {
 
 /// Local search from `slots` (which must be admissible).
 pub fn polish(problem: &Problem, slots: Vec<Selection>, max_passes: usize) -> Polished {
+    polish_until(problem, slots, max_passes, None)
+}
+
+/// [`polish`], stopped at `deadline` (checked before each move; the schedule
+/// is then the best found so far, `Polished::stopped` says so). On a feeder
+/// of a hundred states a pass of swaps costs `K²` partial re-evaluations, so
+/// a scheduler with a time limit passes one. Only a deadline makes the
+/// result depend on the clock.
+pub fn polish_until(
+    problem: &Problem,
+    slots: Vec<Selection>,
+    max_passes: usize,
+    deadline: Option<std::time::Instant>,
+) -> Polished {
+    let past = || deadline.is_some_and(|d| std::time::Instant::now() >= d);
+    let mut stopped = false;
     let horizon = problem.horizon();
     let mut slots = slots;
     let mut trail = Trail::new(problem);
@@ -129,8 +147,12 @@ pub fn polish(problem: &Problem, slots: Vec<Selection>, max_passes: usize) -> Po
     while passes < max_passes {
         passes += 1;
         let mut improved = false;
-        for k in 0..horizon {
+        'scan: for k in 0..horizon {
             for cand in problem.choices(k) {
+                if past() {
+                    stopped = true;
+                    break 'scan;
+                }
                 if *cand == slots[k] {
                     continue;
                 }
@@ -144,6 +166,10 @@ pub fn polish(problem: &Problem, slots: Vec<Selection>, max_passes: usize) -> Po
                 }
             }
             for l in k + 1..horizon {
+                if past() {
+                    stopped = true;
+                    break 'scan;
+                }
                 if slots[k] == slots[l]
                     || !admissible(problem, k, &slots[l])
                     || !admissible(problem, l, &slots[k])
@@ -175,11 +201,12 @@ pub fn polish(problem: &Problem, slots: Vec<Selection>, max_passes: usize) -> Po
                 }
             }
         }
-        if !improved {
+        if !improved || stopped {
             break;
         }
     }
     Polished {
+        stopped,
         cost: trail.total(),
         slots,
         start_cost,

@@ -171,6 +171,30 @@ impl Relaxed {
         }
     }
 
+    /// The first-order relaxation keeps one `n × n` Gram matrix `HᵢᵀRᵢ⁻¹Hᵢ`
+    /// per slot and sensor and three `n × n` matrices per slot of work
+    /// (`relax::first_order`): `8·K·(N + 3)·n²` bytes, refused over
+    /// [`super::optimal::MEMORY_LIMIT`] with the numbers (at n = 532,
+    /// N = 50, K = 96 that is 12 GB). The lqg objective solves two such
+    /// relaxations in turn, so the same figure holds.
+    pub fn refusal(&self, problem: &Problem) -> Option<String> {
+        let n = problem.n() as u64;
+        let k = problem.horizon() as u64;
+        let sensors = problem.n_sensors() as u64;
+        let bytes = 8u64
+            .saturating_mul(k)
+            .saturating_mul(sensors + 3)
+            .saturating_mul(n.saturating_mul(n));
+        (bytes > super::optimal::MEMORY_LIMIT).then(|| {
+            format!(
+                "{}: the relaxation needs about {} bytes (K = {k} slots × (N = {sensors} sensors                  + 3) matrices of n = {n} states squared), over the {} GiB limit; use                  --scheduler greedy, a shorter horizon or fewer meters",
+                self.label,
+                super::fmt_count(bytes),
+                super::optimal::MEMORY_LIMIT >> 30
+            )
+        })
+    }
+
     /// `info.rounding`: e.g. `sigma-delta+polish`.
     fn method(&self) -> String {
         if self.polish {
@@ -234,6 +258,9 @@ impl Scheduler for Relaxed {
     }
 
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError> {
+        if let Some(why) = self.refusal(problem) {
+            return Err(ScheduleError::TooLarge(why));
+        }
         let settings = self.settings();
         if problem.objective.needs_true_error() {
             return self.schedule_lqg(problem, &settings);
@@ -365,6 +392,13 @@ impl Relaxed {
         // Each candidate is polished when asked (a multi-start local search
         // for `best`: the starts end in different local optima), and the
         // cheapest result is kept; ties keep the earlier candidate.
+        // With a time limit the polish gets what the solve left of it,
+        // shared among the candidates (the solve reports its own seconds).
+        let count = cands.len().max(1) as f64;
+        let share = self.time_limit.map(|l| {
+            std::time::Duration::from_secs_f64(((l - relax.seconds).max(0.0) / count).max(0.0))
+        });
+        let mut polish_stopped = false;
         let mut results = Vec::with_capacity(cands.len());
         let mut rounded_costs = Map::new();
         let mut polished_costs = Map::new();
@@ -372,7 +406,9 @@ impl Relaxed {
             let rounded_cost = problem.cost_of(&rounded);
             rounded_costs.insert(name.clone(), json!(rounded_cost));
             let (slots, cost, p) = if self.polish {
-                let p = polish::polish(problem, rounded, POLISH_PASSES);
+                let deadline = share.map(|d| std::time::Instant::now() + d);
+                let p = polish::polish_until(problem, rounded, POLISH_PASSES, deadline);
+                polish_stopped |= p.stopped;
                 polished_costs.insert(name.clone(), json!(p.cost));
                 (p.slots.clone(), p.cost, Some(p))
             } else {
@@ -396,6 +432,7 @@ impl Relaxed {
             info.insert("polish_replaces".into(), json!(p.replaces));
             info.insert("polish_swaps".into(), json!(p.swaps));
             info.insert("polish_steps".into(), json!(p.steps));
+            info.insert("polish_stopped_by_time".into(), json!(polish_stopped));
         }
         let cert = relax.certified_bound(bound_problem, &slots)?;
         // The bound is below the optimum, hence below this schedule's cost;

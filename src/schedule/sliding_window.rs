@@ -37,6 +37,36 @@ use crate::problem::Problem;
 /// Memory the tree of one window may take, in bytes.
 const MEMORY_LIMIT: u64 = 4 << 30;
 
+/// Most floating-point operations of a plan's worst case (every window's
+/// tree searched in full) the sliding window takes on: twenty times greedy's
+/// limit (`greedy::MAX_GREEDY_FLOPS`), since pruning usually saves most of
+/// it, but a plan of certain hours is refused up front rather than started.
+const MAX_FLOPS: f64 = 1e13;
+
+/// Floating-point operations of one covariance step: the prediction (`3n³`
+/// with a dense `A`, `2n²` with a diagonal one) and `8n²` per measured row
+/// of the average sensor, twice for the lqg objective's `[P, P̃]` state.
+fn step_flops(problem: &Problem) -> f64 {
+    let n = problem.n() as f64;
+    let a = &problem.model.a;
+    let diagonal = (0..a.nrows()).all(|r| (0..a.ncols()).all(|c| r == c || a[(r, c)] == 0.0));
+    let predict = if diagonal {
+        2.0 * n * n
+    } else {
+        3.0 * n * n * n
+    };
+    let rows = (0..problem.n_sensors())
+        .map(|i| problem.rows.dim(i))
+        .sum::<usize>() as f64
+        / problem.n_sensors().max(1) as f64;
+    let states = if problem.objective.needs_true_error() {
+        2.0
+    } else {
+        1.0
+    };
+    states * (predict + 8.0 * n * n * rows * problem.slots_per_step as f64)
+}
+
 /// A node is cut when its bound exceeds the incumbent by this much (relative):
 /// the envelope argument is exact arithmetic, and the rounding of a window's
 /// sums is many orders below it.
@@ -185,6 +215,22 @@ impl Scheduler for SlidingWindow {
         let bytes = leaves
             .saturating_mul(nn as u64 + 3)
             .saturating_mul(8 * 3 / 2);
+        // The worst case of the whole plan, K windows of C + … + C^d steps
+        // (pruning saves most of it on small models, but on a feeder of
+        // hundreds of states one step costs as much as a paper plan).
+        let steps = horizon as f64
+            * (1..=d as u32)
+                .map(|m| (c_max as f64).powi(m as i32))
+                .sum::<f64>();
+        let flops = steps * step_flops(problem);
+        if flops > MAX_FLOPS {
+            return Err(ScheduleError::TooLarge(format!(
+                "sliding-d{}: up to {:.1e} covariance steps of about {:.1e} floating-point                  operations each (K = {horizon}, {c_max} choices a slot, n = {n}) exceed the                  limit of {MAX_FLOPS:.0e}; use a smaller --window or greedy",
+                self.window,
+                steps,
+                step_flops(problem),
+            )));
+        }
         if leaves > self.max_nodes || bytes > MEMORY_LIMIT {
             return Err(ScheduleError::TooLarge(format!(
                 "sliding-d{}: a window has {c_max}^{d} = {} leaves (limit {} nodes, {} GiB of covariances); \

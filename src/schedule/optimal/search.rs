@@ -229,6 +229,14 @@ impl<'a> Search<'a> {
         self.start.elapsed().as_secs_f64()
     }
 
+    /// Seconds left of the time limit (a relaxation solve stops there with
+    /// the bound of its last iterate, valid at every iterate).
+    fn remaining(&self) -> Option<f64> {
+        self.opt
+            .time_limit
+            .map(|l| (l - self.start.elapsed().as_secs_f64()).max(0.0))
+    }
+
     fn past_time(&self) -> bool {
         self.opt
             .time_limit
@@ -315,7 +323,7 @@ impl<'a> Search<'a> {
         SolveSettings {
             fo_rel_gap: 1e-5,
             fo_max_iter: 400,
-            time_limit: None,
+            time_limit: self.remaining(),
             ..SolveSettings::default()
         }
     }
@@ -324,7 +332,7 @@ impl<'a> Search<'a> {
         SolveSettings {
             fo_rel_gap: 1e-4,
             fo_max_iter: 60,
-            time_limit: None,
+            time_limit: self.remaining(),
             ..SolveSettings::default()
         }
     }
@@ -405,7 +413,9 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
             auto_window(problem)
         };
         s.table_window = w;
-        s.table = Some(bounds::depth_table(&s.b, &s.all, w));
+        if w > 0 {
+            s.table = Some(bounds::depth_table(&s.b, &s.all, w));
+        }
     }
     // The root relaxation: the whole-horizon bound, the root's linear
     // model, and the weights for the relaxed seeds.
@@ -416,6 +426,8 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
             let settings = SolveSettings {
                 fo_rel_gap: 1e-6,
                 fo_max_iter: 2000,
+                // At most half the time limit: the search needs the rest.
+                time_limit: s.remaining().map(|r| 0.5 * r),
                 ..SolveSettings::default()
             };
             let root_state = s.b.initial_state();
@@ -556,14 +568,29 @@ fn step_flops_paper() -> f64 {
     2.0 * 27.0 + 4.0 * 9.0 + 50.0
 }
 
-/// Window of the depth table: the largest `d` with `C^d ≤ 20 000`.
+/// Floating-point operations the depth table may take (about ten seconds
+/// on the machines measured): its `K·C^d` covariance steps are paid before
+/// the search starts, outside any time limit's reach.
+const TABLE_FLOPS: f64 = 2e10;
+
+/// Window of the depth table: the largest `d` with `C^d ≤ 20 000` and
+/// `K·C^d` steps within [`TABLE_FLOPS`]; `0` (no table) when not even
+/// `d = 1` fits. A count of work, not of time, so the window — and every
+/// node count — is the same on every machine and thread count.
 fn auto_window(problem: &Problem) -> usize {
     let c = (0..problem.horizon())
         .map(|k| problem.choices(k).len())
         .max()
         .unwrap_or(1)
         .max(2) as f64;
-    ((20_000f64).ln() / c.ln()).floor().max(1.0) as usize
+    let by_leaves = ((20_000f64).ln() / c.ln()).floor().max(1.0) as usize;
+    let per_leaf = problem.horizon().max(1) as f64 * step_flops(problem) * c / (c - 1.0);
+    let by_work = (TABLE_FLOPS / per_leaf).ln() / c.ln();
+    if by_work < 1.0 {
+        0
+    } else {
+        by_leaves.min(by_work.floor() as usize)
+    }
 }
 
 impl<'a> Search<'a> {
