@@ -139,8 +139,7 @@ fn main() {
             }
             trace
                 .iter()
-                .filter(|pt| pt.0 <= sec)
-                .last()
+                .rfind(|pt| pt.0 <= sec)
                 .map_or(String::new(), |pt| format!("{:.3}", gap_of(pt)))
         };
         let lb = s.lower_bound.expect("optimal reports its bound");

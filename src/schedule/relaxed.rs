@@ -163,10 +163,13 @@ impl Relaxed {
     }
 
     /// The solve settings this scheduler uses.
+    /// The solve gets [`SOLVE_SHARE`] of the time limit: it stops at the
+    /// first iteration past its limit (one iteration is about a second at
+    /// n = 140), and the rounding, polish and certificate need the rest.
     pub fn settings(&self) -> SolveSettings {
         SolveSettings {
             solver: self.solver,
-            time_limit: self.time_limit,
+            time_limit: self.time_limit.map(|l| SOLVE_SHARE * l),
             ..SolveSettings::default()
         }
     }
@@ -204,6 +207,10 @@ impl Relaxed {
         }
     }
 }
+
+/// Share of `--time-limit` given to the relaxation solve (see
+/// [`Relaxed::settings`]).
+pub const SOLVE_SHARE: f64 = 0.6;
 
 /// `fo` / `sdp` in names and labels.
 fn solver_tag(solver: Solver) -> &'static str {
@@ -261,8 +268,10 @@ impl Scheduler for Relaxed {
         if let Some(why) = self.refusal(problem) {
             return Err(ScheduleError::TooLarge(why));
         }
-        let settings = self.settings();
+        let mut settings = self.settings();
         if problem.objective.needs_true_error() {
+            // Two relaxations, one after the other: half the share each.
+            settings.time_limit = settings.time_limit.map(|l| 0.5 * l);
             return self.schedule_lqg(problem, &settings);
         }
         let relax = sdp::solve(problem, &RelaxSpec::whole(problem), &settings)?;
