@@ -62,19 +62,19 @@ fn optimal_and_sliding_refuse_case533_up_front() {
 }
 
 /// With a dense `A` the sliding window's worst case is counted in flops:
-/// n = 200, N = 10, K = 96, d = 4 is 96·(10 + … + 10⁴) ≈ 1.1e6 steps of
-/// about 3·200³ = 2.4e7 flops, over the 1e13 limit, refused before the
-/// tree's memory is even considered; d = 1 (960 steps) is planned.
+/// n = 400, N = 10, K = 96, d = 3 is 96·(10 + 100 + 1000) ≈ 1.1e5 steps of
+/// about 3·400³ = 1.9e8 flops, 2e13 in all, over the 1e13 limit (its tree,
+/// 1000 leaves of 400² doubles, fits in memory).
 #[test]
 fn sliding_counts_the_worst_case_work_of_a_dense_model() {
-    let p = common::random_problem(7, 200, 10, 96);
-    let why = refusal(&p, "sliding-d4");
-    let steps = 96.0 * (10.0 + 100.0 + 1000.0 + 10000.0);
+    let p = common::random_problem(7, 400, 10, 96);
+    let why = refusal(&p, "sliding-d3");
+    let steps = 96.0 * (10.0 + 100.0 + 1000.0);
     assert!(
         why.contains(&format!("{steps:.1e} covariance steps")),
         "{why}"
     );
-    assert!(why.contains("n = 200"), "{why}");
+    assert!(why.contains("n = 400"), "{why}");
 }
 
 /// On the command line a refusal is one line on stderr, exit 2, no output.

@@ -215,6 +215,16 @@ impl Scheduler for SlidingWindow {
         let bytes = leaves
             .saturating_mul(nn as u64 + 3)
             .saturating_mul(8 * 3 / 2);
+        if leaves > self.max_nodes || bytes > MEMORY_LIMIT {
+            return Err(ScheduleError::TooLarge(format!(
+                "sliding-d{}: a window has {c_max}^{d} = {} leaves (limit {} nodes, {} GiB of covariances); \
+                 use a smaller --window",
+                self.window,
+                fmt_count(leaves),
+                fmt_count(self.max_nodes),
+                MEMORY_LIMIT >> 30
+            )));
+        }
         // The worst case of the whole plan, K windows of C + … + C^d steps
         // (pruning saves most of it on small models, but on a feeder of
         // hundreds of states one step costs as much as a paper plan).
@@ -229,16 +239,6 @@ impl Scheduler for SlidingWindow {
                 self.window,
                 steps,
                 step_flops(problem),
-            )));
-        }
-        if leaves > self.max_nodes || bytes > MEMORY_LIMIT {
-            return Err(ScheduleError::TooLarge(format!(
-                "sliding-d{}: a window has {c_max}^{d} = {} leaves (limit {} nodes, {} GiB of covariances); \
-                 use a smaller --window",
-                self.window,
-                fmt_count(leaves),
-                fmt_count(self.max_nodes),
-                MEMORY_LIMIT >> 30
             )));
         }
 
