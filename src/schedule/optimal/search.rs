@@ -1,0 +1,771 @@
+//! The search itself: passes over the tree, level by level, each level
+//! expanded in parallel, bounded, filtered by dominance, and tightened by
+//! relaxation solves at the nodes where they pay.
+//!
+//! **Passes.** A pass with threshold `T` searches every node whose proven
+//! bound is at most `min(T, incumbent + τ)`, breadth first. When it
+//! completes, every schedule cheaper than `T` has been found, so the optimum
+//! is at least `min(incumbent, T)`. The exact pass has `T = ∞` and proves
+//! the incumbent optimal. The first pass is the exact one under a node
+//! budget; when the budget is exceeded (a tree too large to finish soon)
+//! passes with `T` between the bound and the target follow: the first an
+//! eighth of the gap above the bound, each next one at the bound of the
+//! `E`-th smallest node the last one cut by its threshold, `E` the nodes it
+//! expanded — so the work grows by a steady factor and repeating the earlier
+//! passes costs a fraction of the last; then the exact pass (or the pass at
+//! `incumbent / (1 + gap_tol)` that proves the requested gap). A level that
+//! would not fit in memory ends its pass, and the next one takes a quarter
+//! of the way to its threshold. Relaxation solves are cached by path and
+//! cuts kept per depth, so a later pass pays only for the cheap steps of the
+//! nodes an earlier pass saw.
+//!
+//! **Anytime bound.** At any moment the bound is the largest of the root
+//! bound, the last completed pass's and `min(incumbent, min over the open
+//! nodes of their bounds)`: every schedule goes through an open node, or a
+//! node pruned because its bound exceeded the threshold (`≥` every open
+//! bound), or a node dominated by one of these.
+//!
+//! **Determinism.** Parents are split into chunks of a fixed size and the
+//! chunks' children concatenated in order; relaxation solves run on a set of
+//! nodes chosen before they start and are applied in order; the incumbent
+//! changes only between levels. So the nodes, bounds, counters and the
+//! returned schedule do not depend on the number of threads — only a time
+//! limit or Ctrl-C, which stop at a point that depends on the clock, do.
+
+use super::bounds;
+use super::dominance;
+use super::incumbent::{self, Incumbent};
+use super::level::{path_of, Level, NO_MODEL};
+use super::progress::{Progress, StopReason, Trace};
+use super::{Optimal, Rules, MARGIN};
+use crate::kalman::CovWorkspace;
+use crate::problem::Problem;
+use crate::relax::first_order::Stop;
+use crate::relax::sdp::SolveSettings;
+use crate::relax::tail::{TailCut, TailRelaxation, TailSolve};
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+mod expand;
+mod tighten;
+
+use tighten::seed_from_relaxation;
+
+/// Parents per parallel task. Fixed, so that the children — and so every
+/// count — are the same for any number of threads.
+const CHUNK: usize = 64;
+
+/// Nodes of a level the look-ahead is tried on before the rest: it goes on
+/// only if it cut at least 2 % of them.
+const LOOKAHEAD_TRIAL: usize = 256;
+
+/// Relaxation solves started together (fixed for the same reason).
+const SOLVE_BATCH: usize = 4;
+
+/// Generated nodes the first, exact pass may take (for `n = 3`; scaled by
+/// the cost of a step for larger states) before the search turns to passes
+/// with lower thresholds.
+const DIRECT_BUDGET: f64 = 4.0e6;
+
+/// Counters of one search, reported in `Schedule.info`.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Stats {
+    pub expanded: u64,
+    pub generated: u64,
+    pub pruned_prefix: u64,
+    pub pruned_table: u64,
+    pub pruned_all_sensors: u64,
+    pub pruned_per_slot: u64,
+    pub pruned_lookahead: u64,
+    pub pruned_linear: u64,
+    pub pruned_cut: u64,
+    pub pruned_solve: u64,
+    pub pruned_extra: u64,
+    pub pruned_stale: u64,
+    pub pruned_dominance: u64,
+    pub max_level: u64,
+    pub incumbent_updates: u64,
+    pub solves: u64,
+    pub solve_iterations: u64,
+    pub solves_cached: u64,
+    pub cuts: u64,
+    pub dives: u64,
+    pub polishes: u64,
+    /// Nodes kept at each depth in the last pass.
+    pub level_sizes: Vec<u64>,
+}
+
+impl Stats {
+    pub fn pruned_bound(&self) -> u64 {
+        self.pruned_prefix
+            + self.pruned_table
+            + self.pruned_all_sensors
+            + self.pruned_per_slot
+            + self.pruned_lookahead
+            + self.pruned_linear
+            + self.pruned_cut
+            + self.pruned_solve
+            + self.pruned_extra
+            + self.pruned_stale
+    }
+
+    fn add(&mut self, o: &Stats) {
+        self.expanded += o.expanded;
+        self.generated += o.generated;
+        self.pruned_prefix += o.pruned_prefix;
+        self.pruned_table += o.pruned_table;
+        self.pruned_all_sensors += o.pruned_all_sensors;
+        self.pruned_per_slot += o.pruned_per_slot;
+        self.pruned_linear += o.pruned_linear;
+        self.pruned_cut += o.pruned_cut;
+        self.pruned_stale += o.pruned_stale;
+    }
+}
+
+/// What a finished search hands back.
+pub(super) struct Outcome {
+    pub inc: Incumbent,
+    pub lower_bound: f64,
+    pub proven: bool,
+    pub stopped_by: Option<StopReason>,
+    pub stats: Stats,
+    pub trace: Trace,
+    pub root_bound: f64,
+    pub relaxation_bound: Option<f64>,
+    pub relaxation_note: Option<String>,
+    pub table_window: usize,
+    pub monotone: bool,
+    pub passes: Vec<(f64, bool)>,
+    pub seconds: f64,
+}
+
+/// How a pass ended.
+enum PassEnd {
+    /// Every node below the threshold was searched.
+    Complete,
+    /// A limit (or Ctrl-C) stopped it.
+    Stopped,
+    /// The node budget of a direct pass ran out.
+    OverBudget,
+    /// A level would not fit in [`LEVEL_MEMORY`].
+    OverMemory,
+}
+
+/// Bytes the children of one level may take; a pass whose level would need
+/// more stops and the next one searches with a lower threshold.
+const LEVEL_MEMORY: usize = 1 << 30;
+
+/// A node's relaxation: what a solve (or the cache) gave.
+type Solved = Arc<TailSolve>;
+
+struct Search<'a> {
+    p: &'a Problem,
+    /// The bounding problem (the problem itself but for lqg).
+    b: Problem,
+    opt: &'a Optimal,
+    rules: Rules,
+    n: usize,
+    sl: usize,
+    tau: f64,
+    start: Instant,
+    all: Vec<Vec<usize>>,
+    table: Option<Vec<f64>>,
+    table_window: usize,
+    tails: Vec<Option<Arc<TailRelaxation>>>,
+    relax_on: bool,
+    relax_note: Option<String>,
+    cuts: Vec<Vec<TailCut>>,
+    cache: HashMap<Vec<u32>, Solved>,
+    /// Solved tail relaxations that nodes refer to ([`Level::model`]), with
+    /// their depth.
+    models: Vec<(usize, Solved)>,
+    inc: Incumbent,
+    stats: Stats,
+    trace: Trace,
+    /// Largest proven bound so far.
+    lb: f64,
+    pass: u32,
+    stop: Option<StopReason>,
+    /// Flop estimates of the work done by steps and by solves, for the
+    /// solve budget (counts, not time, so the choice is deterministic).
+    step_work: f64,
+    solve_work: f64,
+    /// Threshold of the current pass.
+    t_pass: f64,
+    /// Dives already polished (a path is polished once).
+    polished: std::collections::HashSet<Vec<usize>>,
+    /// Bounds of the nodes this pass cut by its threshold alone (below the
+    /// incumbent), from which the next threshold is chosen.
+    exceeded: Vec<f64>,
+    /// The process-wide observer (the CLI's progress line).
+    global_observer: Option<super::progress::Observer>,
+}
+
+/// Flops of one covariance step (prediction `2n³`, updates `4n²` a row).
+fn step_flops(problem: &Problem) -> f64 {
+    let n = problem.n() as f64;
+    let rows = (0..problem.n_sensors())
+        .map(|i| problem.rows.dim(i))
+        .sum::<usize>() as f64
+        / problem.n_sensors().max(1) as f64;
+    let per = if problem.objective.needs_true_error() {
+        2.0
+    } else {
+        1.0
+    };
+    per * (2.0 * n * n * n + 4.0 * n * n * rows * problem.slots_per_step as f64) + 50.0
+}
+
+/// Flops of one relaxed slot of one first-order iteration (about three
+/// evaluations of a dozen `n × n` products, plus the allocations).
+fn fo_slot_flops(n: usize) -> f64 {
+    let n = n as f64;
+    3.0 * (14.0 * n * n * n + 3000.0)
+}
+
+impl<'a> Search<'a> {
+    fn elapsed(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// Seconds left of the time limit (a relaxation solve stops there with
+    /// the bound of its last iterate, valid at every iterate).
+    fn remaining(&self) -> Option<f64> {
+        self.opt
+            .time_limit
+            .map(|l| (l - self.start.elapsed().as_secs_f64()).max(0.0))
+    }
+
+    fn past_time(&self) -> bool {
+        self.opt
+            .time_limit
+            .is_some_and(|l| self.start.elapsed().as_secs_f64() > l)
+    }
+
+    fn interrupted(&self) -> bool {
+        self.opt.interruptible && crate::interrupt::interrupted()
+    }
+
+    /// The pruning threshold now.
+    fn thr(&self) -> f64 {
+        self.t_pass.min(self.inc.cost + self.tau)
+    }
+
+    /// The target of the search: the incumbent (exact), or the bound that
+    /// proves the requested gap.
+    fn target(&self) -> f64 {
+        match self.opt.gap_tol {
+            Some(g) => self.inc.cost / (1.0 + g / 100.0),
+            None => f64::INFINITY,
+        }
+    }
+
+    fn gap_reached(&self) -> bool {
+        let Some(g) = self.opt.gap_tol else {
+            return false;
+        };
+        crate::schedule::gap_pct(self.inc.cost, self.lb).is_some_and(|v| v <= g)
+    }
+
+    /// Raises the proven bound (never above the incumbent).
+    fn raise_bound(&mut self, v: f64) {
+        let v = v.min(self.inc.cost);
+        if v > self.lb {
+            self.lb = v;
+        }
+    }
+
+    fn record(&mut self, depth: usize) {
+        let s = self.elapsed();
+        self.trace.record(s, self.inc.cost, self.lb);
+        for obs in [&self.opt.observer, &self.global_observer]
+            .into_iter()
+            .flatten()
+        {
+            obs(&Progress {
+                seconds: s,
+                incumbent: self.inc.cost,
+                bound: self.lb,
+                nodes_expanded: self.stats.expanded,
+                nodes_per_second: self.stats.generated as f64 / s.max(1e-9),
+                pass: self.pass,
+                depth,
+            });
+        }
+    }
+
+    fn offer(&mut self, path: &[usize], cost: f64, source: &str) {
+        if self.inc.offer(path, cost, source) {
+            self.stats.incumbent_updates += 1;
+        }
+    }
+
+    /// The tail relaxation of depth `d` (built on first use).
+    fn tail(&mut self, d: usize) -> Option<Arc<TailRelaxation>> {
+        if !self.relax_on {
+            return None;
+        }
+        if self.tails[d].is_none() {
+            match TailRelaxation::new(&self.b, d) {
+                Ok(t) => self.tails[d] = Some(Arc::new(t)),
+                Err(e) => {
+                    self.relax_on = false;
+                    self.relax_note = Some(format!("relaxation bounds off: {e}"));
+                    return None;
+                }
+            }
+        }
+        self.tails[d].clone()
+    }
+
+    fn ref_settings(&self) -> SolveSettings {
+        SolveSettings {
+            fo_rel_gap: 1e-5,
+            fo_max_iter: 400,
+            time_limit: self.remaining(),
+            ..SolveSettings::default()
+        }
+    }
+
+    fn node_settings(&self) -> SolveSettings {
+        SolveSettings {
+            fo_rel_gap: 1e-4,
+            fo_max_iter: 60,
+            time_limit: self.remaining(),
+            ..SolveSettings::default()
+        }
+    }
+}
+
+/// Runs the whole search.
+pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
+    let start = Instant::now();
+    let horizon = problem.horizon();
+    let n = problem.n();
+    let b = problem.bounding_problem();
+    let mut rules = rules;
+    let lqg = problem.objective.needs_true_error();
+    // Every rule needs W_k ⪰ 0 (slot costs ≥ 0, monotone in the bounding
+    // state); dominance also needs the cost to be a function of P alone,
+    // which the lqg objective is only with a consistent prior.
+    let monotone = bounds::weights_are_psd(&b);
+    if !monotone {
+        rules = Rules {
+            seed_incumbent: rules.seed_incumbent,
+            seed_relaxed: false,
+            ..Rules::none()
+        };
+    }
+    if lqg && !problem.consistent_prior() {
+        rules.dominance = false;
+    }
+    let all = bounds::all_available(problem);
+    let mut ws = CovWorkspace::new(n);
+    let greedy_path = {
+        let s0 = problem.initial_state();
+        incumbent::greedy_completion(problem, &mut ws, 0, &s0, 0.0)
+    };
+    let scale = greedy_path.1.abs().max(f64::MIN_POSITIVE);
+    let tau = MARGIN * scale;
+
+    let mut s = Search {
+        p: problem,
+        b,
+        opt,
+        rules: rules.clone(),
+        n,
+        sl: problem.state_len(),
+        tau,
+        start,
+        all,
+        table: None,
+        table_window: 0,
+        tails: vec![None; horizon + 1],
+        relax_on: rules.relaxation,
+        relax_note: None,
+        cuts: vec![Vec::new(); horizon + 1],
+        cache: HashMap::new(),
+        models: Vec::new(),
+        inc: Incumbent::none(),
+        stats: Stats::default(),
+        trace: Trace::default(),
+        lb: 0.0,
+        pass: 0,
+        stop: None,
+        step_work: 0.0,
+        solve_work: 0.0,
+        t_pass: f64::INFINITY,
+        polished: Default::default(),
+        exceeded: Vec::new(),
+        global_observer: super::progress::global_observer(),
+    };
+    if rules.seed_incumbent {
+        // A scheduler that refuses the problem seeds nothing; the search
+        // does not need it.
+        let _ = incumbent::seed(problem, &mut s.inc);
+    }
+    // The depth table, on the bounding problem.
+    if rules.table {
+        let w = if rules.table_window > 0 {
+            rules.table_window
+        } else {
+            auto_window(problem)
+        };
+        s.table_window = w;
+        if w > 0 {
+            s.table = Some(bounds::depth_table(&s.b, &s.all, w));
+        }
+    }
+    // The root relaxation: the whole-horizon bound, the root's linear
+    // model, and the weights for the relaxed seeds.
+    let mut root_solve: Option<Solved> = None;
+    let mut relaxation_bound = None;
+    if s.relax_on {
+        if let Some(tail) = s.tail(0) {
+            let settings = SolveSettings {
+                fo_rel_gap: 1e-6,
+                fo_max_iter: 2000,
+                // At most half the time limit: the search needs the rest.
+                time_limit: s.remaining().map(|r| 0.5 * r),
+                ..SolveSettings::default()
+            };
+            let root_state = s.b.initial_state();
+            match tail.solve(&s.b, &root_state, None, &settings, Stop::never()) {
+                Ok(sol) => {
+                    s.stats.solves += 1;
+                    s.stats.solve_iterations += sol.iterations as u64;
+                    relaxation_bound = Some(sol.bound);
+                    root_solve = Some(Arc::new(sol));
+                }
+                Err(e) => {
+                    s.relax_on = false;
+                    s.relax_note = Some(format!("relaxation bounds off: {e}"));
+                }
+            }
+        }
+    }
+    if rules.seed_relaxed {
+        if let Some(rs) = &root_solve {
+            seed_from_relaxation(&mut s, rs);
+        }
+    }
+    if s.inc.path.is_empty() {
+        // Always have a schedule to return.
+        s.offer(&greedy_path.0, greedy_path.1, "greedy");
+    }
+    let root_bound = s
+        .table
+        .as_ref()
+        .map_or(0.0, |g| g[0])
+        .max(relaxation_bound.unwrap_or(0.0))
+        .max(0.0);
+    s.lb = root_bound.min(s.inc.cost);
+    s.record(0);
+
+    let mut passes = Vec::new();
+    let mut proven = false;
+    let budget = DIRECT_BUDGET * step_flops_paper() / step_flops(problem);
+    let mut next_t = f64::INFINITY;
+    let mut direct = true;
+    loop {
+        if s.gap_reached() {
+            s.stop = Some(StopReason::GapTol);
+            break;
+        }
+        s.pass += 1;
+        s.t_pass = next_t;
+        s.exceeded.clear();
+        let expanded_before = s.stats.expanded;
+        let pass_budget = if direct { Some(budget) } else { None };
+        let end = s.pass_once(root_solve.clone(), pass_budget);
+        let expanded = s.stats.expanded - expanded_before;
+        passes.push((s.t_pass, matches!(end, PassEnd::Complete)));
+        let gap = (s.inc.cost - s.lb).max(0.0);
+        next_t = match end {
+            PassEnd::Stopped => break,
+            // The exact pass is too large: start low, an eighth of the gap.
+            PassEnd::OverBudget => s.lb + 0.125 * gap,
+            // A tree too wide for memory at this threshold: a quarter of the
+            // way from the bound to it.
+            PassEnd::OverMemory => {
+                let t = s.t_pass.min(s.inc.cost);
+                s.lb + 0.25 * (t - s.lb).max(0.0)
+            }
+            PassEnd::Complete if s.t_pass == f64::INFINITY => {
+                proven = true;
+                s.lb = s.inc.cost;
+                s.record(horizon);
+                break;
+            }
+            PassEnd::Complete => {
+                // Every schedule cheaper than the threshold was found.
+                let t = s.t_pass;
+                s.raise_bound(t);
+                s.record(horizon);
+                if s.exceeded.is_empty() {
+                    // Nothing the threshold cut could beat the incumbent:
+                    // the exact pass comes next.
+                    f64::INFINITY
+                } else {
+                    // Admit four times as many of the nodes the threshold
+                    // cut as this pass expanded, so that the work grows by a
+                    // steady factor from pass to pass and the repeated part
+                    // stays a fraction of the total.
+                    let k = (expanded as usize).max(64).min(s.exceeded.len());
+                    s.exceeded.select_nth_unstable_by(k - 1, f64::total_cmp);
+                    s.exceeded[k - 1]
+                }
+            }
+        };
+        direct = false;
+        let target = s.target();
+        if target.is_finite() && next_t >= target {
+            next_t = target;
+        }
+        if next_t >= s.inc.cost || s.inc.cost - s.lb <= 2.0 * s.tau {
+            next_t = f64::INFINITY;
+        }
+        if next_t <= s.lb {
+            // The memory cannot hold even the level just above the bound.
+            s.stop = Some(StopReason::Memory);
+            break;
+        }
+        if s.stop.is_some() {
+            break;
+        }
+    }
+    if s.gap_reached() && !proven && s.stop.is_none() {
+        s.stop = Some(StopReason::GapTol);
+    }
+    let lower_bound = if proven {
+        s.inc.cost
+    } else {
+        s.lb.min(s.inc.cost)
+    };
+    s.lb = lower_bound;
+    s.record(0);
+    Outcome {
+        seconds: s.elapsed(),
+        inc: s.inc,
+        lower_bound,
+        proven,
+        stopped_by: if proven { None } else { s.stop },
+        stats: s.stats,
+        trace: s.trace,
+        root_bound,
+        relaxation_bound,
+        relaxation_note: s.relax_note,
+        table_window: s.table_window,
+        monotone,
+        passes,
+    }
+}
+
+/// The flops of a step of the paper scenario (`n = 3`, one row), the unit
+/// of the direct budget.
+fn step_flops_paper() -> f64 {
+    2.0 * 27.0 + 4.0 * 9.0 + 50.0
+}
+
+/// Floating-point operations the depth table may take (about ten seconds
+/// on the machines measured): its `K·C^d` covariance steps are paid before
+/// the search starts, outside any time limit's reach.
+const TABLE_FLOPS: f64 = 2e10;
+
+/// Window of the depth table: the largest `d` with `C^d ≤ 20 000` and
+/// `K·C^d` steps within [`TABLE_FLOPS`]; `0` (no table) when not even
+/// `d = 1` fits. A count of work, not of time, so the window — and every
+/// node count — is the same on every machine and thread count.
+fn auto_window(problem: &Problem) -> usize {
+    let c = (0..problem.horizon())
+        .map(|k| problem.choices(k).len())
+        .max()
+        .unwrap_or(1)
+        .max(2) as f64;
+    let by_leaves = ((20_000f64).ln() / c.ln()).floor().max(1.0) as usize;
+    let per_leaf = problem.horizon().max(1) as f64 * step_flops(problem) * c / (c - 1.0);
+    let by_work = (TABLE_FLOPS / per_leaf).ln() / c.ln();
+    if by_work < 1.0 {
+        0
+    } else {
+        by_leaves.min(by_work.floor() as usize)
+    }
+}
+
+impl<'a> Search<'a> {
+    /// One pass with threshold `self.t_pass`.
+    fn pass_once(&mut self, root_solve: Option<Solved>, budget: Option<f64>) -> PassEnd {
+        let horizon = self.p.horizon();
+        let n = self.n;
+        let nn = n * n;
+        let cuts_on = self.relax_on;
+        let info_len = if cuts_on { nn } else { 0 };
+        let mut level = Level::new(self.sl, info_len);
+        level.states.extend_from_slice(&self.p.initial_state());
+        level.cost.push(0.0);
+        level.lb.push(self.lb);
+        level.parent.push(0);
+        level.choice.push(0);
+        let root_lin = root_solve
+            .as_ref()
+            .map_or(f64::NEG_INFINITY, |r| r.lin_base);
+        level.lin.push(root_lin);
+        level.model.push(match root_solve {
+            Some(r) => {
+                self.models.push((0, r));
+                (self.models.len() - 1) as u32
+            }
+            None => NO_MODEL,
+        });
+        level.solved.push(true);
+        if cuts_on {
+            level.info.extend(std::iter::repeat_n(0.0, nn));
+        }
+        let mut history: Vec<(Vec<u32>, Vec<u32>)> = Vec::with_capacity(horizon);
+        let mut level_sizes = Vec::with_capacity(horizon);
+        let generated_at_start = self.stats.generated;
+        let mut path_buf = Vec::with_capacity(horizon);
+
+        for t in 0..horizon {
+            let d = t + 1;
+            if let Some(b) = budget {
+                if (self.stats.generated - generated_at_start) as f64 > b {
+                    self.note_open(&level, f64::INFINITY);
+                    return PassEnd::OverBudget;
+                }
+            }
+            if self.past_time() {
+                self.stop = Some(StopReason::TimeLimit);
+            } else if self.interrupted() {
+                self.stop = Some(StopReason::Interrupted);
+            } else if self.stats.expanded >= self.opt.max_nodes {
+                self.stop = Some(StopReason::MaxNodes);
+            }
+            if self.stop.is_some() {
+                self.note_open(&level, f64::INFINITY);
+                return PassEnd::Stopped;
+            }
+            let tail = if cuts_on && d < horizon {
+                self.tail(d)
+            } else {
+                None
+            };
+            let thr = self.thr();
+            // How many parents this level may expand: the node limit, the
+            // direct pass's budget of generated nodes, and the memory of the
+            // children (a level is cut at the first of them, in order, so the
+            // cut does not depend on the threads).
+            let c = self.p.choices(t).len().max(1);
+            let node = Level::node_bytes(self.sl, info_len) as usize;
+            let by_nodes =
+                (self.opt.max_nodes - self.stats.expanded).min(level.len() as u64) as usize;
+            let by_memory = (LEVEL_MEMORY / (c * node)).max(1);
+            let by_budget = budget.map_or(usize::MAX, |b| {
+                let left = b - (self.stats.generated - generated_at_start) as f64;
+                (left.max(0.0) / c as f64) as usize + 1
+            });
+            let limit = by_nodes.min(by_memory).min(by_budget);
+            let mut ex = self.expand(&level, t, thr, limit, tail.as_deref());
+            self.stats.add(&ex.stats);
+            self.note_exceeded(std::mem::take(&mut ex.over));
+            self.step_work += ex.stats.generated as f64 * step_flops(self.p);
+            let mut next = ex.level;
+            if ex.halted || limit < level.len() {
+                self.note_open(&next, ex.open_min);
+                if !ex.halted && limit < by_nodes {
+                    // Out of budget or memory: a later pass with a lower
+                    // threshold searches a smaller tree.
+                    return if limit == by_budget && budget.is_some() {
+                        PassEnd::OverBudget
+                    } else {
+                        PassEnd::OverMemory
+                    };
+                }
+                if self.stop.is_none() {
+                    self.stop = Some(if !ex.halted {
+                        StopReason::MaxNodes
+                    } else if self.interrupted() {
+                        StopReason::Interrupted
+                    } else {
+                        StopReason::TimeLimit
+                    });
+                }
+                return PassEnd::Stopped;
+            }
+            if self.rules.dominance && next.len() > 1 {
+                // A node dropped against the threshold (not the incumbent)
+                // is one whose every completion is above it: the pass's
+                // bound min(incumbent, threshold) holds all the same.
+                let cap = self.thr();
+                let stop = || self.past_time() || self.interrupted();
+                let mask =
+                    dominance::filter(&next.states, self.sl, &next.cost, n, self.tau, cap, &stop);
+                self.stats.pruned_dominance += mask.iter().filter(|&&k| !k).count() as u64;
+                next.retain(&mask);
+            }
+            if d < horizon {
+                self.lookahead(&mut next, d);
+                if let Some(tail) = &tail {
+                    self.solve_level(&mut next, &history, d, tail);
+                }
+            }
+            self.stats.max_level = self.stats.max_level.max(next.len() as u64);
+            level_sizes.push(next.len() as u64);
+            history.push((
+                std::mem::take(&mut next.parent),
+                std::mem::take(&mut next.choice),
+            ));
+            level = next;
+            if d == horizon {
+                // Leaves, in lexicographic order.
+                for y in 0..level.len() {
+                    path_of(&history, y, &mut path_buf);
+                    let c = level.cost[y];
+                    self.offer(&path_buf, c, "search");
+                }
+            } else if self.rules.dives && level.len() > 0 {
+                self.dive(&level, &history, d);
+            }
+            // The anytime bound: every schedule goes through this level.
+            let open = level.lb.iter().fold(f64::INFINITY, |m, &v| m.min(v));
+            let thr_now = self.thr();
+            let bound = open.min(thr_now).min(self.inc.cost);
+            self.raise_bound(bound);
+            self.record(d);
+            if self.gap_reached() {
+                self.stop = Some(StopReason::GapTol);
+                self.stats.level_sizes = level_sizes;
+                return PassEnd::Stopped;
+            }
+            if level.len() == 0 {
+                break;
+            }
+        }
+        self.stats.level_sizes = level_sizes;
+        PassEnd::Complete
+    }
+
+    /// Keeps the bounds of nodes cut by the pass's threshold (the smallest
+    /// million of them: the next threshold is chosen from the bottom).
+    fn note_exceeded(&mut self, mut lbs: Vec<f64>) {
+        self.exceeded.append(&mut lbs);
+        const KEEP: usize = 1 << 20;
+        if self.exceeded.len() > 2 * KEEP {
+            self.exceeded.select_nth_unstable_by(KEEP, f64::total_cmp);
+            self.exceeded.truncate(KEEP);
+        }
+    }
+
+    /// Records the bound of a pass stopped with `level` open (and, for
+    /// parents not expanded, `open_min`).
+    fn note_open(&mut self, level: &Level, open_min: f64) {
+        let open = level
+            .lb
+            .iter()
+            .fold(open_min, |m, &v| m.min(v))
+            .min(self.thr());
+        self.raise_bound(open);
+        self.record(0);
+    }
+}
