@@ -524,3 +524,49 @@ fn ctrl_c_during_a_monte_carlo_keeps_the_finished_runs() {
     let fresh: Vec<serde_json::Value> = serde_json::from_slice(&fresh.stdout).unwrap();
     assert_eq!(rows, fresh);
 }
+
+/// `--gap-tol` reaches `optimal` at every point: the row is `optimal-gP`,
+/// its proven gap is within the tolerance, the tolerance is part of the
+/// fingerprint (a sweep without it is another sweep), and a bad value is a
+/// one-line error naming the flag.
+#[test]
+fn gap_tol_stops_optimal_at_every_point_and_is_in_the_fingerprint() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str], out: &Path| {
+        let mut args = vec![
+            "sweep",
+            "scenarios/paper.toml",
+            "--set",
+            "horizon=8,12",
+            "--schedulers",
+            "round-robin,optimal",
+            "--runs",
+            "10",
+            "--quiet",
+            "--json",
+            p(out),
+        ];
+        args.extend_from_slice(extra);
+        let o = gridpoll(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        json_file(out)
+    };
+    let tol = run(&["--gap-tol", "2.5"], &dir.path().join("tol.json"));
+    let exact = run(&[], &dir.path().join("exact.json"));
+    for point in tol["points"].as_array().unwrap() {
+        let row = &point["rows"][1];
+        assert_eq!(row["scheduler"], "optimal-g2p5", "{row}");
+        let gap = row["gap_pct"].as_f64().expect("a proven gap");
+        assert!((0.0..=2.5).contains(&gap), "{row}");
+    }
+    assert_eq!(exact["points"][0]["rows"][1]["scheduler"], "optimal");
+    assert_ne!(tol["fingerprint"], exact["fingerprint"]);
+    let o = gridpoll(&[
+        "sweep",
+        "scenarios/paper.toml",
+        "--set",
+        "horizon=8",
+        "--gap-tol=-1",
+    ]);
+    input_error(&o, &["--gap-tol"]);
+}

@@ -32,6 +32,10 @@ pub(super) struct SweepArgs {
     /// results machine-dependent).
     #[arg(long)]
     pub(super) time_limit: Option<f64>,
+    /// Stop `optimal` at every point once its proven gap is at most PCT
+    /// percent (the row is named `optimal-gPCT`).
+    #[arg(long, value_name = "PCT")]
+    pub(super) gap_tol: Option<String>,
     /// Run only the I-th of N interleaved slices of the grid (1 ≤ I ≤ N).
     #[arg(long, value_name = "I/N")]
     pub(super) shard: Option<String>,
@@ -88,9 +92,33 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
             .num_threads(t.max(1))
             .build_global();
     }
+    let gap_tol = match &a.gap_tol {
+        None => None,
+        Some(t) => match t.trim().parse::<f64>() {
+            Ok(v) if v >= 0.0 && v.is_finite() => Some(v),
+            _ => {
+                return Err(Failure::input(format!(
+                    "gridpoll: --gap-tol must be a percentage ≥ 0 ({t})"
+                )))
+            }
+        },
+    };
+    // The tolerance travels in the scheduler's name, so it is part of the
+    // sweep's fingerprint and of every row's label.
+    let schedulers = match gap_tol {
+        None => a.schedulers.clone(),
+        Some(_) => Some(
+            a.schedulers
+                .clone()
+                .unwrap_or_else(|| base.compare.clone())
+                .iter()
+                .map(|n| crate::schedule::with_gap_tol(n, gap_tol))
+                .collect(),
+        ),
+    };
     let spec = sweep::SweepSpec {
         sets,
-        schedulers: a.schedulers.clone(),
+        schedulers,
         runs: a.runs,
         max_nodes: a.max_nodes,
         time_limit: a.time_limit,
