@@ -1,11 +1,43 @@
-//! The `gridpoll` binary: clap front end over the library (see `cli.rs`).
+//! The `gridpoll` binary: clap front end over the library (see `cli/`).
 
+use clap::error::ErrorKind;
 use clap::Parser;
 
 fn main() {
-    let cli = gridpoll::cli::Cli::parse();
+    let cli = match gridpoll::cli::Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => match e.kind() {
+            ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => e.exit(),
+            _ => {
+                eprintln!("gridpoll: {}", one_line(&e.render().to_string()));
+                std::process::exit(2);
+            }
+        },
+    };
     if let Err(f) = gridpoll::cli::run(cli) {
         eprintln!("{}", f.message);
         std::process::exit(f.code);
+    }
+}
+
+/// clap's error as the one line every gridpoll error is: its first line
+/// (which names the flag), the possible values and the tip, without the usage
+/// and the pointer to --help.
+fn one_line(rendered: &str) -> String {
+    let mut lines = rendered.lines().map(str::trim).filter(|l| {
+        !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information")
+    });
+    let first = lines
+        .next()
+        .unwrap_or("bad arguments")
+        .trim_start_matches("error: ")
+        .to_string();
+    let rest: Vec<&str> = lines.collect();
+    if rest.is_empty() {
+        first
+    } else {
+        format!("{first} {}", rest.join("; "))
     }
 }

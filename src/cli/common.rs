@@ -75,9 +75,14 @@ impl RecordArgs {
             version: env!("CARGO_PKG_VERSION").to_string(),
             sensor_names: s.model.sensors.iter().map(|x| x.name.clone()).collect(),
         };
+        let flag = if self.record.is_some() {
+            "--record"
+        } else {
+            "--connect"
+        };
         Recorder::open(sink, self.force, &meta)
             .map(Some)
-            .map_err(|e| Failure::input(format!("gridpoll: {e}")))
+            .map_err(|e| Failure::input(format!("gridpoll: {flag}: {e}")))
     }
 }
 
@@ -270,9 +275,12 @@ pub(super) fn sim_config(s: &Scenario, sim: &SimArgs) -> Result<SimConfig, Failu
         return Err(Failure::input("gridpoll: --runs must be at least 1"));
     }
     if let Some(t) = sim.threads {
+        if t == 0 {
+            return Err(Failure::input("gridpoll: --threads must be at least 1"));
+        }
         // Only the first call can set the global pool; later calls are no-ops.
         let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(t.max(1))
+            .num_threads(t)
             .build_global();
     }
     Ok(SimConfig {
@@ -342,4 +350,25 @@ pub(super) fn log_search(
         })
         .collect();
     r.log_search(&schedule.scheduler, &pts).map_err(record_err)
+}
+
+/// Every scheduler name of `flag` built once before anything runs, so that a
+/// name with a bad parameter (`sliding-d0`) is bad input naming the flag, not
+/// a failure found mid-comparison.
+pub(super) fn check_schedulers(
+    names: &[String],
+    flag: &str,
+    opts: &SchedulerOptions,
+) -> Result<(), Failure> {
+    for n in names {
+        if let Err(e) = crate::schedule::from_name(n, opts) {
+            let why = e.to_string();
+            return Err(Failure::input(format!(
+                "gridpoll: {flag} {}: {}",
+                crate::scenario::one_line(n),
+                crate::scenario::one_line(&why)
+            )));
+        }
+    }
+    Ok(())
 }

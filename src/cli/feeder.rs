@@ -156,7 +156,8 @@ pub(super) fn feeder_command(a: FeederArgs) -> Result<(), Failure> {
         .map_or("(feeder output)".to_string(), |p| p.display().to_string());
     crate::scenario::Scenario::parse(&label, &text).map_err(|e| Failure::input(e.to_string()))?;
     if let Some(p) = &a.out {
-        crate::output::write(p, text.as_bytes()).map_err(Failure::other)?;
+        crate::output::write(p, text.as_bytes())
+            .map_err(|m| Failure::input(m.replacen("gridpoll: ", "gridpoll: --out: ", 1)))?;
     }
     if a.json {
         let mut summary = summary;

@@ -16,9 +16,9 @@ mod sweep;
 
 pub use common::Failure;
 use common::{
-    emit, interrupted_failure, interrupted_search, json_text, load, log_search, options,
-    planned_name, problem_of, record_err, sim_config, spinner, Format, PlanArgs, RecordArgs,
-    SearchProgress, SimArgs,
+    check_schedulers, emit, interrupted_failure, interrupted_search, json_text, load, log_search,
+    options, planned_name, problem_of, record_err, sim_config, spinner, Format, PlanArgs,
+    RecordArgs, SearchProgress, SimArgs,
 };
 use feeder::{feeder_command, FeederArgs};
 use sweep::{merge_command, sweep_command, SweepArgs, SweepOutputs};
@@ -43,6 +43,8 @@ enum Command {
         json: bool,
     },
     /// Plan a schedule and print its sequence and Σ trace(P_k).
+    // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
+    #[command(allow_negative_numbers = true)]
     Schedule {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -58,6 +60,8 @@ enum Command {
         json: bool,
     },
     /// Plan a schedule and simulate the closed loop (Monte Carlo).
+    // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
+    #[command(allow_negative_numbers = true)]
     Run {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -85,6 +89,8 @@ enum Command {
     },
     /// Scaling study: round-robin, greedy, sliding d = 1…8, relaxed and optimal
     /// against the proven optimum (or the best bound): cost, gap, time.
+    // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
+    #[command(allow_negative_numbers = true)]
     Study {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -98,6 +104,8 @@ enum Command {
         json: bool,
     },
     /// Write the paper-style figures (PNG) of a comparison into a directory.
+    // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
+    #[command(allow_negative_numbers = true)]
     Report {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -118,6 +126,8 @@ enum Command {
     /// Repeat the comparison over a grid of scenario values (`--set PATH=v1,v2,…`);
     /// results as JSON/CSV, optional plot and recording; `--shard I/N` runs one
     /// deterministic slice for a batch system, `gridpoll merge` joins them.
+    // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
+    #[command(allow_negative_numbers = true)]
     Sweep(SweepArgs),
     /// Join the JSON outputs of `gridpoll sweep --shard I/N` (all N of them) into
     /// the output of the unsharded sweep, byte for byte.
@@ -130,8 +140,12 @@ enum Command {
     },
     /// Generate the IEEE 33-bus scenario (scenarios/ieee33.toml) from the
     /// public line and load data; the defaults give the committed file.
+    // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
+    #[command(allow_negative_numbers = true)]
     Feeder(FeederArgs),
     /// Plan and simulate several strategies side by side (paired comparison).
+    // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
+    #[command(allow_negative_numbers = true)]
     Compare {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -174,6 +188,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let scheduler = planned_name(&scheduler, &plan)?;
+            check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
             let mut recorder = rec.open(&s, s.seed)?;
             crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
             let bar = spinner(false, &format!("planning {scheduler}"));
@@ -257,6 +272,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let mut cfg = sim_config(&s, &sim)?;
+            check_schedulers(&[planned_name(&scheduler, &plan)?], "--scheduler", &opts)?;
             if s.truth == crate::truth::TruthKind::Ac {
                 return Err(Failure::input(format!(
                     "gridpoll: {}: simulation.truth: \"ac\" is simulated by compare (each \
@@ -349,6 +365,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let mut cfg = sim_config(&s, &sim)?;
+            if let Some(v) = &schedulers {
+                check_schedulers(v, "--schedulers", &opts)?;
+            }
             cfg.keep_example = true;
             cfg.keep_bands = true;
             // The figures every report writes, checked before the long part;
@@ -366,6 +385,10 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 crate::plot::write_figures_with(&set, &out, force).map_err(|e| match e {
                     crate::plot::PlotError::Exists { .. } => {
                         Failure::input(format!("gridpoll: {e}"))
+                    }
+                    // Where the figures go is the user's --out.
+                    crate::plot::PlotError::CreateDir { .. } => {
+                        Failure::input(format!("gridpoll: --out: {e}"))
                     }
                     e => Failure::other(format!("gridpoll: {e}")),
                 })?;
@@ -390,6 +413,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 .iter()
                 .map(|n| planned_name(n, &plan))
                 .collect::<Result<Vec<_>, _>>()?;
+            check_schedulers(&names, "--schedulers", &opts)?;
             crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
             let bar = spinner(false, "study");
             let study = {
@@ -479,6 +503,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let mut cfg = sim_config(&s, &sim)?;
+            if let Some(v) = &schedulers {
+                check_schedulers(v, "--schedulers", &opts)?;
+            }
             let recorder = rec.open(&s, cfg.seed)?;
             cfg.keep_example = recorder.is_some();
             cfg.keep_bands = recorder.is_some();

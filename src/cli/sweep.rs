@@ -88,8 +88,11 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
         .transpose()
         .map_err(|m| Failure::input(format!("gridpoll: {m}")))?;
     if let Some(t) = a.threads {
+        if t == 0 {
+            return Err(Failure::input("gridpoll: --threads must be at least 1"));
+        }
         let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(t.max(1))
+            .num_threads(t)
             .build_global();
     }
     let gap_tol = match &a.gap_tol {
@@ -116,6 +119,13 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
                 .collect(),
         ),
     };
+    if let Some(v) = &schedulers {
+        super::common::check_schedulers(
+            v,
+            "--schedulers",
+            &crate::schedule::SchedulerOptions::default(),
+        )?;
+    }
     let spec = sweep::SweepSpec {
         sets,
         schedulers,
@@ -189,7 +199,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
             };
             Some(
                 crate::record::Recorder::open(crate::record::Sink::File(p.clone()), replace, &meta)
-                    .map_err(|e| Failure::input(format!("gridpoll: {e}")))?,
+                    .map_err(|e| Failure::input(format!("gridpoll: --record: {e}")))?,
             )
         }
         None => None,
@@ -225,7 +235,14 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
                 );
             }
             (
-                Some(journal::Journal::create(p, &header).map_err(sweep_failure)?),
+                // The journal is the first sweep output created: a path
+                // nobody can write there is the user's output flag.
+                Some(journal::Journal::create(p, &header).map_err(|e| {
+                    Failure::input(format!(
+                        "gridpoll: {}: {e}; choose an output path in a directory you can write to",
+                        output_flag(&a)
+                    ))
+                })?),
                 Vec::new(),
             )
         }
@@ -472,4 +489,18 @@ fn progress_bar(quiet: bool, len: u64) -> ProgressBar {
     );
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     bar
+}
+
+/// The flag of the output the journal sits next to (the first given of
+/// `--json`, `--csv`, `--plot`, `--record`).
+fn output_flag(a: &SweepArgs) -> &'static str {
+    if a.out.json.is_some() {
+        "--json"
+    } else if a.out.csv.is_some() {
+        "--csv"
+    } else if a.out.plot.is_some() {
+        "--plot"
+    } else {
+        "--record"
+    }
 }
