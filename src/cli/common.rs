@@ -42,7 +42,7 @@ pub(super) struct RecordArgs {
     /// Stream to a running Rerun viewer instead (default address 127.0.0.1:9876).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "", conflicts_with = "record")]
     pub(super) connect: Option<String>,
-    /// Overwrite an existing recording.
+    /// Overwrite an existing recording (and, for `schedule`, checkpoint).
     #[arg(long)]
     pub(super) force: bool,
 }
@@ -232,23 +232,102 @@ pub(super) struct SearchProgress;
 
 impl SearchProgress {
     pub(super) fn attach(bar: &ProgressBar, quiet: bool) -> SearchProgress {
+        SearchProgress::attach_with(bar, quiet, None)
+    }
+
+    /// [`SearchProgress::attach`], and with a checkpoint the certificate so
+    /// far rewritten (atomically) whenever the incumbent or the bound moves.
+    pub(super) fn attach_with(
+        bar: &ProgressBar,
+        quiet: bool,
+        checkpoint: Option<Checkpoint>,
+    ) -> SearchProgress {
         use std::io::IsTerminal;
-        if quiet {
+        if quiet && checkpoint.is_none() {
             return SearchProgress;
         }
         let bar = bar.clone();
         let terminal = std::io::stderr().is_terminal();
         let last_pass = std::sync::atomic::AtomicU32::new(0);
+        let written = std::sync::Mutex::new((f64::NAN, f64::NAN));
         crate::schedule::optimal::progress::set_global_observer(Some(std::sync::Arc::new(
             move |p: &crate::schedule::optimal::progress::Progress| {
-                if terminal {
-                    bar.set_message(p.line());
-                } else if last_pass.swap(p.pass, std::sync::atomic::Ordering::Relaxed) != p.pass {
-                    eprintln!("{}", p.line());
+                if !quiet {
+                    if terminal {
+                        bar.set_message(p.line());
+                    } else if last_pass.swap(p.pass, std::sync::atomic::Ordering::Relaxed) != p.pass
+                    {
+                        eprintln!("{}", p.line());
+                    }
+                }
+                if let Some(ck) = &checkpoint {
+                    let mut w = written.lock().unwrap_or_else(|e| e.into_inner());
+                    if *w != (p.incumbent, p.bound) {
+                        *w = (p.incumbent, p.bound);
+                        // A failed write loses one update, not the search;
+                        // the final checkpoint reports a write error.
+                        let _ = ck.write_progress(p);
+                    }
                 }
             },
         )));
         SearchProgress
+    }
+}
+
+/// `schedule --checkpoint FILE`: the branch and bound's certificate while it
+/// runs — incumbent cost, proven lower bound, gap, nodes — rewritten under a
+/// temporary name and renamed whenever either bound moves, so a search killed
+/// outright (`kill -9`, a batch time limit) still leaves its certificate; at
+/// the end the schedule itself (`"final": true`, `sequence`). The open
+/// nodes are not saved: a killed search restarts from its root.
+#[derive(Clone)]
+pub(super) struct Checkpoint {
+    pub(super) path: PathBuf,
+    pub(super) scenario: String,
+    pub(super) scheduler: String,
+}
+
+impl Checkpoint {
+    fn base(&self) -> serde_json::Map<String, serde_json::Value> {
+        let mut o = serde_json::Map::new();
+        o.insert("gridpoll_checkpoint".into(), 1.into());
+        o.insert("scenario".into(), self.scenario.clone().into());
+        o.insert("scheduler".into(), self.scheduler.clone().into());
+        o
+    }
+
+    fn write(&self, o: serde_json::Map<String, serde_json::Value>) -> Result<(), Failure> {
+        let text = json_text(&serde_json::Value::Object(o));
+        crate::output::write(&self.path, text.as_bytes())
+            .map_err(|m| Failure::other(m.replacen("gridpoll: ", "gridpoll: --checkpoint: ", 1)))
+    }
+
+    fn write_progress(
+        &self,
+        p: &crate::schedule::optimal::progress::Progress,
+    ) -> Result<(), Failure> {
+        let mut o = self.base();
+        o.insert("final".into(), false.into());
+        o.insert("seconds".into(), serde_json::json!(p.seconds));
+        o.insert("objective_cost".into(), serde_json::json!(p.incumbent));
+        o.insert("lower_bound".into(), serde_json::json!(p.bound));
+        o.insert("gap_pct".into(), serde_json::json!(p.gap_pct()));
+        o.insert("nodes_expanded".into(), p.nodes_expanded.into());
+        o.insert("pass".into(), p.pass.into());
+        self.write(o)
+    }
+
+    /// The finished search: its schedule JSON (`schedule --json`'s keys)
+    /// with `"final": true`.
+    pub(super) fn write_final(
+        &self,
+        schedule: serde_json::Map<String, serde_json::Value>,
+    ) -> Result<(), Failure> {
+        let mut o = self.base();
+        o.insert("final".into(), true.into());
+        o.extend(schedule);
+        self.write(o)
     }
 }
 

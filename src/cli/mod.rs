@@ -55,6 +55,10 @@ enum Command {
         plan: PlanArgs,
         #[command(flatten)]
         rec: RecordArgs,
+        /// Keep the search's certificate (incumbent, proven bound, gap) in
+        /// FILE while it runs, and the schedule when it ends (optimal).
+        #[arg(long, value_name = "FILE.json")]
+        checkpoint: Option<PathBuf>,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -182,6 +186,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             scheduler,
             plan,
             rec,
+            checkpoint,
             json,
         } => {
             let mut s = load(&scenario)?;
@@ -189,15 +194,34 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let opts = options(&s, &plan)?;
             let scheduler = planned_name(&scheduler, &plan)?;
             check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
+            let checkpoint = match checkpoint {
+                Some(path) => {
+                    crate::output::check(&path, rec.force, &[scenario.as_path()], "--checkpoint")
+                        .map_err(Failure::input)?;
+                    Some(common::Checkpoint {
+                        path,
+                        scenario: s.file.clone(),
+                        scheduler: scheduler.clone(),
+                    })
+                }
+                None => None,
+            };
             let mut recorder = rec.open(&s, s.seed)?;
             crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
             let bar = spinner(false, &format!("planning {scheduler}"));
             let planned = {
-                let _progress = SearchProgress::attach(&bar, false);
+                let _progress = SearchProgress::attach_with(&bar, false, checkpoint.clone());
                 experiment::plan(&problem, &scheduler, &opts)
             };
             bar.finish_and_clear();
             let planned = planned?;
+            if let Some(ck) = &checkpoint {
+                ck.write_final(report::schedule_json(
+                    &problem,
+                    &planned,
+                    Timing(!plan.no_timing),
+                ))?;
+            }
             if let Some(r) = recorder.as_mut() {
                 r.log_scheduler(&experiment::trace_of(&problem, &planned, None))
                     .map_err(record_err)?;
