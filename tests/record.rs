@@ -810,3 +810,50 @@ fn paper_compare_recording_matches_the_library_schedules() {
     assert!(again.stdout.is_empty(), "no output when refused");
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 }
+
+/// The Search tab: `schedule --scheduler optimal --record` logs the search's
+/// incumbent and proven bound; the last points are the certificate the JSON
+/// reports, the incumbent never rises, the bound never falls, and the bound
+/// never passes the incumbent.
+#[test]
+fn optimal_search_curve_is_recorded_and_ends_at_the_certificate() {
+    let dir = tempdir();
+    let path = dir.path().join("search.rrd");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args(["schedule", "scenarios/paper.toml", "--scheduler", "optimal"])
+        .args(["--json", "--record"])
+        .arg(&path)
+        .current_dir(root)
+        .output()
+        .expect("binary runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let d = decode(&path);
+    let series = |e: &str| -> Vec<f64> {
+        d.scalars[&format!("optimal/search/{e}")]
+            .iter()
+            .map(|(_, v)| *v)
+            .collect()
+    };
+    let (inc, lb) = (series("incumbent"), series("bound"));
+    assert!(!inc.is_empty() && inc.len() == lb.len(), "{inc:?} {lb:?}");
+    assert!(
+        inc.windows(2).all(|w| w[1] <= w[0]),
+        "incumbent never rises: {inc:?}"
+    );
+    assert!(
+        lb.windows(2).all(|w| w[1] >= w[0]),
+        "bound never falls: {lb:?}"
+    );
+    assert!(inc.iter().zip(&lb).all(|(i, b)| b <= i));
+    let cost = json["objective_cost"].as_f64().unwrap();
+    let bound = json["lower_bound"].as_f64().unwrap();
+    assert!((inc.last().unwrap() - cost).abs() <= 1e-9 * cost);
+    assert!((lb.last().unwrap() - bound).abs() <= 1e-9 * cost);
+    assert!(d.texts.contains_key("optimal/search/summary"));
+}
