@@ -281,3 +281,22 @@ fn feeder_messages_escape_line_breaks() {
         );
     }
 }
+
+/// Found by `fuzz/fuzz_targets/matpower.rs` (2026-12-15, 2 crash files): the
+/// MATPOWER reader quoted a statement's text in its error, and a string
+/// literal holding a lone carriage return split the message in two
+/// (`fuzz.m:2: cannot interpret this statement (it starts with the string
+/// 'ٿͮgen\rostd…')`). The minimised input and a plain variant.
+#[test]
+fn matpower_messages_escape_line_breaks() {
+    for text in [
+        "\n'\u{67f}\u{36e}gen\rostdS\u{67f}\u{36e}d\t$'",
+        "'\r\0cV**\u{8}'****\nc = ",
+        "mpc.bus = [1 3 0 0 0 0 1 1 0 12.66 1 1.1 0.9;\n 2\u{2028}1 0 0];",
+    ] {
+        let e = gridpoll::feeder::parse_case(text, "fuzz.m").unwrap_err();
+        let m = e.to_string();
+        assert_one_line(&m);
+        assert!(m.starts_with("fuzz.m:"), "{m}");
+    }
+}

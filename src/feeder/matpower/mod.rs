@@ -36,9 +36,12 @@ const MAX_COLS: usize = 1_000;
 /// Deepest nesting of parentheses, brackets and operators in an expression.
 const MAX_DEPTH: usize = 64;
 
-/// A reading error: `FILE:LINE: message`.
+/// A reading error: `FILE:LINE: message`, on one line: the message quotes
+/// the file's own text, which may hold a lone carriage return or other
+/// control characters (found by `fuzz/fuzz_targets/matpower.rs`), so both
+/// parts are shown through [`crate::scenario::one_line`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}: {message}")]
+#[error("{}:{line}: {}", crate::scenario::one_line(file), crate::scenario::one_line(message))]
 pub struct CaseError {
     /// The case file as the user named it.
     pub file: String,
