@@ -41,7 +41,11 @@ const MAX_DEPTH: usize = 64;
 /// control characters (found by `fuzz/fuzz_targets/matpower.rs`), so both
 /// parts are shown through [`crate::scenario::one_line`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}:{line}: {}", crate::scenario::one_line(file), crate::scenario::one_line(message))]
+#[error(
+    "{}:{line}: {}",
+    crate::scenario::one_line(file),
+    crate::scenario::one_line(message)
+)]
 pub struct CaseError {
     /// The case file as the user named it.
     pub file: String,
