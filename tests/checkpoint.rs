@@ -24,7 +24,12 @@ fn a_killed_search_leaves_a_valid_certificate() {
     let dir = tempfile::tempdir().unwrap();
     let ck = dir.path().join("ck.json");
     let mut child = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
-        .args(["schedule", "scenarios/ieee33.toml", "--scheduler", "optimal"])
+        .args([
+            "schedule",
+            "scenarios/ieee33.toml",
+            "--scheduler",
+            "optimal",
+        ])
         .args(["--time-limit", "600", "--checkpoint"])
         .arg(&ck)
         .current_dir(common::root())
@@ -35,7 +40,10 @@ fn a_killed_search_leaves_a_valid_certificate() {
     let deadline = Instant::now() + Duration::from_secs(300);
     while !ck.exists() {
         assert!(Instant::now() < deadline, "no checkpoint within 300 s");
-        assert!(child.try_wait().unwrap().is_none(), "the search ended early");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the search ended early"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
     child.kill().expect("SIGKILL");
@@ -51,12 +59,16 @@ fn a_killed_search_leaves_a_valid_certificate() {
     let gap = v["gap_pct"].as_f64().unwrap();
     assert!((gap - 100.0 * (cost - lb) / lb).abs() < 1e-9, "{v}");
     // The bound holds for every schedule: check it on two computed here.
-    let s = gridpoll::scenario::Scenario::load(&common::root().join("scenarios/ieee33.toml"))
-        .unwrap();
+    let s =
+        gridpoll::scenario::Scenario::load(&common::root().join("scenarios/ieee33.toml")).unwrap();
     let problem = s.problem().unwrap();
     for name in ["round-robin", "sliding-d2"] {
         let p = experiment::plan(&problem, name, &SchedulerOptions::default()).unwrap();
-        assert!(lb <= p.objective_cost, "{name}: {} < bound {lb}", p.objective_cost);
+        assert!(
+            lb <= p.objective_cost,
+            "{name}: {} < bound {lb}",
+            p.objective_cost
+        );
     }
 }
 
@@ -66,10 +78,16 @@ fn a_finished_search_checkpoints_its_schedule() {
     let ck = dir.path().join("ck.json");
     let run = |force: bool| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_gridpoll"));
-        c.args(["schedule", "scenarios/paper.toml", "--scheduler", "optimal", "--json"])
-            .args(["--no-timing", "--checkpoint"])
-            .arg(&ck)
-            .current_dir(common::root());
+        c.args([
+            "schedule",
+            "scenarios/paper.toml",
+            "--scheduler",
+            "optimal",
+            "--json",
+        ])
+        .args(["--no-timing", "--checkpoint"])
+        .arg(&ck)
+        .current_dir(common::root());
         if force {
             c.arg("--force");
         }
@@ -81,7 +99,13 @@ fn a_finished_search_checkpoints_its_schedule() {
     let v = read(&ck);
     assert_eq!(v["final"], true);
     assert_eq!(v["optimal"], true);
-    for key in ["sequence", "objective_cost", "lower_bound", "gap_pct", "stopped_by"] {
+    for key in [
+        "sequence",
+        "objective_cost",
+        "lower_bound",
+        "gap_pct",
+        "stopped_by",
+    ] {
         assert_eq!(v[key], out[key], "{key}");
     }
     // An existing checkpoint is not overwritten without --force.
