@@ -92,6 +92,10 @@ fn cases() -> Vec<(Vec<String>, String)> {
         a
     };
     v.push((vec!["sweep", P, "--set", "horizon"], "--set"));
+    v.push((
+        vec!["sweep", "scenarios/case33bw_ac.toml", "--set", "horizon=4"],
+        "simulation.truth",
+    ));
     v.push((sw(&["--schedulers", "sliding-d0"]), "--schedulers"));
     v.push((sw(&["--runs", "0"]), "--runs"));
     v.push((sw(&["--threads", "0"]), "--threads"));

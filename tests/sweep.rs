@@ -570,3 +570,51 @@ fn gap_tol_stops_optimal_at_every_point_and_is_in_the_fingerprint() {
     ]);
     input_error(&o, &["--gap-tol"]);
 }
+
+/// A feeder scenario's DER limits apply at every point of a sweep, as in
+/// `compare` (case141's default limits clip about a fifth of the commands, so
+/// the linear model without them would give other numbers); a scenario on
+/// the AC truth is refused in one line.
+#[test]
+fn a_feeder_sweep_runs_with_the_der_limits_compare_uses() {
+    let dir = tempfile::tempdir().unwrap();
+    let j = dir.path().join("f.json");
+    let args = ["--runs", "8", "--quiet"];
+    let o = gridpoll(
+        &[
+            &["sweep", "scenarios/case141.toml", "--set", "horizon=96"][..],
+            &args,
+            &["--schedulers", "round-robin", "--json", p(&j)],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let swept = json_file(&j)["points"][0]["rows"][0]["mean_cost"]
+        .as_f64()
+        .unwrap();
+    let c = gridpoll(
+        &[
+            &[
+                "compare",
+                "scenarios/case141.toml",
+                "--schedulers",
+                "round-robin",
+            ][..],
+            &args,
+            &["--format", "json"],
+        ]
+        .concat(),
+    );
+    assert!(c.status.success(), "{}", stderr(&c));
+    let v: serde_json::Value = serde_json::from_slice(&c.stdout).unwrap();
+    assert!(
+        v["truth"]["schedulers"][0]["linear_saturated"]
+            .as_u64()
+            .unwrap()
+            > 0
+    );
+    let compared = v["schedulers"][0]["mean_cost"].as_f64().unwrap();
+    assert_eq!(swept, compared, "the same runs with the same limits");
+    let ac = gridpoll(&["sweep", "scenarios/case33bw_ac.toml", "--set", "horizon=4"]);
+    input_error(&ac, &["simulation.truth"]);
+}

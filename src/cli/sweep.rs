@@ -95,6 +95,13 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
             .num_threads(t)
             .build_global();
     }
+    if base.truth == crate::truth::TruthKind::Ac {
+        return Err(Failure::input(format!(
+            "gridpoll: {}: simulation.truth: \"ac\" is not swept (a sweep compares on the linear \
+             truth, with the DER limits); run compare at the points of interest",
+            base.file
+        )));
+    }
     let gap_tol = match &a.gap_tol {
         None => None,
         Some(t) => match t.trim().parse::<f64>() {

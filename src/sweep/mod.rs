@@ -576,12 +576,20 @@ impl Sweep {
         let base_label = schedule::from_name(&s.baseline, &opts)
             .map(|b| b.label())
             .map_err(|e| SweepError::Input(format!("{}: schedule.baseline: {e}", s.file)))?;
+        // A feeder scenario's DER limits apply at every point, as in compare.
+        let plant = crate::truth::Plant::of(s).map_err(|m| {
+            SweepError::Input(format!(
+                "{}: simulation.truth: {}",
+                s.file,
+                crate::scenario::one_line(&m)
+            ))
+        })?;
         let mut sims = Vec::with_capacity(self.schedulers.len());
         for name in &self.schedulers {
             // A refusal (too large, unsupported objective, solver failure) is a
             // result of this point, not a reason to stop the sweep.
             let sim = experiment::plan(&problem, name, &opts)
-                .and_then(|planned| experiment::simulate(&problem, &lqr, planned, &cfg))
+                .and_then(|planned| experiment::simulate_on(&plant, &problem, &lqr, planned, &cfg))
                 .map_err(|e| e.to_string());
             if sim.as_ref().is_ok_and(|s| s.mc.interrupted) {
                 return Ok(None);
