@@ -208,7 +208,12 @@ pub(super) fn options(s: &Scenario, plan: &PlanArgs) -> Result<SchedulerOptions,
 
 /// `--gap-tol`, checked: a percentage `≥ 0`.
 pub(super) fn gap_tol(plan: &PlanArgs) -> Result<Option<f64>, Failure> {
-    match &plan.gap_tol {
+    parse_gap_tol(plan.gap_tol.as_deref())
+}
+
+/// A `--gap-tol` value as typed (shared by the planning flags and `sweep`).
+pub(super) fn parse_gap_tol(text: Option<&str>) -> Result<Option<f64>, Failure> {
+    match text {
         None => Ok(None),
         Some(t) => match t.trim().parse::<f64>() {
             Ok(v) if v >= 0.0 && v.is_finite() => Ok(Some(v)),
@@ -353,15 +358,7 @@ pub(super) fn sim_config(s: &Scenario, sim: &SimArgs) -> Result<SimConfig, Failu
     if runs == 0 {
         return Err(Failure::input("gridpoll: --runs must be at least 1"));
     }
-    if let Some(t) = sim.threads {
-        if t == 0 {
-            return Err(Failure::input("gridpoll: --threads must be at least 1"));
-        }
-        // Only the first call can set the global pool; later calls are no-ops.
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build_global();
-    }
+    set_threads(sim.threads)?;
     Ok(SimConfig {
         runs,
         seed: sim.seed.unwrap_or(s.seed),
@@ -429,6 +426,26 @@ pub(super) fn log_search(
         })
         .collect();
     r.log_search(&schedule.scheduler, &pts).map_err(record_err)
+}
+
+/// `--threads T` (`T ≥ 1`) sizes the global pool; without it, all cores.
+/// Only the first call can set the pool; later calls are no-ops.
+pub(super) fn set_threads(threads: Option<usize>) -> Result<(), Failure> {
+    if let Some(t) = threads {
+        if t == 0 {
+            return Err(Failure::input("gridpoll: --threads must be at least 1"));
+        }
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global();
+    }
+    Ok(())
+}
+
+/// The plant a scenario's runs are simulated on ([`crate::truth::Plant::of`],
+/// whose message names the file and field).
+pub(super) fn plant_of(s: &Scenario) -> Result<crate::truth::Plant, Failure> {
+    crate::truth::Plant::of(s).map_err(|m| Failure::input(format!("gridpoll: {m}")))
 }
 
 /// Every scheduler name of `flag` built once before anything runs, so that a

@@ -17,7 +17,7 @@ mod sweep;
 pub use common::Failure;
 use common::{
     check_schedulers, emit, interrupted_failure, interrupted_search, json_text, load, log_search,
-    options, planned_name, problem_of, record_err, sim_config, spinner, Format, PlanArgs,
+    options, planned_name, plant_of, problem_of, record_err, sim_config, spinner, Format, PlanArgs,
     RecordArgs, SearchProgress, SimArgs,
 };
 use feeder::{feeder_command, FeederArgs};
@@ -296,7 +296,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let problem = problem_of(&mut s, &plan)?;
             let opts = options(&s, &plan)?;
             let mut cfg = sim_config(&s, &sim)?;
-            check_schedulers(&[planned_name(&scheduler, &plan)?], "--scheduler", &opts)?;
+            let scheduler = planned_name(&scheduler, &plan)?;
+            check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
             if s.truth == crate::truth::TruthKind::Ac {
                 return Err(Failure::input(format!(
                     "gridpoll: {}: simulation.truth: \"ac\" is simulated by compare (each \
@@ -306,13 +307,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 )));
             }
             // DER limits of a feeder scenario apply to the linear truth too.
-            let plant = crate::truth::Plant::of(&s).map_err(|m| {
-                Failure::input(format!(
-                    "gridpoll: {}: simulation.truth: {}",
-                    s.file,
-                    crate::scenario::one_line(&m)
-                ))
-            })?;
+            let plant = plant_of(&s)?;
             let mut recorder = rec.open(&s, cfg.seed)?;
             cfg.keep_example = recorder.is_some();
             cfg.keep_bands = recorder.is_some();
@@ -320,7 +315,6 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 .lqr()
                 .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
             crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-            let scheduler = planned_name(&scheduler, &plan)?;
             let bar = spinner(sim.quiet, &format!("planning {scheduler}"));
             let planned = {
                 let _progress = SearchProgress::attach(&bar, sim.quiet);
@@ -614,13 +608,7 @@ fn compare_rows(
     let lqr = s
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
-    let plant = crate::truth::Plant::of(s).map_err(|m| {
-        Failure::input(format!(
-            "gridpoll: {}: simulation.truth: {}",
-            s.file,
-            crate::scenario::one_line(&m)
-        ))
-    })?;
+    let plant = plant_of(s)?;
     let names = schedulers.unwrap_or_else(|| s.compare.clone());
     let bar = spinner(quiet, "comparing");
     let _progress = SearchProgress::attach(&bar, quiet);

@@ -87,14 +87,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
         .map(sweep::parse_shard)
         .transpose()
         .map_err(|m| Failure::input(format!("gridpoll: {m}")))?;
-    if let Some(t) = a.threads {
-        if t == 0 {
-            return Err(Failure::input("gridpoll: --threads must be at least 1"));
-        }
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build_global();
-    }
+    super::common::set_threads(a.threads)?;
     if base.truth == crate::truth::TruthKind::Ac {
         return Err(Failure::input(format!(
             "gridpoll: {}: simulation.truth: \"ac\" is not swept (a sweep compares on the linear \
@@ -102,17 +95,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
             base.file
         )));
     }
-    let gap_tol = match &a.gap_tol {
-        None => None,
-        Some(t) => match t.trim().parse::<f64>() {
-            Ok(v) if v >= 0.0 && v.is_finite() => Some(v),
-            _ => {
-                return Err(Failure::input(format!(
-                    "gridpoll: --gap-tol must be a percentage ≥ 0 ({t})"
-                )))
-            }
-        },
-    };
+    let gap_tol = super::common::parse_gap_tol(a.gap_tol.as_deref())?;
     // The tolerance travels in the scheduler's name, so it is part of the
     // sweep's fingerprint and of every row's label.
     let schedulers = match gap_tol {
@@ -145,10 +128,15 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
     let quiet = a.out.quiet;
 
     // The journal lives next to the first output file.
-    let journal_path = [&a.out.json, &a.out.csv, &a.out.plot, &a.record]
-        .into_iter()
-        .find_map(|p| p.as_deref())
-        .map(journal::path_for);
+    let first_output = [
+        ("--json", &a.out.json),
+        ("--csv", &a.out.csv),
+        ("--plot", &a.out.plot),
+        ("--record", &a.record),
+    ]
+    .into_iter()
+    .find_map(|(flag, p)| p.as_deref().map(|p| (flag, p)));
+    let journal_path = first_output.map(|(_, p)| journal::path_for(p));
     let header = sw.journal_header(shard);
     let journal_exists = journal_path.as_ref().is_some_and(|p| p.exists());
     match &journal_path {
@@ -247,7 +235,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
                 Some(journal::Journal::create(p, &header).map_err(|e| {
                     Failure::input(format!(
                         "gridpoll: {}: {e}; choose an output path in a directory you can write to",
-                        output_flag(&a)
+                        first_output.map_or("--json", |(flag, _)| flag)
                     ))
                 })?),
                 Vec::new(),
@@ -496,18 +484,4 @@ fn progress_bar(quiet: bool, len: u64) -> ProgressBar {
     );
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     bar
-}
-
-/// The flag of the output the journal sits next to (the first given of
-/// `--json`, `--csv`, `--plot`, `--record`).
-fn output_flag(a: &SweepArgs) -> &'static str {
-    if a.out.json.is_some() {
-        "--json"
-    } else if a.out.csv.is_some() {
-        "--csv"
-    } else if a.out.plot.is_some() {
-        "--plot"
-    } else {
-        "--record"
-    }
 }

@@ -577,13 +577,7 @@ impl Sweep {
             .map(|b| b.label())
             .map_err(|e| SweepError::Input(format!("{}: schedule.baseline: {e}", s.file)))?;
         // A feeder scenario's DER limits apply at every point, as in compare.
-        let plant = crate::truth::Plant::of(s).map_err(|m| {
-            SweepError::Input(format!(
-                "{}: simulation.truth: {}",
-                s.file,
-                crate::scenario::one_line(&m)
-            ))
-        })?;
+        let plant = crate::truth::Plant::of(s).map_err(SweepError::Input)?;
         let mut sims = Vec::with_capacity(self.schedulers.len());
         for name in &self.schedulers {
             // A refusal (too large, unsupported objective, solver failure) is a

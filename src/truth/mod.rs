@@ -178,11 +178,19 @@ impl Plant {
 
     /// The plant a scenario asks for: its `[simulation] truth`, and for a
     /// `[feeder]` scenario the DER limits of [`crate::feeder::FeederInfo`].
-    /// A scenario without a feeder gets [`Plant::model`]. `Err` (a one-line
-    /// message) if the feeder's operating point has no AC solution.
+    /// A scenario without a feeder gets [`Plant::model`]. `Err` (one line,
+    /// `FILE: simulation.truth: …`) if the feeder's operating point has no
+    /// AC solution.
     pub fn of(s: &Scenario) -> Result<Plant, String> {
         let Some(info) = &s.feeder else {
             return Ok(Plant::model());
+        };
+        let located = |m: String| {
+            format!(
+                "{}: simulation.truth: {}",
+                s.file,
+                crate::scenario::one_line(&m)
+            )
         };
         let spec = &info.spec;
         let rho = match spec.dynamics {
@@ -197,7 +205,7 @@ impl Plant {
         };
         let ac = match AcTruth::new(&info.feeder, spec, s.timeline.load_steps.clone()) {
             Ok(ac) => Some(ac),
-            Err(e) if s.truth == TruthKind::Ac => return Err(e),
+            Err(e) if s.truth == TruthKind::Ac => return Err(located(e)),
             // The linear truth needs the AC operating point only to draw bus
             // voltages; LinDistFlow's profile stands in.
             Err(_) => None,
@@ -208,7 +216,7 @@ impl Plant {
                 .feeder
                 .lindistflow_profile(1.0)
                 .map(|p| p.v_magnitude[1..].to_vec())
-                .map_err(|e| e.to_string())?,
+                .map_err(|e| located(e.to_string()))?,
         };
         Ok(Plant {
             kind: s.truth,
