@@ -50,6 +50,7 @@
 //! are the same for any number of threads.
 
 pub mod bounds;
+pub mod convex_dominance;
 pub mod dominance;
 mod incumbent;
 mod level;
@@ -93,6 +94,9 @@ pub struct Rules {
     pub lookahead: usize,
     /// Dominance between nodes at the same depth.
     pub dominance: bool,
+    /// Convex-combination dominance (Vitus et al.) on the nodes the
+    /// pairwise test keeps: one small SDP per node (needs `dominance`).
+    pub convex_dominance: bool,
     /// The tail relaxation: the root bound, one solve per depth at the
     /// node with the smallest bound, and its cut on every node of the depth.
     pub relaxation: bool,
@@ -125,6 +129,7 @@ impl Default for Rules {
             table_window: 0,
             lookahead: 2,
             dominance: true,
+            convex_dominance: false,
             relaxation: true,
             linear: true,
             node_solves: true,
@@ -147,6 +152,7 @@ impl Rules {
             table_window: 0,
             lookahead: 0,
             dominance: false,
+            convex_dominance: false,
             relaxation: false,
             linear: false,
             node_solves: false,
@@ -315,6 +321,10 @@ impl Scheduler for Optimal {
             );
         }
         info.insert("nodes_pruned_dominance".into(), st.pruned_dominance.into());
+        if self.rules.convex_dominance {
+            info.insert("nodes_pruned_convex".into(), st.pruned_convex.into());
+            info.insert("convex_tests".into(), st.convex_tests.into());
+        }
         info.insert("max_level_size".into(), st.max_level.into());
         info.insert("level_sizes".into(), st.level_sizes.clone().into());
         info.insert("root_bound".into(), out.root_bound.into());

@@ -33,6 +33,7 @@
 //! limit or Ctrl-C, which stop at a point that depends on the clock, do.
 
 use super::bounds;
+use super::convex_dominance;
 use super::dominance;
 use super::incumbent::{self, Incumbent};
 use super::level::{path_of, Level, NO_MODEL};
@@ -84,6 +85,8 @@ pub(super) struct Stats {
     pub pruned_extra: u64,
     pub pruned_stale: u64,
     pub pruned_dominance: u64,
+    pub pruned_convex: u64,
+    pub convex_tests: u64,
     pub max_level: u64,
     pub incumbent_updates: u64,
     pub solves: u64,
@@ -698,10 +701,37 @@ impl<'a> Search<'a> {
                 // is one whose every completion is above it: the pass's
                 // bound min(incumbent, threshold) holds all the same.
                 let cap = self.thr();
-                let stop = || self.past_time() || self.interrupted();
-                let mask =
-                    dominance::filter(&next.states, self.sl, &next.cost, n, self.tau, cap, &stop);
-                self.stats.pruned_dominance += mask.iter().filter(|&&k| !k).count() as u64;
+                let (mask, pairwise, convex) = {
+                    let stop = || self.past_time() || self.interrupted();
+                    let mut mask = dominance::filter(
+                        &next.states,
+                        self.sl,
+                        &next.cost,
+                        n,
+                        self.tau,
+                        cap,
+                        &stop,
+                    );
+                    let pairwise = mask.iter().filter(|&&k| !k).count() as u64;
+                    let convex = self.rules.convex_dominance.then(|| {
+                        convex_dominance::filter(
+                            &next.states,
+                            self.sl,
+                            &next.cost,
+                            n,
+                            self.tau,
+                            cap,
+                            &mut mask,
+                            &stop,
+                        )
+                    });
+                    (mask, pairwise, convex)
+                };
+                self.stats.pruned_dominance += pairwise;
+                if let Some(st) = convex {
+                    self.stats.pruned_convex += st.pruned;
+                    self.stats.convex_tests += st.tried;
+                }
                 next.retain(&mask);
             }
             if d < horizon {
