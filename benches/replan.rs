@@ -57,6 +57,7 @@ fn replanned(c: &mut Criterion) {
     };
     let mean = monte_carlo_replanned(&problem, &lqr, &slots, &cfg, planner.as_ref())
         .expect("re-plans")
+        .mean
         .mean;
     println!(
         "ieee33, loss {LOSS} on every sensor, realised, {planner_name}, {runs} runs: mean cost {mean:.6}"
@@ -65,13 +66,17 @@ fn replanned(c: &mut Criterion) {
     group.sample_size(10);
     group.sampling_mode(SamplingMode::Flat);
     group.warm_up_time(Duration::from_secs(1));
-    group.bench_function(format!("monte_carlo_replanned/ieee33/{planner_name}/{runs}"), |b| {
-        b.iter(|| {
-            monte_carlo_replanned(&problem, &lqr, &slots, &cfg, planner.as_ref())
-                .expect("re-plans")
-                .mean
-        })
-    });
+    group.bench_function(
+        format!("monte_carlo_replanned/ieee33/{planner_name}/{runs}"),
+        |b| {
+            b.iter(|| {
+                monte_carlo_replanned(&problem, &lqr, &slots, &cfg, planner.as_ref())
+                    .expect("re-plans")
+                    .mean
+                    .mean
+            })
+        },
+    );
     group.finish();
 }
 
