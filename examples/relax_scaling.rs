@@ -142,7 +142,7 @@ fn problem_json(p: &Problem) -> serde_json::Value {
         "slots_per_step": p.slots_per_step,
         "A": rows(&p.model.a),
         "Q": rows(&p.model.q),
-        "P0": rows(&p.model.p0),
+        "P0": rows(p.p0()),
         "sensors": p.model.sensors.iter().map(|s| rows(&s.h_white)).collect::<Vec<_>>(),
     })
 }

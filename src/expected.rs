@@ -146,7 +146,7 @@ fn expected_cost_dense(
         Prior::Fixed => mu.rows_mut(0, n).copy_from(&model.x0),
         Prior::Consistent => {
             mu.rows_mut(0, n).copy_from(&model.x0_hat);
-            sig.view_mut((0, 0), (n, n)).copy_from(&model.p0);
+            sig.view_mut((0, 0), (n, n)).copy_from(problem.p0());
         }
     }
     let mut total = 0.0;
@@ -224,7 +224,7 @@ fn expected_cost_scalar_a(
         Prior::Fixed => mu.rows_mut(0, n).copy_from(&model.x0),
         Prior::Consistent => {
             mu.rows_mut(0, n).copy_from(&model.x0_hat);
-            sig.view_mut((0, 0), (n, n)).copy_from(&model.p0);
+            sig.view_mut((0, 0), (n, n)).copy_from(problem.p0());
         }
     }
     let mut total = 0.0;

@@ -13,6 +13,7 @@
 //! matrix inverse, and lets one kernel serve every sensor shape.
 
 use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
 
 /// One sensor `S_i`: `y_i = H_i Δx + v_i`, `v_i ~ N(0, R_i)`.
 #[derive(Clone, Debug)]
@@ -68,6 +69,63 @@ pub enum Objective {
     /// `E[J]` minus a schedule-independent constant for any prior (see
     /// `lqr::lqg_weights`); the planning state carries both `P` and `P̃`.
     Lqg(Vec<DMatrix<f64>>),
+    /// The per-slot weights of [`Objective::PerSlot`] or [`Objective::Lqg`]
+    /// held once and shared: what a [`crate::problem::Problem`] keeps (it
+    /// turns those two into this on construction), so that its tails read
+    /// the parent's weights through a slot offset instead of copying them.
+    /// Same costs, slot for slot, as the variant it came from.
+    Shared(SlotWeights),
+}
+
+/// Weights `W_k` of slots `offset .. offset + len` of a shared table, read
+/// as the tail's slots `0 .. len`; see [`Objective::Shared`].
+#[derive(Clone, Debug)]
+pub struct SlotWeights {
+    table: Arc<[DMatrix<f64>]>,
+    offset: usize,
+    len: usize,
+    true_error: bool,
+}
+
+impl SlotWeights {
+    /// All of `weights`, on the filter's covariance `P`, or on the true
+    /// error moment `P̃` when `true_error` (the lqg objective).
+    pub fn new(weights: Vec<DMatrix<f64>>, true_error: bool) -> SlotWeights {
+        let len = weights.len();
+        SlotWeights {
+            table: weights.into(),
+            offset: 0,
+            len,
+            true_error,
+        }
+    }
+
+    /// The weights of the window's slots, index 0 = its first slot.
+    pub fn weights(&self) -> &[DMatrix<f64>] {
+        &self.table[self.offset..self.offset + self.len]
+    }
+
+    /// Whether they weigh the true error moment `P̃` (lqg) rather than `P`.
+    pub fn true_error(&self) -> bool {
+        self.true_error
+    }
+
+    /// Slots `slot .. slot + len` of this window (clamped to its end), the
+    /// table shared, not copied; `true_error` chooses what they weigh.
+    pub fn window(&self, slot: usize, len: usize, true_error: bool) -> SlotWeights {
+        let start = slot.min(self.len);
+        SlotWeights {
+            table: Arc::clone(&self.table),
+            offset: self.offset + start,
+            len: len.min(self.len - start),
+            true_error,
+        }
+    }
+
+    /// Whether `other` reads the same table (no copy was made between them).
+    pub fn shares_table_with(&self, other: &SlotWeights) -> bool {
+        Arc::ptr_eq(&self.table, &other.table)
+    }
 }
 
 impl Objective {
@@ -78,13 +136,30 @@ impl Objective {
             Objective::Weighted(_) => "weighted",
             Objective::PerSlot(_) => "per-slot",
             Objective::Lqg(_) => "lqg",
+            Objective::Shared(w) if w.true_error => "lqg",
+            Objective::Shared(_) => "per-slot",
         }
     }
 
     /// Whether the objective reads the true error moment `P̃` (the planning
     /// state is then `[P, P̃]`, `2n²` numbers).
     pub fn needs_true_error(&self) -> bool {
-        matches!(self, Objective::Lqg(_))
+        match self {
+            Objective::Lqg(_) => true,
+            Objective::Shared(w) => w.true_error,
+            _ => false,
+        }
+    }
+
+    /// The weights `W_k` (or `Γ_k`) of slots `0..K` when they vary per slot
+    /// (`PerSlot`, `Lqg` or their shared form), `None` for `Trace` and
+    /// `Weighted`.
+    pub fn slot_weights(&self) -> Option<&[DMatrix<f64>]> {
+        match self {
+            Objective::PerSlot(ws) | Objective::Lqg(ws) => Some(ws),
+            Objective::Shared(w) => Some(w.weights()),
+            Objective::Trace | Objective::Weighted(_) => None,
+        }
     }
 
     /// Cost of one slot: `trace(W_k P)` for the slot with 0-based index `slot`,
@@ -97,6 +172,14 @@ impl Objective {
             Objective::Weighted(w) => frobenius_dot(w.as_slice(), p),
             Objective::PerSlot(ws) => frobenius_dot(ws[slot].as_slice(), p),
             Objective::Lqg(ws) => frobenius_dot(ws[slot].as_slice(), &p[n * n..2 * n * n]),
+            Objective::Shared(w) => {
+                let wk = w.weights()[slot].as_slice();
+                if w.true_error {
+                    frobenius_dot(wk, &p[n * n..2 * n * n])
+                } else {
+                    frobenius_dot(wk, p)
+                }
+            }
         }
     }
 }
@@ -126,9 +209,12 @@ pub struct Model {
     pub x0: DVector<f64>,
     /// Initial estimate `Δx̂_0`.
     pub x0_hat: DVector<f64>,
-    /// Initial error covariance `P_0`.
+    /// Initial error covariance `P_0`. A problem's own is
+    /// [`crate::problem::Problem::p0`]: a tail shares this model and starts
+    /// from a covariance of its own.
     pub p0: DMatrix<f64>,
-    /// Horizon `K` (slots `k = 1..K`).
+    /// Horizon `K` (slots `k = 1..K`). A problem's own is
+    /// [`crate::problem::Problem::horizon`] (a tail's is shorter).
     pub horizon: usize,
 }
 

@@ -9,26 +9,104 @@
 
 use crate::events::{LoadStep, LossPlanning, Timeline};
 use crate::kalman::{CovWorkspace, SensorRows};
-use crate::model::{Model, Objective};
+use crate::model::{Model, Objective, SlotWeights};
 use nalgebra::DMatrix;
+use std::ops::{Deref, DerefMut};
+use std::sync::Arc;
 
 /// A selection for one slot: the sorted, distinct sensors (0-based) that report.
 pub type Selection = Vec<usize>;
 
+/// A value behind an `Arc` that reads and writes like an owned `T`: clones
+/// share it, and a write through `DerefMut` first copies it if it is shared
+/// (`Arc::make_mut`), so no other holder ever sees the write. What lets a
+/// [`Problem::tail`] take its parent's model for a reference-count bump.
+pub struct Shared<T>(Arc<T>);
+
+impl<T> Shared<T> {
+    /// Holds `value`.
+    pub fn new(value: T) -> Shared<T> {
+        Shared(Arc::new(value))
+    }
+
+    /// Whether `a` and `b` hold the same value (one allocation, not a copy).
+    pub fn ptr_eq(a: &Shared<T>, b: &Shared<T>) -> bool {
+        Arc::ptr_eq(&a.0, &b.0)
+    }
+}
+
+impl<T> Clone for Shared<T> {
+    fn clone(&self) -> Shared<T> {
+        Shared(Arc::clone(&self.0))
+    }
+}
+
+impl<T> Deref for Shared<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.0
+    }
+}
+
+impl<T: Clone> DerefMut for Shared<T> {
+    fn deref_mut(&mut self) -> &mut T {
+        Arc::make_mut(&mut self.0)
+    }
+}
+
+impl<T> From<T> for Shared<T> {
+    fn from(value: T) -> Shared<T> {
+        Shared::new(value)
+    }
+}
+
+impl<T: std::fmt::Debug> std::fmt::Debug for Shared<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
 /// What every scheduler sees.
+///
+/// A problem is a window `offset .. offset + horizon` on tables shared with
+/// every problem derived from the same root ([`Problem::tail`],
+/// [`Problem::bounding_problem`], clones): the model, the sensor rows, the
+/// per-slot tables and the objective's per-slot weights are held once, and a
+/// tail owns only its start state. So the model's own `horizon` and `p0` are
+/// the root's; this problem's are [`Problem::horizon`] and [`Problem::p0`].
 #[derive(Clone, Debug)]
 pub struct Problem {
-    /// The linear model.
-    pub model: Model,
+    /// The linear model (shared with the problem's tails).
+    pub model: Shared<Model>,
     /// Whitened sensor rows of the model's own noise (slot 1 unless a
     /// `noise_change` replaces it); per-slot rows are [`Problem::rows_at`].
-    pub rows: SensorRows,
-    /// What a schedule is judged by.
+    pub rows: Shared<SensorRows>,
+    /// What a schedule is judged by. Per-slot weights are held as
+    /// [`Objective::Shared`] (read them with [`Objective::slot_weights`]).
     pub objective: Objective,
     /// Sensors reporting per slot (`s`, the paper's footnote; 1 in the paper).
     pub slots_per_step: usize,
     /// Round-robin polling order (0-based sensor indices), e.g. the paper's 2 3 1.
     pub round_robin_order: Vec<usize>,
+    /// The per-slot tables of the root problem.
+    tables: Arc<Tables>,
+    /// Root slot index of this problem's slot 0.
+    offset: usize,
+    /// Horizon `K` of this problem.
+    horizon: usize,
+    /// `P_0` of this problem when it is not the model's (a tail's start).
+    p0: Option<DMatrix<f64>>,
+    /// The planning state before the first slot when it carries more than
+    /// `P_0` (a tail started from an lqg node of a search), see
+    /// [`Problem::initial_state`].
+    start: Option<Vec<f64>>,
+    /// A tail: the truth's load steps are not its (they are not planned for).
+    is_tail: bool,
+}
+
+/// The per-slot data of a root problem, indexed by root slot.
+#[derive(Debug)]
+struct Tables {
     /// Per slot `k = 1..K` (index `k−1`), which sensors may be scheduled.
     available: Vec<Vec<bool>>,
     /// Distinct availability patterns and, for each, the admissible
@@ -45,9 +123,6 @@ pub struct Problem {
     loss_planning: LossPlanning,
     /// Load steps (truth only: no scheduler reads them).
     load_steps: Vec<LoadStep>,
-    /// The planning state before the first slot when it is not the model's
-    /// (a tail started from a node of a search), see [`Problem::initial_state`].
-    start: Option<Vec<f64>>,
 }
 
 /// Why a problem could not be formed.
@@ -68,15 +143,26 @@ pub enum ProblemError {
     Lqr(crate::lqr::RiccatiError),
 }
 
+/// `objective` with its per-slot weights in the shared form.
+fn shared_objective(objective: Objective) -> Objective {
+    match objective {
+        Objective::PerSlot(ws) => Objective::Shared(SlotWeights::new(ws, false)),
+        Objective::Lqg(ws) => Objective::Shared(SlotWeights::new(ws, true)),
+        other => other,
+    }
+}
+
 impl Problem {
     /// Builds the problem; `available` is `K × N` (all true when `None`).
+    /// `model` is a [`Model`] or a problem's [`Shared`] one.
     pub fn new(
-        model: Model,
+        model: impl Into<Shared<Model>>,
         objective: Objective,
         slots_per_step: usize,
         round_robin_order: Vec<usize>,
         available: Option<Vec<Vec<bool>>>,
     ) -> Result<Problem, ProblemError> {
+        let model: Shared<Model> = model.into();
         let n_sensors = model.n_sensors();
         let horizon = model.horizon;
         let available = available.unwrap_or_else(|| vec![vec![true; n_sensors]; horizon]);
@@ -106,26 +192,32 @@ impl Problem {
         let rows = SensorRows::new(&model.sensors, model.n());
         Ok(Problem {
             model,
-            rows,
-            objective,
+            rows: rows.into(),
+            objective: shared_objective(objective),
             slots_per_step,
             round_robin_order,
-            available,
-            choice_sets,
-            slot_pattern,
-            regimes: Vec::new(),
-            regime_of: vec![0; horizon],
-            loss: None,
-            loss_planning: LossPlanning::Expected,
-            load_steps: Vec::new(),
+            tables: Arc::new(Tables {
+                available,
+                choice_sets,
+                slot_pattern,
+                regimes: Vec::new(),
+                regime_of: vec![0; horizon],
+                loss: None,
+                loss_planning: LossPlanning::Expected,
+                load_steps: Vec::new(),
+            }),
+            offset: 0,
+            horizon,
+            p0: None,
             start: None,
+            is_tail: false,
         })
     }
 
     /// The problem with a scenario's scripted events: outages restrict the
     /// choices, noise changes and packet loss enter every covariance step.
     pub fn with_timeline(
-        model: Model,
+        model: impl Into<Shared<Model>>,
         objective: Objective,
         slots_per_step: usize,
         round_robin_order: Vec<usize>,
@@ -139,112 +231,135 @@ impl Problem {
             timeline.availability.clone(),
         )?;
         let n = p.n();
+        let tables = Arc::get_mut(&mut p.tables).expect("a new problem's tables are its own");
         for (j, reg) in timeline.regimes.iter().enumerate() {
-            p.regimes
+            tables
+                .regimes
                 .push((reg.q.clone(), SensorRows::new(&reg.sensors, n)));
-            for r in p.regime_of.iter_mut().skip(reg.from) {
+            for r in tables.regime_of.iter_mut().skip(reg.from) {
                 *r = j + 1;
             }
         }
-        p.loss = timeline.loss.clone();
-        p.loss_planning = timeline.loss_planning;
-        p.load_steps = timeline.load_steps.clone();
+        tables.loss = timeline.loss.clone();
+        tables.loss_planning = timeline.loss_planning;
+        tables.load_steps = timeline.load_steps.clone();
         Ok(p)
+    }
+
+    /// Slot `slot` of this problem in the shared tables.
+    #[inline]
+    fn root_slot(&self, slot: usize) -> usize {
+        debug_assert!(slot < self.horizon, "slot {slot} past the horizon");
+        self.offset + slot
+    }
+
+    /// This problem's rows of a shared per-slot table.
+    fn window<'a, T>(&self, table: &'a [T]) -> &'a [T] {
+        &table[self.offset..self.offset + self.horizon]
     }
 
     /// Process noise covariance in force at slot index `slot`.
     #[inline]
     pub fn q_at(&self, slot: usize) -> &DMatrix<f64> {
-        self.regime_q(self.regime_of[slot])
+        self.regime_q(self.regime_at(slot))
     }
 
     /// Index of the noise regime in force at slot index `slot` (0: the
     /// model's own), for callers that precompute per regime.
     #[inline]
     pub fn regime_at(&self, slot: usize) -> usize {
-        self.regime_of[slot]
+        self.tables.regime_of[self.root_slot(slot)]
     }
 
     /// Number of noise regimes, the model's own included.
     pub fn regime_count(&self) -> usize {
-        1 + self.regimes.len()
+        1 + self.tables.regimes.len()
     }
 
     /// `Q` of regime `r` (0: the model's own).
     pub fn regime_q(&self, r: usize) -> &DMatrix<f64> {
         match r {
             0 => &self.model.q,
-            r => &self.regimes[r - 1].0,
+            r => &self.tables.regimes[r - 1].0,
         }
     }
 
     /// Whitened sensor rows in force at slot index `slot`.
     #[inline]
     pub fn rows_at(&self, slot: usize) -> &SensorRows {
-        match self.regime_of[slot] {
+        match self.regime_at(slot) {
             0 => &self.rows,
-            r => &self.regimes[r - 1].1,
+            r => &self.tables.regimes[r - 1].1,
         }
     }
 
     /// Whether `Q` or some `R_i` changes during the horizon.
     pub fn noise_varies(&self) -> bool {
-        self.regime_of.iter().any(|&r| r != 0)
+        self.window(&self.tables.regime_of).iter().any(|&r| r != 0)
     }
 
     /// Probability that sensor `i`'s report at slot index `slot` arrives.
     #[inline]
     pub fn delivery(&self, slot: usize, i: usize) -> f64 {
-        self.loss.as_ref().map_or(1.0, |l| 1.0 - l[slot][i])
+        let k = self.root_slot(slot);
+        self.tables.loss.as_ref().map_or(1.0, |l| 1.0 - l[k][i])
     }
 
     /// Whether some report may be lost (a loss probability above zero).
     pub fn has_loss(&self) -> bool {
-        self.loss
+        self.tables
+            .loss
             .as_ref()
-            .is_some_and(|l| l.iter().flatten().any(|&p| p > 0.0))
+            .is_some_and(|l| self.window(l).iter().flatten().any(|&p| p > 0.0))
     }
 
     /// How schedulers account for packet loss.
     pub fn loss_planning(&self) -> LossPlanning {
-        self.loss_planning
+        self.tables.loss_planning
     }
 
-    /// Load steps of the true state (the planner never reads them).
+    /// Load steps of the true state (the planner never reads them; a tail
+    /// has none).
     pub fn load_steps(&self) -> &[LoadStep] {
-        &self.load_steps
+        if self.is_tail {
+            &[]
+        } else {
+            &self.tables.load_steps
+        }
     }
 
     /// The sub-problem of slots `slot .. slot + len` started from covariance
     /// `p` (the state before slot index `slot`): what a receding-horizon
     /// strategy solves when it re-plans from a realised covariance. Only the
     /// filter's own covariance is carried (`state_len() = n²` objectives).
+    ///
+    /// The tail shares the model, the sensor rows, the per-slot tables and
+    /// the objective's per-slot weights with `self` (reference-count bumps);
+    /// it owns `P` (`n²` numbers) and the round-robin order.
     pub fn tail(&self, slot: usize, p: &[f64], len: usize) -> Problem {
-        let end = (slot + len).min(self.horizon());
+        let end = (slot + len).min(self.horizon);
         let n = self.n();
-        let mut model = self.model.clone();
-        model.horizon = end - slot;
-        model.p0 = DMatrix::from_column_slice(n, n, &p[..n * n]);
         let objective = match &self.objective {
-            Objective::PerSlot(ws) => Objective::PerSlot(ws[slot..end].to_vec()),
-            Objective::Lqg(ws) => Objective::Lqg(ws[slot..end].to_vec()),
+            Objective::Shared(w) => Objective::Shared(w.window(slot, end - slot, w.true_error())),
+            // Set after construction: copied into the shared form once.
+            Objective::PerSlot(ws) => {
+                Objective::Shared(SlotWeights::new(ws[slot..end].to_vec(), false))
+            }
+            Objective::Lqg(ws) => Objective::Shared(SlotWeights::new(ws[slot..end].to_vec(), true)),
             other => other.clone(),
         };
         Problem {
-            model,
+            model: self.model.clone(),
             rows: self.rows.clone(),
             objective,
             slots_per_step: self.slots_per_step,
             round_robin_order: self.round_robin_order.clone(),
-            available: self.available[slot..end].to_vec(),
-            choice_sets: self.choice_sets.clone(),
-            slot_pattern: self.slot_pattern[slot..end].to_vec(),
-            regimes: self.regimes.clone(),
-            regime_of: self.regime_of[slot..end].to_vec(),
-            loss: self.loss.as_ref().map(|l| l[slot..end].to_vec()),
-            loss_planning: self.loss_planning,
-            load_steps: Vec::new(),
+            tables: Arc::clone(&self.tables),
+            offset: self.offset + slot,
+            horizon: end - slot,
+            p0: Some(DMatrix::from_column_slice(n, n, &p[..n * n])),
             start: None,
+            is_tail: true,
         }
     }
 
@@ -253,7 +368,10 @@ impl Problem {
     /// state: what a search solves from one of its nodes.
     pub fn tail_from_state(&self, slot: usize, state: &[f64], len: usize) -> Problem {
         let mut t = self.tail(slot, state, len);
-        t.start = Some(state[..self.state_len()].to_vec());
+        // `P` alone is the tail's `P_0` already.
+        if self.state_len() > self.n() * self.n() {
+            t.start = Some(state[..self.state_len()].to_vec());
+        }
         t
     }
 
@@ -276,14 +394,22 @@ impl Problem {
     /// recursions coincide and the bound is exact. (Packet loss never meets
     /// this objective: the scenario validation refuses the pair.)
     pub fn bounding_problem(&self) -> Problem {
-        let Objective::Lqg(ws) = &self.objective else {
-            return self.clone();
+        let per_slot = match &self.objective {
+            Objective::Shared(w) if w.true_error() => {
+                Objective::Shared(w.window(0, self.horizon, false))
+            }
+            Objective::Lqg(ws) => Objective::Shared(SlotWeights::new(ws.clone(), false)),
+            _ => return self.clone(),
         };
         let nn = self.n() * self.n();
         let state = self.initial_state();
         let mut b = self.clone();
-        b.objective = Objective::PerSlot(ws.clone());
-        b.model.p0 = DMatrix::from_column_slice(self.n(), self.n(), &state[nn..2 * nn]);
+        b.objective = per_slot;
+        b.p0 = Some(DMatrix::from_column_slice(
+            self.n(),
+            self.n(),
+            &state[nn..2 * nn],
+        ));
         b.start = None;
         b
     }
@@ -313,7 +439,40 @@ impl Problem {
 
     /// Horizon `K`.
     pub fn horizon(&self) -> usize {
-        self.model.horizon
+        self.horizon
+    }
+
+    /// Covariance `P_0` before this problem's first slot: the model's for a
+    /// root problem, the start of a tail, `P̃_0` for a bounding problem.
+    pub fn p0(&self) -> &DMatrix<f64> {
+        self.p0.as_ref().unwrap_or(&self.model.p0)
+    }
+
+    /// Replaces [`Problem::p0`] (the model, shared, is left alone); a start
+    /// state from [`Problem::tail_from_state`] is dropped with the old `P_0`.
+    pub fn set_p0(&mut self, p0: DMatrix<f64>) {
+        self.p0 = Some(p0);
+        self.start = None;
+    }
+
+    /// Slot index, in the problem this one was derived from by
+    /// [`Problem::tail`] (transitively), of this problem's slot 0.
+    pub fn first_slot(&self) -> usize {
+        self.offset
+    }
+
+    /// Whether `self` and `other` hold the same model, sensor rows, per-slot
+    /// tables and per-slot weights (no copy between them, as for a tail and
+    /// its parent).
+    pub fn shares_data_with(&self, other: &Problem) -> bool {
+        let weights = match (&self.objective, &other.objective) {
+            (Objective::Shared(a), Objective::Shared(b)) => a.shares_table_with(b),
+            (a, b) => a.slot_weights().is_none() && b.slot_weights().is_none(),
+        };
+        Shared::ptr_eq(&self.model, &other.model)
+            && Shared::ptr_eq(&self.rows, &other.rows)
+            && Arc::ptr_eq(&self.tables, &other.tables)
+            && weights
     }
 
     /// State dimension `n`.
@@ -328,17 +487,17 @@ impl Problem {
 
     /// Whether sensor `i` may report at slot index `slot` (0-based).
     pub fn is_available(&self, slot: usize, i: usize) -> bool {
-        self.available[slot][i]
+        self.tables.available[self.root_slot(slot)][i]
     }
 
     /// Availability matrix, `K × N`.
     pub fn availability(&self) -> &[Vec<bool>] {
-        &self.available
+        self.window(&self.tables.available)
     }
 
     /// Admissible selections at slot index `slot`, lexicographic.
     pub fn choices(&self, slot: usize) -> &[Selection] {
-        &self.choice_sets[self.slot_pattern[slot]]
+        &self.tables.choice_sets[self.tables.slot_pattern[self.root_slot(slot)]]
     }
 
     /// Length of a planning state: `P` (`n²`), or `[P, P̃]` (`2n²`) when the
@@ -358,7 +517,7 @@ impl Problem {
         if let Some(s) = &self.start {
             return s.clone();
         }
-        let mut s = self.model.p0.as_slice().to_vec();
+        let mut s = self.p0().as_slice().to_vec();
         if self.objective.needs_true_error() {
             let e = &self.model.x0 - &self.model.x0_hat;
             s.extend_from_slice((&e * e.transpose()).as_slice());

@@ -90,7 +90,7 @@ impl FilterPlan {
     pub fn new(problem: &Problem, slots: &[Selection]) -> FilterPlan {
         let n = problem.n();
         let mut ws = CovWorkspace::new(n);
-        let mut p = problem.model.p0.as_slice().to_vec();
+        let mut p = problem.p0().as_slice().to_vec();
         let mut next = vec![0.0; n * n];
         let mut updates = Vec::with_capacity(slots.len());
         let mut covariances = Vec::with_capacity(slots.len());
@@ -250,7 +250,7 @@ pub fn monte_carlo_replanned(
             // Every later tail is this one's size or shorter with the same
             // choices, so if the first re-plan is within the strategy's
             // limits, all are.
-            let first = problem.tail(0, problem.model.p0.as_slice(), d);
+            let first = problem.tail(0, problem.p0().as_slice(), d);
             planner.schedule(&first)?;
             Ok(run_all(problem, lqr, slots, cfg, Some((planner, d))))
         }
@@ -944,7 +944,7 @@ fn lossy_episode(
     let mut v = vec![0.0; noise.total_rows];
     let mut tmp = vec![0.0; n];
     let mut ws = CovWorkspace::new(n);
-    let mut p = model.p0.as_slice().to_vec();
+    let mut p = problem.p0().as_slice().to_vec();
     let mut next = vec![0.0; n * n];
     let mut gain = vec![0.0; n];
     let mut lost = vec![false; problem.n_sensors()];

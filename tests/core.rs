@@ -498,7 +498,7 @@ fn fixed_size_covariance_kernels_equal_the_run_time_ones_bit_for_bit() {
             let model = &problem.model;
             let mut fast = CovWorkspace::new(n);
             let mut slow = CovWorkspace::with_generic_kernels(n);
-            let mut p = model.p0.as_slice().to_vec();
+            let mut p = problem.p0().as_slice().to_vec();
             let mut pt = p.clone();
             let (mut pf, mut ps) = (vec![0.0; n * n], vec![0.0; n * n]);
             let (mut kf, mut ks) = (vec![0.0; n], vec![0.0; n]);

@@ -326,7 +326,7 @@ fn every_bound_is_at_most_the_true_remaining_optimum_from_random_nodes() {
         for _ in 0..6 {
             // A random prefix of random length.
             let depth = rng.random_range(0..k);
-            let mut cov = p.model.p0.as_slice().to_vec();
+            let mut cov = p.p0().as_slice().to_vec();
             let mut out = cov.clone();
             for j in 0..depth {
                 let ch = p.choices(j);
@@ -435,7 +435,7 @@ fn the_bounds_are_tight_where_they_must_be() {
         &mut ls,
         None,
         0,
-        p.model.p0.as_slice(),
+        p.p0().as_slice(),
         4,
         f64::INFINITY,
     );
@@ -603,7 +603,7 @@ fn cand(cov: &[f64], cost: f64) -> Candidate<'_> {
 fn relative_order_survives_every_schedule() {
     let p = random_problem(77, 3, 3, 6);
     let mut ws = CovWorkspace::new(3);
-    let pb = p.model.p0.as_slice().to_vec();
+    let pb = p.p0().as_slice().to_vec();
     // P_a = 1.2 P_b − a PSD rank-one piece, so P_a ⪯ 1.2 P_b but not ⪯ P_b.
     let v = [0.3, -0.2, 0.1];
     let mut pa = pb.iter().map(|x| 1.2 * x).collect::<Vec<_>>();

@@ -164,7 +164,7 @@ pub struct RelaxSpec {
 impl RelaxSpec {
     /// The whole horizon from `P_0`, every available weight free in `[0, 1]`.
     pub fn whole(problem: &Problem) -> RelaxSpec {
-        RelaxSpec::tail(problem, 0, problem.model.p0.clone())
+        RelaxSpec::tail(problem, 0, problem.p0().clone())
     }
 
     /// Slots `first_slot..K` from the covariance `p_start` before them.
@@ -588,22 +588,27 @@ pub(super) fn weight_factors(
             let v = weight_factor(w, first)?;
             Ok(vec![v; count])
         }
-        Objective::PerSlot(ws) => (first..first + count)
-            .map(|k| {
-                ws.get(k)
-                    .ok_or_else(|| {
-                        RelaxError::BadData(format!("no objective weight for slot {}", k + 1))
-                    })
-                    .and_then(|w| weight_factor(w, k))
-            })
-            .collect(),
         // The lqg objective reads the true error moment P̃, which follows the
         // filter's gains and is not bounded by the information recursion on P.
-        Objective::Lqg(_) => Err(RelaxError::BadData(
+        o if o.needs_true_error() => Err(RelaxError::BadData(
             "the lqg objective (true error moment) has no SDP bound here; use --objective trace, \
              or a sliding/brute-force scheduler for lqg"
                 .into(),
         )),
+        o => {
+            let ws = o
+                .slot_weights()
+                .expect("trace and weighted are matched above");
+            (first..first + count)
+                .map(|k| {
+                    ws.get(k)
+                        .ok_or_else(|| {
+                            RelaxError::BadData(format!("no objective weight for slot {}", k + 1))
+                        })
+                        .and_then(|w| weight_factor(w, k))
+                })
+                .collect()
+        }
     }
 }
 

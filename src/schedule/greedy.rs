@@ -118,7 +118,7 @@ impl Scheduler for Greedy {
         let sparse: Vec<Vec<Vec<(usize, f64)>>> = (0..problem.regime_count())
             .map(|r| {
                 let slot = (0..problem.horizon()).find(|&k| problem.regime_at(k) == r);
-                let rows = slot.map_or(&problem.rows, |k| problem.rows_at(k));
+                let rows = slot.map_or(&*problem.rows, |k| problem.rows_at(k));
                 (0..problem.n_sensors())
                     .map(|i| {
                         rows.of(i)
@@ -186,9 +186,11 @@ impl Scheduler for Greedy {
                             }
                         }
                         let s: f64 = h.iter().map(|&(j, hj)| ph[j] * hj).sum::<f64>() + 1.0;
-                        let reduction = match &problem.objective {
-                            Objective::Weighted(w) => quad(w.as_slice(), &ph, n),
-                            Objective::PerSlot(ws) => quad(ws[k].as_slice(), &ph, n),
+                        // (The lqg objective never gets here: it has its own branch.)
+                        let reduction = match (&problem.objective, problem.objective.slot_weights())
+                        {
+                            (Objective::Weighted(w), _) => quad(w.as_slice(), &ph, n),
+                            (_, Some(ws)) => quad(ws[k].as_slice(), &ph, n),
                             _ => ph.iter().map(|x| x * x).sum(),
                         };
                         scores.push(base - problem.delivery(k, i) * reduction / s);

@@ -294,7 +294,7 @@ impl Relaxed {
         let bounding = problem.bounding_problem();
         let bound = sdp::solve(&bounding, &RelaxSpec::whole(&bounding), settings)?;
         let mut own = bounding.clone();
-        own.model.p0 = problem.model.p0.clone();
+        own.set_p0(problem.p0().clone());
         let guide = sdp::solve(&own, &RelaxSpec::whole(&own), settings)?;
         let mut s = self.round_and_certify_with(
             problem,

@@ -53,7 +53,7 @@ pub fn round(
     let n = problem.n();
     let horizon = problem.horizon();
     let mut ws = CovWorkspace::new(n);
-    let mut p = problem.model.p0.as_slice().to_vec();
+    let mut p = problem.p0().as_slice().to_vec();
     let mut next = vec![0.0; n * n];
     let mut slots = Vec::with_capacity(horizon);
     let mut used = vec![vec![0.0; horizon]; problem.n_sensors()];

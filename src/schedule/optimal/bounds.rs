@@ -56,10 +56,10 @@ pub fn weights_are_psd(problem: &Problem) -> bool {
         let scale = sym.amax().max(f64::MIN_POSITIVE);
         sym.symmetric_eigenvalues().min() >= -1e-12 * scale
     };
-    match &problem.objective {
-        Objective::Trace => true,
-        Objective::Weighted(w) => psd(w),
-        Objective::PerSlot(ws) | Objective::Lqg(ws) => ws.iter().all(psd),
+    match (&problem.objective, problem.objective.slot_weights()) {
+        (Objective::Weighted(w), _) => psd(w),
+        (_, Some(ws)) => ws.iter().all(psd),
+        (_, None) => true,
     }
 }
 
@@ -93,7 +93,7 @@ pub fn depth_table(problem: &Problem, all: &[Vec<usize>], window: usize) -> Vec<
     let mut ws = CovWorkspace::new(n);
     // Root envelope X_0 … X_K.
     let mut env = vec![0.0; (horizon + 1) * nn];
-    env[..nn].copy_from_slice(problem.model.p0.as_slice());
+    env[..nn].copy_from_slice(problem.p0().as_slice());
     for j in 0..horizon {
         let (head, tail) = env.split_at_mut((j + 1) * nn);
         problem.step(&mut ws, j, &head[j * nn..], &all[j], &mut tail[..nn]);
