@@ -6,6 +6,13 @@
 //! (Eq. evolve) before any measurement arrives, so every scheduler works on
 //! covariances alone; [`Problem::step`] is the single place where one slot's
 //! predict + update is defined for all of them.
+//!
+//! A receding-horizon strategy re-plans on [`Problem::tail`] at every slot of
+//! every Monte Carlo run (`loss_planning = "realised"`), and a search on
+//! [`Problem::tail_from_state`] per node, so a tail must be cheap: it shares
+//! the model, the sensor rows, the per-slot tables and the objective's
+//! per-slot weights with its parent ([`Shared`], `Arc`) and owns only its
+//! start state. `benches/replan.rs` measures it.
 
 use crate::events::{LoadStep, LossPlanning, Timeline};
 use crate::kalman::{CovWorkspace, SensorRows};
