@@ -1,5 +1,5 @@
 //! Core benchmarks: one covariance step (n = 3, n = 32), the sliding window
-//! on the paper scenario (d = 5, d = 10, pruned and plain side by side), and
+//! (paper d = 2, 5, 10 and ieee33 d = 2, 3, pruned and plain side by side), and
 //! 10^5 closed-loop Monte Carlo episodes on all cores (and on one, for the
 //! parallel speed-up). Throughput and flop counts are printed beside the
 //! criterion timings so the distance to the machine's limit is visible.
@@ -78,44 +78,59 @@ fn covariance_step(c: &mut Criterion) {
 }
 
 fn sliding(c: &mut Criterion) {
-    let s = scenario("paper.toml");
-    let p = s.problem().expect("problem");
-    let flops_per = flops(p.n(), 1);
-    let mut g = c.benchmark_group("sliding window, paper K=40");
-    g.sample_size(10);
-    g.warm_up_time(Duration::from_secs(1));
-    for d in [5usize, 10] {
-        let pruned = SlidingWindow::new(d, u64::MAX).expect("d >= 1");
-        let plain = pruned.clone().plain();
-        for (label, sched) in [("pruned", &pruned), ("plain", &plain)] {
-            g.bench_function(format!("d={d} {label}"), |b| {
-                b.iter(|| sched.schedule(&p).expect("plans"))
-            });
+    // The paper (n = 3, the issue's goal is d = 10) and the feeder (n = 32,
+    // where a step is expensive and pruning must not cost more than it saves).
+    for (file, group, windows) in [
+        (
+            "paper.toml",
+            "sliding window, paper K=40",
+            &[2usize, 5, 10][..],
+        ),
+        (
+            "ieee33.toml",
+            "sliding window, ieee33 K=40",
+            &[2usize, 3][..],
+        ),
+    ] {
+        let s = scenario(file);
+        let p = s.problem().expect("problem");
+        let flops_per = flops(p.n(), 1);
+        let mut g = c.benchmark_group(group);
+        g.sample_size(10);
+        g.warm_up_time(Duration::from_secs(1));
+        for &d in windows {
+            let pruned = SlidingWindow::new(d, u64::MAX).expect("d >= 1");
+            let plain = pruned.clone().plain();
+            for (label, sched) in [("pruned", &pruned), ("plain", &plain)] {
+                g.bench_function(format!("d={d} {label}"), |b| {
+                    b.iter(|| sched.schedule(&p).expect("plans"))
+                });
+            }
+            let (a, b) = (pruned.schedule(&p).unwrap(), plain.schedule(&p).unwrap());
+            assert_eq!(a.slots, b.slots, "pruning must not change the schedule");
+            let ev = |s: &gridpoll::schedule::Schedule| {
+                s.info["covariance_evaluations"].as_u64().unwrap_or(0)
+                    + s.info["envelope_steps"].as_u64().unwrap_or(0)
+            };
+            let reps = if d <= 5 { 51 } else { 5 };
+            let ta = median_secs(reps, || drop(pruned.schedule(&p)));
+            let tb = median_secs(reps, || drop(plain.schedule(&p)));
+            println!(
+                "  {file} d={d}: pruned {} steps ({} nodes cut) in {:.3} ms, plain {} steps in \
+                 {:.3} ms: {:.2}x fewer steps, {:.2}x faster; {:.3e} steps/s = {:.2} GFLOP/s plain",
+                ev(&a),
+                a.info["nodes_pruned"],
+                ta * 1e3,
+                ev(&b),
+                tb * 1e3,
+                ev(&b) as f64 / ev(&a) as f64,
+                tb / ta,
+                ev(&b) as f64 / tb,
+                ev(&b) as f64 * flops_per / tb / 1e9,
+            );
         }
-        let (a, b) = (pruned.schedule(&p).unwrap(), plain.schedule(&p).unwrap());
-        assert_eq!(a.slots, b.slots, "pruning must not change the schedule");
-        let ev = |s: &gridpoll::schedule::Schedule| {
-            s.info["covariance_evaluations"].as_u64().unwrap_or(0)
-                + s.info["envelope_steps"].as_u64().unwrap_or(0)
-        };
-        let reps = if d <= 5 { 51 } else { 5 };
-        let ta = median_secs(reps, || drop(pruned.schedule(&p)));
-        let tb = median_secs(reps, || drop(plain.schedule(&p)));
-        println!(
-            "  d={d}: pruned {} steps ({} nodes cut) in {:.3} ms, plain {} steps in {:.3} ms: \
-             {:.2}x fewer steps, {:.2}x faster; {:.3e} steps/s = {:.2} GFLOP/s plain",
-            ev(&a),
-            a.info["nodes_pruned"],
-            ta * 1e3,
-            ev(&b),
-            tb * 1e3,
-            ev(&b) as f64 / ev(&a) as f64,
-            tb / ta,
-            ev(&b) as f64 / tb,
-            ev(&b) as f64 * flops_per / tb / 1e9,
-        );
+        g.finish();
     }
-    g.finish();
 }
 
 fn monte_carlo_1e5(c: &mut Criterion) {
