@@ -2,34 +2,52 @@
 //!
 //! From the current root, every path of the next `d` slots is evaluated; the
 //! first selection of the best path is committed and the window slides by one
-//! slot. The tree is kept level by level in flat arrays, children of node `x`
-//! at the next level being `x·C … x·C + C − 1`, so the subtree under the
-//! committed child is a contiguous block of each level. Sliding therefore
-//! moves those blocks down one level and evaluates only the new last level:
-//! the first `d − 1` levels of the new window are never recomputed, which is
-//! the saving Chung et al. point out. Window costs are summed from the
-//! window's root, exactly as a fresh search from that root would, and ties go
-//! to the lexicographically first path (lowest sensor numbers), so `d = K`
-//! reproduces brute force and `d = 1` reproduces greedy bit for bit.
+//! slot. The tree is stored as a pool of nodes, the children of a node being
+//! one block of the pool, computed together ([`expand`]: one prediction, then
+//! the rows of each selection) the first time a window needs them. Sliding
+//! keeps the committed child's subtree, so no node is ever recomputed — the
+//! saving Chung et al. point out — and frees its siblings' blocks for reuse.
+//! Window costs are summed from the window's root, exactly as a fresh search
+//! from that root would, and ties go to the lexicographically first path
+//! (lowest sensor numbers), so `d = K` reproduces brute force and `d = 1`
+//! greedy bit for bit. Each window is walked depth first.
 //!
-//! **Pruning** (on by default, [`SlidingWindow::plain`] turns it off): each
-//! window first completes one path — the previous window's best path, whose
-//! nodes are all still stored, plus its best child at the new level (a greedy
-//! dive in the first window) — and its cost `U` is the incumbent. Levels are
-//! then filled in order, and a node whose path cost plus a lower bound on the
-//! window's remaining levels exceeds `U` (by a relative `1e-9`, far above
-//! rounding) gets no children. The bound is zero, or, when the slot costs are
-//! monotone in `P` (every `W_k ⪰ 0`, not the lqg objective), the envelope of
-//! [`super::optimal::bounds`]: from the window's root, every available sensor
-//! reporting in every slot stays below every node of the window. Every best
-//! path's prefixes stay within the bound, so every minimal leaf is still
-//! reached and the lexicographically first one is chosen as in the plain
-//! search. Nodes not computed are marked so; a later window computes one
-//! only when its parent survives there (the bound is relative to a new root).
-//! Level buffers are reused from slide to slide: after the first window the
-//! per-slide loop allocates nothing.
+//! **Pruning** (on by default, [`SlidingWindow::plain`] turns it off) makes
+//! each window a small branch and bound. The incumbent `U` is the previous
+//! window's best path, whose nodes are all stored, completed by its best
+//! child (a greedy dive in the first window), then the best leaf found so
+//! far; children are visited cheapest first, so good leaves come early. A
+//! node is not expanded when a lower bound on its leaves' window cost exceeds
+//! `U` by a relative `1e-9` (far above rounding). The bounds need slot costs
+//! `≥ 0` (every `W_k ⪰ 0`); three rules combine:
+//!
+//! - *From the root* (not for the lqg objective, whose `P̃` is not monotone in
+//!   `P`): by [`super::optimal::bounds`], the envelope `X_{i+1} = f_All(X_i)`
+//!   from `X_0` = the window's root stays below every node at depth `i`, so
+//!   slot `t+i` of any path costs at least `max(trace W f_All(X_i), min_S
+//!   trace W f_S(X_i))` (the per-slot rule). A node's bound is its path cost
+//!   plus these for its remaining slots.
+//! - *From earlier windows*: every node a window visits stores a lower bound
+//!   on the cost, from the start of the plan, of its leaves (a leaf's cost, a
+//!   cut node's bound, an expanded node's minimum over its children) and the
+//!   last slot it covers; a later window subtracts what was committed since
+//!   and adds the root bounds of the slots the old window did not reach.
+//! - *Dominance* (dominance.rs, not for lqg): nodes of one depth that share
+//!   their last few selections have close covariances (a filter forgets), so
+//!   each is tested against the cheapest such node visited before it and
+//!   cut when that one provably does at least as well on every completion,
+//!   by the strict cost margin (never by the tie rule, as the cheaper node
+//!   may come later in lexicographic order).
+//!
+//! No rule cuts a prefix of a best path, so every minimal leaf is reached,
+//! and the lexicographically first is kept whatever the visiting order:
+//! the schedule is the plain search's bit for bit (tests/sliding.rs holds
+//! them side by side on random problems).
+
+mod expand;
 
 use super::optimal::bounds;
+use super::optimal::dominance::{self, Candidate};
 use super::{fmt_count, saturating_pow, Schedule, ScheduleError, Scheduler};
 use crate::kalman::CovWorkspace;
 use crate::problem::Problem;
@@ -108,86 +126,241 @@ impl SlidingWindow {
     }
 }
 
-/// One level of the window's tree: for every node of the level in
-/// lexicographic order, the covariances after that slot, the slot's own cost
-/// (valid when `done`), and the path cost from the window's root (`+∞` for
-/// nodes the current window did not reach).
-#[derive(Default)]
-struct Level {
+/// No node, no children, no bound yet.
+const NONE: usize = usize::MAX;
+
+/// Relative slack for a bound carried over from an earlier window: it is
+/// recomputed as a difference of sums from the start of the plan, whose
+/// rounding is this small a fraction of the terms.
+const CARRY_SLACK: f64 = 1e-12;
+
+/// The stored tree: node `0` is the window's root; the children of a node
+/// are one block of consecutive nodes, one per selection of the next slot in
+/// lexicographic order.
+struct Pool {
+    /// State length (`P`, or `[P, P̃]`).
+    len: usize,
     covs: Vec<f64>,
+    /// The slot cost of the node's own slot.
     cost: Vec<f64>,
-    done: Vec<bool>,
-    cum: Vec<f64>,
-    /// Choices per parent at this level (the branching of its slot).
-    branch: usize,
-}
-
-impl Level {
-    /// Resizes to `len` nodes of state length `nn`, none computed; reuses
-    /// the buffers' capacity.
-    fn reset(&mut self, len: usize, nn: usize, branch: usize) {
-        self.covs.resize(len * nn, 0.0);
-        self.cost.resize(len, 0.0);
-        self.done.clear();
-        self.done.resize(len, false);
-        self.cum.resize(len, f64::INFINITY);
-        self.branch = branch;
-    }
-
-    fn len(&self) -> usize {
-        self.done.len()
-    }
-}
-
-/// Everything one schedule run needs, allocated once.
-struct Tree {
-    nn: usize,
-    root: Vec<f64>,
-    levels: Vec<Level>,
-    /// Levels in use (the window's depth once built).
-    depth: usize,
-    /// Node index per level of the best path of the last window.
-    best_path: Vec<usize>,
-    /// Envelope covariances and per-level lower bounds (suffix sums).
-    env: Vec<f64>,
-    env_next: Vec<f64>,
-    rest: Vec<f64>,
+    /// First node of the children's block, `NONE` until computed.
+    children: Vec<usize>,
+    /// Lower bound on the cost from the start of the plan of every leaf
+    /// below, up to slot `lb_end` (`NONE`: no bound stored).
+    lb: Vec<f64>,
+    lb_end: Vec<usize>,
+    /// Released blocks by size (the branching differs only with outages):
+    /// the first free block, each linking to the next through its first
+    /// node's `children` entry, so releasing allocates nothing.
+    free: Vec<(usize, usize)>,
     evaluations: u64,
-    envelope_steps: u64,
-    pruned: u64,
+    /// Scratch: a parent's state, the shared prediction, a freeing stack.
+    parent: Vec<f64>,
+    predicted: Vec<f64>,
+    stack: Vec<(usize, usize)>,
 }
 
-impl Tree {
-    /// Computes node `x` of level `j` (window starting at slot `t`) from its
-    /// parent unless already done.
-    fn ensure(&mut self, problem: &Problem, ws: &mut CovWorkspace, t: usize, j: usize, x: usize) {
-        let nn = self.nn;
-        if self.levels[j].done[x] {
-            return;
-        }
-        let branch = self.levels[j].branch;
-        let sel = &problem.choices(t + j)[x % branch];
-        let (above, below) = self.levels.split_at_mut(j);
-        let lv = &mut below[0];
-        let parent: &[f64] = if j == 0 {
-            &self.root
-        } else {
-            let p = x / branch;
-            &above[j - 1].covs[p * nn..(p + 1) * nn]
+impl Pool {
+    /// A pool holding the root, with room for `capacity` nodes (the full
+    /// tree of a window: the pool never holds more, since a slide releases
+    /// every block outside the kept subtree before the next window grows),
+    /// so the search allocates once, not per node.
+    fn new(root: &[f64], capacity: usize, stack: usize) -> Pool {
+        let len = root.len();
+        let with = |cap: usize, v: f64| {
+            let mut x = Vec::with_capacity(cap);
+            x.push(v);
+            x
         };
-        lv.cost[x] = problem.step(ws, t + j, parent, sel, &mut lv.covs[x * nn..(x + 1) * nn]);
-        lv.done[x] = true;
-        self.evaluations += 1;
+        let mut covs = Vec::with_capacity(capacity * len);
+        covs.extend_from_slice(root);
+        Pool {
+            len,
+            covs,
+            cost: with(capacity, 0.0),
+            children: {
+                let mut x = Vec::with_capacity(capacity);
+                x.push(NONE);
+                x
+            },
+            lb: with(capacity, 0.0),
+            lb_end: {
+                let mut x = Vec::with_capacity(capacity);
+                x.push(NONE);
+                x
+            },
+            free: Vec::with_capacity(4),
+            evaluations: 0,
+            parent: vec![0.0; len],
+            predicted: vec![0.0; len],
+            stack: Vec::with_capacity(stack),
+        }
     }
 
-    /// Path cost of node `x` at level `j` from its parent's (same sum as the
-    /// plain search: parent's path cost plus the node's slot cost).
-    fn cum_of(&self, j: usize, x: usize) -> f64 {
-        let lv = &self.levels[j];
-        if j == 0 {
-            lv.cost[x]
-        } else {
-            self.levels[j - 1].cum[x / lv.branch] + lv.cost[x]
+    fn alloc(&mut self, count: usize) -> usize {
+        if let Some(entry) = self.free.iter_mut().find(|(c, _)| *c == count) {
+            let first = entry.1;
+            if first != NONE {
+                entry.1 = self.children[first];
+                self.children[first..first + count].fill(NONE);
+                self.lb_end[first..first + count].fill(NONE);
+                return first;
+            }
+        }
+        let first = self.cost.len();
+        self.covs.resize((first + count) * self.len, 0.0);
+        self.cost.resize(first + count, 0.0);
+        self.children.resize(first + count, NONE);
+        self.lb.resize(first + count, 0.0);
+        self.lb_end.resize(first + count, NONE);
+        first
+    }
+
+    fn release(&mut self, first: usize, count: usize) {
+        let head = match self.free.iter_mut().find(|(c, _)| *c == count) {
+            Some(entry) => &mut entry.1,
+            None => {
+                self.free.push((count, NONE));
+                &mut self.free.last_mut().expect("just pushed").1
+            }
+        };
+        self.children[first] = *head;
+        *head = first;
+    }
+
+    /// The children of `node` (whose state is after slot index `slot − 1`)
+    /// for slot `slot`, computed unless stored: `(first, count)`.
+    fn expand(
+        &mut self,
+        problem: &Problem,
+        ws: &mut CovWorkspace,
+        node: usize,
+        slot: usize,
+    ) -> (usize, usize) {
+        let choices = problem.choices(slot);
+        let count = choices.len();
+        if self.children[node] != NONE {
+            return (self.children[node], count);
+        }
+        let first = self.alloc(count);
+        let len = self.len;
+        self.parent
+            .copy_from_slice(&self.covs[node * len..(node + 1) * len]);
+        expand::children(
+            problem,
+            ws,
+            slot,
+            &self.parent,
+            choices,
+            &mut self.predicted,
+            &mut self.covs[first * len..(first + count) * len],
+            &mut self.cost[first..first + count],
+        );
+        self.children[node] = first;
+        self.evaluations += count as u64;
+        (first, count)
+    }
+
+    /// Releases every block below `node` (state after slot index `slot`).
+    fn free_subtree(&mut self, problem: &Problem, node: usize, slot: usize) {
+        // Entries are (a block's first node, the slot of its parent): the
+        // children's own blocks are read before the release links the block
+        // into the free list through its first node.
+        let mut stack = std::mem::take(&mut self.stack);
+        stack.push((self.children[node], slot));
+        self.children[node] = NONE;
+        while let Some((first, s)) = stack.pop() {
+            if first == NONE {
+                continue;
+            }
+            let count = problem.choices(s + 1).len();
+            stack.extend((first..first + count).map(|c| (self.children[c], s + 1)));
+            self.release(first, count);
+        }
+        self.stack = stack;
+    }
+}
+
+/// The minimum, NaN if either is (a NaN leaf must not vanish from a bound).
+fn nan_min(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.min(b)
+    }
+}
+
+/// One window's depth-first walk, per depth `1..=w` of the current path.
+#[derive(Default)]
+struct Walk {
+    node: Vec<usize>,
+    cum: Vec<f64>,
+    first: Vec<usize>,
+    count: Vec<usize>,
+    next: Vec<usize>,
+    bound: Vec<f64>,
+    min_lb: Vec<f64>,
+    /// The last few selections of the path, as a number (see `classes`).
+    class: Vec<usize>,
+    /// Per depth, the order its children are visited in (`c_max` entries).
+    order: Vec<usize>,
+    /// The path's choices (index within each block), and the best leaf's.
+    choice: Vec<usize>,
+    best_choice: Vec<usize>,
+    best: Vec<usize>,
+}
+
+impl Walk {
+    /// Children of the node at `depth` in the order to visit them: by cost
+    /// when pruning (cheap leaves first tighten the incumbent, cheap nodes
+    /// first make better dominance candidates), else lexicographic.
+    fn set_order(
+        &mut self,
+        depth: usize,
+        c_max: usize,
+        first: usize,
+        count: usize,
+        cost: &[f64],
+        by_cost: bool,
+    ) {
+        let order = &mut self.order[depth * c_max..depth * c_max + count];
+        for (i, o) in order.iter_mut().enumerate() {
+            *o = i;
+        }
+        if by_cost {
+            // Insertion sort: a handful of children, and stable, so equal
+            // costs stay in lexicographic order.
+            for i in 1..count {
+                let mut j = i;
+                while j > 0
+                    && cost[first + order[j - 1]].total_cmp(&cost[first + order[j]])
+                        == std::cmp::Ordering::Greater
+                {
+                    order.swap(j - 1, j);
+                    j -= 1;
+                }
+            }
+        }
+    }
+
+    /// Whether the current path is lexicographically before the best leaf's.
+    fn before_best(&self, w: usize) -> bool {
+        self.choice[1..=w] < self.best_choice[..]
+    }
+
+    fn resize(&mut self, w: usize) {
+        for v in [
+            &mut self.node,
+            &mut self.first,
+            &mut self.count,
+            &mut self.next,
+            &mut self.class,
+            &mut self.choice,
+        ] {
+            v.resize(w + 1, 0);
+        }
+        for v in [&mut self.cum, &mut self.bound, &mut self.min_lb] {
+            v.resize(w + 1, 0.0);
         }
     }
 }
@@ -242,8 +415,8 @@ impl Scheduler for SlidingWindow {
             )));
         }
 
-        // Pruning needs slot costs ≥ 0; the envelope bound also needs them
-        // monotone in P, which the true-error state is not.
+        // Pruning needs slot costs ≥ 0; the bounds from the root also need
+        // them monotone in P, which the true-error state is not.
         let prune = self.prune && bounds::weights_are_psd(problem);
         let envelope = prune && !problem.objective.needs_true_error();
         let all = if envelope {
@@ -253,158 +426,282 @@ impl Scheduler for SlidingWindow {
         };
 
         let mut ws = CovWorkspace::new(n);
-        let mut tree = Tree {
-            nn,
-            root: problem.initial_state(),
-            levels: (0..d).map(|_| Level::default()).collect(),
-            depth: 0,
-            best_path: Vec::with_capacity(d),
-            env: vec![0.0; nn],
-            env_next: vec![0.0; nn],
-            rest: vec![0.0; d],
-            evaluations: 0,
-            envelope_steps: 0,
-            pruned: 0,
+        // The full tree of a window, capped (past it the pool just grows).
+        let capacity = (1..=d as u32)
+            .map(|m| saturating_pow(c_max, m as u64))
+            .fold(1u64, u64::saturating_add)
+            .min(1 << 24) as usize;
+        let mut pool = Pool::new(&problem.initial_state(), capacity, d * c_max as usize + 1);
+        let mut walk = Walk::default();
+        // Per-slot lower bounds of this window's slots and their suffix sums
+        // (`rest[k]`: slots t+k … t+w−1), the envelope and its scratch.
+        let mut level = vec![0.0; d];
+        let mut rest = vec![0.0; d + 1];
+        let mut env = vec![0.0; nn];
+        let mut env_next = vec![0.0; nn];
+        let mut predicted = vec![0.0; nn];
+        let mut kids = vec![0.0; c_max as usize * nn];
+        let mut kid_costs = vec![0.0; c_max as usize];
+        let mut envelope_steps = 0u64;
+        let mut pruned = 0u64;
+        let mut dominated = 0u64;
+        // Dominance candidates: per depth and per class of paths (the same
+        // last `L` selections, `c_max^L ≤ 27`; each selection takes `bits`
+        // bits of the class number), the cheapest node visited so far. A
+        // filter forgets: nodes that agree on their last few selections have
+        // close covariances, and the cheaper one often provably dominates
+        // (dominance.rs; not for the lqg objective).
+        let c = c_max as usize;
+        let bits = if c > 1 {
+            usize::BITS - (c - 1).leading_zeros()
+        } else {
+            0
         };
+        let (mut per_class, mut class_bits) = (1usize, 0u32);
+        while c > 1 && (per_class * c <= 27 || class_bits == 0) {
+            per_class *= c;
+            class_bits += bits;
+        }
+        let classes = 1usize << class_bits;
+        let class_mask = classes - 1;
+        let mut reps: Vec<(usize, f64)> =
+            vec![(NONE, 0.0); if envelope { (d + 1) * classes } else { 0 }];
+        let mut chol = Vec::new();
+        // Cost of the committed slots before the window (the path from the
+        // start of the plan to the root), and the last best path (nodes).
+        let mut committed = 0.0f64;
+        let mut best_path: Vec<usize> = Vec::with_capacity(d);
+        let mut incumbent: Vec<usize> = Vec::with_capacity(d);
         let mut slots = Vec::with_capacity(horizon);
 
         for t in 0..horizon {
             let w = d.min(horizon - t);
-            // Grow the tree to depth w (the first window builds all levels,
-            // later ones only the last); new nodes are not computed yet.
-            while tree.depth < w {
-                let j = tree.depth;
-                let parents = if j == 0 { 1 } else { tree.levels[j - 1].len() };
-                let branch = problem.choices(t + j).len();
-                tree.levels[j].reset(parents * branch, nn, branch);
-                tree.depth += 1;
-            }
-            for lv in &mut tree.levels[..w] {
-                lv.cum.fill(f64::INFINITY);
-            }
+            let end = t + w - 1;
+            walk.resize(w);
 
-            // Lower bounds on the slot costs of levels j+1..w of this window.
-            tree.rest.fill(0.0);
+            level[..w].fill(0.0);
             if envelope {
-                // Slot costs of the envelope X_{j+1} = f_All(X_j), X_0 = root,
-                // then rest[j] = Σ_{i>j} of them (clamped at 0: still valid).
-                tree.env.copy_from_slice(&tree.root);
-                for j in 0..w {
-                    let c =
-                        problem.step(&mut ws, t + j, &tree.env, &all[t + j], &mut tree.env_next);
-                    std::mem::swap(&mut tree.env, &mut tree.env_next);
-                    tree.rest[j] = c;
+                env.copy_from_slice(&pool.covs[..nn]);
+                // Slot t's bound would only serve rest[0], which no node
+                // reads (the root is never cut): its per-slot rule is skipped.
+                for (i, lv) in level[..w].iter_mut().enumerate() {
+                    let slot = t + i;
+                    let per_slot = if i > 0 {
+                        let choices = problem.choices(slot);
+                        let m = choices.len();
+                        expand::children(
+                            problem,
+                            &mut ws,
+                            slot,
+                            &env,
+                            choices,
+                            &mut predicted,
+                            &mut kids[..m * nn],
+                            &mut kid_costs[..m],
+                        );
+                        envelope_steps += m as u64;
+                        kid_costs[..m]
+                            .iter()
+                            .fold(f64::INFINITY, |a, &b| nan_min(a, b))
+                    } else {
+                        0.0
+                    };
+                    let c = problem.step(&mut ws, slot, &env, &all[slot], &mut env_next);
+                    std::mem::swap(&mut env, &mut env_next);
+                    envelope_steps += 1;
+                    // f64::max drops a NaN: a bound that could not be
+                    // computed is replaced by 0 (valid, costs are ≥ 0).
+                    *lv = c.max(per_slot).max(0.0);
                 }
-                tree.envelope_steps += w as u64;
-                let mut acc = 0.0;
-                for j in (0..w).rev() {
-                    let c = tree.rest[j];
-                    tree.rest[j] = acc;
-                    acc += c.max(0.0);
-                }
+            }
+            reps.fill((NONE, 0.0));
+            rest[w] = 0.0;
+            for k in (0..w).rev() {
+                rest[k] = rest[k + 1] + level[k];
             }
 
             // Incumbent: the last window's best path (its nodes are stored),
-            // completed by the best child at each level it does not reach.
-            let limit = if prune {
-                let mut cum = 0.0;
-                let mut parent = 0usize;
-                for j in 0..w {
-                    let branch = tree.levels[j].branch;
-                    let x = if j < tree.best_path.len() {
-                        tree.best_path[j]
+            // completed by the best child at each depth it does not reach.
+            let mut limit = f64::INFINITY;
+            incumbent.clear();
+            if prune {
+                let (mut node, mut cum) = (0usize, 0.0f64);
+                for k in 0..w {
+                    let (first, count) = pool.expand(problem, &mut ws, node, t + k);
+                    node = if k < best_path.len() {
+                        best_path[k]
                     } else {
-                        let mut best = parent * branch;
-                        for x in parent * branch..(parent + 1) * branch {
-                            tree.ensure(problem, &mut ws, t, j, x);
-                            if tree.levels[j].cost[x] < tree.levels[j].cost[best] {
+                        let mut best = first;
+                        for x in first..first + count {
+                            if pool.cost[x] < pool.cost[best] {
                                 best = x;
                             }
                         }
                         best
                     };
-                    tree.ensure(problem, &mut ws, t, j, x);
-                    cum += tree.levels[j].cost[x];
-                    parent = x;
+                    cum += pool.cost[node];
+                    incumbent.push(node);
                 }
-                cum + PRUNE_MARGIN * cum.abs()
-            } else {
-                f64::INFINITY
-            };
+                limit = cum + PRUNE_MARGIN * cum.abs();
+            }
 
-            // Fill the levels in order; children only under surviving nodes.
-            for j in 0..w {
-                for x in 0..tree.levels[j].len() {
-                    let alive = j == 0 || {
-                        let p = x / tree.levels[j].branch;
-                        let lp = &tree.levels[j - 1];
-                        let bound = lp.cum[p] + tree.rest[j - 1];
-                        // A NaN cost or incumbent never cuts anything.
-                        bound <= limit || bound.is_nan() || limit.is_nan()
+            // Depth first (children by cost when pruning, else in
+            // lexicographic order); `k` is the depth of the node whose
+            // children are being visited.
+            let (first, count) = pool.expand(problem, &mut ws, 0, t);
+            walk.node[0] = 0;
+            walk.cum[0] = 0.0;
+            walk.first[0] = first;
+            walk.count[0] = count;
+            walk.next[0] = 0;
+            walk.order.resize((w + 1) * c_max as usize, 0);
+            walk.set_order(0, c_max as usize, first, count, &pool.cost, prune);
+            walk.min_lb[0] = f64::INFINITY;
+            walk.class[0] = 0;
+            let mut best_cost: Option<f64> = None;
+            walk.best.clear();
+            let mut k = 0usize;
+            loop {
+                if walk.next[k] == walk.count[k] {
+                    if k == 0 {
+                        break;
+                    }
+                    if prune {
+                        let node = walk.node[k];
+                        let lb = walk.min_lb[k].max(committed + walk.bound[k]);
+                        pool.lb[node] = lb;
+                        pool.lb_end[node] = end;
+                        walk.min_lb[k - 1] = nan_min(walk.min_lb[k - 1], lb);
+                    }
+                    k -= 1;
+                    continue;
+                }
+                let choice = walk.order[k * c_max as usize + walk.next[k]];
+                let c = walk.first[k] + choice;
+                walk.next[k] += 1;
+                let cum = walk.cum[k] + pool.cost[c];
+                let depth = k + 1;
+                walk.node[depth] = c;
+                walk.choice[depth] = choice;
+                if depth == w {
+                    // Lexicographically first of the minima, whatever the
+                    // visiting order (plain: lexicographic, so `<` suffices).
+                    let better = match best_cost {
+                        None => true,
+                        Some(b) => cum < b || (cum == b && walk.before_best(w)),
                     };
-                    if !alive {
+                    if better {
+                        best_cost = Some(cum);
+                        walk.best.clear();
+                        walk.best.extend_from_slice(&walk.node[1..=w]);
+                        walk.best_choice.clear();
+                        walk.best_choice.extend_from_slice(&walk.choice[1..=w]);
+                        if prune {
+                            limit = limit.min(cum + PRUNE_MARGIN * cum.abs());
+                        }
+                    }
+                    if prune {
+                        let lb = committed + cum;
+                        pool.lb[c] = lb;
+                        pool.lb_end[c] = end;
+                        walk.min_lb[k] = nan_min(walk.min_lb[k], lb);
+                    }
+                    continue;
+                }
+                let mut bound = 0.0;
+                if prune {
+                    bound = cum + rest[depth];
+                    let stored_end = pool.lb_end[c];
+                    if stored_end != NONE {
+                        let lb = pool.lb[c];
+                        let carried = lb - committed - CARRY_SLACK * (lb.abs() + committed.abs())
+                            + rest[(stored_end + 1 - t).min(w)];
+                        // f64::max drops a NaN side: either bound alone is valid.
+                        bound = bound.max(carried);
+                    }
+                    // A NaN bound or incumbent never cuts anything.
+                    if bound > limit {
+                        pruned += 1;
+                        let lb = committed + bound;
+                        pool.lb[c] = lb;
+                        pool.lb_end[c] = end;
+                        walk.min_lb[k] = nan_min(walk.min_lb[k], lb);
                         continue;
                     }
-                    tree.ensure(problem, &mut ws, t, j, x);
-                    let c = tree.cum_of(j, x);
-                    tree.levels[j].cum[x] = c;
-                    if j + 1 < w && c + tree.rest[j] > limit {
-                        // Its children will not be generated.
-                        tree.pruned += 1;
+                }
+                let class = ((walk.class[k] << bits) | choice) & class_mask;
+                if envelope && limit.is_finite() {
+                    let at = depth * classes + class;
+                    let (rep, rep_cum) = reps[at];
+                    // Children are visited by cost, so the candidate may be
+                    // the lexicographically later node: positions (1, 0)
+                    // leave only the strict-margin rule, safe either way.
+                    let cut = rep != NONE && rep_cum <= cum && {
+                        let a = Candidate {
+                            cov: &pool.covs[rep * nn..(rep + 1) * nn],
+                            cost: rep_cum,
+                        };
+                        let b = Candidate {
+                            cov: &pool.covs[c * nn..(c + 1) * nn],
+                            cost: cum,
+                        };
+                        let tau = PRUNE_MARGIN * limit.abs();
+                        dominance::dominates(a, 1, b, 0, n, tau, limit, &mut chol)
+                    };
+                    if cut {
+                        dominated += 1;
+                        let lb = committed + bound;
+                        pool.lb[c] = lb;
+                        pool.lb_end[c] = end;
+                        walk.min_lb[k] = nan_min(walk.min_lb[k], lb);
+                        continue;
+                    }
+                    if rep == NONE || cum < rep_cum {
+                        reps[at] = (c, cum);
                     }
                 }
+                walk.class[depth] = class;
+                let (first, count) = pool.expand(problem, &mut ws, c, t + depth);
+                walk.cum[depth] = cum;
+                walk.bound[depth] = bound;
+                walk.first[depth] = first;
+                walk.count[depth] = count;
+                walk.next[depth] = 0;
+                walk.set_order(depth, c_max as usize, first, count, &pool.cost, prune);
+                walk.min_lb[depth] = f64::INFINITY;
+                k = depth;
             }
-            let last = &tree.levels[w - 1].cum;
-            let mut best = 0;
-            for (x, &v) in last.iter().enumerate() {
-                if v < last[best] {
-                    best = x;
-                }
-            }
-            // The best path, level by level, and its first selection.
-            tree.best_path.clear();
-            tree.best_path.resize(w, 0);
-            let mut x = best;
-            for j in (0..w).rev() {
-                tree.best_path[j] = x;
-                x /= tree.levels[j].branch;
-            }
-            let first = tree.best_path[0];
-            slots.push(problem.choices(t)[first].clone());
 
-            // Slide: the committed child becomes the root; its subtree at
-            // level j+1 is the block [first·S, (first+1)·S) and moves to level
-            // j (copied into level j's buffer, so no buffer is reallocated);
-            // the best path moves with it.
-            tree.root
-                .copy_from_slice(&tree.levels[0].covs[first * nn..(first + 1) * nn]);
-            let mut span = 1usize;
-            for j in 0..w - 1 {
-                let (lo_lv, hi_lv) = tree.levels.split_at_mut(j + 1);
-                let (dst, src) = (&mut lo_lv[j], &hi_lv[0]);
-                span *= src.branch;
-                let (lo, hi) = (first * span, (first + 1) * span);
-                dst.covs.clear();
-                dst.covs.extend_from_slice(&src.covs[lo * nn..hi * nn]);
-                dst.cost.clear();
-                dst.cost.extend_from_slice(&src.cost[lo..hi]);
-                dst.done.clear();
-                dst.done.extend_from_slice(&src.done[lo..hi]);
-                dst.cum.resize(hi - lo, f64::INFINITY);
-                dst.branch = src.branch;
-                tree.best_path[j] = tree.best_path[j + 1] - lo;
+            // Commit the best path's first selection and slide: its node
+            // becomes the root, every sibling's subtree is released.
+            if walk.best.is_empty() {
+                // Only rounding gone wild (NaN or infinite costs) can cut
+                // every leaf, the incumbent's included: commit that path.
+                walk.best.extend_from_slice(&incumbent);
             }
-            tree.best_path.truncate(w - 1);
-            tree.depth = w - 1;
+            let first = walk.best[0];
+            let (block, count) = (pool.children[0], problem.choices(t).len());
+            slots.push(problem.choices(t)[first - block].clone());
+            committed += pool.cost[first];
+            pool.covs.copy_within(first * nn..(first + 1) * nn, 0);
+            pool.children[0] = pool.children[first];
+            pool.children[first] = NONE;
+            for x in block..block + count {
+                pool.free_subtree(problem, x, t);
+            }
+            pool.release(block, count);
+            best_path.clear();
+            best_path.extend_from_slice(&walk.best[1..]);
         }
         let mut s = Schedule::plain(self.label(), slots);
         s.info.insert("window".into(), (self.window as u64).into());
         s.info
-            .insert("covariance_evaluations".into(), tree.evaluations.into());
+            .insert("covariance_evaluations".into(), pool.evaluations.into());
         s.info.insert("pruning".into(), prune.into());
-        s.info.insert("nodes_pruned".into(), tree.pruned.into());
+        s.info.insert("nodes_pruned".into(), pruned.into());
+        s.info.insert("nodes_dominated".into(), dominated.into());
         s.info
-            .insert("envelope_steps".into(), tree.envelope_steps.into());
+            .insert("envelope_steps".into(), envelope_steps.into());
         Ok(s)
     }
 }
