@@ -1,0 +1,201 @@
+//! The pruned sliding window (bounds from the root, bounds carried over from
+//! earlier windows, dominance, children visited by cost) against the plain
+//! search that evaluates every node of every window: the same schedule and
+//! the same cost bit for bit, on random problems of every kind the pruning
+//! treats differently, and on the paper at the window of issue #14.
+
+mod common;
+
+use common::{paper, random_model, random_problem_with};
+use gridpoll::events::Timeline;
+use gridpoll::lqr;
+use gridpoll::model::Objective;
+use gridpoll::problem::Problem;
+use gridpoll::schedule::sliding_window::SlidingWindow;
+use gridpoll::schedule::{Schedule, Scheduler};
+
+/// Counters of a pruned run, for the checks that pruning did something.
+#[derive(Default, Debug)]
+struct Cuts {
+    pruned: u64,
+    dominated: u64,
+    saved: u64,
+}
+
+/// Runs both searches, asserts they agree exactly, returns what pruning cut.
+fn assert_same_as_plain(problem: &Problem, d: usize, what: &str) -> Cuts {
+    let plain = SlidingWindow::new(d, u64::MAX)
+        .expect("d >= 1")
+        .plain()
+        .schedule(problem)
+        .expect("plans");
+    let pruned = SlidingWindow::new(d, u64::MAX)
+        .expect("d >= 1")
+        .schedule(problem)
+        .expect("plans");
+    assert_eq!(pruned.slots, plain.slots, "{what}, d = {d}");
+    assert_eq!(
+        problem.cost_of(&pruned.slots).to_bits(),
+        problem.cost_of(&plain.slots).to_bits(),
+        "{what}, d = {d}"
+    );
+    let count = |s: &Schedule, key: &str| s.info[key].as_u64().expect("a counter");
+    let (a, b) = (
+        count(&pruned, "covariance_evaluations"),
+        count(&plain, "covariance_evaluations"),
+    );
+    assert!(
+        a <= b,
+        "{what}, d = {d}: pruned {a} > plain {b} evaluations"
+    );
+    assert_eq!(
+        count(&plain, "nodes_pruned"),
+        0,
+        "{what}: plain cuts nothing"
+    );
+    assert_eq!(
+        count(&plain, "nodes_dominated"),
+        0,
+        "{what}: plain cuts nothing"
+    );
+    Cuts {
+        pruned: count(&pruned, "nodes_pruned"),
+        dominated: count(&pruned, "nodes_dominated"),
+        saved: b - a,
+    }
+}
+
+/// Availability with an outage pattern, so the branching changes from slot
+/// to slot (blocks of several sizes in the tree's pool).
+fn outages(seed: u64, sensors: usize, k: usize) -> Vec<Vec<bool>> {
+    (0..k)
+        .map(|t| {
+            (0..sensors)
+                .map(|i| !(t + 2 * i + seed as usize).is_multiple_of(4))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn pruned_equals_plain_on_random_coupled_problems() {
+    // Coupled A, sensors of one or two rows, s = 1 and 2, trace, weighted
+    // (full and rank-deficient W) and lqg objectives, d = 1..5, K ≤ 8.
+    let mut total = Cuts::default();
+    for seed in 0..16u64 {
+        let n = 2 + (seed % 3) as usize;
+        let sensors = 3 + (seed % 2) as usize;
+        let k = 5 + (seed % 4) as usize;
+        let w_full = common::random_psd_of_rank(seed, n, n);
+        let w_low = common::random_psd_of_rank(seed + 100, n, 1);
+        for s in [1usize, 2] {
+            for (name, objective) in [
+                ("trace", Objective::Trace),
+                ("weighted", Objective::Weighted(w_full.clone())),
+                ("weighted rank 1", Objective::Weighted(w_low.clone())),
+            ] {
+                let p = random_problem_with(seed, n, sensors, k, objective, s, None);
+                for d in 1..=5 {
+                    let c = assert_same_as_plain(&p, d, &format!("{name}, s = {s}, seed {seed}"));
+                    total.pruned += c.pruned;
+                    total.dominated += c.dominated;
+                    total.saved += c.saved;
+                }
+            }
+        }
+        let model = random_model(seed, n, sensors, k);
+        let l = lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k).expect("lqr");
+        let g = lqr::lqg_weights(&model, &l);
+        let order: Vec<usize> = (0..sensors).collect();
+        for s in [1usize, 2] {
+            let p = Problem::new(
+                model.clone(),
+                Objective::Lqg(g.clone()),
+                s,
+                order.clone(),
+                None,
+            )
+            .expect("valid problem");
+            for d in 1..=5 {
+                let c = assert_same_as_plain(&p, d, &format!("lqg, s = {s}, seed {seed}"));
+                assert_eq!(c.dominated, 0, "no dominance for lqg (P̃ is not monotone)");
+                total.pruned += c.pruned;
+                total.saved += c.saved;
+            }
+        }
+    }
+    // Otherwise the test would show nothing.
+    assert!(
+        total.pruned > 0 && total.dominated > 0 && total.saved > 0,
+        "{total:?}"
+    );
+}
+
+#[test]
+fn pruned_equals_plain_with_outages_loss_and_near_ties() {
+    let mut total = Cuts::default();
+    for seed in 0..8u64 {
+        let k = 8;
+        // Outages: the number of choices changes from slot to slot.
+        for s in [1usize, 2] {
+            let p = random_problem_with(
+                seed,
+                3,
+                4,
+                k,
+                Objective::Trace,
+                s,
+                Some(outages(seed, 4, k)),
+            );
+            for d in 1..=5 {
+                let c = assert_same_as_plain(&p, d, &format!("outages, s = {s}, seed {seed}"));
+                total.pruned += c.pruned;
+                total.dominated += c.dominated;
+            }
+        }
+        // Packet loss: the expected update enters every step.
+        let model = random_model(seed, 3, 3, k);
+        let timeline = Timeline {
+            loss: Some(
+                (0..k)
+                    .map(|t| (0..3).map(|i| [0.0, 0.2, 0.5][(t + i) % 3]).collect())
+                    .collect(),
+            ),
+            ..Timeline::default()
+        };
+        let p = Problem::with_timeline(model, Objective::Trace, 1, vec![0, 1, 2], &timeline)
+            .expect("valid problem");
+        for d in 1..=5 {
+            let c = assert_same_as_plain(&p, d, &format!("loss, seed {seed}"));
+            total.pruned += c.pruned;
+            total.dominated += c.dominated;
+        }
+        // Decoupled like the paper: many nodes nearly tie, dominance fires.
+        let p = common::random_diagonal_problem(seed, 3, 14);
+        for d in [3usize, 6] {
+            let c = assert_same_as_plain(&p, d, &format!("diagonal, seed {seed}"));
+            total.pruned += c.pruned;
+            total.dominated += c.dominated;
+        }
+        // Two identical sensors: exact ties everywhere, the lower number
+        // must win as in the plain search.
+        let mut model = random_model(seed, 3, 3, k);
+        model.sensors[2] = model.sensors[0].clone();
+        let p = Problem::new(model, Objective::Trace, 1, vec![0, 1, 2], None).expect("valid");
+        for d in 1..=5 {
+            assert_same_as_plain(&p, d, &format!("duplicate sensor, seed {seed}"));
+        }
+    }
+    assert!(total.pruned > 0 && total.dominated > 0, "{total:?}");
+}
+
+#[test]
+fn pruned_equals_plain_on_the_paper_up_to_d_10() {
+    let p = paper().problem().expect("paper problem");
+    for d in [2usize, 5, 8, 10] {
+        let c = assert_same_as_plain(&p, d, "paper");
+        if d >= 5 {
+            assert!(c.saved > 0 && c.dominated > 0, "d = {d}: {c:?}");
+        }
+    }
+}
