@@ -56,6 +56,9 @@
 /// less than `δ`, is not declared dominated: the test errs on the side of not
 /// pruning.
 pub fn preceq_scaled(p_a: &[f64], p_b: &[f64], s: f64, n: usize, scratch: &mut Vec<f64>) -> bool {
+    if n <= SMALL {
+        return preceq_small(p_a, p_b, s, n);
+    }
     // Necessary: the diagonal of D is nonnegative.
     for i in 0..n {
         if p_a[i * n + i] > s * p_b[i * n + i] {
@@ -132,6 +135,63 @@ pub fn preceq_scaled(p_a: &[f64], p_b: &[f64], s: f64, n: usize, scratch: &mut V
                 l[r * m + r] = v.sqrt();
             } else {
                 l[r * m + c] = v / l[c * m + c];
+            }
+        }
+    }
+    true
+}
+
+/// Largest `n` that [`preceq_small`] handles.
+const SMALL: usize = 4;
+
+/// [`preceq_scaled`] for `n ≤ SMALL` on the stack: the same test (the
+/// diagonal, the exactly-zero rows, the same `δ`, Cholesky of `D' − δI`),
+/// without the reordering, which pays only when failing early saves most
+/// of an `m³/6` factorisation. At the paper's `n = 3` the sliding window and
+/// the search call it tens of thousands of times a schedule. The pivot
+/// order differs from the general path, so a pair within rounding of the
+/// margin may be decided differently; either answer is safe, since success
+/// proves `D' ⪰ δI − E` whatever the order.
+fn preceq_small(p_a: &[f64], p_b: &[f64], s: f64, n: usize) -> bool {
+    for i in 0..n {
+        if p_a[i * n + i] > s * p_b[i * n + i] {
+            return false;
+        }
+    }
+    let mut idx = [0usize; SMALL];
+    let mut m = 0usize;
+    let mut scale = 0.0f64;
+    for i in 0..n {
+        let mut zero_row = true;
+        for j in 0..n {
+            let (a, b) = (p_a[j * n + i], p_b[j * n + i]);
+            zero_row &= a == b && (s == 1.0 || b == 0.0);
+            scale = scale.max(b.abs());
+        }
+        if !zero_row {
+            idx[m] = i;
+            m += 1;
+        }
+    }
+    let delta = 1e-10 * s * scale;
+    let mut l = [0.0f64; SMALL * SMALL];
+    for r in 0..m {
+        for c in 0..=r {
+            let (ir, ic) = (idx[r], idx[c]);
+            let mut v = s * p_b[ic * n + ir] - p_a[ic * n + ir];
+            if r == c {
+                v -= delta;
+            }
+            for k in 0..c {
+                v -= l[r * SMALL + k] * l[c * SMALL + k];
+            }
+            if r == c {
+                if v <= 0.0 || !v.is_finite() {
+                    return false;
+                }
+                l[r * SMALL + r] = v.sqrt();
+            } else {
+                l[r * SMALL + c] = v / l[c * SMALL + c];
             }
         }
     }
@@ -530,6 +590,73 @@ mod tests {
             m[i * n + i] = *x;
         }
         m
+    }
+
+    /// The stack path for small `n` against the general one (forced by
+    /// padding the pair with a block that is far inside the order) and
+    /// against the eigenvalues of `s P_b − P_a`: on pairs whose smallest
+    /// eigenvalue is clear of zero both say the same, and the answer is the
+    /// eigenvalues'. Pairs that share a row bit for bit (decoupled states)
+    /// are included, since those rows are dropped before the factorisation.
+    #[test]
+    fn the_small_path_agrees_with_the_general_one_and_the_eigenvalues() {
+        use nalgebra::DMatrix;
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut yes, mut no) = (0, 0);
+        for trial in 0..4000 {
+            let n = 1 + trial % SMALL;
+            let rand_psd = |rng: &mut rand_chacha::ChaCha8Rng| {
+                let g = DMatrix::from_fn(n, n, |_, _| rng.random::<f64>() - 0.5);
+                &g * g.transpose() + DMatrix::identity(n, n) * 0.01
+            };
+            let pb = rand_psd(&mut rng);
+            // P_a = P_b − a random PSD part + a little indefinite noise.
+            let mut pa = &pb - rand_psd(&mut rng) * rng.random::<f64>();
+            let e = DMatrix::from_fn(n, n, |_, _| rng.random::<f64>() - 0.5) * 0.05;
+            pa += &e + e.transpose();
+            if trial % 7 == 0 {
+                // Row/column 0 identical in both.
+                for j in 0..n {
+                    pa[(0, j)] = pb[(0, j)];
+                    pa[(j, 0)] = pb[(j, 0)];
+                }
+            }
+            let s = if trial % 3 == 0 {
+                1.0
+            } else {
+                1.0 + rng.random::<f64>() * 0.1
+            };
+            let d = &pb * s - &pa;
+            let lam = d.symmetric_eigenvalues().min();
+            let scale = pb.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            if lam.abs() < 1e-6 * scale {
+                continue;
+            }
+            let small = preceq_small(pa.as_slice(), pb.as_slice(), s, n);
+            // The general path: pad with a block D = s·scale·I − 0.
+            let big = n + SMALL;
+            let mut a2 = DMatrix::zeros(big, big);
+            let mut b2 = DMatrix::zeros(big, big);
+            a2.view_mut((0, 0), (n, n)).copy_from(&pa);
+            b2.view_mut((0, 0), (n, n)).copy_from(&pb);
+            for i in n..big {
+                b2[(i, i)] = scale;
+            }
+            let mut scratch = Vec::new();
+            let general = preceq_scaled(a2.as_slice(), b2.as_slice(), s, big, &mut scratch);
+            assert_eq!(small, general, "trial {trial}: n = {n}, λ_min = {lam:e}");
+            assert_eq!(small, lam > 0.0, "trial {trial}: n = {n}, λ_min = {lam:e}");
+            if small {
+                yes += 1;
+            } else {
+                no += 1;
+            }
+        }
+        assert!(
+            yes > 100 && no > 100,
+            "both answers exercised: {yes} / {no}"
+        );
     }
 
     #[test]
