@@ -91,7 +91,7 @@ pub fn simulate(
     simulate_on(&Plant::model(), problem, lqr, planned, cfg)
 }
 
-/// [`simulate`] on the linear truth of `plant` with its DER limits (the AC
+/// [`fn@simulate`] on the linear truth of `plant` with its DER limits (the AC
 /// truth, if any, is [`compare_on`]'s: this is the model's world, which the
 /// exact `E[J]` describes when no limit binds).
 pub fn simulate_on(

@@ -47,7 +47,7 @@ pub struct Row {
     pub allocation: Vec<usize>,
     /// Σ trace(P_k) of the schedule.
     pub trace_cost: f64,
-    /// Exact gain over round-robin in E[J], percent (gridpoll's LQR index).
+    /// Exact gain over round-robin in `E[J]`, percent (gridpoll's LQR index).
     pub gain_pct: f64,
     /// Exact gain with the literal `M_k` in Eq. (feedbackMatrix).
     pub gain_literal_lqr_pct: f64,

@@ -62,7 +62,7 @@ pub struct FeederSeries<'a> {
 pub const ROW_SPACING: f32 = 1.7;
 
 /// Positions `[x, y]` of a rooted tree given by its parent array: `x` is the
-/// depth (hops from the root), `y` a row times [`ROW_SPACING`]. Every bus
+/// depth (hops from the root), `y` a row times `ROW_SPACING`. Every bus
 /// continues on its parent's row through its heaviest child (largest subtree,
 /// lowest index on ties), so the longest feeder runs as one straight trunk.
 /// Every other child starts a lateral, drawn as a block of rows hung below

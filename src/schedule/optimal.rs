@@ -38,7 +38,7 @@
 //! promising node (polished when it comes within 0.1 % of the incumbent) and
 //! by rounding every solved node's tail relaxation.
 //!
-//! **Anytime.** The search runs in passes ([`search`]): the exact one first,
+//! **Anytime.** The search runs in passes (module `search`): the exact one first,
 //! under a node budget, then — on trees too large for it — passes that prove
 //! ever higher bounds (each searching every node below a threshold), then the
 //! exact one (or the one at `incumbent / (1 + gap_tol)` that proves

@@ -3,7 +3,7 @@
 //! From the current root, every path of the next `d` slots is evaluated; the
 //! first selection of the best path is committed and the window slides by one
 //! slot. The tree is stored as a pool of nodes, the children of a node being
-//! one block of the pool, computed together ([`expand`]: one prediction, then
+//! one block of the pool, computed together (module `expand`: one prediction, then
 //! the rows of each selection) the first time a window needs them. Sliding
 //! keeps the committed child's subtree, so no node is ever recomputed — the
 //! saving Chung et al. point out — and frees its siblings' blocks for reuse.
