@@ -376,9 +376,10 @@ fn lossy_runs(
     limits: Option<&DerLimits>,
 ) -> McResult {
     let noise = Noise::new(problem);
+    let flat = LossyFlat::new(problem, lqr, &noise);
     let run = |r: usize, keep: bool| {
         lossy_episode(
-            problem, lqr, slots, replan, limits, &noise, cfg.seed, r as u64, keep,
+            problem, slots, replan, limits, &noise, &flat, cfg.seed, r as u64, keep,
         )
     };
     traced_runs(
@@ -912,6 +913,32 @@ impl ClosedLoop {
     }
 }
 
+/// The model, noise factors and LQR gains of a lossy run, row-major, made
+/// once for all runs: the episode loop reads them every slot.
+struct LossyFlat {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    q_half: Vec<Vec<f64>>,
+    /// `L_k` per slot.
+    l: Vec<Vec<f64>>,
+}
+
+impl LossyFlat {
+    fn new(problem: &Problem, lqr: &FiniteLqr, noise: &Noise) -> LossyFlat {
+        LossyFlat {
+            a: row_major(&problem.model.a),
+            b: row_major(&problem.model.b),
+            q_half: noise.q_half.iter().map(row_major).collect(),
+            l: lqr
+                .l
+                .iter()
+                .take(problem.horizon())
+                .map(row_major)
+                .collect(),
+        }
+    }
+}
+
 /// One run over a lossy channel; returns its cost `J` and, when `keep`,
 /// the trajectory. Same draws, in the same order, as [`ClosedLoop`], plus one
 /// arrival draw per sensor per slot from the loss stream; when every report
@@ -919,11 +946,11 @@ impl ClosedLoop {
 #[allow(clippy::too_many_arguments)]
 fn lossy_episode(
     problem: &Problem,
-    lqr: &FiniteLqr,
     slots: &[Selection],
     replan: Option<(&dyn Scheduler, usize)>,
     limits: Option<&DerLimits>,
     noise: &Noise,
+    flat: &LossyFlat,
     seed: u64,
     run: u64,
     keep: bool,
@@ -934,9 +961,7 @@ fn lossy_episode(
     rng.set_stream(run);
     let mut loss_rng = ChaCha8Rng::seed_from_u64(seed ^ LOSS_SALT);
     loss_rng.set_stream(run);
-    let a = row_major(&model.a);
-    let b = row_major(&model.b);
-    let q_half: Vec<Vec<f64>> = noise.q_half.iter().map(row_major).collect();
+    let (a, b, q_half) = (&flat.a, &flat.b, &flat.q_half);
     let mut x = model.x0.as_slice().to_vec();
     let mut xh = model.x0_hat.as_slice().to_vec();
     let mut u = vec![0.0; m];
@@ -957,7 +982,7 @@ fn lossy_episode(
         ..Episode::default()
     });
     for k in 0..problem.horizon() {
-        let l = row_major(&lqr.l[k]);
+        let l = &flat.l[k];
         for (j, uj) in u.iter_mut().enumerate() {
             *uj = -dot(&l[j * n..(j + 1) * n], &xh);
         }
@@ -971,7 +996,7 @@ fn lossy_episode(
         for vi in v.iter_mut() {
             *vi = rng.sample(StandardNormal);
         }
-        affine(&a, None, &b, &x, &u, &mut tmp);
+        affine(a, None, b, &x, &u, &mut tmp);
         let qh = &q_half[problem.regime_at(k)];
         for i in 0..n {
             x[i] = tmp[i] + dot(&qh[i * n..(i + 1) * n], &z);
@@ -981,7 +1006,7 @@ fn lossy_episode(
                 *xi += di;
             }
         }
-        affine(&a, None, &b, &xh, &u, &mut tmp);
+        affine(a, None, b, &xh, &u, &mut tmp);
         xh.copy_from_slice(&tmp);
         // Arrivals of every sensor, reporting or not (paired across schedules).
         for (i, li) in lost.iter_mut().enumerate() {
