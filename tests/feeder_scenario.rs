@@ -464,7 +464,7 @@ fn feeder_command_options_and_errors() {
         (
             vec!["feeder", "--matpower", t, "--rho", "2"],
             format!(
-                "gridpoll: feeder: {t}: options: rho must be in (0, 1] (1: a random walk; got 2)"
+                "gridpoll: feeder: {t}: options: --rho must be in (0, 1] (1: a random walk; got 2)"
             ),
         ),
         (

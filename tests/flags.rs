@@ -1,8 +1,7 @@
 //! Every bad value of every flag of every subcommand is bad input: exit code
-//! 2, one line on stderr, naming the flag (for the feeder's model options,
-//! the flag or the option's field name, which the scenario section shares),
-//! and nothing on stdout. The walk lists each flag that takes a value with a
-//! value it must refuse; boolean flags have none.
+//! 2, one line on stderr, naming the flag, and nothing on stdout. The walk
+//! lists each flag that takes a value with a value it must refuse; boolean
+//! flags have none.
 
 mod common;
 
@@ -113,24 +112,24 @@ fn cases() -> Vec<(Vec<String>, String)> {
     ));
     let feeder: [(&str, &str, &str); 20] = [
         ("--dynamics", "chaotic", "--dynamics"),
-        ("--rho", "nan", "rho"),
-        ("--walk-step", "-1", "walk_step"),
+        ("--rho", "nan", "--rho"),
+        ("--walk-step", "-1", "--walk-step"),
         ("--der-buses", "999", "999"),
         ("--sensors", "999:0.1", "999"),
-        ("--meter-std", "-1", "noise of the meter class"),
-        ("--der-step-mvar", "0", "der_step_mvar"),
-        ("--voltage-unit-pu", "0", "voltage_unit_pu"),
-        ("--a-self", "nan", "a_self"),
-        ("--a-coupling", "nan", "a_coupling"),
-        ("--load-fluctuation", "-1", "load_fluctuation"),
-        ("--noise-floor-std-pu", "-1", "noise_floor_std_pu"),
-        ("--load-step", "nan", "load_step"),
-        ("--deviation-weight", "-1", "deviation_weight"),
-        ("--der-cost", "-1", "der_cost"),
-        ("--horizon", "0", "horizon"),
-        ("--window", "0", "window"),
-        ("--slots-per-step", "0", "slots_per_step"),
-        ("--runs", "0", "runs"),
+        ("--meter-std", "-1", "--meter-std"),
+        ("--der-step-mvar", "0", "--der-step-mvar"),
+        ("--voltage-unit-pu", "0", "--voltage-unit-pu"),
+        ("--a-self", "nan", "--a-self"),
+        ("--a-coupling", "nan", "--a-coupling"),
+        ("--load-fluctuation", "-1", "--load-fluctuation"),
+        ("--noise-floor-std-pu", "-1", "--noise-floor-std-pu"),
+        ("--load-step", "nan", "--load-step"),
+        ("--deviation-weight", "-1", "--deviation-weight"),
+        ("--der-cost", "-1", "--der-cost"),
+        ("--horizon", "0", "--horizon"),
+        ("--window", "0", "--window"),
+        ("--slots-per-step", "0", "--slots-per-step"),
+        ("--runs", "0", "--runs"),
         ("--seed", "x", "--seed"),
     ];
     for (f, bad, needle) in feeder {

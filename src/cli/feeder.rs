@@ -145,6 +145,15 @@ pub(super) fn feeder_command(a: FeederArgs) -> Result<(), Failure> {
     if let Some(p) = &a.out {
         crate::output::check(p, a.force, &[], "--out").map_err(Failure::input)?;
     }
+    // The meter classes it sets are checked (and named) by the library as
+    // classes, which a `BUS:STD` of --sensors could equally have set.
+    if let Some(std) = a.meter_std {
+        if !(std.is_finite() && std > 0.0) {
+            return Err(Failure::input(format!(
+                "gridpoll: feeder: --meter-std must be positive and finite (got {std})"
+            )));
+        }
+    }
     let (text, summary) = match &a.matpower {
         Some(case) => matpower_scenario(&a, case)?,
         None => csv_scenario(&a)?,
@@ -204,12 +213,12 @@ fn csv_scenario(a: &FeederArgs) -> Result<(String, serde_json::Value), Failure> 
         o.der_buses = v.clone();
     }
     let feeder = crate::feeder::Feeder::load(&a.data, o.base_kv, o.base_mva)
-        .map_err(|e| Failure::input(format!("gridpoll: feeder: {e}")))?;
+        .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
     if let Some(list) = &a.sensors {
         let classes = meter_classes(list, a.meter_std.unwrap_or(DEFAULT_METER_STD_PU))
             .map_err(Failure::input)?;
         o.sensors = crate::feeder::resolve_meters(&feeder, &classes)
-            .map_err(|e| Failure::input(format!("gridpoll: feeder: {e}")))?;
+            .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
     }
     macro_rules! set {
         ($($f:ident),*) => { $( if let Some(v) = a.$f { o.$f = v; } )* };
@@ -231,13 +240,66 @@ fn csv_scenario(a: &FeederArgs) -> Result<(String, serde_json::Value), Failure> 
         seed
     );
     let model = crate::feeder::build_model(&feeder, &o)
-        .map_err(|e| Failure::input(format!("gridpoll: feeder: {e}")))?;
+        .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
     let text = crate::feeder::scenario_toml(&feeder, &model, &o)
-        .map_err(|e| Failure::input(format!("gridpoll: feeder: {e}")))?;
+        .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
     let summary =
         crate::feeder::summary_json(&feeder, &model, &a.data.display().to_string(), "csv", None)
             .map_err(|e| Failure::other(format!("gridpoll: feeder: {e}")))?;
     Ok((text, summary))
+}
+
+/// Model options the feeder flags set one for one (`--walk-step` sets
+/// `walk_step`, …): the library's errors name the option, which is also the
+/// scenario section's key, so the command line gets the flag instead.
+const OPTION_FLAGS: [&str; 16] = [
+    "rho",
+    "walk_step",
+    "der_step_mvar",
+    "voltage_unit_pu",
+    "a_self",
+    "a_coupling",
+    "load_fluctuation",
+    "noise_floor_std_pu",
+    "load_step",
+    "deviation_weight",
+    "der_cost",
+    "horizon",
+    "window",
+    "slots_per_step",
+    "runs",
+    "seed",
+];
+
+/// A feeder error as the command line shows it: in an options error every
+/// whole word (letters, digits, `_`) that is the name of an option a flag
+/// sets becomes that flag (`walk_step` → `--walk-step`). The library's
+/// option messages use those names only as names, never as prose.
+fn cli_error(e: &FeederError) -> String {
+    let FeederError::Options(msg) = e else {
+        return e.to_string();
+    };
+    let mut out = String::with_capacity(msg.len() + 8);
+    let mut word = String::new();
+    let flush = |word: &mut String, out: &mut String| {
+        if OPTION_FLAGS.contains(&word.as_str()) {
+            out.push_str("--");
+            out.push_str(&word.replace('_', "-"));
+        } else {
+            out.push_str(word);
+        }
+        word.clear();
+    };
+    for ch in msg.chars() {
+        if ch.is_ascii_alphanumeric() || ch == '_' {
+            word.push(ch);
+        } else {
+            flush(&mut word, &mut out);
+            out.push(ch);
+        }
+    }
+    flush(&mut word, &mut out);
+    format!("options: {out}")
 }
 
 /// The MATPOWER path.
@@ -251,7 +313,7 @@ fn matpower_scenario(
             FeederError::Case(_) | FeederError::Row { .. } | FeederError::Io { .. } => {
                 format!("gridpoll: feeder: {e}")
             }
-            other => format!("gridpoll: feeder: {file}: {other}"),
+            other => format!("gridpoll: feeder: {file}: {}", cli_error(&other)),
         })
     };
     let mut o = ImportOptions::default();
