@@ -56,36 +56,26 @@
 /// less than `δ`, is not declared dominated: the test errs on the side of not
 /// pruning.
 pub fn preceq_scaled(p_a: &[f64], p_b: &[f64], s: f64, n: usize, scratch: &mut Vec<f64>) -> bool {
-    if n <= SMALL {
-        return preceq_small(p_a, p_b, s, n);
-    }
     // Necessary: the diagonal of D is nonnegative.
     for i in 0..n {
         if p_a[i * n + i] > s * p_b[i * n + i] {
             return false;
         }
     }
+    if n <= SMALL {
+        return preceq_small(p_a, p_b, s, n);
+    }
     let mut idx = [0usize; 64];
     let mut big: Vec<usize> = Vec::new();
     let mut m = 0usize;
-    let mut scale = 0.0f64;
-    for i in 0..n {
-        let zero_row = (0..n).all(|j| {
-            let (a, b) = (p_a[j * n + i], p_b[j * n + i]);
-            a == b && (s == 1.0 || b == 0.0)
-        });
-        if !zero_row {
-            if n <= 64 {
-                idx[m] = i;
-            } else {
-                big.push(i);
-            }
-            m += 1;
+    let scale = nonzero_rows(p_a, p_b, s, n, |i| {
+        if n <= 64 {
+            idx[m] = i;
+        } else {
+            big.push(i);
         }
-        for j in 0..n {
-            scale = scale.max(p_b[j * n + i].abs());
-        }
-    }
+        m += 1;
+    });
     if m == 0 {
         return true;
     }
@@ -116,12 +106,37 @@ pub fn preceq_scaled(p_a: &[f64], p_b: &[f64], s: f64, n: usize, scratch: &mut V
     }
     scratch.clear();
     scratch.resize(m * m, 0.0);
-    let l = scratch;
-    // Lower Cholesky factor of D' − δI, row-major in l.
+    cholesky_passes(m, |r, c| d_at(idx[r], idx[c]), delta, scratch)
+}
+
+/// Calls `keep` with each row `i` of `D = s P_b − P_a` that is not exactly
+/// zero (see [`preceq_scaled`]: `P_a` and `P_b` agree bit for bit there and
+/// `s = 1`, or both are `0.0`), in order, and returns `max |P_b|`.
+#[inline(always)]
+fn nonzero_rows(p_a: &[f64], p_b: &[f64], s: f64, n: usize, mut keep: impl FnMut(usize)) -> f64 {
+    let mut scale = 0.0f64;
+    for i in 0..n {
+        let mut zero_row = true;
+        for j in 0..n {
+            let (a, b) = (p_a[j * n + i], p_b[j * n + i]);
+            zero_row &= a == b && (s == 1.0 || b == 0.0);
+            scale = scale.max(b.abs());
+        }
+        if !zero_row {
+            keep(i);
+        }
+    }
+    scale
+}
+
+/// Whether the Cholesky factorisation of `D' − δI` succeeds, `D'` the
+/// symmetric `m × m` matrix whose entry `(r, c)`, `r ≥ c`, is `d(r, c)`;
+/// `l` (at least `m²`) receives the lower factor, row-major.
+#[inline(always)]
+fn cholesky_passes(m: usize, d: impl Fn(usize, usize) -> f64, delta: f64, l: &mut [f64]) -> bool {
     for r in 0..m {
         for c in 0..=r {
-            let (ir, ic) = (idx[r], idx[c]);
-            let mut v = d_at(ir, ic);
+            let mut v = d(r, c);
             if r == c {
                 v -= delta;
             }
@@ -144,58 +159,25 @@ pub fn preceq_scaled(p_a: &[f64], p_b: &[f64], s: f64, n: usize, scratch: &mut V
 /// Largest `n` that [`preceq_small`] handles.
 const SMALL: usize = 4;
 
-/// [`preceq_scaled`] for `n ≤ SMALL` on the stack: the same test (the
-/// diagonal, the exactly-zero rows, the same `δ`, Cholesky of `D' − δI`),
-/// without the reordering, which pays only when failing early saves most
-/// of an `m³/6` factorisation. At the paper's `n = 3` the sliding window and
-/// the search call it tens of thousands of times a schedule. The pivot
-/// order differs from the general path, so a pair within rounding of the
-/// margin may be decided differently; either answer is safe, since success
-/// proves `D' ⪰ δI − E` whatever the order.
+/// [`preceq_scaled`] for `n ≤ SMALL` once the diagonal has passed, on the
+/// stack: the same exactly-zero rows, the same `δ` and the same
+/// factorisation, without the reordering, which pays only when failing early
+/// saves most of an `m³/6` factorisation. At the paper's `n = 3` the sliding
+/// window and the search call it tens of thousands of times a schedule. The
+/// pivot order differs from the general path, so a pair within rounding of
+/// the margin may be decided differently; either answer is safe, since
+/// success proves `D' ⪰ δI − E` whatever the order.
 fn preceq_small(p_a: &[f64], p_b: &[f64], s: f64, n: usize) -> bool {
-    for i in 0..n {
-        if p_a[i * n + i] > s * p_b[i * n + i] {
-            return false;
-        }
-    }
     let mut idx = [0usize; SMALL];
     let mut m = 0usize;
-    let mut scale = 0.0f64;
-    for i in 0..n {
-        let mut zero_row = true;
-        for j in 0..n {
-            let (a, b) = (p_a[j * n + i], p_b[j * n + i]);
-            zero_row &= a == b && (s == 1.0 || b == 0.0);
-            scale = scale.max(b.abs());
-        }
-        if !zero_row {
-            idx[m] = i;
-            m += 1;
-        }
-    }
+    let scale = nonzero_rows(p_a, p_b, s, n, |i| {
+        idx[m] = i;
+        m += 1;
+    });
     let delta = 1e-10 * s * scale;
     let mut l = [0.0f64; SMALL * SMALL];
-    for r in 0..m {
-        for c in 0..=r {
-            let (ir, ic) = (idx[r], idx[c]);
-            let mut v = s * p_b[ic * n + ir] - p_a[ic * n + ir];
-            if r == c {
-                v -= delta;
-            }
-            for k in 0..c {
-                v -= l[r * SMALL + k] * l[c * SMALL + k];
-            }
-            if r == c {
-                if v <= 0.0 || !v.is_finite() {
-                    return false;
-                }
-                l[r * SMALL + r] = v.sqrt();
-            } else {
-                l[r * SMALL + c] = v / l[c * SMALL + c];
-            }
-        }
-    }
-    true
+    let d = |r: usize, c: usize| s * p_b[idx[c] * n + idx[r]] - p_a[idx[c] * n + idx[r]];
+    cholesky_passes(m, d, delta, &mut l)
 }
 
 /// `P_a ⪯ P_b` with certainty (see [`preceq_scaled`]).
@@ -633,7 +615,9 @@ mod tests {
             if lam.abs() < 1e-6 * scale {
                 continue;
             }
-            let small = preceq_small(pa.as_slice(), pb.as_slice(), s, n);
+            let mut scratch = Vec::new();
+            // n ≤ SMALL: the stack path.
+            let small = preceq_scaled(pa.as_slice(), pb.as_slice(), s, n, &mut scratch);
             // The general path: pad with a block D = s·scale·I − 0.
             let big = n + SMALL;
             let mut a2 = DMatrix::zeros(big, big);
@@ -643,7 +627,6 @@ mod tests {
             for i in n..big {
                 b2[(i, i)] = scale;
             }
-            let mut scratch = Vec::new();
             let general = preceq_scaled(a2.as_slice(), b2.as_slice(), s, big, &mut scratch);
             assert_eq!(small, general, "trial {trial}: n = {n}, λ_min = {lam:e}");
             assert_eq!(small, lam > 0.0, "trial {trial}: n = {n}, λ_min = {lam:e}");
