@@ -91,12 +91,10 @@ pub fn filter(
             if stop() {
                 return None;
             }
-            let cheaper: Vec<usize> = kept[..pos]
-                .iter()
-                .copied()
-                .filter(|&a| costs[b] - costs[a] > tau)
-                .collect();
-            let cands = candidates(&cheaper, b, cov, costs, n, tau, cap)?;
+            // `kept` is in cost order, so the nodes cheaper by more than
+            // τ are a prefix of it.
+            let cheaper = &kept[..kept[..pos].partition_point(|&a| costs[b] - costs[a] > tau)];
+            let cands = candidates(cheaper, b, cov, costs, n, tau, cap)?;
             Some(dominated(&cands, b, cov, costs, n, tau, cap))
         })
         .collect();
@@ -113,7 +111,8 @@ pub fn filter(
     st
 }
 
-/// The nodes worth combining against `b`, or `None` when no combination
+/// The nodes worth combining against `b` (`cheaper` in cost order), or
+/// `None` when no combination
 /// can dominate it (fewer than two cheaper nodes — the pairwise filter has
 /// seen each alone — or some diagonal entry of `b` below every candidate's
 /// even at the largest scale the cost gap allows).
@@ -131,11 +130,7 @@ fn candidates<'a>(
     }
     let pb = cov(b);
     // The most a candidate's gap allows: that of the cheapest one.
-    let c_min = cheaper
-        .iter()
-        .map(|&a| costs[a])
-        .fold(f64::INFINITY, f64::min);
-    let beta = beta_allowed(c_min, costs[b], tau, cap)?;
+    let beta = beta_allowed(costs[cheaper[0]], costs[b], tau, cap)?;
     let s_max = (1.0 + beta) * (1.0 + 1e-12);
     // Score: the mean of diag P_a / diag P_b (lower dominates more easily).
     let mut scored: Vec<(f64, usize)> = cheaper
@@ -379,6 +374,16 @@ mod tests {
         m
     }
 
+    /// [`filter`] on all-kept diagonal `2 × 2` nodes, no incumbent: the mask
+    /// and the counters.
+    fn run(states: &[f64], costs: &[f64]) -> (Vec<bool>, ConvexStats) {
+        let mut keep = vec![true; costs.len()];
+        let st = filter(states, 4, costs, 2, 1e-9, f64::INFINITY, &mut keep, &|| {
+            false
+        });
+        (keep, st)
+    }
+
     /// Two cheap nodes each good in one coordinate; their average is below
     /// the third node in both, though neither alone is.
     #[test]
@@ -386,8 +391,6 @@ mod tests {
         let n = 2;
         let states: Vec<f64> = [diag(&[1.0, 3.0]), diag(&[3.0, 1.0]), diag(&[2.5, 2.5])].concat();
         let costs = [1.0, 1.0, 2.0];
-        let tau = 1e-9;
-        let mut keep = vec![true; 3];
         // The pairwise test keeps all three.
         let mut s = Vec::new();
         for a in 0..2 {
@@ -399,16 +402,7 @@ mod tests {
                 &mut s
             ));
         }
-        let st = filter(
-            &states,
-            4,
-            &costs,
-            n,
-            tau,
-            f64::INFINITY,
-            &mut keep,
-            &|| false,
-        );
+        let (keep, st) = run(&states, &costs);
         assert_eq!(keep, vec![true, true, false]);
         assert_eq!((st.tried, st.pruned), (1, 1));
     }
@@ -417,36 +411,13 @@ mod tests {
     /// must exceed `Σ α c_j` by the margin.
     #[test]
     fn a_combination_that_is_not_cheaper_keeps_the_node() {
-        let n = 2;
         let states: Vec<f64> = [diag(&[1.0, 3.0]), diag(&[3.0, 1.0]), diag(&[2.5, 2.5])].concat();
         let costs = [1.0, 2.0 - 1e-12, 2.0];
-        let mut keep = vec![true; 3];
-        filter(
-            &states,
-            4,
-            &costs,
-            n,
-            1e-9,
-            f64::INFINITY,
-            &mut keep,
-            &|| false,
-        );
-        assert_eq!(keep, vec![true, true, true]);
+        assert_eq!(run(&states, &costs).0, vec![true, true, true]);
         // And when no weight puts the combination below in both entries
         // (the first needs α ≥ 1/4 on node 0, the second α ≤ 1/6).
         let states: Vec<f64> = [diag(&[1.0, 5.0]), diag(&[3.0, 2.0]), diag(&[2.5, 2.5])].concat();
         let costs = [1.0, 1.0, 2.0];
-        let mut keep = vec![true; 3];
-        filter(
-            &states,
-            4,
-            &costs,
-            n,
-            1e-9,
-            f64::INFINITY,
-            &mut keep,
-            &|| false,
-        );
-        assert_eq!(keep, vec![true, true, true]);
+        assert_eq!(run(&states, &costs).0, vec![true, true, true]);
     }
 }
