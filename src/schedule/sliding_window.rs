@@ -161,6 +161,16 @@ struct Pool {
 }
 
 impl Pool {
+    /// Stores `lb`, valid up to slot `end`, as `node`'s bound on its leaves,
+    /// and folds it into `parent_min`, the minimum over its parent's
+    /// children.
+    #[inline]
+    fn store_lb(&mut self, node: usize, lb: f64, end: usize, parent_min: &mut f64) {
+        self.lb[node] = lb;
+        self.lb_end[node] = end;
+        *parent_min = nan_min(*parent_min, lb);
+    }
+
     /// A pool holding the root, with room for `capacity` nodes (the full
     /// tree of a window: the pool never holds more, since a slide releases
     /// every block outside the kept subtree before the next window grows),
@@ -569,9 +579,7 @@ impl Scheduler for SlidingWindow {
                     if prune {
                         let node = walk.node[k];
                         let lb = walk.min_lb[k].max(committed + walk.bound[k]);
-                        pool.lb[node] = lb;
-                        pool.lb_end[node] = end;
-                        walk.min_lb[k - 1] = nan_min(walk.min_lb[k - 1], lb);
+                        pool.store_lb(node, lb, end, &mut walk.min_lb[k - 1]);
                     }
                     k -= 1;
                     continue;
@@ -601,10 +609,7 @@ impl Scheduler for SlidingWindow {
                         }
                     }
                     if prune {
-                        let lb = committed + cum;
-                        pool.lb[c] = lb;
-                        pool.lb_end[c] = end;
-                        walk.min_lb[k] = nan_min(walk.min_lb[k], lb);
+                        pool.store_lb(c, committed + cum, end, &mut walk.min_lb[k]);
                     }
                     continue;
                 }
@@ -622,10 +627,7 @@ impl Scheduler for SlidingWindow {
                     // A NaN bound or incumbent never cuts anything.
                     if bound > limit {
                         pruned += 1;
-                        let lb = committed + bound;
-                        pool.lb[c] = lb;
-                        pool.lb_end[c] = end;
-                        walk.min_lb[k] = nan_min(walk.min_lb[k], lb);
+                        pool.store_lb(c, committed + bound, end, &mut walk.min_lb[k]);
                         continue;
                     }
                 }
@@ -650,10 +652,7 @@ impl Scheduler for SlidingWindow {
                     };
                     if cut {
                         dominated += 1;
-                        let lb = committed + bound;
-                        pool.lb[c] = lb;
-                        pool.lb_end[c] = end;
-                        walk.min_lb[k] = nan_min(walk.min_lb[k], lb);
+                        pool.store_lb(c, committed + bound, end, &mut walk.min_lb[k]);
                         continue;
                     }
                     if rep == NONE || cum < rep_cum {
