@@ -1,4 +1,4 @@
-//! The closed loop on the AC truth (issue 16): wall time of `compare` with
+//! The closed loop on the AC truth: wall time of `compare` with
 //! `truth = "linear"` and `truth = "ac"` (planning, the linear-truth rows with
 //! the DER limits, and for `ac` every schedule again on the AC power flow) on
 //! case33bw, case69 and case141, 1 000 runs each, medians of 3 side by side;
@@ -10,11 +10,13 @@
 //! (every case load scaled, the model re-derived at the heavier point) — the
 //! last two are the stresses of `papers/ac-truth.md`.
 
-use gridpoll::experiment;
+use gridpoll::output::report::truth::truth_table;
 use gridpoll::scenario::Scenario;
+use gridpoll::scenario::TruthKind;
 use gridpoll::schedule::SchedulerOptions;
-use gridpoll::simulate::SimConfig;
-use gridpoll::truth::{report::truth_table, Plant, TruthKind};
+use gridpoll::sim::closed_loop::SimConfig;
+use gridpoll::sim::experiment;
+use gridpoll::sim::truth::Plant;
 use std::path::Path;
 use std::time::Instant;
 

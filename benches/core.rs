@@ -8,11 +8,11 @@
 //! `target/criterion/*/new/estimates.json`).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gridpoll::kalman::CovWorkspace;
+use gridpoll::model::kalman::CovWorkspace;
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::sliding_window::SlidingWindow;
 use gridpoll::schedule::{from_name, Scheduler, SchedulerOptions};
-use gridpoll::simulate::{monte_carlo, SimConfig};
+use gridpoll::sim::closed_loop::{monte_carlo, SimConfig};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -194,11 +194,11 @@ fn exact_vs_sampled(c: &mut Criterion) {
         g.warm_up_time(Duration::from_secs(1));
         g.bench_function("exact moments", |b| {
             b.iter(|| {
-                gridpoll::expected::expected_cost(
+                gridpoll::sim::expected::expected_cost(
                     &p,
                     &lqr,
                     &slots,
-                    gridpoll::expected::Prior::Fixed,
+                    gridpoll::sim::expected::Prior::Fixed,
                 )
             })
         });

@@ -1,4 +1,4 @@
-//! Feeder-scale benchmarks (issue 15): loading a scenario that names its
+//! Feeder-scale benchmarks: loading a scenario that names its
 //! MATPOWER case, the greedy on case141 (n = 140, 20 meters, K = 96) beside a
 //! greedy that evaluates every candidate in full (the algorithm before the
 //! shared prediction and the trace-reduction scores), the greedy on
@@ -12,11 +12,11 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gridpoll::feeder::AcPowerFlow;
-use gridpoll::kalman::CovWorkspace;
-use gridpoll::problem::{Problem, Selection};
+use gridpoll::model::kalman::CovWorkspace;
+use gridpoll::model::problem::{Problem, Selection};
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{greedy::Greedy, Scheduler};
-use gridpoll::simulate::{monte_carlo, SimConfig};
+use gridpoll::sim::closed_loop::{monte_carlo, SimConfig};
 use std::path::Path;
 use std::time::Duration;
 
@@ -95,16 +95,21 @@ fn exact_and_sampled(c: &mut Criterion) {
     g.warm_up_time(Duration::from_secs(1));
     g.bench_function("exact E[J], A = rho I", |b| {
         b.iter(|| {
-            gridpoll::expected::expected_cost(&p, &lqr, &slots, gridpoll::expected::Prior::Fixed)
+            gridpoll::sim::expected::expected_cost(
+                &p,
+                &lqr,
+                &slots,
+                gridpoll::sim::expected::Prior::Fixed,
+            )
         })
     });
     g.bench_function("exact E[J], dense", |b| {
         b.iter(|| {
-            gridpoll::expected::expected_cost(
+            gridpoll::sim::expected::expected_cost(
                 &dense,
                 &lqr,
                 &slots,
-                gridpoll::expected::Prior::Fixed,
+                gridpoll::sim::expected::Prior::Fixed,
             )
         })
     });

@@ -1,5 +1,5 @@
 //! Nodes and time of the branch and bound against the horizon `K` on the
-//! paper scenario (issue 5's benchmark; not a timed test). Run with
+//! paper scenario (a benchmark, not a timed test). Run with
 //! `cargo bench --bench optimal` (horizons `GRIDPOLL_BENCH_K=10,20,30,40` by
 //! default); the nodes expanded of each `K` are printed beside criterion's
 //! timing, with the nodes generated per second (each generated node is one
@@ -13,7 +13,7 @@ use gridpoll::schedule::Scheduler;
 use std::path::Path;
 use std::time::Duration;
 
-fn paper_with_horizon(k: usize) -> gridpoll::problem::Problem {
+fn paper_with_horizon(k: usize) -> gridpoll::model::problem::Problem {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper.toml");
     let mut sc = Scenario::load(&path).expect("paper scenario is valid");
     sc.model.horizon = k;

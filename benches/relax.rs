@@ -14,7 +14,8 @@
 mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gridpoll::relax::sdp::{solve, RelaxSpec, SolveSettings, Solver};
+use gridpoll::relax::solvers::solve;
+use gridpoll::relax::spec::{RelaxSpec, SolveSettings, Solver};
 use std::hint::black_box;
 use std::time::Duration;
 

@@ -1,4 +1,4 @@
-//! Realised-loss re-planning on ieee33 (issue 18's last item; not a timed
+//! Realised-loss re-planning on ieee33 (not a timed
 //! test): `monte_carlo_replanned` with every report lost with probability
 //! 0.2 and `loss_planning = "realised"`, so every slot of every run solves
 //! a [`Problem::tail`] with the planner; and one `Problem::tail` call alone
@@ -12,11 +12,11 @@
 //! `initial_state`), so the same file measures the build before and after.
 
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode};
-use gridpoll::events::LossPlanning;
-use gridpoll::problem::Problem;
+use gridpoll::model::events::LossPlanning;
+use gridpoll::model::problem::Problem;
 use gridpoll::scenario::{ObjectiveSpec, Scenario};
 use gridpoll::schedule::{from_name, SchedulerOptions};
-use gridpoll::simulate::{monte_carlo_replanned, SimConfig};
+use gridpoll::sim::closed_loop::{monte_carlo_replanned, SimConfig};
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Duration;

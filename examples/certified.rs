@@ -1,4 +1,4 @@
-//! The certified-gap benchmark of issue #14 (a bench command, not a test):
+//! The certified-gap benchmark (a bench command, not a test):
 //! the branch and bound on a list of cases, each run `--reps` times, with
 //! the median time, the final incumbent, proven bound and gap, and — from
 //! the search's `trace` of the median run — the time at which the proven
@@ -22,7 +22,7 @@ use gridpoll::schedule::{gap_pct, Scheduler};
 use std::path::Path;
 use std::time::Instant;
 
-fn problem(scenario: &str, k: usize) -> gridpoll::problem::Problem {
+fn problem(scenario: &str, k: usize) -> gridpoll::model::problem::Problem {
     let mut sc = Scenario::load(Path::new(scenario))
         .unwrap_or_else(|e| panic!("{scenario}: cannot load the scenario: {e}"));
     sc.model.horizon = k;

@@ -9,7 +9,7 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use gridpoll::problem::Problem;
+use gridpoll::model::problem::Problem;
 use gridpoll::schedule::{from_name, SchedulerOptions};
 
 const ROUNDINGS: &[&str] = &[

@@ -50,8 +50,9 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use gridpoll::problem::Problem;
-use gridpoll::relax::sdp::{solve, KktSolver, Refinement, RelaxSpec, SolveSettings, Solver};
+use gridpoll::model::problem::Problem;
+use gridpoll::relax::solvers::solve;
+use gridpoll::relax::spec::{KktSolver, Refinement, RelaxSpec, SolveSettings, Solver};
 use serde_json::json;
 
 /// CPU seconds (user + system) this process has used so far (Linux

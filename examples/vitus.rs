@@ -1,5 +1,5 @@
 //! Does the convex-combination dominance of Vitus et al. pay inside the
-//! branch and bound? A bench command (issue #14), not a test: each case is
+//! branch and bound? A bench command, not a test: each case is
 //! searched with the default rules, pairwise dominance only and pairwise
 //! plus convex, the variants alternating `--reps` times; it prints the
 //! median time, nodes expanded, nodes each dominance rule dropped, the SDPs

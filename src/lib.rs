@@ -1,33 +1,27 @@
 //! gridpoll: sensor scheduling for voltage regulation, after Mao & Li
 //! ("Nobody But You: Sensor Selection for Voltage Regulation in Smart Grid").
 //!
-//! The loop in five lines:
-//! 1. [`scenario`] reads a TOML file into a validated [`model::Model`];
-//! 2. [`problem::Problem`] adds the channel (sensors per slot, availability) and the objective;
-//! 3. a [`schedule::Scheduler`] picks the sensors of every slot from covariances alone (Eq. trace);
-//! 4. [`simulate`] runs the closed loop — Kalman filter ([`kalman`]) + LQR ([`lqr`]) — in Monte Carlo;
-//! 5. [`report`] (tables, JSON, CSV) and [`record`] (Rerun) show the result.
+//! The loop in five lines, one stage folder each:
+//! 1. [`scenario`] reads a TOML file (and [`feeder`] a real network) into a validated [`model::Model`];
+//! 2. [`model::problem::Problem`] adds the channel (sensors per slot, availability) and the objective;
+//! 3. a [`schedule::Scheduler`] picks the sensors of every slot from covariances alone (Eq. trace),
+//!    the relaxed and optimal ones with a certified lower bound from [`relax`];
+//! 4. [`sim`] runs the closed loop — Kalman filter ([`model::kalman`]) + LQR ([`model::lqr`]) — in
+//!    Monte Carlo on a linear or AC truth, and computes the exact expected cost;
+//! 5. [`output`] shows the result (tables, JSON, CSV, PNG figures, Rerun recordings), and [`study`]
+//!    composes experiments (scaling study, reproduction, sweeps); [`cli`] is the command line.
+//!
+//! Imports run one way, from the top of this list to the bottom:
+//! `cli → study → output → sim → scenario → schedule → relax → model → feeder → util`.
+//! A stage never names a stage above it.
 
 pub mod cli;
-pub mod events;
-pub mod expected;
-pub mod experiment;
 pub mod feeder;
-pub mod interrupt;
-pub mod kalman;
-pub mod lqr;
 pub mod model;
 pub mod output;
-pub mod plot;
-pub mod problem;
-pub mod record;
 pub mod relax;
-pub mod report;
-pub mod reproduce;
 pub mod scenario;
 pub mod schedule;
-pub mod simulate;
-pub mod stats;
+pub mod sim;
 pub mod study;
-pub mod sweep;
-pub mod truth;
+pub mod util;

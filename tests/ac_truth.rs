@@ -1,17 +1,18 @@
-//! The closed loop on a plant (`crate::truth`): the AC truth against its
+//! The closed loop on a plant (`crate::sim::truth`): the AC truth against its
 //! first-order expansion, the linearised experiment against the exact
 //! `E[J]`, DER saturation, power-flow failures, the scenario fields, and the
 //! report functions, all through the library API.
 
 mod common;
 
-use gridpoll::experiment::{self, TruthCompare};
 use gridpoll::feeder::{build_feeder_model, Feeder, ModelSpec};
+use gridpoll::output::report::truth::{truth_json, truth_table};
 use gridpoll::scenario::Scenario;
+use gridpoll::scenario::TruthKind;
 use gridpoll::schedule::SchedulerOptions;
-use gridpoll::simulate::{self, ClosedLoop, FilterPlan, SimConfig};
-use gridpoll::truth::report::{truth_json, truth_table};
-use gridpoll::truth::{AcTruth, DerLimits, Plant, Truth, TruthKind};
+use gridpoll::sim::closed_loop::{self, ClosedLoop, FilterPlan, SimConfig};
+use gridpoll::sim::experiment::{self, TruthCompare};
+use gridpoll::sim::truth::{AcTruth, DerLimits, Plant, Truth};
 use std::path::PathBuf;
 
 fn dir() -> PathBuf {
@@ -158,7 +159,7 @@ fn linearised_experiment_has_the_exact_expected_cost() {
         let sim = experiment::simulate(&problem, &lqr, planned.clone(), &cfg(1)).expect("sim");
         let exact = sim.expected_cost.expect("no loss");
         let mc =
-            simulate::monte_carlo_on(&problem, &lqr, &planned.schedule.slots, &cfg(4000), &twin)
+            closed_loop::monte_carlo_on(&problem, &lqr, &planned.schedule.slots, &cfg(4000), &twin)
                 .expect("runs");
         assert!(mc.failures.is_empty());
         let half = mc.mean.hi - mc.mean.mean;
@@ -192,8 +193,8 @@ fn no_binding_limit_changes_nothing_on_the_linear_truth() {
         keep_example: true,
         ..cfg(300)
     };
-    let a = simulate::monte_carlo(&problem, &lqr, slots, &banded);
-    let b = simulate::monte_carlo_on(&problem, &lqr, slots, &banded, &plant).expect("runs");
+    let a = closed_loop::monte_carlo(&problem, &lqr, slots, &banded);
+    let b = closed_loop::monte_carlo_on(&problem, &lqr, slots, &banded, &plant).expect("runs");
     assert_eq!(b.saturated, 0);
     // Bands and the example are kept on the linear truth with limits.
     let (ba, bb) = (a.bands.expect("bands"), b.bands.expect("bands"));
@@ -257,7 +258,7 @@ fn der_saturation_never_exceeds_q_max_and_is_counted() {
         total > 0,
         "0.15 MVAr never binds: the test would prove nothing"
     );
-    let mc = simulate::monte_carlo_on(
+    let mc = closed_loop::monte_carlo_on(
         &problem,
         &lqr,
         &planned.schedule.slots,
@@ -267,7 +268,7 @@ fn der_saturation_never_exceeds_q_max_and_is_counted() {
     .expect("runs");
     assert_eq!(mc.saturated, total);
     // Saturation applies with the linear truth too, and is counted there.
-    let lin = simulate::monte_carlo_on(
+    let lin = closed_loop::monte_carlo_on(
         &problem,
         &lqr,
         &planned.schedule.slots,
@@ -311,7 +312,7 @@ fn far_loads_give_the_non_convergence_report_not_a_panic() {
     let problem = s.problem().expect("problem");
     let lqr = s.lqr().expect("lqr");
     let planned = experiment::plan(&problem, "round-robin", &opts(&s)).expect("plans");
-    let mc = simulate::monte_carlo_on(&problem, &lqr, &planned.schedule.slots, &cfg(40), &plant)
+    let mc = closed_loop::monte_carlo_on(&problem, &lqr, &planned.schedule.slots, &cfg(40), &plant)
         .expect("runs");
     assert!(!mc.failures.is_empty(), "no run failed");
     assert!(mc.failures.len() < 40, "every run failed");
@@ -328,7 +329,7 @@ fn far_loads_give_the_non_convergence_report_not_a_panic() {
     }
     // The mean is over the converged runs only.
     let ok: Vec<f64> = mc.costs.iter().copied().filter(|c| c.is_finite()).collect();
-    assert_eq!(mc.mean, gridpoll::stats::mean_ci(&ok));
+    assert_eq!(mc.mean, gridpoll::sim::stats::mean_ci(&ok));
 
     // And the comparison counts them, names them, and leaves them out.
     let tc = compare_truth(&s, 40);
@@ -368,7 +369,7 @@ fn an_unsolvable_initial_state_fails_every_run_at_slot_0() {
     let problem = s.problem().expect("problem");
     let lqr = s.lqr().expect("lqr");
     let planned = experiment::plan(&problem, "round-robin", &opts(&s)).expect("plans");
-    let mc = simulate::monte_carlo_on(&problem, &lqr, &planned.schedule.slots, &cfg(5), &plant)
+    let mc = closed_loop::monte_carlo_on(&problem, &lqr, &planned.schedule.slots, &cfg(5), &plant)
         .expect("runs");
     assert_eq!(mc.failures.len(), 5);
     assert!(mc.failures.iter().all(|f| f.slot == 0));

@@ -7,13 +7,13 @@
 mod common;
 
 use common::{paper, random_model, random_problem};
-use gridpoll::kalman::CovWorkspace;
-use gridpoll::lqr;
+use gridpoll::model::kalman::CovWorkspace;
+use gridpoll::model::lqr;
+use gridpoll::model::problem::Problem;
 use gridpoll::model::Objective;
-use gridpoll::problem::Problem;
 use gridpoll::schedule::sliding_window::SlidingWindow;
 use gridpoll::schedule::Scheduler;
-use gridpoll::simulate::{ClosedLoop, FilterPlan};
+use gridpoll::sim::closed_loop::{ClosedLoop, FilterPlan};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -133,13 +133,13 @@ fn monte_carlo_episodes_allocate_nothing() {
         assert!(costs.is_finite() && costs > 0.0);
         assert_eq!(allocs, 0, "n = {}", problem.n());
         // And the kernel is the one monte_carlo uses: same cost as its run 0.
-        let cfg = gridpoll::simulate::SimConfig {
+        let cfg = gridpoll::sim::closed_loop::SimConfig {
             runs: 2,
             seed: 3,
             keep_example: false,
             keep_bands: false,
         };
-        let mc = gridpoll::simulate::monte_carlo(problem, l, &slots, &cfg);
+        let mc = gridpoll::sim::closed_loop::monte_carlo(problem, l, &slots, &cfg);
         assert_eq!(mc.costs[0].to_bits(), cl.cost(&mut ws, 3, 0).to_bits());
     }
 }

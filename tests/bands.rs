@@ -1,16 +1,18 @@
 //! Monte Carlo bands in bounded memory: the bands (mean, 5 % and 95 %,
 //! RMS estimation error per slot) summarise exactly the first
-//! `simulate::band_runs` runs, checked against a brute-force computation over
+//! `closed_loop::band_runs` runs, checked against a brute-force computation over
 //! those episodes run one by one; the costs and mean of every run are the
 //! same as without bands; the numbers do not depend on the thread count; and
 //! over a lossy channel the bands agree with the run costs.
 
 mod common;
 
-use gridpoll::problem::Problem;
+use gridpoll::model::problem::Problem;
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{self, SchedulerOptions};
-use gridpoll::simulate::{self, Bands, ClosedLoop, FilterPlan, McResult, SimConfig, BAND_RUNS};
+use gridpoll::sim::closed_loop::{
+    self, Bands, ClosedLoop, FilterPlan, McResult, SimConfig, BAND_RUNS,
+};
 
 fn paper_with(extra: &str) -> Scenario {
     let text = std::fs::read_to_string(common::root().join("scenarios/paper.toml")).unwrap();
@@ -33,7 +35,7 @@ fn mc(s: &Scenario, runs: usize, bands: bool) -> McResult {
         keep_example: true,
         keep_bands: bands,
     };
-    simulate::monte_carlo(&p, &s.lqr().unwrap(), &slots(&p, "greedy"), &cfg)
+    closed_loop::monte_carlo(&p, &s.lqr().unwrap(), &slots(&p, "greedy"), &cfg)
 }
 
 /// Quantile by definition: linear between the order statistics around
@@ -132,7 +134,7 @@ fn bits(b: &Bands) -> Vec<u64> {
 fn bands_are_those_of_every_run_up_to_the_cap() {
     let s = paper_with("");
     let r = mc(&s, 700, true);
-    assert_eq!(simulate::band_runs(700, 40, 3), 700);
+    assert_eq!(closed_loop::band_runs(700, 40, 3), 700);
     assert_bands_close(r.bands.as_ref().unwrap(), &brute_force(&s, 700));
 }
 
@@ -140,7 +142,7 @@ fn bands_are_those_of_every_run_up_to_the_cap() {
 fn past_the_cap_bands_are_those_of_the_first_runs_and_costs_are_every_run() {
     let s = paper_with("");
     let runs = BAND_RUNS + 2345;
-    assert_eq!(simulate::band_runs(runs, 40, 3), BAND_RUNS);
+    assert_eq!(closed_loop::band_runs(runs, 40, 3), BAND_RUNS);
     let with = mc(&s, runs, true);
     let without = mc(&s, runs, false);
     let b = with.bands.as_ref().unwrap();
@@ -164,16 +166,16 @@ fn past_the_cap_bands_are_those_of_the_first_runs_and_costs_are_every_run() {
 #[test]
 fn very_large_models_keep_fewer_runs_in_the_bands() {
     // 256 MiB of kept values: K·(n + 1) doubles per run.
-    assert_eq!(simulate::band_runs(10_000, 40, 32), 10_000);
+    assert_eq!(closed_loop::band_runs(10_000, 40, 32), 10_000);
     let (k, n) = (1000, 100);
     let per_run = 8 * (k + (k + 1) * n);
-    assert_eq!(simulate::band_runs(10_000, k, n), (256 << 20) / per_run);
+    assert_eq!(closed_loop::band_runs(10_000, k, n), (256 << 20) / per_run);
     assert_eq!(
-        simulate::band_runs(10_000, 100_000, 10_000),
+        closed_loop::band_runs(10_000, 100_000, 10_000),
         1,
         "never none"
     );
-    assert_eq!(simulate::band_runs(3, 40, 3), 3);
+    assert_eq!(closed_loop::band_runs(3, 40, 3), 3);
 }
 
 #[test]

@@ -7,7 +7,7 @@
 mod common;
 
 use gridpoll::schedule::{self, SchedulerOptions};
-use gridpoll::simulate::{self, SimConfig, BAND_RUNS};
+use gridpoll::sim::closed_loop::{self, SimConfig, BAND_RUNS};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -65,7 +65,7 @@ fn peak_heap_grows_by_the_costs_only() {
         };
         let base = LIVE.load(Ordering::SeqCst);
         PEAK.store(base, Ordering::SeqCst);
-        let r = simulate::monte_carlo(&problem, &lqr, &slots, &cfg);
+        let r = closed_loop::monte_carlo(&problem, &lqr, &slots, &cfg);
         assert_eq!(r.bands.as_ref().unwrap().runs, BAND_RUNS);
         let peak = PEAK.load(Ordering::SeqCst) - base;
         drop(r);

@@ -1,5 +1,5 @@
 //! `schedule --checkpoint FILE`: a search killed outright still leaves its
-//! certificate, and a finished one its schedule (issue #18).
+//! certificate, and a finished one its schedule.
 //!
 //! The killed search is a real child process sent SIGKILL once the
 //! checkpoint exists (an observable event, polled; no sleep-then-expect).
@@ -8,8 +8,8 @@
 
 mod common;
 
-use gridpoll::experiment;
 use gridpoll::schedule::SchedulerOptions;
+use gridpoll::sim::experiment;
 use serde_json::Value;
 use std::path::Path;
 use std::process::Command;

@@ -9,8 +9,8 @@ mod common;
 use common::{
     paper, random_diagonal_problem, random_problem, random_problem_with, random_psd_of_rank,
 };
+use gridpoll::model::problem::Problem;
 use gridpoll::model::Objective;
-use gridpoll::problem::Problem;
 use gridpoll::schedule::brute_force::BruteForce;
 use gridpoll::schedule::optimal::{Optimal, Rules};
 use gridpoll::schedule::{Schedule, Scheduler};

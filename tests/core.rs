@@ -4,14 +4,14 @@
 mod common;
 
 use common::{paper, random_model, random_problem};
-use gridpoll::experiment;
-use gridpoll::kalman::CovWorkspace;
-use gridpoll::lqr;
+use gridpoll::model::kalman::CovWorkspace;
+use gridpoll::model::lqr;
+use gridpoll::model::problem::Problem;
 use gridpoll::model::{Model, Objective, Sensor};
-use gridpoll::problem::Problem;
 use gridpoll::schedule::sliding_window::SlidingWindow;
 use gridpoll::schedule::{self, Scheduler, SchedulerOptions};
-use gridpoll::simulate::SimConfig;
+use gridpoll::sim::closed_loop::SimConfig;
+use gridpoll::sim::experiment;
 use nalgebra::{DMatrix, DVector};
 
 fn opts(window: usize) -> SchedulerOptions {
@@ -318,7 +318,7 @@ fn monte_carlo_mean_cost_matches_a_sample_mean_of_independent_runs() {
         keep_example: true,
         keep_bands: true,
     };
-    let r = gridpoll::simulate::monte_carlo(&problem, &lqr, &slots, &cfg);
+    let r = gridpoll::sim::closed_loop::monte_carlo(&problem, &lqr, &slots, &cfg);
     let mean = r.costs.iter().sum::<f64>() / 50.0;
     assert!((r.mean.mean - mean).abs() < 1e-9 * mean);
     assert!(r.costs[0] != r.costs[1]);
@@ -371,7 +371,7 @@ fn reference_episode(
     use rand::{Rng, SeedableRng};
     let model = &problem.model;
     let n = model.n();
-    let plan = gridpoll::simulate::FilterPlan::new(problem, slots);
+    let plan = gridpoll::sim::closed_loop::FilterPlan::new(problem, slots);
     let eig = model.q.clone().symmetric_eigen();
     let q_half =
         &eig.eigenvectors * DMatrix::from_diagonal(&eig.eigenvalues.map(|v| v.max(0.0).sqrt()));
@@ -470,7 +470,7 @@ fn monte_carlo_kernel_matches_the_plain_closed_loop_bit_for_bit() {
             keep_example: true,
             keep_bands: false,
         };
-        let r = gridpoll::simulate::monte_carlo(problem, l, &slots, &cfg);
+        let r = gridpoll::sim::closed_loop::monte_carlo(problem, l, &slots, &cfg);
         for run in [0usize, 1, 17, 39] {
             let (c, states) = reference_episode(problem, l, &slots, 5, run as u64);
             assert_eq!(

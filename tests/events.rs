@@ -5,13 +5,13 @@
 //! changes against a covariance recursion split at the change, and the Monte
 //! Carlo with noise changes and a load step against the exact `E[J]`.
 
-use gridpoll::expected::{expected_cost, Prior};
-use gridpoll::experiment;
-use gridpoll::kalman::CovWorkspace;
-use gridpoll::problem::Problem;
+use gridpoll::model::kalman::CovWorkspace;
+use gridpoll::model::problem::Problem;
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{self, SchedulerOptions};
-use gridpoll::simulate::{monte_carlo, SimConfig};
+use gridpoll::sim::closed_loop::{monte_carlo, SimConfig};
+use gridpoll::sim::expected::{expected_cost, Prior};
+use gridpoll::sim::experiment;
 
 fn paper_text() -> String {
     std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml")).unwrap()
@@ -249,7 +249,7 @@ fn realised_planning_is_refused_for_strategies_that_cannot_replan() {
         .zip(&clean.mc.costs)
         .map(|(l, c)| l - c)
         .collect();
-    let d = gridpoll::stats::mean_ci(&diff);
+    let d = gridpoll::sim::stats::mean_ci(&diff);
     assert!(
         d.lo > 0.0,
         "losing reports did not cost more: mean paired difference {} [{}, {}]",

@@ -5,12 +5,12 @@
 mod common;
 
 use common::{paper, random_model};
-use gridpoll::expected::{expected_cost, Prior};
-use gridpoll::lqr;
+use gridpoll::model::lqr;
+use gridpoll::model::problem::Problem;
 use gridpoll::model::Objective;
-use gridpoll::problem::Problem;
 use gridpoll::schedule::{self, SchedulerOptions};
-use gridpoll::simulate::{monte_carlo, SimConfig};
+use gridpoll::sim::closed_loop::{monte_carlo, SimConfig};
+use gridpoll::sim::expected::{expected_cost, Prior};
 
 fn slots(problem: &Problem, name: &str) -> Vec<Vec<usize>> {
     schedule::from_name(name, &SchedulerOptions::default())

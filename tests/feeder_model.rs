@@ -8,15 +8,15 @@
 
 mod common;
 
-use gridpoll::expected::{self, Prior};
 use gridpoll::feeder::{
     import_file, AcPowerFlow, Dynamics, ImportOptions, Imported, MeterClass, MeterSet,
 };
-use gridpoll::kalman::CovWorkspace;
+use gridpoll::model::kalman::CovWorkspace;
+use gridpoll::model::problem::{Problem, Selection};
 use gridpoll::model::{Model, Objective, Sensor};
-use gridpoll::problem::{Problem, Selection};
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{greedy::Greedy, Scheduler};
+use gridpoll::sim::expected::{self, Prior};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -372,7 +372,7 @@ fn greedy_and_exact_cost_refuse_up_front_with_the_numbers() {
     let small = Problem::new(dense_model(8, 2), Objective::Trace, 1, vec![0, 1], None).unwrap();
     assert!(expected::refusal(&small).is_none());
     let m = &small.model;
-    let lqr = gridpoll::lqr::finite_horizon(&m.a, &m.b, &m.d, &m.e, 2).expect("LQR");
+    let lqr = gridpoll::model::lqr::finite_horizon(&m.a, &m.b, &m.d, &m.e, 2).expect("LQR");
     let slots = vec![vec![0], vec![1]];
     let exact = expected::try_expected_cost(&small, &lqr, &slots, Prior::Fixed);
     assert_eq!(

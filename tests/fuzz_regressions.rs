@@ -12,7 +12,7 @@
 use gridpoll::feeder;
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{self, SchedulerOptions};
-use gridpoll::sweep::{self, Num};
+use gridpoll::study::sweep::{self, Num};
 
 /// A valid one-state scenario with horizon `horizon`, `A = [[a]]` and
 /// `sensors` identical one-row sensors; `extra` (TOML tables) is appended.

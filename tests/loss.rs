@@ -9,7 +9,7 @@
 
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{self, SchedulerOptions};
-use gridpoll::simulate::{monte_carlo, monte_carlo_replanned, SimConfig};
+use gridpoll::sim::closed_loop::{monte_carlo, monte_carlo_replanned, SimConfig};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -157,7 +157,7 @@ fn realised_drop_rate_matches_the_loss_probability() {
             .example
             .expect("example kept");
         for k in 1..=horizon {
-            gridpoll::kalman::predict_mean(
+            gridpoll::model::kalman::predict_mean(
                 a,
                 b,
                 &ep.estimate[k - 1],

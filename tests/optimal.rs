@@ -7,9 +7,9 @@ mod common;
 use common::{
     paper, random_diagonal_problem, random_problem, random_problem_with, random_psd_of_rank,
 };
-use gridpoll::kalman::CovWorkspace;
+use gridpoll::model::kalman::CovWorkspace;
+use gridpoll::model::problem::Problem;
 use gridpoll::model::Objective;
-use gridpoll::problem::Problem;
 use gridpoll::schedule::brute_force::BruteForce;
 use gridpoll::schedule::optimal::bounds::{self, EnvelopeScratch, LookaheadScratch};
 use gridpoll::schedule::optimal::dominance::{self, Candidate};
@@ -756,7 +756,7 @@ fn an_external_node_bound_is_used_and_counted() {
 
 #[test]
 fn the_study_lists_every_scheduler_with_gaps_to_the_optimum_and_skips_refusals() {
-    use gridpoll::study;
+    use gridpoll::study::scaling as study;
     let mut sc = paper();
     sc.model.horizon = 10;
     let p = sc.problem().expect("valid");
@@ -968,14 +968,14 @@ fn paper_rule_comparison() {
     }
 }
 
-/// The study of issue 5 on the paper scenario and the IEEE 33-bus feeder
+/// The scaling study on the paper scenario and the IEEE 33-bus feeder
 /// (a measurement for papers/, not a check):
 /// `cargo test --release --test optimal study_tables -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn study_tables() {
     use gridpoll::scenario::Scenario;
-    use gridpoll::study;
+    use gridpoll::study::scaling as study;
     let runs: Vec<(&str, Vec<String>, f64)> = vec![
         ("scenarios/paper.toml", study::default_schedulers(), 600.0),
         (
@@ -1047,9 +1047,9 @@ fn lqg_problem(
         let e = &model.x0 - &model.x0_hat;
         model.p0 = &e * e.transpose();
     }
-    let lqr = gridpoll::lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k)
+    let lqr = gridpoll::model::lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k)
         .expect("finite horizon LQR");
-    let ws = gridpoll::lqr::lqg_weights(&model, &lqr);
+    let ws = gridpoll::model::lqr::lqg_weights(&model, &lqr);
     let order = (0..sensors).collect();
     Problem::new(model, Objective::Lqg(ws), s, order, None).expect("valid")
 }
@@ -1089,8 +1089,8 @@ fn random_node(p: &Problem, rng: &mut ChaCha8Rng, depth: usize) -> (Vec<f64>, f6
 /// (the lqg ones through the bounding problem, from `P̃`).
 #[test]
 fn every_relaxation_bound_is_at_most_the_true_remaining_optimum() {
-    use gridpoll::relax::first_order::Stop;
-    use gridpoll::relax::sdp::SolveSettings;
+    use gridpoll::relax::solvers::first_order::Stop;
+    use gridpoll::relax::spec::SolveSettings;
     use gridpoll::relax::tail::TailRelaxation;
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let converged = SolveSettings {

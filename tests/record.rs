@@ -11,7 +11,7 @@ use std::fs;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use gridpoll::record::{
+use gridpoll::output::record::{
     EpisodeTrace, MonteCarloBands, RecordError, Recorder, RecordingMeta, RelaxTrace,
     SchedulerTrace, Sink,
 };

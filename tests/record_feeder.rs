@@ -9,7 +9,7 @@ use std::fs;
 use std::io::BufReader;
 use std::path::Path;
 
-use gridpoll::record::{
+use gridpoll::output::record::{
     deviation_color, tree_layout, FeederLayout, FeederSeries, RecordError, Recorder, RecordingMeta,
     Sink,
 };

@@ -15,10 +15,11 @@
 
 mod common;
 
+use gridpoll::model::problem::{Problem, Selection};
 use gridpoll::model::Objective;
-use gridpoll::problem::{Problem, Selection};
 use gridpoll::relax::polish::polish;
-use gridpoll::relax::sdp::{self, RelaxSpec, SolveSettings, Solver};
+use gridpoll::relax::solvers;
+use gridpoll::relax::spec::{RelaxSpec, SolveSettings, Solver};
 use gridpoll::schedule::{from_name, Schedule, ScheduleError, SchedulerOptions};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -225,7 +226,7 @@ fn fixed_spec_matches_cost(problem: &Problem, spec: &RelaxSpec, slots: &[Selecti
         solver: Solver::Clarabel,
         ..SolveSettings::default()
     };
-    let r = sdp::solve(problem, spec, &settings).expect("solved");
+    let r = solvers::solve(problem, spec, &settings).expect("solved");
     let exact = problem.cost_of(slots);
     assert!(
         (r.primal_objective - exact).abs() <= sdp_tight(exact),

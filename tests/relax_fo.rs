@@ -7,10 +7,11 @@
 
 mod common;
 
+use gridpoll::model::problem::{Problem, Selection};
 use gridpoll::model::Objective;
-use gridpoll::problem::{Problem, Selection};
-use gridpoll::relax::first_order::{bound_at, objective_and_gradient};
-use gridpoll::relax::sdp::{self, RelaxSpec, SolveSettings, Solver};
+use gridpoll::relax::solvers;
+use gridpoll::relax::solvers::first_order::{bound_at, objective_and_gradient};
+use gridpoll::relax::spec::{RelaxSpec, SolveSettings, Solver};
 use gridpoll::schedule::{from_name, Schedule, SchedulerOptions};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -162,8 +163,8 @@ fn first_order_optimum_agrees_with_clarabel() {
         let s = 1 + (seed % 2) as usize;
         let problem = common::random_problem_with(4200 + seed, n, 3, 6, Objective::Trace, s, None);
         let spec = RelaxSpec::whole(&problem);
-        let sdp = sdp::solve(&problem, &spec, &settings(Solver::Clarabel)).expect("clarabel");
-        let fo = sdp::solve(&problem, &spec, &settings(Solver::FirstOrder)).expect("fo");
+        let sdp = solvers::solve(&problem, &spec, &settings(Solver::Clarabel)).expect("clarabel");
+        let fo = solvers::solve(&problem, &spec, &settings(Solver::FirstOrder)).expect("fo");
         assert_eq!(sdp.solver, "clarabel");
         assert_eq!(fo.solver, "first-order");
         assert_eq!(fo.status, "Converged", "seed {seed}");
@@ -241,7 +242,7 @@ fn a_stopped_iterate_and_arbitrary_weights_still_give_valid_bounds() {
                 fo_max_iter: iters,
                 ..SolveSettings::default()
             };
-            let r = sdp::solve(&problem, &spec, &st).expect("fo");
+            let r = solvers::solve(&problem, &spec, &st).expect("fo");
             assert_eq!(r.iterations, iters);
             let lb = r.certified_bound(&problem, &rr).unwrap().bound;
             assert!(
@@ -282,7 +283,7 @@ fn first_order_weights_respect_outages_and_sum_to_s() {
             s,
             Some(avail.clone()),
         );
-        let r = sdp::solve(
+        let r = solvers::solve(
             &problem,
             &RelaxSpec::whole(&problem),
             &settings(Solver::FirstOrder),
@@ -324,8 +325,8 @@ fn per_slot_weights_with_a_zero_tail_are_handled_like_the_sdp() {
         ws[4] = DMatrix::zeros(3, 3);
         let p = common::random_problem_with(4600 + seed, 3, 3, 5, Objective::PerSlot(ws), 1, None);
         let spec = RelaxSpec::whole(&p);
-        let a = sdp::solve(&p, &spec, &settings(Solver::Clarabel)).unwrap();
-        let b = sdp::solve(&p, &spec, &settings(Solver::FirstOrder)).unwrap();
+        let a = solvers::solve(&p, &spec, &settings(Solver::Clarabel)).unwrap();
+        let b = solvers::solve(&p, &spec, &settings(Solver::FirstOrder)).unwrap();
         assert_eq!(b.sizes.relaxed_slots, 3);
         assert!(
             (a.primal_objective - b.primal_objective).abs() <= 1e-6 * a.primal_objective,
@@ -345,7 +346,7 @@ fn automatic_choice_follows_the_threshold_and_names_force_a_solver() {
     // Clarabel; the `-sdp` / `-fo` names force one whatever n is.
     for n in [1, 2, 3, 5, 13] {
         let p = common::random_problem_scaled(n as u64, n, 3, 3);
-        let want = if n > sdp::AUTO_FIRST_ORDER_ABOVE {
+        let want = if n > gridpoll::relax::spec::AUTO_FIRST_ORDER_ABOVE {
             "first-order"
         } else {
             "clarabel"

@@ -1,4 +1,4 @@
-//! Issue 9: solver trouble gives a clear error and no bound — Clarabel
+//! Solver trouble gives a clear error and no bound — Clarabel
 //! stopped by its iteration or time limit, NaN in the model, NaN weights
 //! reaching the rounding — through the library and through the binary
 //! (non-zero exit, one message, no schedule printed); and the trouble
@@ -7,8 +7,9 @@
 
 mod common;
 
-use gridpoll::problem::Problem;
-use gridpoll::relax::sdp::{self, Refinement, RelaxSpec, SolveSettings, Solver};
+use gridpoll::model::problem::Problem;
+use gridpoll::relax::solvers;
+use gridpoll::relax::spec::{Refinement, RelaxSpec, SolveSettings, Solver};
 use gridpoll::relax::RelaxError;
 use gridpoll::schedule::relaxed::{Relaxed, Rounding};
 use gridpoll::schedule::{from_name, SchedulerOptions};
@@ -28,8 +29,8 @@ fn clarabel_stopped_by_its_iteration_limit_is_an_error_without_a_bound() {
     let p = common::random_problem_scaled(7, 4, 4, 8);
     let spec = RelaxSpec::whole(&p);
     // Sanity: solvable with the default limit.
-    sdp::solve(&p, &spec, &clarabel(200, None)).expect("solves");
-    match sdp::solve(&p, &spec, &clarabel(2, None)) {
+    solvers::solve(&p, &spec, &clarabel(200, None)).expect("solves");
+    match solvers::solve(&p, &spec, &clarabel(2, None)) {
         Err(e @ RelaxError::Solver { .. }) => {
             let msg = e.to_string();
             assert!(msg.contains("MaxIterations"), "{msg}");
@@ -42,7 +43,7 @@ fn clarabel_stopped_by_its_iteration_limit_is_an_error_without_a_bound() {
 #[test]
 fn clarabel_stopped_by_its_time_limit_is_an_error_through_the_scheduler() {
     let p = common::random_problem_scaled(8, 6, 6, 20);
-    match sdp::solve(&p, &RelaxSpec::whole(&p), &clarabel(200, Some(1e-6))) {
+    match solvers::solve(&p, &RelaxSpec::whole(&p), &clarabel(200, Some(1e-6))) {
         Err(e @ RelaxError::Solver { .. }) => {
             assert!(e.to_string().contains("MaxTime"), "{e}");
         }
@@ -79,7 +80,7 @@ fn nan_in_the_model_is_an_error_for_both_solvers() {
             solver,
             ..SolveSettings::default()
         };
-        let r = sdp::solve(&p, &RelaxSpec::whole(&p), &st);
+        let r = solvers::solve(&p, &RelaxSpec::whole(&p), &st);
         assert!(r.is_err(), "{solver:?}: solved a NaN model: {r:?}");
     }
     for name in ["relaxed-sdp", "relaxed-fo"] {
@@ -100,7 +101,7 @@ fn nan_weights_never_reach_the_rounding() {
     let p = common::random_problem(10, 2, 3, 4);
     let sched = Relaxed::new(Rounding::Best, true, &SchedulerOptions::default());
     let st = sched.settings();
-    let mut relax = sdp::solve(&p, &RelaxSpec::whole(&p), &st).expect("solves");
+    let mut relax = solvers::solve(&p, &RelaxSpec::whole(&p), &st).expect("solves");
     // The undamaged relaxation rounds fine.
     sched.round_and_certify(&p, &relax, &st).expect("rounds");
     relax.weights[1][2] = f64::NAN;
@@ -150,7 +151,7 @@ fn the_fallback_solves_again_with_refinement_where_clarabel_fails_without() {
         refinement,
         ..SolveSettings::default()
     };
-    let first = match sdp::solve(&p, &spec, &with(Refinement::Never)) {
+    let first = match solvers::solve(&p, &spec, &with(Refinement::Never)) {
         Err(e @ RelaxError::Solver { .. }) => {
             assert!(e.to_string().contains("NumericalError"), "{e}");
             match e {
@@ -160,7 +161,7 @@ fn the_fallback_solves_again_with_refinement_where_clarabel_fails_without() {
         }
         other => panic!("expected NumericalError without refinement, got {other:?}"),
     };
-    let r = sdp::solve(&p, &spec, &with(Refinement::Fallback)).expect("the retry solves it");
+    let r = solvers::solve(&p, &spec, &with(Refinement::Fallback)).expect("the retry solves it");
     assert_eq!(r.status, "Solved");
     // Both attempts are counted.
     assert!(r.iterations > first, "{} ≤ {first}", r.iterations);
@@ -175,7 +176,7 @@ fn the_fallback_solves_again_with_refinement_where_clarabel_fails_without() {
         solver: Solver::FirstOrder,
         ..SolveSettings::default()
     };
-    let fo = sdp::solve(&p, &spec, &fo_settings).expect("first-order");
+    let fo = solvers::solve(&p, &spec, &fo_settings).expect("first-order");
     let rr: Vec<Vec<usize>> = (0..p.horizon()).map(|k| vec![k % p.n_sensors()]).collect();
     let b = r.certified_bound(&p, &rr).expect("certificate").bound;
     let f = fo.primal_objective;

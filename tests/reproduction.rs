@@ -3,7 +3,7 @@
 
 mod common;
 
-use gridpoll::reproduce::{markdown, study, PAPER_ALLOCATION, PAPER_SEQUENCE};
+use gridpoll::study::reproduce::{markdown, study, PAPER_ALLOCATION, PAPER_SEQUENCE};
 
 #[test]
 fn study_table_in_papers_is_up_to_date() {

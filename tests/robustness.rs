@@ -4,9 +4,9 @@
 
 mod common;
 
-use gridpoll::lqr;
+use gridpoll::model::lqr;
+use gridpoll::model::problem::Problem;
 use gridpoll::model::{Model, Objective, Sensor};
-use gridpoll::problem::Problem;
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{self, SchedulerOptions};
 use nalgebra::{DMatrix, DVector};

@@ -5,7 +5,7 @@
 
 mod common;
 
-use gridpoll::problem::Problem;
+use gridpoll::model::problem::Problem;
 use gridpoll::relax::polish;
 use gridpoll::scenario::Scenario;
 use gridpoll::schedule::{from_name, ScheduleError, SchedulerOptions};
@@ -41,7 +41,7 @@ fn relaxed_refuses_case533_with_its_memory() {
         let why = refusal(&p, name);
         assert!(why.contains("n = 532") && why.contains("N = 50"), "{why}");
         assert!(
-            why.contains(&gridpoll::schedule::fmt_count(expected)),
+            why.contains(&gridpoll::util::text::fmt_count(expected)),
             "{name}: {why}"
         );
     }

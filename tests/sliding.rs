@@ -2,15 +2,15 @@
 //! earlier windows, dominance, children visited by cost) against the plain
 //! search that evaluates every node of every window: the same schedule and
 //! the same cost bit for bit, on random problems of every kind the pruning
-//! treats differently, and on the paper at the window of issue #14.
+//! treats differently, and on the paper at window d = 10.
 
 mod common;
 
 use common::{paper, random_model, random_problem_with};
-use gridpoll::events::Timeline;
-use gridpoll::lqr;
+use gridpoll::model::events::Timeline;
+use gridpoll::model::lqr;
+use gridpoll::model::problem::Problem;
 use gridpoll::model::Objective;
-use gridpoll::problem::Problem;
 use gridpoll::schedule::sliding_window::SlidingWindow;
 use gridpoll::schedule::{Schedule, Scheduler};
 

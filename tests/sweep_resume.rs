@@ -15,7 +15,7 @@
 
 mod common;
 
-use gridpoll::sweep::journal;
+use gridpoll::study::sweep::journal;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;

@@ -1,4 +1,4 @@
-//! `Problem::tail` shares its parent's data (issue 18): a tail of a tail
+//! `Problem::tail` shares its parent's data: a tail of a tail
 //! against the tail taken at once, a tail over an outage, a noise change,
 //! packet loss and per-slot weights against the parent's own slots (and
 //! against the scenario's events and a problem built afresh from the
@@ -8,9 +8,9 @@
 mod common;
 
 use common::{random_model, random_psd_of_rank};
-use gridpoll::kalman::CovWorkspace;
+use gridpoll::model::kalman::CovWorkspace;
+use gridpoll::model::problem::{Problem, Shared};
 use gridpoll::model::Objective;
-use gridpoll::problem::{Problem, Shared};
 use gridpoll::scenario::{ObjectiveSpec, Scenario};
 use nalgebra::DMatrix;
 

@@ -21,7 +21,7 @@
 #![no_main]
 
 use gridpoll::scenario::Scenario;
-use gridpoll::sweep::{self, journal, Num, SweepError, SweepSpec, MAX_POINTS};
+use gridpoll::study::sweep::{self, journal, Num, SweepError, SweepSpec, MAX_POINTS};
 use libfuzzer_sys::fuzz_target;
 use std::sync::OnceLock;
 

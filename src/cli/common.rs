@@ -3,7 +3,7 @@
 
 use crate::scenario::{ObjectiveSpec, Scenario};
 use crate::schedule::{ScheduleError, SchedulerOptions};
-use crate::simulate::SimConfig;
+use crate::sim::closed_loop::SimConfig;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::Write;
@@ -53,8 +53,8 @@ impl RecordArgs {
         &self,
         s: &Scenario,
         seed: u64,
-    ) -> Result<Option<crate::record::Recorder>, Failure> {
-        use crate::record::{Recorder, RecordingMeta, Sink};
+    ) -> Result<Option<crate::output::record::Recorder>, Failure> {
+        use crate::output::record::{Recorder, RecordingMeta, Sink};
         let sink = match (&self.record, &self.connect) {
             (Some(p), _) => Sink::File(p.clone()),
             (None, Some(a)) => Sink::Connect((!a.is_empty()).then(|| a.clone())),
@@ -86,7 +86,7 @@ impl RecordArgs {
     }
 }
 
-pub(super) fn record_err(e: crate::record::RecordError) -> Failure {
+pub(super) fn record_err(e: crate::output::record::RecordError) -> Failure {
     Failure::other(format!("gridpoll: {e}"))
 }
 
@@ -156,7 +156,7 @@ pub(super) fn load(path: &std::path::Path) -> Result<Scenario, Failure> {
 pub(super) fn problem_of(
     s: &mut Scenario,
     plan: &PlanArgs,
-) -> Result<crate::problem::Problem, Failure> {
+) -> Result<crate::model::problem::Problem, Failure> {
     if let Some(o) = &plan.objective {
         s.objective = match o.as_str() {
             "trace" => ObjectiveSpec::Trace,
@@ -304,7 +304,7 @@ impl Checkpoint {
 
     fn write(&self, o: serde_json::Map<String, serde_json::Value>) -> Result<(), Failure> {
         let text = json_text(&serde_json::Value::Object(o));
-        crate::output::write(&self.path, text.as_bytes())
+        crate::output::atomic::write(&self.path, text.as_bytes())
             .map_err(|m| Failure::other(m.replacen("gridpoll: ", "gridpoll: --checkpoint: ", 1)))
     }
 
@@ -346,7 +346,7 @@ impl Drop for SearchProgress {
 /// was found, e.g. the branch and bound's incumbent and proven bound.
 pub(super) fn interrupted_search() -> Failure {
     Failure {
-        code: crate::interrupt::EXIT_CODE,
+        code: crate::util::interrupt::EXIT_CODE,
         message: "gridpoll: interrupted (Ctrl-C): the output above has the best schedule found \
                   and, for optimal, its proven lower bound (\"stopped_by\": \"interrupted\" in JSON)"
             .to_string(),
@@ -370,7 +370,7 @@ pub(super) fn sim_config(s: &Scenario, sim: &SimArgs) -> Result<SimConfig, Failu
 /// Ctrl-C during a Monte Carlo: the output above holds the finished runs.
 pub(super) fn interrupted_failure(rows: usize, kept: usize, asked: usize) -> Failure {
     Failure {
-        code: crate::interrupt::EXIT_CODE,
+        code: crate::util::interrupt::EXIT_CODE,
         message: format!(
             "gridpoll: interrupted (Ctrl-C): the output above has {rows} scheduler(s) with the \
              first {kept} of {asked} runs each (\"interrupted\": true in JSON)"
@@ -409,7 +409,7 @@ pub(super) fn spinner(quiet: bool, msg: &str) -> ProgressBar {
 /// Logs the branch and bound's incumbent-and-bound curve (`info.trace`) of a
 /// schedule into the recording; other schedules have none.
 pub(super) fn log_search(
-    r: &mut crate::record::Recorder,
+    r: &mut crate::output::record::Recorder,
     schedule: &crate::schedule::Schedule,
 ) -> Result<(), Failure> {
     let Some(serde_json::Value::Array(points)) = schedule.info.get("trace") else {
@@ -442,10 +442,10 @@ pub(super) fn set_threads(threads: Option<usize>) -> Result<(), Failure> {
     Ok(())
 }
 
-/// The plant a scenario's runs are simulated on ([`crate::truth::Plant::of`],
+/// The plant a scenario's runs are simulated on ([`crate::sim::truth::Plant::of`],
 /// whose message names the file and field).
-pub(super) fn plant_of(s: &Scenario) -> Result<crate::truth::Plant, Failure> {
-    crate::truth::Plant::of(s).map_err(|m| Failure::input(format!("gridpoll: {m}")))
+pub(super) fn plant_of(s: &Scenario) -> Result<crate::sim::truth::Plant, Failure> {
+    crate::sim::truth::Plant::of(s).map_err(|m| Failure::input(format!("gridpoll: {m}")))
 }
 
 /// Every scheduler name of `flag` built once before anything runs, so that a
@@ -461,8 +461,8 @@ pub(super) fn check_schedulers(
             let why = e.to_string();
             return Err(Failure::input(format!(
                 "gridpoll: {flag} {}: {}",
-                crate::scenario::one_line(n),
-                crate::scenario::one_line(&why)
+                crate::util::text::one_line(n),
+                crate::util::text::one_line(&why)
             )));
         }
     }

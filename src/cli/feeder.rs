@@ -3,13 +3,13 @@
 //! MATPOWER case (`--matpower`, load-walk dynamics by default).
 
 use super::common::{emit, json_text, record_err, Failure};
-use crate::experiment::TruthCompare;
 use crate::feeder::{
     Dynamics, FeederError, ImportOptions, MeterClass, MeterSet, DEFAULT_METER_STD_PU,
 };
-use crate::record::{FeederSeries, Recorder, SchedulerTrace};
+use crate::output::record::{FeederSeries, Recorder, SchedulerTrace};
 use crate::scenario::Scenario;
-use crate::truth::TruthKind;
+use crate::scenario::TruthKind;
+use crate::sim::experiment::TruthCompare;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -143,7 +143,7 @@ pub(crate) fn meter_classes(list: &[String], std: f64) -> Result<Vec<MeterClass>
 /// `gridpoll feeder`: a scenario from the CSV data or a MATPOWER case.
 pub(super) fn feeder_command(a: FeederArgs) -> Result<(), Failure> {
     if let Some(p) = &a.out {
-        crate::output::check(p, a.force, &[], "--out").map_err(Failure::input)?;
+        crate::output::atomic::check(p, a.force, &[], "--out").map_err(Failure::input)?;
     }
     // The meter classes it sets are checked (and named) by the library as
     // classes, which a `BUS:STD` of --sensors could equally have set.
@@ -165,7 +165,7 @@ pub(super) fn feeder_command(a: FeederArgs) -> Result<(), Failure> {
         .map_or("(feeder output)".to_string(), |p| p.display().to_string());
     crate::scenario::Scenario::parse(&label, &text).map_err(|e| Failure::input(e.to_string()))?;
     if let Some(p) = &a.out {
-        crate::output::write(p, text.as_bytes())
+        crate::output::atomic::write(p, text.as_bytes())
             .map_err(|m| Failure::input(m.replacen("gridpoll: ", "gridpoll: --out: ", 1)))?;
     }
     if a.json {

@@ -74,7 +74,7 @@ pub(super) struct SweepOutputs {
 /// resume) the journal, run the points (stopping cleanly on Ctrl-C), write
 /// the outputs, delete the journal.
 pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
-    use crate::sweep::{self, journal};
+    use crate::study::sweep::{self, journal};
     let base = load(&a.scenario)?;
     let sets = a
         .set
@@ -88,7 +88,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
         .transpose()
         .map_err(|m| Failure::input(format!("gridpoll: {m}")))?;
     super::common::set_threads(a.threads)?;
-    if base.truth == crate::truth::TruthKind::Ac {
+    if base.truth == crate::scenario::TruthKind::Ac {
         return Err(Failure::input(format!(
             "gridpoll: {}: simulation.truth: \"ac\" is not swept (a sweep compares on the linear \
              truth, with the DER limits); run compare at the points of interest",
@@ -184,8 +184,9 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
     a.out.check(&protect, replace)?;
     let mut recorder = match &a.record {
         Some(p) => {
-            crate::output::check(p, replace, &protect, "--record").map_err(Failure::input)?;
-            let meta = crate::record::RecordingMeta {
+            crate::output::atomic::check(p, replace, &protect, "--record")
+                .map_err(Failure::input)?;
+            let meta = crate::output::record::RecordingMeta {
                 scenario_name: base.name.clone(),
                 scenario_text: base.source.clone(),
                 seed: base.seed,
@@ -193,8 +194,12 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
                 sensor_names: base.model.sensors.iter().map(|x| x.name.clone()).collect(),
             };
             Some(
-                crate::record::Recorder::open(crate::record::Sink::File(p.clone()), replace, &meta)
-                    .map_err(|e| Failure::input(format!("gridpoll: --record: {e}")))?,
+                crate::output::record::Recorder::open(
+                    crate::output::record::Sink::File(p.clone()),
+                    replace,
+                    &meta,
+                )
+                .map_err(|e| Failure::input(format!("gridpoll: --record: {e}")))?,
             )
         }
         None => None,
@@ -242,7 +247,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
             )
         }
     };
-    crate::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
+    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
     let todo = sw.shard_points(shard).len();
     let resumed = recovered.len();
     let bar = progress_bar(quiet, todo as u64);
@@ -262,7 +267,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
                     eprintln!("gridpoll sweep: point {done}/{of} done ({label})");
                 }
             },
-            crate::interrupt::interrupted,
+            crate::util::interrupt::interrupted,
         )
         .map_err(sweep_failure)?;
     bar.finish_and_clear();
@@ -312,7 +317,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
     }
     if run.interrupted() {
         return Err(Failure {
-            code: crate::interrupt::EXIT_CODE,
+            code: crate::util::interrupt::EXIT_CODE,
             message: format!(
                 "gridpoll sweep: interrupted after {} of {} points; the completed points are in {} (marked \"interrupted\": true){journal_note}",
                 run.done(),
@@ -328,7 +333,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
 /// shard), complete and not interrupted.
 fn complete_document(
     path: &std::path::Path,
-    sw: &crate::sweep::Sweep,
+    sw: &crate::study::sweep::Sweep,
     shard: Option<(usize, usize)>,
 ) -> Option<serde_json::Value> {
     let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
@@ -343,10 +348,10 @@ fn complete_document(
     ok.then_some(doc)
 }
 
-fn sweep_failure(e: crate::sweep::SweepError) -> Failure {
+fn sweep_failure(e: crate::study::sweep::SweepError) -> Failure {
     match e {
-        crate::sweep::SweepError::Input(m) => Failure::input(m),
-        crate::sweep::SweepError::Failed(m) => Failure::other(m),
+        crate::study::sweep::SweepError::Input(m) => Failure::input(m),
+        crate::study::sweep::SweepError::Failed(m) => Failure::other(m),
     }
 }
 
@@ -360,7 +365,7 @@ impl SweepOutputs {
             ("--plot", &self.plot),
         ] {
             if let Some(p) = p {
-                crate::output::check(p, force, protect, flag).map_err(Failure::input)?;
+                crate::output::atomic::check(p, force, protect, flag).map_err(Failure::input)?;
             }
         }
         Ok(())
@@ -368,20 +373,22 @@ impl SweepOutputs {
 
     /// Writes the requested outputs of a sweep document; returns the paths.
     fn write(&self, doc: &serde_json::Value, scenario: &str) -> Result<Vec<PathBuf>, Failure> {
-        use crate::sweep;
+        use crate::study::sweep;
         let mut written = Vec::new();
         if let Some(p) = &self.json {
-            crate::output::write(p, sweep::json_text(doc).as_bytes()).map_err(Failure::other)?;
+            crate::output::atomic::write(p, sweep::json_text(doc).as_bytes())
+                .map_err(Failure::other)?;
             written.push(p.clone());
         }
         if let Some(p) = &self.csv {
-            crate::output::write(p, sweep::csv_text(doc).as_bytes()).map_err(Failure::other)?;
+            crate::output::atomic::write(p, sweep::csv_text(doc).as_bytes())
+                .map_err(Failure::other)?;
             written.push(p.clone());
         }
         if let Some(p) = &self.plot {
-            let lines: Vec<crate::plot::Band> = sweep::cost_lines(doc)
+            let lines: Vec<crate::output::plot::Band> = sweep::cost_lines(doc)
                 .into_iter()
-                .map(|l| crate::plot::Band {
+                .map(|l| crate::output::plot::Band {
                     label: l.label,
                     x: l.x,
                     mean: l.mean,
@@ -391,7 +398,7 @@ impl SweepOutputs {
                 .collect();
             if lines.iter().any(|l| !l.x.is_empty()) {
                 let first = doc["sets"][0]["path"].as_str().unwrap_or("parameter");
-                let fig = crate::plot::SweepFigure {
+                let fig = crate::output::plot::SweepFigure {
                     title: format!("Mean cost against {first}"),
                     subtitle: format!(
                         "scenario “{scenario}” · {} Monte Carlo runs per point · 95 % CI shaded",
@@ -403,7 +410,7 @@ impl SweepOutputs {
                     y_desc: "mean cost J".into(),
                     lines,
                 };
-                crate::plot::write_sweep_figure(&fig, p)
+                crate::output::plot::write_sweep_figure(&fig, p)
                     .map_err(|e| Failure::other(format!("gridpoll: {e}")))?;
                 written.push(p.clone());
             }
@@ -413,15 +420,15 @@ impl SweepOutputs {
 }
 
 /// The recorder's view of a sweep document.
-fn sweep_trace(doc: &serde_json::Value) -> crate::record::SweepTrace {
-    crate::record::SweepTrace {
+fn sweep_trace(doc: &serde_json::Value) -> crate::output::record::SweepTrace {
+    crate::output::record::SweepTrace {
         parameter: doc["sets"][0]["path"]
             .as_str()
             .unwrap_or("parameter")
             .to_string(),
-        lines: crate::sweep::cost_lines(doc)
+        lines: crate::study::sweep::cost_lines(doc)
             .into_iter()
-            .map(|l| crate::record::SweepLine {
+            .map(|l| crate::output::record::SweepLine {
                 name: l.label,
                 x: l.x,
                 mean: l.mean,
@@ -431,6 +438,15 @@ fn sweep_trace(doc: &serde_json::Value) -> crate::record::SweepTrace {
             })
             .collect(),
     }
+}
+
+#[derive(Args, Debug)]
+pub(super) struct MergeArgs {
+    /// The shard JSON files, in any order.
+    #[arg(required = true)]
+    pub(super) shards: Vec<PathBuf>,
+    #[command(flatten)]
+    pub(super) out: SweepOutputs,
 }
 
 /// `gridpoll merge`: read every shard, check they belong together, write.
@@ -449,11 +465,11 @@ pub(super) fn merge_command(shards: &[PathBuf], out: &SweepOutputs) -> Result<()
         })?;
         docs.push((p.display().to_string(), v));
     }
-    let doc = crate::sweep::merge(&docs).map_err(Failure::input)?;
+    let doc = crate::study::sweep::merge(&docs).map_err(Failure::input)?;
     let name = doc["scenario"]["name"].as_str().unwrap_or("").to_string();
     let written = out.write(&doc, &name)?;
     if written.is_empty() {
-        emit(&crate::sweep::json_text(&doc))
+        emit(&crate::study::sweep::json_text(&doc))
     } else {
         if !out.quiet {
             eprintln!(

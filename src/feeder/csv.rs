@@ -3,7 +3,7 @@
 //! line and column.
 
 use super::{FeederError, Result};
-use crate::scenario::one_line;
+use crate::util::text::one_line;
 
 /// One row of `buses.csv`.
 #[derive(Debug, Clone, PartialEq)]

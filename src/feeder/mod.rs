@@ -101,7 +101,6 @@ mod dynamics;
 mod imported;
 pub mod matpower;
 mod network;
-mod view;
 mod write;
 
 pub use acpf::{AcPowerFlow, PfReport, PfSettings};

@@ -1,8 +1,6 @@
 //! Why a relaxation could not produce a bound, each message saying what to
-//! try next. Converted to [`crate::schedule::ScheduleError::Failed`] at the
-//! scheduler boundary.
-
-use crate::schedule::ScheduleError;
+//! try next. The schedulers turn it into their own failure, with the same
+//! message, where they call the relaxation.
 
 /// Failure of the SDP relaxation or of its certificate.
 #[derive(Debug, thiserror::Error)]
@@ -80,10 +78,4 @@ pub enum RelaxError {
     /// Weights fixed by the caller are inconsistent.
     #[error("relaxed: {0}")]
     Spec(String),
-}
-
-impl From<RelaxError> for ScheduleError {
-    fn from(e: RelaxError) -> Self {
-        ScheduleError::Failed(e.to_string())
-    }
 }

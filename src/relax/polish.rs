@@ -19,8 +19,8 @@
 //! It needs no relaxation and polishes any schedule; it lives here because
 //! the relaxed schedulers are its users.
 
-use crate::kalman::CovWorkspace;
-use crate::problem::{Problem, Selection};
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::{Problem, Selection};
 
 /// The polished schedule and the work done.
 #[derive(Clone, Debug)]

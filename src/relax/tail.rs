@@ -47,13 +47,13 @@
 //!
 //! The objective here is a covariance objective (trace, weighted, per-slot);
 //! for the lqg objective the search hands in its bounding problem and state
-//! ([`crate::problem::Problem::bounding_problem`]).
+//! ([`crate::model::problem::Problem::bounding_problem`]).
 
-use super::first_order::{self, CutData, Stop, WeightProblem, FO_REL_MARGIN};
-use super::sdp::{RelaxSpec, SolveSettings, Weight};
+use super::solvers::first_order::{self, CutData, Stop, WeightProblem, FO_REL_MARGIN};
+use super::spec::{RelaxSpec, SolveSettings, Weight};
 use super::RelaxError;
-use crate::kalman::CovWorkspace;
-use crate::problem::Problem;
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::Problem;
 use nalgebra::DMatrix;
 use std::time::Instant;
 

@@ -2,9 +2,10 @@
 //! depth), for tests and small studies. Refuses up front, with the numbers,
 //! when the tree exceeds the node limit.
 
-use super::{fmt_count, Schedule, ScheduleError, Scheduler};
-use crate::kalman::CovWorkspace;
-use crate::problem::Problem;
+use super::{Schedule, ScheduleError, Scheduler};
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::Problem;
+use crate::util::text::fmt_count;
 
 /// Exhaustive search with a limit on covariance evaluations.
 #[derive(Clone, Debug)]

@@ -6,7 +6,7 @@
 //! feeders (n = 532 states, N = 50 meters): the prediction
 //! `P⁻ = A P Aᵀ + Q` is the same for every candidate of a slot, so it is made
 //! once per slot (and is `O(n²)` for a diagonal `A`, see
-//! [`crate::kalman::CovWorkspace::predict`]); a scalar sensor's candidate is
+//! [`crate::model::kalman::CovWorkspace::predict`]); a scalar sensor's candidate is
 //! scored by its cost reduction, `trace(W P⁻) − q ‖P⁻h‖²_W / (hᵀP⁻h + 1)`,
 //! one sparse matrix-vector product instead of a Joseph update; only the
 //! candidates whose score ties the best to within rounding are then updated
@@ -17,10 +17,11 @@
 //! LQG objective (which carries the true error moment) are evaluated in
 //! full from the shared prediction.
 
-use super::{fmt_count, Schedule, ScheduleError, Scheduler};
-use crate::kalman::CovWorkspace;
+use super::{Schedule, ScheduleError, Scheduler};
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::Problem;
 use crate::model::Objective;
-use crate::problem::Problem;
+use crate::util::text::fmt_count;
 
 /// Most floating-point operations greedy takes on: about two minutes on one
 /// core of the machines measured in README's Performance section.

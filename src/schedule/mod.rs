@@ -5,7 +5,7 @@
 //! names concrete strategies is [`from_name`], which maps the names users type
 //! (`round-robin`, `greedy`, `sliding`, `sliding-d5`, `brute-force`, …) to them.
 
-use crate::problem::{Problem, Selection};
+use crate::model::problem::{Problem, Selection};
 use serde_json::{Map, Value};
 
 pub mod brute_force;
@@ -184,17 +184,6 @@ pub fn saturating_pow(base: u64, exp: u64) -> u64 {
     acc
 }
 
-/// Formats a count like `3^40 = 1.2e19` for error messages.
-pub fn fmt_count(count: u64) -> String {
-    if count < 1_000_000 {
-        count.to_string()
-    } else if count == u64::MAX {
-        "more than 1.8e19".to_string()
-    } else {
-        format!("{:.1e}", count as f64)
-    }
-}
-
 /// The gap of a schedule's cost to a lower bound, in percent:
 /// `100·(cost − lower_bound)/lower_bound` — the one definition every report
 /// uses (`gap_pct` in JSON, `gap to LB`, `--gap-tol`). `None` when the bound
@@ -230,5 +219,19 @@ pub fn with_gap_tol(name: &str, gap_tol: Option<f64>) -> String {
             format!("optimal-g{}", format!("{g}").replace('.', "p"))
         }
         _ => name.to_string(),
+    }
+}
+
+/// Largest number of bytes a planner may take before it refuses the problem
+/// up front: one level of the branch and bound's tree (one expansion of one
+/// node, times a level of a thousand nodes, must fit) and the relaxation's
+/// matrices are held to the same limit.
+pub const MEMORY_LIMIT: u64 = 4 << 30;
+
+/// A relaxation's failure is the relaxed (or bounded) scheduler's failure,
+/// with the relaxation's message and advice unchanged.
+impl From<crate::relax::RelaxError> for ScheduleError {
+    fn from(e: crate::relax::RelaxError) -> Self {
+        ScheduleError::Failed(e.to_string())
     }
 }

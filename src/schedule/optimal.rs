@@ -58,7 +58,7 @@ pub mod progress;
 mod search;
 
 use super::{Schedule, ScheduleError, Scheduler};
-use crate::problem::{Problem, Selection};
+use crate::model::problem::{Problem, Selection};
 use bounds::NodeBound;
 use progress::Observer;
 use serde_json::Value;
@@ -66,11 +66,6 @@ use std::sync::Arc;
 
 /// Relative cost margin of every prune (see the module doc).
 pub const MARGIN: f64 = 1e-9;
-
-/// Largest number of bytes one level of the tree may take before the
-/// search refuses the problem up front (one expansion of one node, times a
-/// level of a thousand nodes, must fit).
-pub const MEMORY_LIMIT: u64 = 4 << 30;
 
 /// Which pruning rules and heuristics the search uses. Each can be switched
 /// on or off alone, which the tests use to check every rule against brute
@@ -181,7 +176,7 @@ pub struct Optimal {
     pub extra_bound: Option<Arc<dyn NodeBound>>,
     /// Called with the incumbent and bound after each level.
     pub observer: Option<Observer>,
-    /// Stop on Ctrl-C (`crate::interrupt`), reporting incumbent and bound.
+    /// Stop on Ctrl-C (`crate::util::interrupt`), reporting incumbent and bound.
     pub interruptible: bool,
 }
 
@@ -233,7 +228,7 @@ impl Optimal {
         self
     }
 
-    /// The same search, stopped by Ctrl-C (`crate::interrupt`) with its
+    /// The same search, stopped by Ctrl-C (`crate::util::interrupt`) with its
     /// incumbent and proven bound (`stopped_by = "interrupted"`).
     pub fn interruptible(mut self) -> Self {
         self.interruptible = true;
@@ -248,7 +243,7 @@ impl Optimal {
 
     /// Refuses, with the numbers, a problem whose levels cannot fit in
     /// memory: one expansion of a thousand nodes must fit in
-    /// [`MEMORY_LIMIT`].
+    /// [`super::MEMORY_LIMIT`].
     pub fn check_size(problem: &Problem) -> Result<(), ScheduleError> {
         let c = (0..problem.horizon())
             .map(|k| problem.choices(k).len())
@@ -256,15 +251,15 @@ impl Optimal {
             .unwrap_or(1) as u64;
         let node = level::Level::node_bytes(problem.state_len(), problem.n() * problem.n());
         let bytes = node.saturating_mul(c).saturating_mul(1000);
-        if bytes > MEMORY_LIMIT {
+        if bytes > super::MEMORY_LIMIT {
             return Err(ScheduleError::TooLarge(format!(
                 "optimal: n = {} states and {c} choices per slot need {} bytes for a level of \
                  1000 expanded nodes ({} bytes a node), over the {} GiB limit; use --scheduler \
                  relaxed or sliding-dN",
                 problem.n(),
-                super::fmt_count(bytes),
+                crate::util::text::fmt_count(bytes),
                 node,
-                MEMORY_LIMIT >> 30
+                super::MEMORY_LIMIT >> 30
             )));
         }
         Ok(())

@@ -1,5 +1,5 @@
 //! The relaxed convex schedule as schedulers: solve the whole-horizon SDP
-//! ([`crate::relax::sdp`]), round its weights to a sequence
+//! ([`crate::relax::solvers::sdp`]), round its weights to a sequence
 //! ([`crate::relax::rounding`]), optionally polish it by exact-cost local
 //! search ([`crate::relax::polish`]), and report the certified lower bound.
 //!
@@ -18,8 +18,8 @@
 //! | `relaxed-polish`              | `relaxed-best-polish`                      |
 //!
 //! The relaxation is solved by Clarabel for `n ≤`
-//! [`sdp::AUTO_FIRST_ORDER_ABOVE`] and by the first-order method
-//! ([`crate::relax::first_order`]) above; `relaxed-sdp…` forces Clarabel and
+//! [`spec::AUTO_FIRST_ORDER_ABOVE`] and by the first-order method
+//! ([`crate::relax::solvers::first_order`]) above; `relaxed-sdp…` forces Clarabel and
 //! `relaxed-fo…` the first-order method, with any of the suffixes above
 //! (`relaxed-fo`, `relaxed-fo-argmax`, `relaxed-sdp-polish`, …). Both give
 //! the same optimum; the first-order bound is the best Frank–Wolfe bound
@@ -36,14 +36,13 @@
 //! receding / candidate details of the method used.
 
 use super::{Schedule, ScheduleError, Scheduler, SchedulerOptions};
-use crate::problem::{Problem, Selection};
+use crate::model::problem::{Problem, Selection};
+use crate::relax::rounding::randomised::RANDOM_SAMPLES;
 use crate::relax::rounding::{argmax, randomised, receding, sigma_delta};
-use crate::relax::sdp::{self, RelaxSpec, Relaxation, SolveSettings, Solver};
+use crate::relax::solvers;
+use crate::relax::spec::{RelaxSpec, Relaxation, SolveSettings, Solver};
 use crate::relax::{polish, RelaxError};
 use serde_json::{json, Map, Value};
-
-/// Samples drawn by randomised rounding.
-pub const RANDOM_SAMPLES: usize = 256;
 
 /// Passes of the local search before it stops anyway.
 pub const POLISH_PASSES: usize = 100;
@@ -177,7 +176,7 @@ impl Relaxed {
     /// The first-order relaxation keeps one `n × n` Gram matrix `HᵢᵀRᵢ⁻¹Hᵢ`
     /// per slot and sensor and three `n × n` matrices per slot of work
     /// (`relax::first_order`): `8·K·(N + 3)·n²` bytes, refused over
-    /// [`super::optimal::MEMORY_LIMIT`] with the numbers (at n = 532,
+    /// [`super::MEMORY_LIMIT`] with the numbers (at n = 532,
     /// N = 50, K = 96 that is 12 GB). The lqg objective solves two such
     /// relaxations in turn, so the same figure holds.
     pub fn refusal(&self, problem: &Problem) -> Option<String> {
@@ -188,12 +187,12 @@ impl Relaxed {
             .saturating_mul(k)
             .saturating_mul(sensors + 3)
             .saturating_mul(n.saturating_mul(n));
-        (bytes > super::optimal::MEMORY_LIMIT).then(|| {
+        (bytes > super::MEMORY_LIMIT).then(|| {
             format!(
                 "{}: the relaxation needs about {} bytes (K = {k} slots × (N = {sensors} sensors                  + 3) matrices of n = {n} states squared), over the {} GiB limit; use                  --scheduler greedy, a shorter horizon or fewer meters",
                 self.label,
-                super::fmt_count(bytes),
-                super::optimal::MEMORY_LIMIT >> 30
+                crate::util::text::fmt_count(bytes),
+                super::MEMORY_LIMIT >> 30
             )
         })
     }
@@ -274,7 +273,7 @@ impl Scheduler for Relaxed {
             settings.time_limit = settings.time_limit.map(|l| 0.5 * l);
             return self.schedule_lqg(problem, &settings);
         }
-        let relax = sdp::solve(problem, &RelaxSpec::whole(problem), &settings)?;
+        let relax = solvers::solve(problem, &RelaxSpec::whole(problem), &settings)?;
         self.round_and_certify(problem, &relax, &settings)
     }
 }
@@ -292,10 +291,10 @@ impl Relaxed {
         settings: &SolveSettings,
     ) -> Result<Schedule, ScheduleError> {
         let bounding = problem.bounding_problem();
-        let bound = sdp::solve(&bounding, &RelaxSpec::whole(&bounding), settings)?;
+        let bound = solvers::solve(&bounding, &RelaxSpec::whole(&bounding), settings)?;
         let mut own = bounding.clone();
         own.set_p0(problem.p0().clone());
-        let guide = sdp::solve(&own, &RelaxSpec::whole(&own), settings)?;
+        let guide = solvers::solve(&own, &RelaxSpec::whole(&own), settings)?;
         let mut s = self.round_and_certify_with(
             problem,
             &[("filter prior", &guide), ("true error", &bound)],

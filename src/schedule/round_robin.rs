@@ -4,7 +4,7 @@
 //! available sensors; a sensor in outage is skipped, not waited for.
 
 use super::{Schedule, ScheduleError, Scheduler};
-use crate::problem::Problem;
+use crate::model::problem::Problem;
 
 /// Cyclic polling in the scenario's `round_robin_order`.
 #[derive(Clone, Debug, Default)]

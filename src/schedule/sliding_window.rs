@@ -48,12 +48,10 @@ mod expand;
 
 use super::optimal::bounds;
 use super::optimal::dominance::{self, Candidate};
-use super::{fmt_count, saturating_pow, Schedule, ScheduleError, Scheduler};
-use crate::kalman::CovWorkspace;
-use crate::problem::Problem;
-
-/// Memory the tree of one window may take, in bytes.
-const MEMORY_LIMIT: u64 = 4 << 30;
+use super::{saturating_pow, Schedule, ScheduleError, Scheduler};
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::Problem;
+use crate::util::text::fmt_count;
 
 /// Most floating-point operations of a plan's worst case (every window's
 /// tree searched in full) the sliding window takes on: twenty times greedy's
@@ -398,14 +396,14 @@ impl Scheduler for SlidingWindow {
         let bytes = leaves
             .saturating_mul(nn as u64 + 3)
             .saturating_mul(8 * 3 / 2);
-        if leaves > self.max_nodes || bytes > MEMORY_LIMIT {
+        if leaves > self.max_nodes || bytes > super::MEMORY_LIMIT {
             return Err(ScheduleError::TooLarge(format!(
                 "sliding-d{}: a window has {c_max}^{d} = {} leaves (limit {} nodes, {} GiB of covariances); \
                  use a smaller --window",
                 self.window,
                 fmt_count(leaves),
                 fmt_count(self.max_nodes),
-                MEMORY_LIMIT >> 30
+                super::MEMORY_LIMIT >> 30
             )));
         }
         // The worst case of the whole plan, K windows of C + … + C^d steps

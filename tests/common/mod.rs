@@ -2,8 +2,8 @@
 //! seeded RNG and the paper scenario.
 #![allow(dead_code)]
 
+use gridpoll::model::problem::Problem;
 use gridpoll::model::{Model, Objective, Sensor};
-use gridpoll::problem::Problem;
 use gridpoll::scenario::Scenario;
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};

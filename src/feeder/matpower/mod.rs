@@ -39,12 +39,12 @@ const MAX_DEPTH: usize = 64;
 /// A reading error: `FILE:LINE: message`, on one line: the message quotes
 /// the file's own text, which may hold a lone carriage return or other
 /// control characters (found by `fuzz/fuzz_targets/matpower.rs`), so both
-/// parts are shown through [`crate::scenario::one_line`].
+/// parts are shown through [`crate::util::text::one_line`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
     "{}:{line}: {}",
-    crate::scenario::one_line(file),
-    crate::scenario::one_line(message)
+    crate::util::text::one_line(file),
+    crate::util::text::one_line(message)
 )]
 pub struct CaseError {
     /// The case file as the user named it.
@@ -104,7 +104,7 @@ pub struct CaseGen {
     pub pg: f64,
     pub qg: f64,
     /// `QMAX`, `QMIN` (MVAr): the reactive capability, which the closed
-    /// loop's DER limits take for a DER on this bus (`crate::truth`).
+    /// loop's DER limits take for a DER on this bus (`crate::sim::truth`).
     pub qmax: f64,
     pub qmin: f64,
     /// `VG`: voltage set-point (p.u.); for the reference bus, the slack voltage.

@@ -7,8 +7,8 @@
 //! It is kept as the baseline the other roundings are measured against.
 
 use super::top_s;
-use crate::problem::{Problem, Selection};
-use crate::relax::sdp::Relaxation;
+use crate::model::problem::{Problem, Selection};
+use crate::relax::spec::Relaxation;
 
 /// Rounds the slots `first_slot..K` of `relax`.
 pub fn round(problem: &Problem, relax: &Relaxation) -> Vec<Selection> {

@@ -16,8 +16,8 @@
 //! schedulers that combine them with the solve and the polish are in
 //! `crate::schedule::relaxed`.
 
-use super::sdp::Relaxation;
-use crate::problem::{Problem, Selection};
+use super::spec::Relaxation;
+use crate::model::problem::{Problem, Selection};
 
 pub mod argmax;
 pub mod randomised;

@@ -10,10 +10,13 @@
 //! deterministic for a given seed.
 
 use super::top_s;
-use crate::problem::{Problem, Selection};
-use crate::relax::sdp::Relaxation;
+use crate::model::problem::{Problem, Selection};
+use crate::relax::spec::Relaxation;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// Samples drawn by randomised rounding.
+pub const RANDOM_SAMPLES: usize = 256;
 
 /// One slot: `s` distinct available sensors with marginals ≈ `w`.
 pub fn sample_slot(problem: &Problem, slot: usize, w: &[f64], u: f64) -> Selection {
@@ -88,7 +91,7 @@ pub fn round(problem: &Problem, relax: &Relaxation, samples: usize, seed: u64) -
 /// lqg objective's `[P, P̃]` is judged exactly too).
 fn tail_cost(problem: &Problem, relax: &Relaxation, tail: &[Selection]) -> f64 {
     let n = problem.n();
-    let mut ws = crate::kalman::CovWorkspace::new(n);
+    let mut ws = crate::model::kalman::CovWorkspace::new(n);
     let mut p = if relax.first_slot == 0 {
         problem.initial_state()
     } else {

@@ -16,9 +16,10 @@
 //! from the first, whole-horizon solve.
 
 use super::top_s;
-use crate::kalman::CovWorkspace;
-use crate::problem::{Problem, Selection};
-use crate::relax::sdp::{self, RelaxSpec, Relaxation, SolveSettings};
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::{Problem, Selection};
+use crate::relax::solvers;
+use crate::relax::spec::{RelaxSpec, Relaxation, SolveSettings};
 use crate::relax::RelaxError;
 use nalgebra::DMatrix;
 use std::time::Instant;
@@ -66,7 +67,7 @@ pub fn round(
         } else {
             let spec = RelaxSpec::tail(problem, k, DMatrix::from_column_slice(n, n, &p));
             solves += 1;
-            match sdp::solve(problem, &spec, settings) {
+            match solvers::solve(problem, &spec, settings) {
                 Ok(r) => {
                     let w = r.slot_weights(k);
                     last = Some(r);

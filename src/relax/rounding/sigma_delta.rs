@@ -8,8 +8,8 @@
 //! argmax throws away. Deterministic; ties go to the lower sensor number.
 
 use super::top_s;
-use crate::problem::{Problem, Selection};
-use crate::relax::sdp::Relaxation;
+use crate::model::problem::{Problem, Selection};
+use crate::relax::spec::Relaxation;
 
 /// Rounds the slots `first_slot..K` of `relax`.
 pub fn round(problem: &Problem, relax: &Relaxation) -> Vec<Selection> {

@@ -28,8 +28,8 @@
 //! exceeds the incumbent by a relative margin (`1e-9`) many orders above the
 //! rounding error of a `K`-slot sum, so rounding cannot make a prune wrong.
 
-use crate::kalman::CovWorkspace;
-use crate::problem::Problem;
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::Problem;
 
 /// A pluggable lower bound on the remaining cost of a node, e.g. an SDP
 /// relaxation solved from the node's covariance. The search takes the

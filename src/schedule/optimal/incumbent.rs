@@ -11,8 +11,8 @@
 //! bits, and ties go to the lexicographically first path as in brute force.
 
 use super::super::{ScheduleError, Scheduler};
-use crate::kalman::CovWorkspace;
-use crate::problem::{Problem, Selection};
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::{Problem, Selection};
 use crate::relax::{polish, rounding};
 
 /// Passes of the exact-cost polish on seeds and promising dives.

@@ -39,10 +39,10 @@ use super::incumbent::{self, Incumbent};
 use super::level::{path_of, Level, NO_MODEL};
 use super::progress::{Progress, StopReason, Trace};
 use super::{Optimal, Rules, MARGIN};
-use crate::kalman::CovWorkspace;
-use crate::problem::Problem;
-use crate::relax::first_order::Stop;
-use crate::relax::sdp::SolveSettings;
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::Problem;
+use crate::relax::solvers::first_order::Stop;
+use crate::relax::spec::SolveSettings;
 use crate::relax::tail::{TailCut, TailRelaxation, TailSolve};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -247,7 +247,7 @@ impl<'a> Search<'a> {
     }
 
     fn interrupted(&self) -> bool {
-        self.opt.interruptible && crate::interrupt::interrupted()
+        self.opt.interruptible && crate::util::interrupt::interrupted()
     }
 
     /// The pruning threshold now.

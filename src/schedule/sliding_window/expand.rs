@@ -11,8 +11,8 @@
 //! At `n = 32` with a dense `A` the prediction is most of a step, so a node's
 //! eight children cost little more than one.
 
-use crate::kalman::CovWorkspace;
-use crate::problem::{Problem, Selection};
+use crate::model::kalman::CovWorkspace;
+use crate::model::problem::{Problem, Selection};
 
 /// Writes the children of the state `parent` for the selections `choices`
 /// of slot index `slot` into `out` (`choices.len()` states of `nn =
@@ -70,7 +70,7 @@ pub(super) fn children(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::events::{NoiseRegime, Timeline};
+    use crate::model::events::{NoiseRegime, Timeline};
     use crate::model::{Model, Objective, Sensor};
     use nalgebra::{DMatrix, DVector};
     use rand::{Rng, SeedableRng};

@@ -6,7 +6,7 @@
 use super::super::bounds::{self, EnvelopeScratch};
 use super::super::level::{Level, NO_MODEL};
 use super::{Search, Stats, CHUNK};
-use crate::kalman::CovWorkspace;
+use crate::model::kalman::CovWorkspace;
 use crate::relax::tail::TailRelaxation;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -7,8 +7,8 @@ use super::super::bounds::{self, LookaheadScratch};
 use super::super::incumbent;
 use super::super::level::{path_of, Level, NO_MODEL};
 use super::{fo_slot_flops, Search, Solved, CHUNK, LOOKAHEAD_TRIAL, SOLVE_BATCH};
-use crate::kalman::CovWorkspace;
-use crate::relax::first_order::Stop;
+use crate::model::kalman::CovWorkspace;
+use crate::relax::solvers::first_order::Stop;
 use crate::relax::tail::{TailRelaxation, TailSolve};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -33,7 +33,11 @@ pub(super) fn seed_from_relaxation(s: &mut Search<'_>, rs: &TailSolve) {
         })
         .collect();
     let cumulative = incumbent::rounded_completion(p, 0, &rs.weights);
-    let random = incumbent::sampled(p, &rs.weights, crate::schedule::relaxed::RANDOM_SAMPLES);
+    let random = incumbent::sampled(
+        p,
+        &rs.weights,
+        crate::relax::rounding::randomised::RANDOM_SAMPLES,
+    );
     for (path, name) in [
         (argmax, "relaxed-argmax"),
         (cumulative, "relaxed-sigma-delta"),

@@ -1,0 +1,160 @@
+//! `check` and `schedule`: a scenario validated and summarised, and one schedule planned
+//! (with its certificate, checkpoint and recording).
+
+use super::common;
+use super::common::{
+    check_schedulers, emit, interrupted_search, json_text, load, log_search, options, planned_name,
+    problem_of, record_err, spinner, Failure, PlanArgs, RecordArgs, SearchProgress,
+};
+use crate::output::report::{self, Timing};
+use crate::sim::experiment;
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub(super) struct CheckArgs {
+    /// Scenario file (TOML).
+    pub(super) scenario: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub(super) json: bool,
+}
+
+/// `gridpoll check`.
+pub(super) fn check(a: CheckArgs) -> Result<(), Failure> {
+    let CheckArgs { scenario, json } = a;
+    let s = load(&scenario)?;
+    s.problem()
+        .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
+    if json {
+        emit(&json_text(&report::check_json(&s)))
+    } else {
+        emit(&report::check_text(&s))
+    }
+}
+
+#[derive(Args, Debug)]
+pub(super) struct ScheduleArgs {
+    /// Scenario file (TOML).
+    pub(super) scenario: PathBuf,
+    /// Strategy: round-robin, greedy, sliding, sliding-dN, brute-force.
+    #[arg(long)]
+    pub(super) scheduler: String,
+    #[command(flatten)]
+    pub(super) plan: PlanArgs,
+    #[command(flatten)]
+    pub(super) rec: RecordArgs,
+    /// Keep the search's certificate (incumbent, proven bound, gap) in
+    /// FILE while it runs, and the schedule when it ends (optimal).
+    #[arg(long, value_name = "FILE.json")]
+    pub(super) checkpoint: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub(super) json: bool,
+}
+
+/// `gridpoll schedule`.
+pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
+    let ScheduleArgs {
+        scenario,
+        scheduler,
+        plan,
+        rec,
+        checkpoint,
+        json,
+    } = a;
+    let mut s = load(&scenario)?;
+    let problem = problem_of(&mut s, &plan)?;
+    let opts = options(&s, &plan)?;
+    let scheduler = planned_name(&scheduler, &plan)?;
+    check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
+    let checkpoint = match checkpoint {
+        Some(path) => {
+            crate::output::atomic::check(&path, rec.force, &[scenario.as_path()], "--checkpoint")
+                .map_err(Failure::input)?;
+            Some(common::Checkpoint {
+                path,
+                scenario: s.file.clone(),
+                scheduler: scheduler.clone(),
+            })
+        }
+        None => None,
+    };
+    let mut recorder = rec.open(&s, s.seed)?;
+    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
+    let bar = spinner(false, &format!("planning {scheduler}"));
+    let planned = {
+        let _progress = SearchProgress::attach_with(&bar, false, checkpoint.clone());
+        experiment::plan(&problem, &scheduler, &opts)
+    };
+    bar.finish_and_clear();
+    let planned = planned?;
+    if let Some(ck) = &checkpoint {
+        ck.write_final(report::schedule_json(
+            &problem,
+            &planned,
+            Timing(!plan.no_timing),
+        ))?;
+    }
+    if let Some(r) = recorder.as_mut() {
+        r.log_scheduler(&crate::output::views::trace_of(&problem, &planned, None))
+            .map_err(record_err)?;
+        if let Some(rt) = crate::output::views::relax_trace_of(&planned) {
+            r.log_relaxation(&rt).map_err(record_err)?;
+        }
+        log_search(r, &planned.schedule)?;
+    }
+    if let Some(r) = recorder {
+        r.finish().map_err(record_err)?;
+    }
+    let timing = Timing(!plan.no_timing);
+    if json {
+        emit(&json_text(&serde_json::Value::Object(
+            report::schedule_json(&problem, &planned, timing),
+        )))
+    } else {
+        let alloc = planned.schedule.allocation(problem.n_sensors());
+        let mut text = format!(
+            "{} on {} (K = {}):\n  sequence: {}\n  allocation: {}\n  Σ trace(P_k) = {:.6}\n",
+            planned.schedule.scheduler,
+            s.name,
+            problem.horizon(),
+            report::sequence_text(&planned.schedule.slots),
+            alloc
+                .iter()
+                .enumerate()
+                .map(|(i, c)| format!("{} {c}", problem.model.sensors[i].name))
+                .collect::<Vec<_>>()
+                .join(", "),
+            planned.trace_cost
+        );
+        if problem.objective.label() != "trace" {
+            text.push_str(&format!(
+                "  {} objective = {:.6}\n",
+                problem.objective.label(),
+                planned.objective_cost
+            ));
+        }
+        if let Some(lb) = planned.schedule.lower_bound {
+            text.push_str(&format!("  certified lower bound = {lb:.6}"));
+            if let Some(g) = crate::schedule::gap_pct(planned.objective_cost, lb) {
+                text.push_str(&format!(" (gap {g:.4} %)"));
+            }
+            text.push('\n');
+        }
+        if let Some(v) = planned.schedule.info.get("optimal") {
+            let why = planned.schedule.info["stopped_by"]
+                .as_str()
+                .map_or(String::new(), |w| format!(", stopped by {w}"));
+            text.push_str(&format!("  proven optimal: {v}{why}\n"));
+        }
+        if timing.0 {
+            text.push_str(&format!("  planned in {:.4} s\n", planned.seconds));
+        }
+        emit(&text)
+    }?;
+    if crate::util::interrupt::interrupted() {
+        return Err(interrupted_search());
+    }
+    Ok(())
+}

@@ -1,0 +1,128 @@
+//! `study` and `reproduce`: the scaling study of every scheduler on one scenario, and the
+//! reproduction study of the seed paper.
+
+use super::common::{
+    check_schedulers, emit, interrupted_search, json_text, load, options, planned_name, problem_of,
+    spinner, Failure, PlanArgs, SearchProgress,
+};
+use crate::output::report::Timing;
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub(super) struct StudyArgs {
+    /// Scenario file (TOML).
+    pub(super) scenario: PathBuf,
+    /// Comma-separated strategies (default: the full study set).
+    #[arg(long, value_delimiter = ',')]
+    pub(super) schedulers: Option<Vec<String>>,
+    #[command(flatten)]
+    pub(super) plan: PlanArgs,
+    /// Print JSON instead of a Markdown table.
+    #[arg(long)]
+    pub(super) json: bool,
+}
+
+/// `gridpoll study`.
+pub(super) fn study(a: StudyArgs) -> Result<(), Failure> {
+    let StudyArgs {
+        scenario,
+        schedulers,
+        plan,
+        json,
+    } = a;
+    let mut s = load(&scenario)?;
+    let problem = problem_of(&mut s, &plan)?;
+    let opts = options(&s, &plan)?;
+    let names = schedulers
+        .unwrap_or_else(crate::study::scaling::default_schedulers)
+        .iter()
+        .map(|n| planned_name(n, &plan))
+        .collect::<Result<Vec<_>, _>>()?;
+    check_schedulers(&names, "--schedulers", &opts)?;
+    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
+    let bar = spinner(false, "study");
+    let study = {
+        let _progress = SearchProgress::attach(&bar, false);
+        crate::study::scaling::run(&problem, &names, &opts)
+    };
+    bar.finish_and_clear();
+    let timing = Timing(!plan.no_timing);
+    if json {
+        let rows: Vec<serde_json::Value> = study
+            .rows
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "scheduler": r.scheduler, "cost": r.cost, "gap_pct": r.gap_pct,
+                    "seconds": if timing.0 { serde_json::json!(r.seconds) } else { serde_json::Value::Null },
+                    "proven": r.proven, "lower_bound": r.lower_bound, "skipped": r.skipped,
+                })
+            })
+            .collect();
+        emit(&json_text(&serde_json::json!({
+            "scenario": s.name, "objective": problem.objective.label(),
+            "reference": study.reference, "reference_kind": study.reference_kind, "rows": rows,
+        })))
+    } else {
+        let mut t = format!(
+            "Scaling study on '{}' (objective {}, K = {}); reference: {} {}\n\n\
+             | scheduler | cost | gap to reference | seconds | proven optimal | note |\n|---|---|---|---|---|---|\n",
+            s.name,
+            problem.objective.label(),
+            problem.horizon(),
+            study.reference_kind,
+            study.reference.map_or("none".to_string(), |v| format!("{v:.6}")),
+        );
+        for r in &study.rows {
+            t.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} |\n",
+                r.scheduler,
+                r.cost.map_or("-".into(), |c| format!("{c:.6}")),
+                r.gap_pct.map_or("-".into(), |g| format!("{g:.3} %")),
+                if timing.0 {
+                    format!("{:.4}", r.seconds)
+                } else {
+                    "-".into()
+                },
+                if r.proven { "yes" } else { "" },
+                r.skipped.clone().unwrap_or_default()
+            ));
+        }
+        emit(&t)
+    }?;
+    if crate::util::interrupt::interrupted() {
+        return Err(interrupted_search());
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub(super) struct ReproduceArgs {
+    /// The paper scenario (scenarios/paper.toml).
+    pub(super) scenario: PathBuf,
+    /// Print JSON instead of a Markdown table.
+    #[arg(long)]
+    pub(super) json: bool,
+}
+
+/// `gridpoll reproduce`.
+pub(super) fn reproduce(a: ReproduceArgs) -> Result<(), Failure> {
+    let ReproduceArgs { scenario, json } = a;
+    let s = load(&scenario)?;
+    if s.model.n_sensors() != 3 || s.model.horizon != 40 {
+        return Err(Failure::input(format!(
+            "{}: sensors: the reproduction study needs the paper's 3 sensors and K = 40",
+            s.file
+        )));
+    }
+    let rows =
+        crate::study::reproduce::study(&s).map_err(|e| Failure::other(format!("gridpoll: {e}")))?;
+    if json {
+        emit(&json_text(
+            &serde_json::to_value(&rows).expect("rows serialise"),
+        ))
+    } else {
+        emit(&crate::study::reproduce::markdown(&rows))
+    }
+}

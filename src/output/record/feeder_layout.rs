@@ -1,0 +1,30 @@
+//! A feeder scenario's network as the recording draws it: the mapping from
+//! [`FeederInfo`] (bus numbers, tree, DER and meter buses) to the recorder's
+//! plain [`FeederLayout`] (bus indices), kept here so that the recorder
+//! depends on no feeder type.
+
+use super::FeederLayout;
+use crate::feeder::FeederInfo;
+
+impl FeederInfo {
+    /// The layout of the recording's Feeder tab. Bus index 0 is the slack
+    /// (no state); the state of the bus at index `b ≥ 1` is `b − 1`, as in
+    /// the model (states in bus order after the slack).
+    pub fn recording_layout(&self) -> FeederLayout {
+        let f = &self.feeder;
+        let index = |bus: usize| {
+            f.bus_ids
+                .iter()
+                .position(|&b| b == bus)
+                .expect("DER and meter buses were resolved against the feeder when it was imported")
+        };
+        FeederLayout {
+            bus_names: f.bus_ids.iter().map(|b| b.to_string()).collect(),
+            parent: f.parent.clone(),
+            state_of_bus: (0..f.bus_ids.len()).map(|b| b.checked_sub(1)).collect(),
+            der_buses: self.der_buses().iter().map(|&b| index(b)).collect(),
+            meter_buses: self.meter_buses().into_iter().map(index).collect(),
+            state_unit: format!("{} p.u.", self.spec.voltage_unit_pu),
+        }
+    }
+}

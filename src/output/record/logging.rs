@@ -1,0 +1,109 @@
+//! The few ways the recorder writes: series over the timeline, styled lines, static text, and
+//! the recording's metadata.
+
+use super::*;
+
+// ---------------------------------------------------------------------------
+// Logging helpers
+
+pub(super) fn steps(from: usize, len: usize) -> Vec<i64> {
+    (from..from + len).map(|k| k as i64).collect()
+}
+
+impl Recorder {
+    /// A scalar series in one chunk: `values[idx]` at step `steps[idx]`.
+    pub(super) fn series(
+        &self,
+        path: &str,
+        steps: Vec<i64>,
+        values: Vec<f64>,
+    ) -> Result<(), RecordError> {
+        let cols = rerun::Scalars::new(values)
+            .columns_of_unit_batches()
+            .map_err(|e| self.err(e))?;
+        self.rec()
+            .send_columns(
+                path,
+                [rerun::TimeColumn::new_sequence(TIMELINE, steps)],
+                cols,
+            )
+            .map_err(|e| self.err(e))
+    }
+
+    pub(super) fn line_style(
+        &self,
+        path: &str,
+        name: &str,
+        color: rerun::Color,
+        width: f32,
+    ) -> Result<(), RecordError> {
+        self.rec()
+            .log_static(
+                path,
+                &rerun::SeriesLines::new()
+                    .with_names([name])
+                    .with_colors([color])
+                    .with_widths([width]),
+            )
+            .map_err(|e| self.err(e))
+    }
+
+    pub(super) fn styled_line(
+        &self,
+        path: &str,
+        name: &str,
+        color: rerun::Color,
+        width: f32,
+        steps: Vec<i64>,
+        values: Vec<f64>,
+    ) -> Result<(), RecordError> {
+        self.line_style(path, name, color, width)?;
+        self.series(path, steps, values)
+    }
+
+    pub(super) fn text_static(
+        &self,
+        path: &str,
+        text: &str,
+        markdown: bool,
+    ) -> Result<(), RecordError> {
+        let doc = if markdown {
+            rerun::TextDocument::from_markdown(text)
+        } else {
+            rerun::TextDocument::new(text)
+        };
+        self.rec().log_static(path, &doc).map_err(|e| self.err(e))
+    }
+
+    pub(super) fn log_meta(&mut self, meta: &RecordingMeta) -> Result<(), RecordError> {
+        let sensors = meta
+            .sensor_names
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let entity = format!("S{}", i + 1);
+                if *s == entity {
+                    format!("`{s}`")
+                } else {
+                    format!("`{s}` (entity `{entity}`)")
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
+        let doc = format!(
+            "# {}\n\n* seed: `{}`\n* gridpoll version: `{}`\n* sensors: {}\n\n## Scenario (TOML)\n\n```toml\n{}\n```\n",
+            if meta.scenario_name.is_empty() {
+                "scenario"
+            } else {
+                &meta.scenario_name
+            },
+            meta.seed,
+            meta.version,
+            if sensors.is_empty() { "none" } else { &sensors },
+            meta.scenario_text.trim_end()
+        );
+        self.text_static("meta/scenario", &doc, true)?;
+        self.text_static("meta/seed", &meta.seed.to_string(), false)?;
+        self.text_static("meta/version", &meta.version, false)
+    }
+}

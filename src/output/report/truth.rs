@@ -1,0 +1,242 @@
+//! A comparison under a plant ([`TruthCompare`]) as JSON and as text, for
+//! `compare` and `report` to print beside the usual table.
+//!
+//! JSON keys ([`truth_json`]):
+//!
+//! | key | meaning |
+//! |---|---|
+//! | `truth` | `"linear"` or `"ac"` (`[simulation] truth`) |
+//! | `runs`, `seed` | Monte Carlo runs per schedule and the seed |
+//! | `paired_runs` | runs every schedule's power flow solved: the sample of the truth's means and gains |
+//! | `ders` | per DER: `bus`, `q_min_mvar`, `q_max_mvar` (its reactive capability) |
+//! | `exact_cost_label` | what `expected_cost` is: the linear model's exact `E[J]`, no limits |
+//! | `schedulers[]` | per schedule, in the comparison's order (below) |
+//! | `ranking_linear`, `ranking_truth` | scheduler labels from cheapest to dearest on each truth |
+//! | `same_order` | the two rankings are identical |
+//! | `reversals[]` | pairs ordered differently: `cheaper_on_linear`, `cheaper_on_truth`, `significant` (both paired differences' 95 % CIs exclude 0) |
+//! | `ranking_holds` | no significant reversal |
+//! | `failed_runs` | runs whose power flow failed, all schedules together |
+//!
+//! Per scheduler: `scheduler`, `baseline`, `expected_cost` (exact `E[J]`,
+//! linear model, no limits), `linear_mean_cost` and `linear_ci95` (linear
+//! truth with the limits, all runs), `truth_mean_cost` and `truth_ci95`
+//! (the scenario's truth, its converged runs), `linear_gain_vs_baseline_pct`
+//! / `linear_gain_ci95` and `truth_gain_vs_baseline_pct` / `truth_gain_ci95`
+//! (paired, percent; the truth's over the paired runs), `linear_saturated`
+//! and `truth_saturated` ((slot, DER) pairs clipped) with
+//! `…_saturated_fraction` (of `runs·K·m`), `converged_runs`, `failures[]`
+//! (`run` 1-based, `slot` `1..=K` whose `Δx_slot` failed, 0 for `Δx_0`,
+//! `max_mismatch_pu`, `worst_bus`, `sweeps`), and with timing
+//! `truth_seconds`.
+
+use crate::sim::experiment::TruthCompare;
+use crate::sim::stats::Estimate;
+use serde_json::{json, Value};
+
+fn ci(e: &Estimate) -> Value {
+    json!([e.lo, e.hi])
+}
+
+/// The comparison under the plant as a JSON object (keys in the module
+/// documentation); `timing` adds the wall times, which are the only values
+/// that differ between two runs of the same scenario and seed.
+pub fn truth_json(tc: &TruthCompare, timing: bool) -> Value {
+    let pairs = (tc.runs * tc.horizon * tc.ders).max(1) as f64;
+    let label = |i: usize| tc.rows[i].scheduler.clone();
+    let schedulers: Vec<Value> = tc
+        .rows
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let mut o = json!({
+                "scheduler": r.scheduler,
+                "baseline": i == tc.baseline,
+                "expected_cost": r.expected_cost,
+                "linear_mean_cost": r.linear.mean,
+                "linear_ci95": ci(&r.linear),
+                "truth_mean_cost": r.truth.mean,
+                "truth_ci95": ci(&r.truth),
+                "linear_gain_vs_baseline_pct": r.linear_gain_vs_baseline.mean,
+                "linear_gain_ci95": ci(&r.linear_gain_vs_baseline),
+                "truth_gain_vs_baseline_pct": r.truth_gain_vs_baseline.mean,
+                "truth_gain_ci95": ci(&r.truth_gain_vs_baseline),
+                "linear_saturated": r.linear_saturated,
+                "linear_saturated_fraction": r.linear_saturated as f64 / pairs,
+                "truth_saturated": r.truth_saturated,
+                "truth_saturated_fraction": r.truth_saturated as f64 / pairs,
+                "converged_runs": r.runs - r.failures.len(),
+                "failures": r.failures.iter().map(|f| json!({
+                    "run": f.run + 1,
+                    "slot": f.slot,
+                    "max_mismatch_pu": f.report.max_mismatch_pu,
+                    "worst_bus": f.report.worst_bus,
+                    "sweeps": f.report.sweeps,
+                })).collect::<Vec<_>>(),
+            });
+            if timing {
+                o["truth_seconds"] = json!(r.truth_seconds);
+            }
+            o
+        })
+        .collect();
+    json!({
+        "truth": tc.kind.name(),
+        "runs": tc.runs,
+        "seed": tc.seed,
+        "paired_runs": tc.paired_runs,
+        "ders": tc.der_buses.iter().zip(&tc.limits_mvar).map(|(b, l)| json!({
+            "bus": b, "q_min_mvar": l.0, "q_max_mvar": l.1,
+        })).collect::<Vec<_>>(),
+        "exact_cost_label": "exact E[J] of the linear model without DER limits",
+        "schedulers": schedulers,
+        "ranking_linear": tc.ranking_linear.iter().map(|&i| label(i)).collect::<Vec<_>>(),
+        "ranking_truth": tc.ranking_truth.iter().map(|&i| label(i)).collect::<Vec<_>>(),
+        "same_order": tc.same_order,
+        "reversals": tc.reversals.iter().map(|&(a, b, sig)| json!({
+            "cheaper_on_linear": label(a),
+            "cheaper_on_truth": label(b),
+            "significant": sig,
+        })).collect::<Vec<_>>(),
+        "ranking_holds": tc.ranking_holds,
+        "failed_runs": tc.failure_count(),
+    })
+}
+
+/// Failures the text lists per schedule before "and N more".
+const LISTED_FAILURES: usize = 5;
+
+/// The comparison under the plant as text: one line per schedule (linear and
+/// truth cost with CIs, gains, saturation), the power-flow failures, and
+/// whether the ranking holds.
+pub fn truth_table(tc: &TruthCompare) -> String {
+    let pairs = (tc.runs * tc.horizon * tc.ders).max(1) as f64;
+    let truth = tc.kind.name();
+    let mut out = String::new();
+    let limits: Vec<String> = tc
+        .der_buses
+        .iter()
+        .zip(&tc.limits_mvar)
+        .map(|(b, l)| format!("{b}: [{}, {}]", fmt_mvar(l.0), fmt_mvar(l.1)))
+        .collect();
+    out.push_str(&format!(
+        "plant: {truth} truth, DER limits (MVAr) {}; {} runs, seed {}, {} paired\n",
+        limits.join(", "),
+        tc.runs,
+        tc.seed,
+        tc.paired_runs
+    ));
+    let head = [
+        "scheduler",
+        "E[J] linear model",
+        "J linear",
+        "95% CI",
+        &format!("J {truth}"),
+        "95% CI",
+        "gain linear",
+        &format!("gain {truth}"),
+        "saturated linear",
+        &format!("saturated {truth}"),
+        "failed runs",
+    ];
+    let mut table: Vec<Vec<String>> = vec![head.iter().map(|s| s.to_string()).collect()];
+    for (i, r) in tc.rows.iter().enumerate() {
+        table.push(vec![
+            format!(
+                "{}{}",
+                r.scheduler,
+                if i == tc.baseline { " (baseline)" } else { "" }
+            ),
+            r.expected_cost.map_or("—".into(), |c| format!("{c:.4}")),
+            format!("{:.4}", r.linear.mean),
+            format!("[{:.4}, {:.4}]", r.linear.lo, r.linear.hi),
+            format!("{:.4}", r.truth.mean),
+            format!("[{:.4}, {:.4}]", r.truth.lo, r.truth.hi),
+            format!("{:+.2} %", r.linear_gain_vs_baseline.mean),
+            format!("{:+.2} %", r.truth_gain_vs_baseline.mean),
+            format!("{:.2} %", 100.0 * r.linear_saturated as f64 / pairs),
+            format!("{:.2} %", 100.0 * r.truth_saturated as f64 / pairs),
+            format!("{}", r.failures.len()),
+        ]);
+    }
+    let widths: Vec<usize> = (0..table[0].len())
+        .map(|c| {
+            table
+                .iter()
+                .map(|r| r[c].chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    for row in &table {
+        let cells: Vec<String> = row
+            .iter()
+            .zip(&widths)
+            .map(|(cell, w)| format!("{cell:<w$}"))
+            .collect();
+        out.push_str(cells.join("  ").trim_end());
+        out.push('\n');
+    }
+    for r in &tc.rows {
+        for f in r.failures.iter().take(LISTED_FAILURES) {
+            out.push_str(&format!(
+                "{}: power flow failed in run {} at slot {} (largest mismatch {:.3e} p.u. at bus {} after {} sweeps); the run is left out of the {truth} cost\n",
+                r.scheduler,
+                f.run + 1,
+                f.slot,
+                f.report.max_mismatch_pu,
+                f.report.worst_bus,
+                f.report.sweeps
+            ));
+        }
+        if r.failures.len() > LISTED_FAILURES {
+            out.push_str(&format!(
+                "{}: and {} more failed runs\n",
+                r.scheduler,
+                r.failures.len() - LISTED_FAILURES
+            ));
+        }
+    }
+    let names = |order: &[usize]| -> String {
+        order
+            .iter()
+            .map(|&i| tc.rows[i].scheduler.as_str())
+            .collect::<Vec<_>>()
+            .join(" < ")
+    };
+    out.push_str(&format!(
+        "ranking: linear {} | {truth} {}: {}\n",
+        names(&tc.ranking_linear),
+        names(&tc.ranking_truth),
+        if tc.same_order {
+            "holds (same order)".to_string()
+        } else if tc.ranking_holds {
+            "holds (the swapped pairs differ within the noise)".to_string()
+        } else {
+            let broken: Vec<String> = tc
+                .reversals
+                .iter()
+                .filter(|r| r.2)
+                .map(|&(a, b, _)| {
+                    format!(
+                        "{} beats {} on the linear truth, loses on the {truth} truth",
+                        tc.rows[a].scheduler, tc.rows[b].scheduler
+                    )
+                })
+                .collect();
+            format!("BROKEN: {}", broken.join("; "))
+        }
+    ));
+    out.push_str(
+        "E[J] linear model: exact, the linear model without DER limits; J linear / J truth: \
+         Monte Carlo with the limits\n",
+    );
+    out
+}
+
+fn fmt_mvar(v: f64) -> String {
+    if v.is_infinite() {
+        if v > 0.0 { "∞" } else { "−∞" }.to_string()
+    } else {
+        format!("{v}")
+    }
+}

@@ -1,0 +1,221 @@
+//! What the closed loop's plant is: the [`Truth`] trait (the true state and
+//! what the meters see, slot by slot, given the loads and the applied DER
+//! inputs), one file per strategy, and the [`Plant`] a scenario asks for —
+//! a truth plus the DERs' reactive limits.
+//!
+//! - [`linear`] — the model itself: `Δx_{k+1} = A Δx_k + B u_k + Q^{1/2} z`
+//!   (Eq. sysDelta), what every closed-loop result was computed on;
+//! - [`ac`] — the feeder's AC power flow: the bus loads walk as the
+//!   load-walk dynamics state, the DERs inject their (saturated) set-points,
+//!   and the state is the AC voltage-magnitude deviation; its first-order
+//!   expansion is the linear truth (`papers/ac-truth.md`).
+//!
+//! The filter and the LQR always keep the linear model; only the plant
+//! changes. The DER limits ([`DerLimits`]) are applied by the simulator with
+//! either truth: the controller's command is clipped so that each DER's
+//! set-point stays within its capability, and the filter predicts with the
+//! applied input (the centre knows its inverters' limits).
+//!
+//! [`report`] turns a comparison under a plant
+//! ([`crate::sim::experiment::TruthCompare`]) into JSON and text.
+
+pub mod ac;
+pub mod linear;
+
+pub use ac::AcTruth;
+pub use linear::LinearTruth;
+
+use crate::feeder::PfReport;
+use crate::scenario::{Scenario, TruthKind};
+use rand_chacha::ChaCha8Rng;
+
+/// The DERs' reactive capability in input units (DER steps), and how a
+/// set-point follows the inputs: `c_{k+1} = ρ c_k + u_k` (the load-walk
+/// model's input is the set-point change; `ρ = 1` for stylised dynamics).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DerLimits {
+    pub rho: f64,
+    /// Lowest and highest set-point of each DER (`lo ≤ 0 ≤ hi`).
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+impl DerLimits {
+    /// No limit on any of `m` DERs.
+    pub fn unlimited(m: usize, rho: f64) -> DerLimits {
+        DerLimits {
+            rho,
+            lo: vec![f64::NEG_INFINITY; m],
+            hi: vec![f64::INFINITY; m],
+        }
+    }
+
+    /// Moves the set-points `c` by the commands `u` and clips them to the
+    /// limits; a clipped command is replaced in `u` by the input actually
+    /// applied, `c_{k+1} − ρ c_k`. Returns how many DERs were clipped.
+    #[inline]
+    pub fn apply(&self, u: &mut [f64], c: &mut [f64]) -> u32 {
+        let mut clipped = 0;
+        for j in 0..u.len() {
+            let carried = self.rho * c[j];
+            let wanted = carried + u[j];
+            let got = wanted.clamp(self.lo[j], self.hi[j]);
+            if got != wanted {
+                clipped += 1;
+                u[j] = got - carried;
+            }
+            c[j] = got;
+        }
+        clipped
+    }
+}
+
+/// A power flow that did not converge during a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PfFailure {
+    /// Run (0-based, as the seed's stream).
+    pub run: usize,
+    /// Slot whose state `Δx_slot` could not be solved, `1..=K`; 0 for the
+    /// initial state.
+    pub slot: usize,
+    /// What the solve reported.
+    pub report: PfReport,
+}
+
+/// The plant of a closed loop: given the applied inputs, where the true
+/// state goes. One value per scenario, shared by every run and thread;
+/// everything a run changes lives in its [`Truth::Plant`] (one per rayon
+/// job, reset at the start of every run so a run never depends on which
+/// runs the same thread did before).
+pub trait Truth: Sync {
+    /// Per-run state and scratch.
+    type Plant: Send;
+
+    /// A fresh per-thread plant.
+    fn plant(&self) -> Self::Plant;
+
+    /// Resets the plant to the start of a run and writes the true `Δx_0`;
+    /// `Err` if even the initial state cannot be solved.
+    fn start(&self, plant: &mut Self::Plant, x: &mut [f64]) -> Result<(), PfReport>;
+
+    /// Slot `k`: draws the slot's process noise from `rng` (always the same
+    /// number of draws, so schedules stay paired), applies the input `u`
+    /// (the set-points are then `c`) and writes `Δx_{k+1}`, in state units
+    /// (what the meters read before their noise, `y = H Δx + v`).
+    fn advance(
+        &self,
+        plant: &mut Self::Plant,
+        rng: &mut ChaCha8Rng,
+        k: usize,
+        u: &[f64],
+        c: &[f64],
+        x: &mut [f64],
+    ) -> Result<(), PfReport>;
+}
+
+/// What a closed loop runs on: the truth and the DER limits, with what the
+/// results need to name them.
+#[derive(Clone, Debug)]
+pub struct Plant {
+    pub kind: TruthKind,
+    /// `None`: no limits, the model's own closed loop.
+    pub limits: Option<DerLimits>,
+    /// The AC truth (for `kind == Ac`).
+    pub ac: Option<AcTruth>,
+    /// DER buses and their limits in MVAr (`(q_min, q_max)`), input order.
+    pub der_buses: Vec<usize>,
+    pub limits_mvar: Vec<(f64, f64)>,
+    /// Per-unit voltage of one state unit, and the operating-point `|V|`
+    /// of every state's bus (p.u.), to turn states into bus voltages.
+    pub voltage_unit_pu: f64,
+    pub v_op: Vec<f64>,
+}
+
+impl Plant {
+    /// The model as its own plant: linear truth, no limits (what
+    /// [`crate::sim::closed_loop::monte_carlo`] runs).
+    pub fn model() -> Plant {
+        Plant {
+            kind: TruthKind::Linear,
+            limits: None,
+            ac: None,
+            der_buses: Vec::new(),
+            limits_mvar: Vec::new(),
+            voltage_unit_pu: 1.0,
+            v_op: Vec::new(),
+        }
+    }
+
+    /// The plant a scenario asks for: its `[simulation] truth`, and for a
+    /// `[feeder]` scenario the DER limits of [`crate::feeder::FeederInfo`].
+    /// A scenario without a feeder gets [`Plant::model`]. `Err` (one line,
+    /// `FILE: simulation.truth: …`) if the feeder's operating point has no
+    /// AC solution.
+    pub fn of(s: &Scenario) -> Result<Plant, String> {
+        let Some(info) = &s.feeder else {
+            return Ok(Plant::model());
+        };
+        let located = |m: String| {
+            format!(
+                "{}: simulation.truth: {}",
+                s.file,
+                crate::util::text::one_line(&m)
+            )
+        };
+        let spec = &info.spec;
+        let rho = match spec.dynamics {
+            crate::feeder::Dynamics::LoadWalk { rho, .. } => rho,
+            crate::feeder::Dynamics::Stylised { .. } => 1.0,
+        };
+        let step = spec.der_step_mvar;
+        let limits = DerLimits {
+            rho,
+            lo: info.der_q_limits_mvar.iter().map(|l| l.0 / step).collect(),
+            hi: info.der_q_limits_mvar.iter().map(|l| l.1 / step).collect(),
+        };
+        let ac = match AcTruth::new(&info.feeder, spec, s.timeline.load_steps.clone()) {
+            Ok(ac) => Some(ac),
+            Err(e) if s.truth == TruthKind::Ac => return Err(located(e)),
+            // The linear truth needs the AC operating point only to draw bus
+            // voltages; LinDistFlow's profile stands in.
+            Err(_) => None,
+        };
+        let v_op = match &ac {
+            Some(ac) => ac.v_op().to_vec(),
+            None => info
+                .feeder
+                .lindistflow_profile(1.0)
+                .map(|p| p.v_magnitude[1..].to_vec())
+                .map_err(|e| located(e.to_string()))?,
+        };
+        Ok(Plant {
+            kind: s.truth,
+            limits: Some(limits),
+            v_op,
+            ac: ac.filter(|_| s.truth == TruthKind::Ac),
+            der_buses: spec.der_buses.clone(),
+            limits_mvar: info.der_q_limits_mvar.clone(),
+            voltage_unit_pu: spec.voltage_unit_pu,
+        })
+    }
+
+    /// The same DERs and limits on the linear truth: the "linear" column of
+    /// an AC comparison.
+    pub fn linear_twin(&self) -> Plant {
+        Plant {
+            kind: TruthKind::Linear,
+            ac: None,
+            ..self.clone()
+        }
+    }
+
+    /// Bus voltage magnitudes (p.u.) of a state in state units: the
+    /// operating point plus the deviation (empty without a feeder).
+    pub fn magnitudes(&self, x: &[f64]) -> Vec<f64> {
+        self.v_op
+            .iter()
+            .zip(x)
+            .map(|(v, xi)| v + self.voltage_unit_pu * xi)
+            .collect()
+    }
+}
