@@ -159,6 +159,32 @@ fn shared_objective(objective: Objective) -> Objective {
     }
 }
 
+/// How a planner counts the work of one covariance step ([`Problem::step`])
+/// for its budgets and refusals:
+///
+/// ```text
+///   flops = pair · (predict + per_row · n² · rows · s) + overhead
+/// ```
+///
+/// where the prediction costs `dense_predict · n³`, or `diagonal_predict · n²`
+/// when `A` is diagonal and the planner's kernel exploits it; `rows` is the
+/// average sensor's measured rows, `s` the sensors per slot, and `pair` is 2
+/// when the objective carries the true error's covariance beside the
+/// filter's (lqg), 1 otherwise. The shape is one model; each planner
+/// calibrates the constants against its own kernel.
+#[derive(Clone, Copy, Debug)]
+pub struct StepCost {
+    /// Flops of the prediction per `n³` with a dense `A`.
+    pub dense_predict: f64,
+    /// Flops of the prediction per `n²` with a diagonal `A`, when the
+    /// planner's kernel takes that path.
+    pub diagonal_predict: Option<f64>,
+    /// Flops of a measured row's update per `n²`.
+    pub per_row: f64,
+    /// Flops per step outside the covariance arithmetic.
+    pub overhead: f64,
+}
+
 impl Problem {
     /// Builds the problem; `available` is `K × N` (all true when `None`).
     /// `model` is a [`Model`] or a problem's [`Shared`] one.
@@ -485,6 +511,31 @@ impl Problem {
     /// State dimension `n`.
     pub fn n(&self) -> usize {
         self.model.n()
+    }
+
+    /// Flops of one covariance step under the planner's calibration `c`
+    /// ([`StepCost`]).
+    pub fn step_flops(&self, c: &StepCost) -> f64 {
+        let n = self.n() as f64;
+        let a = &self.model.a;
+        let predict = match c.diagonal_predict {
+            Some(k)
+                if (0..a.nrows()).all(|r| (0..a.ncols()).all(|j| r == j || a[(r, j)] == 0.0)) =>
+            {
+                k * n * n
+            }
+            _ => c.dense_predict * n * n * n,
+        };
+        let rows = (0..self.n_sensors())
+            .map(|i| self.rows.dim(i))
+            .sum::<usize>() as f64
+            / self.n_sensors().max(1) as f64;
+        let pair = if self.objective.needs_true_error() {
+            2.0
+        } else {
+            1.0
+        };
+        pair * (predict + c.per_row * n * n * rows * self.slots_per_step as f64) + c.overhead
     }
 
     /// Number of sensors `N`.

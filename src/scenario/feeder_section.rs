@@ -221,7 +221,17 @@ pub(super) fn feeder_model(
             .map_err(|m| err("feeder.q_max_mvar", m))?;
     }
     Ok((
-        (m.a, m.b, m.q, m.x0, m.x0_hat, m.p0, m.d, m.e, sensors),
+        ModelParts {
+            a: m.a,
+            b: m.b,
+            q: m.q,
+            x0: m.x0,
+            x0_hat: m.x0_hat,
+            p0: m.p0,
+            d: m.d,
+            e: m.e,
+            sensors,
+        },
         Some(info),
     ))
 }

@@ -28,7 +28,7 @@ pub(super) fn validate(
         ));
     }
     let horizon = raw.horizon as usize;
-    let (a, b, q, x0, x0_hat, p0, d, e, sensors, feeder) = match &raw.feeder {
+    let (parts, feeder) = match &raw.feeder {
         Some(f) => {
             for (given, key) in [
                 (raw.model.is_some(), "model"),
@@ -45,9 +45,8 @@ pub(super) fn validate(
                     ));
                 }
             }
-            let ((a, b, q, x0, x0_hat, p0, d, e, sensors), info) =
-                feeder_model(&err, f, dir, horizon)?;
-            (a, b, q, x0, x0_hat, p0, d, e, sensors, info)
+            let (parts, info) = feeder_model(&err, f, dir, horizon)?;
+            (parts, info)
         }
         None => {
             let missing = |key: &str| {
@@ -61,11 +60,21 @@ pub(super) fn validate(
             };
             let m = raw.model.as_ref().ok_or_else(|| missing("model"))?;
             let c = raw.cost.as_ref().ok_or_else(|| missing("cost"))?;
-            let (a, b, q, x0, x0_hat, p0, d, e, sensors) =
-                explicit_model(&err, m, c, raw.sensors.as_deref().unwrap_or(&[]), horizon)?;
-            (a, b, q, x0, x0_hat, p0, d, e, sensors, None)
+            let parts = explicit_model(&err, m, c, raw.sensors.as_deref().unwrap_or(&[]), horizon)?;
+            (parts, None)
         }
     };
+    let ModelParts {
+        a,
+        b,
+        q,
+        x0,
+        x0_hat,
+        p0,
+        d,
+        e,
+        sensors,
+    } = parts;
     let n = a.nrows();
     let n_sensors = sensors.len();
     let rows = (horizon as u64 + 1).saturating_mul(n_sensors as u64);
@@ -299,17 +308,19 @@ pub(super) fn validate(
     })
 }
 
-pub(super) type ModelParts = (
-    DMatrix<f64>,
-    DMatrix<f64>,
-    DMatrix<f64>,
-    DVector<f64>,
-    DVector<f64>,
-    DMatrix<f64>,
-    DMatrix<f64>,
-    DMatrix<f64>,
-    Vec<Sensor>,
-);
+/// The matrices and sensors of a model, however the scenario gave them
+/// (`[model]`/`[cost]`/`[[sensors]]`, or a `[feeder]` section).
+pub(super) struct ModelParts {
+    pub(super) a: DMatrix<f64>,
+    pub(super) b: DMatrix<f64>,
+    pub(super) q: DMatrix<f64>,
+    pub(super) x0: DVector<f64>,
+    pub(super) x0_hat: DVector<f64>,
+    pub(super) p0: DMatrix<f64>,
+    pub(super) d: DMatrix<f64>,
+    pub(super) e: DMatrix<f64>,
+    pub(super) sensors: Vec<Sensor>,
+}
 
 /// `[model]`, `[cost]` and `[[sensors]]` as written.
 pub(super) fn explicit_model(
@@ -385,7 +396,17 @@ pub(super) fn explicit_model(
             .ok_or_else(|| err(&field("R"), "must be positive definite".into()))?;
         sensors.push(sensor);
     }
-    Ok((a, b, q, x0, x0_hat, p0, d, e, sensors))
+    Ok(ModelParts {
+        a,
+        b,
+        q,
+        x0,
+        x0_hat,
+        p0,
+        d,
+        e,
+        sensors,
+    })
 }
 
 pub(super) type ErrFn<'a> = dyn Fn(&str, String) -> ScenarioError + 'a;

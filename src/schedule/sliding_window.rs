@@ -50,7 +50,7 @@ use super::optimal::bounds;
 use super::optimal::dominance::{self, Candidate};
 use super::{saturating_pow, Schedule, ScheduleError, Scheduler};
 use crate::model::kalman::CovWorkspace;
-use crate::model::problem::Problem;
+use crate::model::problem::{Problem, StepCost};
 use crate::util::text::fmt_count;
 
 /// Most floating-point operations of a plan's worst case (every window's
@@ -59,28 +59,19 @@ use crate::util::text::fmt_count;
 /// it, but a plan of certain hours is refused up front rather than started.
 const MAX_FLOPS: f64 = 1e13;
 
-/// Floating-point operations of one covariance step: the prediction (`3n³`
-/// with a dense `A`, `2n²` with a diagonal one) and `8n²` per measured row
-/// of the average sensor, twice for the lqg objective's `[P, P̃]` state.
+/// The sliding window's calibration of the step cost: the prediction `3n³`
+/// with a dense `A`, `2n²` with a diagonal one, and `8n²` per measured row.
+const STEP_COST: StepCost = StepCost {
+    dense_predict: 3.0,
+    diagonal_predict: Some(2.0),
+    per_row: 8.0,
+    overhead: 0.0,
+};
+
+/// Floating-point operations of one covariance step of `problem`
+/// ([`STEP_COST`]).
 fn step_flops(problem: &Problem) -> f64 {
-    let n = problem.n() as f64;
-    let a = &problem.model.a;
-    let diagonal = (0..a.nrows()).all(|r| (0..a.ncols()).all(|c| r == c || a[(r, c)] == 0.0));
-    let predict = if diagonal {
-        2.0 * n * n
-    } else {
-        3.0 * n * n * n
-    };
-    let rows = (0..problem.n_sensors())
-        .map(|i| problem.rows.dim(i))
-        .sum::<usize>() as f64
-        / problem.n_sensors().max(1) as f64;
-    let states = if problem.objective.needs_true_error() {
-        2.0
-    } else {
-        1.0
-    };
-    states * (predict + 8.0 * n * n * rows * problem.slots_per_step as f64)
+    problem.step_flops(&STEP_COST)
 }
 
 /// A node is cut when its bound exceeds the incumbent by this much (relative):

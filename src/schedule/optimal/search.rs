@@ -40,7 +40,7 @@ use super::level::{path_of, Level, NO_MODEL};
 use super::progress::{Progress, StopReason, Trace};
 use super::{Optimal, Rules, MARGIN};
 use crate::model::kalman::CovWorkspace;
-use crate::model::problem::Problem;
+use crate::model::problem::{Problem, StepCost};
 use crate::relax::solvers::first_order::Stop;
 use crate::relax::spec::SolveSettings;
 use crate::relax::tail::{TailCut, TailRelaxation, TailSolve};
@@ -205,19 +205,19 @@ struct Search<'a> {
     global_observer: Option<super::progress::Observer>,
 }
 
-/// Flops of one covariance step (prediction `2n³`, updates `4n²` a row).
+/// The branch and bound's calibration of the step cost: prediction `2n³`
+/// (its kernel does not special-case a diagonal `A`), updates `4n²` a row,
+/// and 50 flops of bookkeeping a node.
+const STEP_COST: StepCost = StepCost {
+    dense_predict: 2.0,
+    diagonal_predict: None,
+    per_row: 4.0,
+    overhead: 50.0,
+};
+
+/// Flops of one covariance step of `problem` ([`STEP_COST`]).
 fn step_flops(problem: &Problem) -> f64 {
-    let n = problem.n() as f64;
-    let rows = (0..problem.n_sensors())
-        .map(|i| problem.rows.dim(i))
-        .sum::<usize>() as f64
-        / problem.n_sensors().max(1) as f64;
-    let per = if problem.objective.needs_true_error() {
-        2.0
-    } else {
-        1.0
-    };
-    per * (2.0 * n * n * n + 4.0 * n * n * rows * problem.slots_per_step as f64) + 50.0
+    problem.step_flops(&STEP_COST)
 }
 
 /// Flops of one relaxed slot of one first-order iteration (about three
@@ -568,7 +568,8 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
 /// The flops of a step of the paper scenario (`n = 3`, one row), the unit
 /// of the direct budget.
 fn step_flops_paper() -> f64 {
-    2.0 * 27.0 + 4.0 * 9.0 + 50.0
+    // n = 3, one row, one sensor a slot, the trace objective.
+    STEP_COST.dense_predict * 27.0 + STEP_COST.per_row * 9.0 + STEP_COST.overhead
 }
 
 /// Floating-point operations the depth table may take (about ten seconds
