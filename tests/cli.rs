@@ -2,6 +2,8 @@
 //! validation error as one line naming file and field, exit code 2, no panic.
 
 mod common;
+#[cfg(target_os = "linux")]
+mod signals;
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -652,11 +654,16 @@ fn compare_accepts_optimal_with_a_gap_tolerance() {
 
 /// Ctrl-C during the branch and bound: exit 130, and the JSON printed is
 /// the incumbent with its proven bound, marked `stopped_by: interrupted`.
-#[cfg(unix)]
+/// The moment is made by the test: stderr is a full pipe, so the search
+/// stops in its first progress line (`pass 1`, printed by the searching
+/// thread) until the test reads; Ctrl-C arrives while it waits there, and
+/// the search can go no further before it sees it.
+#[cfg(target_os = "linux")]
 #[test]
 fn ctrl_c_stops_the_search_and_reports_incumbent_and_bound() {
-    use std::io::{BufRead, BufReader, Read};
+    use std::io::Read;
     use std::process::Stdio;
+    let (stalled, writer) = signals::stalled_stderr();
     let mut child = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
         .args([
             "schedule",
@@ -666,40 +673,34 @@ fn ctrl_c_stops_the_search_and_reports_incumbent_and_bound() {
             // A safety net only: should Ctrl-C be ignored the search ends
             // by this limit and `stopped_by` says so (the test fails).
             "--time-limit",
-            "300",
+            "600",
             "--json",
         ])
         .current_dir(common::root())
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+        .stderr(writer)
         .spawn()
         .expect("binary starts");
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    // Without a terminal the search logs one line when each pass starts.
-    loop {
-        line.clear();
-        assert!(err.read_line(&mut line).unwrap() > 0, "search ended early");
-        if line.starts_with("optimal:") && line.contains("pass 1") {
-            break;
-        }
-    }
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let mut out = String::new();
-    child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
-    let mut rest = String::new();
-    err.read_to_string(&mut rest).unwrap();
-    let status = child.wait().unwrap();
+    let mut stdout = child.stdout.take().expect("piped");
+    let out = std::thread::spawn(move || {
+        let mut s = String::new();
+        stdout.read_to_string(&mut s).expect("stdout readable");
+        s
+    });
+    let pid = child.id();
+    signals::wait_until("the search's first progress line", || {
+        signals::blocked_on_stderr(pid)
+    });
+    signals::interrupt(&child);
+    let rest = stalled.release();
+    let status = child.wait().expect("reaped");
+    let out = out.join().expect("reader thread");
     assert_eq!(status.code(), Some(130), "{rest}");
+    let first = rest.lines().find(|l| !l.is_empty()).unwrap_or_default();
+    assert!(
+        first.starts_with("optimal:") && first.contains("pass 1"),
+        "stopped in its first progress line: {rest}"
+    );
     assert!(rest.contains("interrupted (Ctrl-C)"), "{rest}");
     let v: serde_json::Value = serde_json::from_str(&out).expect("JSON on stdout");
     assert_eq!(v["stopped_by"], "interrupted");

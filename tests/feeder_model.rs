@@ -353,6 +353,52 @@ fn dense_model(n: usize, k: usize) -> Model {
     m
 }
 
+/// `E[J]` of a two-slot loop from `x_0` fixed, written out moment by moment
+/// with the batch Kalman gain `K = P⁻Hᵀ(HP⁻Hᵀ + R)⁻¹` (not the whitened row
+/// updates of the library):
+///
+/// ```text
+/// u_0 = −L_0 x̂_0,  x_1 ~ N(m_1 = A x_0 + B u_0, Q)
+/// x̂_1 = x̂⁻ + K_1 (H x_1 + v − H x̂⁻),  x̂⁻ = A x̂_0 + B u_0
+/// u_1 = −L_1 x̂_1,  x_2 = A x_1 + B u_1 + w_1
+/// J = x_1ᵀD x_1 + x_2ᵀD x_2 + u_0ᵀE u_0 + u_1ᵀE u_1
+/// ```
+///
+/// each term `E[yᵀWy] = trace(W Σ_y) + μ_yᵀ W μ_y`.
+fn two_slot_expected_cost(m: &Model, l: &[DMatrix<f64>], slots: &[Selection]) -> f64 {
+    let quad = |w: &DMatrix<f64>, mean: &DVector<f64>, cov: &DMatrix<f64>| {
+        (w * cov).trace() + (mean.transpose() * w * mean)[(0, 0)]
+    };
+    let (a, b, q) = (&m.a, &m.b, &m.q);
+    let u0 = -&l[0] * &m.x0_hat;
+    let m1 = a * &m.x0 + b * &u0;
+    let pred = a * &m.x0_hat + b * &u0;
+    let p_minus = a * &m.p0 * a.transpose() + q;
+    let s1 = &m.sensors[slots[0][0]];
+    let innovation = &s1.h * &p_minus * s1.h.transpose() + &s1.r;
+    let gain = &p_minus * s1.h.transpose() * innovation.try_inverse().expect("R > 0");
+    // x̂_1 − E x̂_1 = K (H (x_1 − m_1) + v): its covariance and its covariance with x_1.
+    let xhat_mean = &pred + &gain * (&s1.h * (&m1 - &pred));
+    let xhat_cov = &gain * (&s1.h * q * s1.h.transpose() + &s1.r) * gain.transpose();
+    let x_xhat = q * s1.h.transpose() * gain.transpose();
+    let bl = b * &l[1];
+    let m2 = a * &m1 - &bl * &xhat_mean;
+    let x2_cov = a * q * a.transpose()
+        - a * &x_xhat * bl.transpose()
+        - &bl * x_xhat.transpose() * a.transpose()
+        + &bl * &xhat_cov * bl.transpose()
+        + q;
+    let none = DMatrix::zeros(u0.len(), u0.len());
+    quad(&m.d, &m1, q)
+        + quad(&m.d, &m2, &x2_cov)
+        + quad(&m.e, &u0, &none)
+        + quad(
+            &m.e,
+            &(-&l[1] * &xhat_mean),
+            &(&l[1] * &xhat_cov * l[1].transpose()),
+        )
+}
+
 #[test]
 fn greedy_and_exact_cost_refuse_up_front_with_the_numbers() {
     let model = dense_model(400, 3000);
@@ -374,10 +420,11 @@ fn greedy_and_exact_cost_refuse_up_front_with_the_numbers() {
     let m = &small.model;
     let lqr = gridpoll::model::lqr::finite_horizon(&m.a, &m.b, &m.d, &m.e, 2).expect("LQR");
     let slots = vec![vec![0], vec![1]];
-    let exact = expected::try_expected_cost(&small, &lqr, &slots, Prior::Fixed);
-    assert_eq!(
-        exact,
-        Ok(expected::expected_cost(&small, &lqr, &slots, Prior::Fixed))
+    let exact = expected::try_expected_cost(&small, &lqr, &slots, Prior::Fixed).expect("allowed");
+    let by_hand = two_slot_expected_cost(m, &lqr.l, &slots);
+    assert!(
+        (exact - by_hand).abs() <= 1e-10 * by_hand,
+        "E[J] {exact} vs the two-slot moments {by_hand}"
     );
     // The big problem is refused before any work (its LQR is never needed).
     assert!(expected::try_expected_cost(&p, &lqr, &slots, Prior::Fixed).is_err());

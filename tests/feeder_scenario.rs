@@ -374,6 +374,14 @@ fn feeder_command_json_summary_has_the_documented_keys() {
     }
     assert_eq!(v["buses"], 69);
     assert_eq!(v["ac_min_voltage"]["bus"], 65);
+    // The computed AC minimum rounds to the published one (Das 2008 /
+    // MATPOWER case69: 0.9092 p.u. at bus 65), which the JSON quotes beside it.
+    let ac = v["ac_min_voltage"]["pu"].as_f64().expect("a number");
+    assert_eq!((ac * 1e4).round(), 9092.0, "AC min {ac}");
+    assert_eq!(
+        v["published_min_voltage"]["bus"],
+        v["ac_min_voltage"]["bus"]
+    );
     assert_eq!(v["published_min_voltage"]["pu"], 0.9092);
     assert_eq!(v["dynamics"]["kind"], "load-walk");
     assert_eq!(v["der_rule"], "largest apparent load");
@@ -480,23 +488,119 @@ fn feeder_command_options_and_errors() {
     }
 }
 
+/// The `sequence` of a `schedule --json`, sensors numbered from 1 there,
+/// back to 0-based selections; each slot checked: distinct sensors of the
+/// feeder, available at that slot, as many as the channel carries.
+fn sequence_of(
+    v: &serde_json::Value,
+    problem: &gridpoll::model::problem::Problem,
+    what: &str,
+) -> Vec<Vec<usize>> {
+    let seq = v["sequence"].as_array().expect("a sequence");
+    seq.iter()
+        .enumerate()
+        .map(|(t, slot)| {
+            let numbers: Vec<u64> = match slot.as_array() {
+                Some(list) => list.iter().map(|x| x.as_u64().expect("a number")).collect(),
+                None => vec![slot.as_u64().expect("a number")],
+            };
+            let mut sel: Vec<usize> = numbers
+                .iter()
+                .map(|&i| {
+                    assert!(
+                        (1..=problem.n_sensors() as u64).contains(&i),
+                        "{what}: slot {}: sensor {i}",
+                        t + 1
+                    );
+                    i as usize - 1
+                })
+                .collect();
+            sel.sort_unstable();
+            sel.dedup();
+            assert_eq!(sel.len(), problem.slots_per_step, "{what}: slot {}", t + 1);
+            assert!(
+                sel.iter().all(|&i| problem.is_available(t, i)),
+                "{what}: slot {}",
+                t + 1
+            );
+            sel
+        })
+        .collect()
+}
+
 #[test]
 fn committed_scenarios_schedule_and_simulate() {
     // The greedy plans on both large feeders; a short Monte Carlo on case69
     // agrees with the exact E[J] (the JSON of `run`).
+    let mut case141 = None;
     for name in ["case141", "case533mt_lo"] {
-        let o = gridpoll(&[
-            "schedule",
-            &format!("scenarios/{name}.toml"),
-            "--scheduler",
-            "greedy",
-            "--json",
-            "--no-timing",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        assert_eq!(v["sequence"].as_array().unwrap().len(), 96);
-        assert!(v["trace_cost"].as_f64().unwrap() > 0.0);
+        let plan = |scheduler: &str| {
+            let o = gridpoll(&[
+                "schedule",
+                &format!("scenarios/{name}.toml"),
+                "--scheduler",
+                scheduler,
+                "--json",
+                "--no-timing",
+            ]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            serde_json::from_slice::<serde_json::Value>(&o.stdout).expect("JSON")
+        };
+        let v = plan("greedy");
+        let problem = load(name).problem().expect("problem");
+        let slots = sequence_of(&v, &problem, name);
+        assert_eq!(slots.len(), 96, "{name}");
+        // The cost the command reports is the schedule's, evaluated here.
+        let cost = v["trace_cost"].as_f64().expect("a number");
+        let (_, own) = problem.evaluate(&slots);
+        assert!((cost - own).abs() <= 1e-9 * own, "{name}: {cost} vs {own}");
+        // Between two independent bounds: every meter every slot is a lower
+        // bound on any schedule (a measurement never raises P), and greedy
+        // must beat the fixed rotation on these feeders.
+        let all: Vec<Vec<usize>> = (0..96)
+            .map(|t| {
+                (0..problem.n_sensors())
+                    .filter(|&i| problem.is_available(t, i))
+                    .collect()
+            })
+            .collect();
+        let floor = problem.cost_of(&all);
+        let rr = plan("round-robin")["trace_cost"]
+            .as_f64()
+            .expect("a number");
+        assert!(
+            floor < cost && cost < rr,
+            "{name}: all meters {floor}, greedy {cost}, round-robin {rr}"
+        );
+        if name == "case141" {
+            case141 = Some((problem, slots));
+        }
+    }
+    // Greedy's definition on case141's first slots: each selection is the
+    // cheapest single slot from the covariance the earlier ones left.
+    let (problem, slots) = case141.expect("case141 planned");
+    let mut ws = gridpoll::model::kalman::CovWorkspace::new(problem.n());
+    let mut state = problem.initial_state();
+    let mut next = vec![0.0; state.len()];
+    for (t, chosen) in slots.iter().enumerate().take(3) {
+        let costs: Vec<f64> = problem
+            .choices(t)
+            .iter()
+            .map(|sel| problem.step(&mut ws, t, &state, sel, &mut next))
+            .collect();
+        let best = costs.iter().copied().fold(f64::INFINITY, f64::min);
+        let mine = problem.step(&mut ws, t, &state, chosen, &mut next);
+        assert!(
+            mine <= best * (1.0 + 1e-12),
+            "slot {}: {mine} vs {best}",
+            t + 1
+        );
+        assert!(
+            costs.iter().any(|&c| c > best * (1.0 + 1e-6)),
+            "slot {}: a real choice",
+            t + 1
+        );
+        std::mem::swap(&mut state, &mut next);
     }
     let o = gridpoll(&[
         "run",

@@ -171,11 +171,25 @@ fn ac_power_flow_gives_the_published_minimum_voltages() {
         let (b, vmin) = min_voltage(&f.bus_ids, &ac);
         assert_eq!(b, bus, "{name}");
         assert!((vmin - v).abs() < 5e-5, "{name}: {vmin} vs published {v}");
+        // The figure the reports quote beside the AC solution is the one the
+        // solution rounds to: bus and four digits.
+        let (quoted_bus, quoted) =
+            gridpoll::feeder::published_min_voltage(name).expect("a published figure");
+        assert_eq!(quoted_bus, b, "{name}");
         assert_eq!(
-            gridpoll::feeder::published_min_voltage(name),
-            Some((bus, v))
+            (quoted * 1e4).round(),
+            (vmin * 1e4).round(),
+            "{name}: {quoted} vs {vmin}"
         );
     }
+    // case141 (Khodr et al. 2008) has no figure in the table: its operating
+    // point is the one the sweep and the independent Newton power flow of
+    // src/feeder/tests.rs agree on bus by bus, min |V| 0.9279 p.u. at bus 87.
+    let f = shipped("case141");
+    let ac = f.ac_profile(1.0).expect("converges");
+    let (b, vmin) = min_voltage(&f.bus_ids, &ac);
+    assert_eq!(b, 87, "case141");
+    assert_eq!((vmin * 1e4).round(), 9279.0, "case141: {vmin}");
 }
 
 #[test]
@@ -363,7 +377,13 @@ fn hand_written_case_reads_every_construct() {
 /// (`Y_ff = (y + jb/2)/τ²`, `Y_ft = Y_tf = −y/τ`, `Y_tt = y + jb/2`, the tap
 /// at the from end) and shunts `g + jb` on the diagonal, written from the
 /// nodal equations only: no tree, no sweep. Bus 0 is the slack at `v0∠0`;
-/// branches are `(from, to, r, x, b, τ)` in index space.
+/// branches are `(from, to, r, x, b, τ)` in index space. In rectangular
+/// coordinates `V_j = e_j + i f_j`, `S_i = V_i conj(I_i)` has the exact
+/// Jacobian `∂S_i/∂e_j = V_i conj(Y_ij) + δ_ij conj(I_i)`,
+/// `∂S_i/∂f_j = −i V_i conj(Y_ij) + i δ_ij conj(I_i)`. Iterates until the
+/// step stops shrinking; the mismatch it reaches is returned beside the
+/// voltages (its rounding floor grows as `ε |Y|`: case141's 1e-5 Ω branch
+/// puts it near 1e-10).
 fn newton(
     n: usize,
     branches: &[(usize, usize, f64, f64, f64, f64)],
@@ -371,7 +391,7 @@ fn newton(
     p: &[f64],
     q: &[f64],
     v0: f64,
-) -> Vec<C> {
+) -> (Vec<C>, f64) {
     let mut y = vec![vec![C::new(0.0, 0.0); n]; n];
     for &(f, t, r, x, b, tau) in branches {
         let ys = C::new(1.0, 0.0) / C::new(r, x);
@@ -391,40 +411,62 @@ fn newton(
         }
         v
     };
+    let currents = |v: &[C]| -> Vec<C> {
+        (0..n)
+            .map(|i| (0..n).map(|j| y[i][j] * v[j]).sum())
+            .collect()
+    };
     let residual = |z: &DVector<f64>| {
         let v = volts(z);
+        let cur = currents(&v);
         let mut f = DVector::zeros(2 * (n - 1));
         for i in 1..n {
-            let cur: C = (0..n).map(|j| y[i][j] * v[j]).sum();
-            let s = v[i] * cur.conj();
+            let s = v[i] * cur[i].conj();
             f[2 * (i - 1)] = s.re + p[i];
             f[2 * (i - 1) + 1] = s.im + q[i];
         }
         f
     };
+    let jacobian = |z: &DVector<f64>| {
+        let v = volts(z);
+        let cur = currents(&v);
+        let i1 = C::new(0.0, 1.0);
+        let mut jac = DMatrix::zeros(2 * (n - 1), 2 * (n - 1));
+        for i in 1..n {
+            for j in 1..n {
+                let mut de = v[i] * y[i][j].conj();
+                let mut df = -i1 * v[i] * y[i][j].conj();
+                if i == j {
+                    de += cur[i].conj();
+                    df += i1 * cur[i].conj();
+                }
+                let (r, c) = (2 * (i - 1), 2 * (j - 1));
+                jac[(r, c)] = de.re;
+                jac[(r + 1, c)] = de.im;
+                jac[(r, c + 1)] = df.re;
+                jac[(r + 1, c + 1)] = df.im;
+            }
+        }
+        jac
+    };
     let mut z = DVector::from_fn(2 * (n - 1), |k, _| if k % 2 == 0 { v0 } else { 0.0 });
-    for _ in 0..60 {
-        let f = residual(&z);
-        if f.amax() < 1e-14 {
+    for _ in 0..30 {
+        let step = jacobian(&z)
+            .lu()
+            .solve(&residual(&z))
+            .expect("regular Jacobian");
+        z -= &step;
+        if step.amax() < 1e-15 {
             break;
         }
-        let h = 1e-7;
-        let mut jac = DMatrix::zeros(f.len(), f.len());
-        for c in 0..f.len() {
-            let (mut zp, mut zm) = (z.clone(), z.clone());
-            zp[c] += h;
-            zm[c] -= h;
-            jac.set_column(c, &((residual(&zp) - residual(&zm)) / (2.0 * h)));
-        }
-        z -= jac.lu().solve(&f).expect("regular Jacobian");
     }
-    assert!(residual(&z).amax() < 1e-12, "Newton converged");
-    volts(&z)
+    let mismatch = residual(&z).amax();
+    (volts(&z), mismatch)
 }
 
 /// Newton on a feeder's own data (its tree as branches, from = the row's
 /// from end: the parent when the tap sits there).
-fn newton_of(f: &Feeder, p: &[f64], q: &[f64]) -> Vec<C> {
+fn newton_of(f: &Feeder, p: &[f64], q: &[f64]) -> (Vec<C>, f64) {
     let branches: Vec<_> = (1..f.n_buses())
         .map(|k| {
             let par = f.parent[k].unwrap();
@@ -450,6 +492,33 @@ fn newton_of(f: &Feeder, p: &[f64], q: &[f64]) -> Vec<C> {
 }
 
 #[test]
+fn shipped_feeders_match_newton_bus_by_bus() {
+    // The published loads of every shipped radial case: the sweep's voltages
+    // against Newton on the admittance matrix, bus by bus (the minimum is
+    // then the same bus and value by two formulations).
+    for name in ["case33bw", "case69", "case141"] {
+        let f = shipped(name);
+        let (exact, mismatch) = newton_of(&f, &f.p_load_pu, &f.q_load_pu);
+        let sweep = f
+            .ac_power_flow(&f.p_load_pu, &f.q_load_pu)
+            .expect("sweep converges");
+        let worst = (0..f.n_buses())
+            .map(|k| (sweep[k] - exact[k]).norm())
+            .fold(0.0, f64::max);
+        eprintln!("{name}: mismatch {mismatch:e}, worst {worst:e}");
+        for k in 0..f.n_buses() {
+            assert!(
+                (sweep[k] - exact[k]).norm() < 1e-9,
+                "{name}: bus {}: {} vs {}",
+                f.bus_ids[k],
+                sweep[k],
+                exact[k]
+            );
+        }
+    }
+}
+
+#[test]
 fn sweep_matches_newton_with_shunts_charging_and_taps() {
     let (_, mut f, _) = tiny();
     // Loads large enough that every term matters (|V| down to about 0.97).
@@ -457,7 +526,11 @@ fn sweep_matches_newton_with_shunts_charging_and_taps() {
     let q: Vec<f64> = f.q_load_pu.iter().map(|v| v * 10.0).collect();
     let check = |f: &Feeder, what: &str| {
         let sweep = f.ac_power_flow(&p, &q).expect("sweep converges");
-        let exact = newton_of(f, &p, &q);
+        let (exact, mismatch) = newton_of(f, &p, &q);
+        assert!(
+            mismatch < 1e-12,
+            "{what}: Newton converged: mismatch {mismatch:e}"
+        );
         for k in 0..f.n_buses() {
             assert!(
                 (sweep[k] - exact[k]).norm() < 1e-10,

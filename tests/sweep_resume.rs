@@ -8,22 +8,28 @@
 //! unsharded output, Ctrl-C keeps the journal, and a finished sweep resumed
 //! again does nothing.
 //!
-//! No test waits for the clock: each waits for a progress line (a point is
-//! journaled before its line is printed) or for the process to end.
+//! No test waits for the clock, and no kill depends on how fast a point is:
+//! the moments are built. A sweep that is killed runs under a file-size
+//! limit at a record boundary of its journal (`RLIMIT_FSIZE`, the bytes
+//! rebuilt from the uninterrupted sweep's JSON), so it cannot journal the
+//! point after it: the test's `SIGKILL` and that limit's `SIGXFSZ` are the
+//! two ways it ends, at a known range of points. Ctrl-C arrives while the
+//! sweep is stuck printing its first progress line into a full stderr pipe
+//! (tests/signals), so exactly one point is done.
 
-#![cfg(unix)]
+#![cfg(target_os = "linux")]
 
 mod common;
+mod signals;
 
 use gridpoll::study::sweep::journal;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
-use std::process::{Child, ChildStderr, Command, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;
 
-/// 8 points of ≈ 0.4 s each on one thread (3 schedulers × 20 000 runs), so a
-/// kill sent after a progress line lands well before the sweep ends.
+/// 8 points (3 schedulers × 20 000 runs each, on one thread).
 const SWEEP: [&str; 10] = [
     "sweep",
     "scenarios/paper.toml",
@@ -95,20 +101,114 @@ fn full() -> &'static (Vec<u8>, Vec<u8>) {
     })
 }
 
+/// The journal the uninterrupted sweep writes, line by line: the header in
+/// the layout journal.rs documents, then one record per point (`shard`:
+/// that shard's header and points), rebuilt from the sweep's JSON.
+fn journal_lines(shard: Option<(usize, usize)>) -> Vec<String> {
+    let doc: serde_json::Value = serde_json::from_slice(&full().0).expect("JSON");
+    let header = serde_json::json!({
+        "gridpoll_sweep_journal": 1,
+        "fingerprint": doc["fingerprint"],
+        "shard": shard.map(|(i, n)| serde_json::json!({"index": i, "count": n})),
+        "points_total": POINTS,
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    let points = doc["points"]
+        .as_array()
+        .expect("points")
+        .iter()
+        .filter(|p| {
+            let index = p["index"].as_u64().expect("an index") as usize;
+            shard.is_none_or(|(i, n)| index % n == i - 1)
+        });
+    std::iter::once(&header)
+        .chain(points)
+        .map(journal::record_line)
+        .collect()
+}
+
+/// Bytes of the first `lines` lines of [`journal_lines`].
+fn journal_bytes(shard: Option<(usize, usize)>, lines: usize) -> u64 {
+    journal_lines(shard)[..lines]
+        .iter()
+        .map(|l| l.len() as u64)
+        .sum()
+}
+
+/// Asserts that the journal at `path` (if any) is the uninterrupted sweep's
+/// cut at a record boundary or inside a record; returns its whole points.
+fn assert_journal_prefix(path: &Path, shard: Option<(usize, usize)>) -> usize {
+    // A sweep killed before it created its journal left none.
+    let bytes = std::fs::read(path).unwrap_or_default();
+    let want = journal_lines(shard).concat();
+    assert!(
+        want.as_bytes().starts_with(&bytes),
+        "the journal is not a prefix of the uninterrupted sweep's:\n{}",
+        String::from_utf8_lossy(&bytes)
+    );
+    journal::parse(&bytes)
+        .expect("parses")
+        .records
+        .len()
+        .saturating_sub(1)
+}
+
+/// `setrlimit(RLIMIT_FSIZE)`: a write past the limit is cut short at the
+/// limit and the next one gets SIGXFSZ, which kills the process — a real kill
+/// at a byte of the journal the test chooses. (Declared here to need no
+/// crate; the constants and `rlimit` layout are Linux's.)
+mod rlimit {
+    #[repr(C)]
+    pub struct Rlimit {
+        pub cur: u64,
+        pub max: u64,
+    }
+    extern "C" {
+        pub fn setrlimit(resource: i32, limit: *const Rlimit) -> i32;
+    }
+    pub const FSIZE: i32 = 1;
+    pub const CORE: i32 = 4;
+    pub const SIGXFSZ: i32 = 25;
+
+    /// Makes `cmd`'s child unable to write a file past `limit` bytes (and
+    /// to dump core when it is stopped there).
+    pub fn cap(cmd: &mut std::process::Command, limit: u64) {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: only async-signal-safe setrlimit calls between fork and exec.
+        unsafe {
+            cmd.pre_exec(move || {
+                let cut = Rlimit {
+                    cur: limit,
+                    max: limit,
+                };
+                let no_core = Rlimit { cur: 0, max: 0 };
+                if setrlimit(FSIZE, &cut) != 0 || setrlimit(CORE, &no_core) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+    }
+}
+
 /// A sweep child whose stderr is read line by line.
 struct Sweep {
     child: Child,
-    err: BufReader<ChildStderr>,
+    err: BufReader<Box<dyn std::io::Read + Send>>,
     seen: Vec<String>,
 }
 
 impl Sweep {
-    fn start(args: &[String]) -> Sweep {
-        let mut child = command(args).spawn().expect("binary starts");
-        let err = BufReader::new(child.stderr.take().expect("piped"));
+    /// A sweep that cannot write its journal (or any file) past `limit`
+    /// bytes: it ends there by SIGXFSZ if the test has not killed it.
+    fn start_capped(args: &[String], limit: u64) -> Sweep {
+        let mut cmd = command(args);
+        rlimit::cap(&mut cmd, limit);
+        let mut child = cmd.spawn().expect("binary starts");
+        let err: Box<dyn std::io::Read + Send> = Box::new(child.stderr.take().expect("piped"));
         Sweep {
             child,
-            err,
+            err: BufReader::new(err),
             seen: Vec::new(),
         }
     }
@@ -126,11 +226,18 @@ impl Sweep {
         }
     }
 
-    /// SIGKILL, and check that it was the kill that ended the process.
-    fn kill9(mut self) -> Vec<String> {
-        self.child.kill().expect("kill");
+    /// SIGKILL, and check that a kill ended the process: the test's, or the
+    /// file-size limit's SIGXFSZ if the sweep reached it first.
+    fn kill(mut self) -> Vec<String> {
+        // The process may already be gone (SIGXFSZ): then there is no one
+        // to kill, and the status says which signal it was.
+        let _ = self.child.kill();
         let status = self.child.wait().expect("reaped");
-        assert_eq!(status.signal(), Some(9), "{status:?}; {:?}", self.seen);
+        assert!(
+            matches!(status.signal(), Some(9) | Some(rlimit::SIGXFSZ)),
+            "{status:?}; {:?}",
+            self.seen
+        );
         self.rest()
     }
 
@@ -145,6 +252,16 @@ impl Sweep {
     fn finish(mut self) -> (std::process::ExitStatus, Vec<String>) {
         let status = self.child.wait().expect("reaped");
         (status, self.rest())
+    }
+
+    fn start(args: &[String]) -> Sweep {
+        let mut child = command(args).spawn().expect("binary starts");
+        let err: Box<dyn std::io::Read + Send> = Box::new(child.stderr.take().expect("piped"));
+        Sweep {
+            child,
+            err: BufReader::new(err),
+            seen: Vec::new(),
+        }
     }
 }
 
@@ -195,29 +312,33 @@ fn assert_resumed_equals_full(dir: &Path) {
 fn killed_at_several_points_and_resumed_gives_the_uninterrupted_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let journal = journal::path_for(&dir.path().join("r.json"));
+    let cap = |lines: usize| journal_bytes(None, lines);
 
-    // Killed at once: at most an empty or header-only journal.
-    Sweep::start(&args(dir.path(), &[])).kill9();
-    // Killed after its second point (the third is under way).
-    let mut s = Sweep::start(&args(dir.path(), &["--resume"]));
+    // Killed at once, or at the latest when it tries to journal point 1:
+    // at most the header.
+    Sweep::start_capped(&args(dir.path(), &[]), cap(1)).kill();
+    assert_eq!(assert_journal_prefix(&journal, None), 0);
+    // Killed after its second point and before its fifth (the limit stops
+    // it there at the latest).
+    let mut s = Sweep::start_capped(&args(dir.path(), &["--resume"]), cap(5));
     s.wait_for(&format!("point 2/{POINTS} done"));
-    s.kill9();
-    let (_, p) = journal::read(&journal).unwrap();
-    assert!(p.records.len() > 2, "header + 2 points at least");
-    // Resumed, killed again after point 5.
-    let mut s = Sweep::start(&args(dir.path(), &["--resume"]));
+    s.kill();
+    let first = assert_journal_prefix(&journal, None);
+    assert!((2..=4).contains(&first), "{first} points journaled");
+    // Resumed, killed after point 5 and before point 7.
+    let mut s = Sweep::start_capped(&args(dir.path(), &["--resume"]), cap(7));
     s.wait_for(&format!("point 5/{POINTS} done"));
-    let lines = s.kill9();
-    let first = resumed_count(&lines);
-    assert!((2..5).contains(&first), "{lines:?}");
+    let lines = s.kill();
+    assert_eq!(resumed_count(&lines), first, "{lines:?}");
     // Only the points not journaled were computed.
     let expect: Vec<String> = (first + 1..=5).map(|w| w.to_string()).collect();
     assert_eq!(computed(&lines)[..expect.len()], expect[..], "{lines:?}");
+    let second = assert_journal_prefix(&journal, None);
+    assert!((5..=6).contains(&second), "{second} points journaled");
     // Resumed to the end.
     let (status, lines) = Sweep::start(&args(dir.path(), &["--resume"])).finish();
     assert!(status.success(), "{lines:?}");
-    let second = resumed_count(&lines);
-    assert!((5..POINTS).contains(&second), "{lines:?}");
+    assert_eq!(resumed_count(&lines), second, "{lines:?}");
     let expect: Vec<String> = (second + 1..=POINTS).map(|w| w.to_string()).collect();
     assert_eq!(computed(&lines), expect, "{lines:?}");
     assert_resumed_equals_full(dir.path());
@@ -230,50 +351,15 @@ fn killed_at_several_points_and_resumed_gives_the_uninterrupted_bytes() {
     assert_resumed_equals_full(dir.path());
 }
 
-/// `setrlimit(RLIMIT_FSIZE)`: a write past the limit is cut short at the
-/// limit and the next one gets SIGXFSZ, which kills the process — a real kill
-/// in the middle of writing a journal record. (Declared here to need no
-/// crate; the constants and `rlimit` layout are Linux's.)
-#[cfg(target_os = "linux")]
-mod rlimit {
-    #[repr(C)]
-    pub struct Rlimit {
-        pub cur: u64,
-        pub max: u64,
-    }
-    extern "C" {
-        pub fn setrlimit(resource: i32, limit: *const Rlimit) -> i32;
-    }
-    pub const FSIZE: i32 = 1;
-    pub const CORE: i32 = 4;
-    pub const SIGXFSZ: i32 = 25;
-}
-
-#[cfg(target_os = "linux")]
 #[test]
 fn a_record_torn_by_a_kill_mid_write_is_dropped_and_its_point_recomputed() {
-    use std::os::unix::process::CommandExt;
     let dir = tempfile::tempdir().unwrap();
     let journal = journal::path_for(&dir.path().join("r.json"));
-    // Header (~110 bytes) + two points (~1.7 kB each), then into the third.
-    const LIMIT: u64 = 4400;
+    // The header and two points, then half of the third point's record.
+    let whole = journal_bytes(None, 3);
+    let limit = whole + journal_lines(None)[3].len() as u64 / 2;
     let mut cmd = command(&args(dir.path(), &[]));
-    // SAFETY: only async-signal-safe setrlimit calls between fork and exec.
-    unsafe {
-        cmd.pre_exec(|| {
-            let cut = rlimit::Rlimit {
-                cur: LIMIT,
-                max: LIMIT,
-            };
-            let no_core = rlimit::Rlimit { cur: 0, max: 0 };
-            if rlimit::setrlimit(rlimit::FSIZE, &cut) != 0
-                || rlimit::setrlimit(rlimit::CORE, &no_core) != 0
-            {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
+    rlimit::cap(&mut cmd, limit);
     let out = cmd.output().expect("binary runs");
     assert_eq!(
         out.status.signal(),
@@ -283,11 +369,14 @@ fn a_record_torn_by_a_kill_mid_write_is_dropped_and_its_point_recomputed() {
         stderr(&out)
     );
     let bytes = std::fs::read(&journal).unwrap();
-    assert_eq!(bytes.len() as u64, LIMIT, "cut at the limit");
-    assert_ne!(bytes.last(), Some(&b'\n'), "the last record is torn");
+    assert_eq!(bytes.len() as u64, limit, "cut at the limit");
+    assert_eq!(
+        assert_journal_prefix(&journal, None),
+        2,
+        "header + 2 whole points"
+    );
     let p = journal::parse(&bytes).unwrap();
-    assert_eq!(p.records.len(), 3, "header + 2 whole points");
-    let torn_at = p.torn_at.expect("a torn tail") as u64;
+    assert_eq!(p.torn_at, Some(whole as usize), "the third record is torn");
 
     let o = run(&args(dir.path(), &["--resume"]));
     assert!(o.status.success(), "{}", stderr(&o));
@@ -296,7 +385,7 @@ fn a_record_torn_by_a_kill_mid_write_is_dropped_and_its_point_recomputed() {
     assert!(
         e.contains(&format!(
             "dropped a torn last record ({} bytes)",
-            LIMIT - torn_at
+            limit - whole
         )),
         "{e}"
     );
@@ -314,9 +403,11 @@ fn a_record_torn_by_a_kill_mid_write_is_dropped_and_its_point_recomputed() {
 fn resumed_points_are_read_from_the_journal_not_recomputed() {
     let dir = tempfile::tempdir().unwrap();
     let journal = journal::path_for(&dir.path().join("r.json"));
-    let mut s = Sweep::start(&args(dir.path(), &[]));
+    // Killed after point 2, before point 4 at the latest.
+    let mut s = Sweep::start_capped(&args(dir.path(), &[]), journal_bytes(None, 4));
     s.wait_for(&format!("point 2/{POINTS} done"));
-    s.kill9();
+    s.kill();
+    assert!(assert_journal_prefix(&journal, None) >= 2);
     // Edit point 2's first mean cost in the journal, with a valid checksum:
     // a resume that recomputed the point would not show the edit.
     let text = std::fs::read_to_string(&journal).unwrap();
@@ -439,15 +530,21 @@ fn a_killed_shard_resumes_and_merges_into_the_unsharded_output() {
         );
         a
     };
-    let mut s = Sweep::start(&shard(1, &[]));
+    // Killed after its first point, before its third at the latest.
+    let mut s = Sweep::start_capped(&shard(1, &[]), journal_bytes(Some((1, 2)), 3));
     s.wait_for("point 1/4 done");
-    s.kill9();
+    s.kill();
+    let done = assert_journal_prefix(
+        &journal::path_for(&dir.path().join("s1.json")),
+        Some((1, 2)),
+    );
+    assert!((1..=2).contains(&done), "{done}");
     let o = run(&shard(2, &["--quiet"]));
     assert!(o.status.success(), "{}", stderr(&o));
     let o = run(&shard(1, &["--resume"]));
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("of 4 points already done"),
+        stderr(&o).contains(&format!("{done} of 4 points already done")),
         "{}",
         stderr(&o)
     );
@@ -468,17 +565,28 @@ fn a_killed_shard_resumes_and_merges_into_the_unsharded_output() {
 
 #[test]
 fn ctrl_c_keeps_the_journal_and_resume_replaces_the_partial_outputs() {
+    // Ctrl-C while the sweep is stuck printing "point 1/8 done" into a full
+    // stderr pipe: point 1 is journaled, point 2 cannot have started.
     let dir = tempfile::tempdir().unwrap();
-    let mut s = Sweep::start(&args(dir.path(), &[]));
-    s.wait_for(&format!("point 2/{POINTS} done"));
-    let killed = Command::new("kill")
-        .args(["-INT", &s.child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let (status, lines) = s.finish();
-    assert_eq!(status.code(), Some(130), "{lines:?}");
-    let last = lines.last().unwrap();
+    let (stalled, writer) = signals::stalled_stderr();
+    let mut child = command(&args(dir.path(), &[]))
+        .stderr(writer)
+        .spawn()
+        .expect("binary starts");
+    let pid = child.id();
+    signals::wait_until("the first progress line", || {
+        signals::blocked_on_stderr(pid)
+    });
+    signals::interrupt(&child);
+    let e = stalled.release();
+    let status = child.wait().expect("reaped");
+    assert_eq!(status.code(), Some(130), "{e}");
+    assert!(
+        e.starts_with(&format!("gridpoll sweep: point 1/{POINTS} done")),
+        "{e}"
+    );
+    assert_eq!(computed(std::slice::from_ref(&e)), ["1"], "{e}");
+    let last = e.lines().last().unwrap();
     assert!(
         last.contains("--resume") && last.contains("r.json.journal"),
         "{last}"
@@ -486,12 +594,16 @@ fn ctrl_c_keeps_the_journal_and_resume_replaces_the_partial_outputs() {
     let partial: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
     assert_eq!(partial["interrupted"], true);
-    let done = partial["points_done"].as_u64().unwrap() as usize;
+    assert_eq!(partial["points_done"], 1);
+    assert_eq!(
+        assert_journal_prefix(&journal::path_for(&dir.path().join("r.json")), None),
+        1
+    );
     // The partial outputs belong to the journaled run: no --force needed.
     let o = run(&args(dir.path(), &["--resume"]));
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains(&format!("{done} of 8 points already done")),
+        stderr(&o).contains("1 of 8 points already done"),
         "{}",
         stderr(&o)
     );

@@ -323,7 +323,10 @@ fn ieee33_ac_power_flow_matches_published_minimum() {
     let ac = ieee33().ac_profile(1.0).expect("converges");
     let (bus, v) = min_voltage(&ieee33().bus_ids, &ac);
     assert_eq!(bus, 18);
-    assert!((v - 0.9131).abs() < 5e-4, "AC min {v}");
+    // Baran & Wu publish four digits, 0.9131: the solution must round to
+    // them (it agrees with the Newton solution to 1e-9, so the only slack
+    // left is the publication's rounding, half a unit of its last digit).
+    assert_eq!((v * 1e4).round(), 9131.0, "AC min {v}");
 }
 
 #[test]

@@ -21,6 +21,8 @@
 
 pub mod ac;
 pub mod linear;
+#[cfg(test)]
+mod tests;
 
 pub use ac::AcTruth;
 pub use linear::LinearTruth;
