@@ -178,7 +178,7 @@ fn realised_drop_rate_matches_the_loss_probability() {
     );
 }
 
-/// The simulator's stream layout (documented in `src/simulate.rs`): run `r`
+/// The simulator's stream layout (documented in `src/sim/closed_loop.rs`): run `r`
 /// draws from ChaCha8(seed) on stream r the process noise (n normals), then
 /// the measurement noise of every sensor row (here one per sensor); arrivals
 /// come from ChaCha8(seed ^ this salt) on stream r, one uniform per sensor

@@ -11,6 +11,11 @@
 //! `[cost]` and `[[sensors]]`, which are then derived from the case file
 //! when the scenario is loaded (`crate::feeder`), deterministically; an
 //! error names the section's field or the case file's line.
+//!
+//! The files follow the way in: `raw` is the schema as written (serde),
+//! `validate` turns it into a [`Scenario`] with one check per field,
+//! `feeder_section` derives the model of a `[feeder]` section and `events`
+//! checks `[[events]]` into the model's timeline.
 
 use crate::model::events::{LoadStep, LossPlanning, NoiseRegime, Timeline};
 use crate::model::lqr;
@@ -132,7 +137,7 @@ pub struct Scenario {
     /// impedances (for an AC power flow), bus numbers, DER and meter buses.
     pub feeder: Option<crate::feeder::FeederInfo>,
     /// `[simulation] truth`: what the closed loop's plant is
-    /// (`crate::sim::truth::Plant::of` builds it).
+    /// (the simulation stage builds the plant from it).
     pub truth: TruthKind,
 }
 

@@ -28,6 +28,11 @@
 //! each run propagates its own covariance ([`monte_carlo`] switches to a
 //! per-run filter); arrivals come from a second ChaCha8 stream per run, so
 //! the noise of a run is the same whatever the loss probabilities.
+//!
+//! One file of about a thousand lines, on purpose: the planned-filter kernel,
+//! its fixed-size variants, the per-run filter of packet loss and the band
+//! accumulator share one stream layout and one flattened model, and the
+//! common-random-numbers guarantee is only auditable with all of them in view.
 
 use crate::feeder::PfReport;
 use crate::model::kalman::CovWorkspace;

@@ -3,6 +3,11 @@
 //! and variables, indexed writes into the `mpc` matrices, `idx_*` name
 //! lists, element-wise arithmetic and the elementary functions. Anything
 //! else is an error with its line.
+//!
+//! One file of about a thousand lines, on purpose: values, expressions and
+//! statements are one small interpreter whose evaluation rules (shapes,
+//! broadcasting, indexed growth, the limits on sizes) refer to each other;
+//! the lexer and the table decoding live beside it.
 
 use std::collections::HashMap;
 

@@ -104,7 +104,7 @@ pub struct CaseGen {
     pub pg: f64,
     pub qg: f64,
     /// `QMAX`, `QMIN` (MVAr): the reactive capability, which the closed
-    /// loop's DER limits take for a DER on this bus (`crate::sim::truth`).
+    /// loop's DER limits take for a DER on this bus (the simulation stage reads it).
     pub qmax: f64,
     pub qmin: f64,
     /// `VG`: voltage set-point (p.u.); for the reference bus, the slack voltage.
