@@ -1,4 +1,9 @@
-//! The linear model the paper linearises to (Eqs. sysDelta, measDelta, cost).
+//! The model stage: the mathematics of the loop. This file holds the linear
+//! model the paper linearises to (Eqs. sysDelta, measDelta, cost); beside it
+//! [`problem`] adds the channel and the objective and owns the one covariance
+//! step every planner uses, [`kalman`] the filter's recursions, [`lqr`] the
+//! Riccati recursions (`dare`, `dlqr`, `kalman_dare`), and [`events`] the
+//! timeline of outages, noise changes, losses and load steps.
 //!
 //! [`Model`] is the validated, dimension-checked form of a scenario: the system
 //! `Δx_k = A Δx_{k-1} + B u_{k-1} + w`, `w ~ N(0, Q)`, the sensors
