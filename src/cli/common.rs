@@ -148,6 +148,76 @@ impl From<ScheduleError> for Failure {
     }
 }
 
+/// The opening every planning command shares: the scenario loaded, its
+/// problem (with `--objective`) and the scheduler options (`--window`,
+/// `--time-limit`, `--gap-tol`), checked in that order, so the first bad
+/// input a user sees is always the same one whatever the command.
+pub(super) struct Setup {
+    pub(super) s: Scenario,
+    pub(super) problem: crate::model::problem::Problem,
+    pub(super) opts: SchedulerOptions,
+}
+
+impl Setup {
+    pub(super) fn new(path: &std::path::Path, plan: &PlanArgs) -> Result<Setup, Failure> {
+        let mut s = load(path)?;
+        let problem = problem_of(&mut s, plan)?;
+        let opts = options(&s, plan)?;
+        Ok(Setup { s, problem, opts })
+    }
+
+    /// The scheduler names as they run (`--gap-tol` applied), each built
+    /// once so that a bad name is bad input naming `flag`.
+    pub(super) fn schedulers(
+        &self,
+        names: &[String],
+        flag: &str,
+        plan: &PlanArgs,
+    ) -> Result<Vec<String>, Failure> {
+        let names = names
+            .iter()
+            .map(|n| planned_name(n, plan))
+            .collect::<Result<Vec<_>, _>>()?;
+        check_schedulers(&names, flag, &self.opts)?;
+        Ok(names)
+    }
+}
+
+/// Ctrl-C from here on stops the work cleanly (the output has what was done).
+pub(super) fn install_interrupt() -> Result<(), Failure> {
+    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))
+}
+
+/// `work` under a spinner showing `msg`, with every branch and bound's
+/// progress on it (and, with a checkpoint, its certificate on disk).
+pub(super) fn with_progress<T>(
+    msg: &str,
+    quiet: bool,
+    checkpoint: Option<Checkpoint>,
+    work: impl FnOnce() -> T,
+) -> T {
+    let bar = spinner(quiet, msg);
+    let out = {
+        let _progress = SearchProgress::attach(&bar, quiet, checkpoint);
+        work()
+    };
+    bar.finish_and_clear();
+    out
+}
+
+/// One schedule planned under [`with_progress`].
+pub(super) fn plan_with_progress(
+    setup: &Setup,
+    scheduler: &str,
+    quiet: bool,
+    checkpoint: Option<Checkpoint>,
+) -> Result<crate::sim::experiment::Planned, Failure> {
+    with_progress(&format!("planning {scheduler}"), quiet, checkpoint, || {
+        crate::sim::experiment::plan(&setup.problem, scheduler, &setup.opts)
+    })
+    .map_err(Failure::from)
+}
+
 pub(super) fn load(path: &std::path::Path) -> Result<Scenario, Failure> {
     Scenario::load(path).map_err(|e| Failure::input(e.to_string()))
 }
@@ -236,13 +306,9 @@ pub(super) fn planned_name(name: &str, plan: &PlanArgs) -> Result<String, Failur
 pub(super) struct SearchProgress;
 
 impl SearchProgress {
-    pub(super) fn attach(bar: &ProgressBar, quiet: bool) -> SearchProgress {
-        SearchProgress::attach_with(bar, quiet, None)
-    }
-
-    /// [`SearchProgress::attach`], and with a checkpoint the certificate so
-    /// far rewritten (atomically) whenever the incumbent or the bound moves.
-    pub(super) fn attach_with(
+    /// Reports on `bar`, and with a checkpoint rewrites the certificate so
+    /// far (atomically) whenever the incumbent or the bound moves.
+    pub(super) fn attach(
         bar: &ProgressBar,
         quiet: bool,
         checkpoint: Option<Checkpoint>,
@@ -385,11 +451,7 @@ pub(super) fn emit(text: &str) -> Result<(), Failure> {
         .map_err(|e| Failure::other(format!("gridpoll: cannot write output: {e}")))
 }
 
-pub(super) fn json_text(v: &serde_json::Value) -> String {
-    let mut s = serde_json::to_string_pretty(v).expect("JSON values always serialise");
-    s.push('\n');
-    s
-}
+pub(super) use crate::output::atomic::json_text;
 
 /// A spinner on stderr, drawn only on a terminal and never with `--quiet`.
 pub(super) fn spinner(quiet: bool, msg: &str) -> ProgressBar {

@@ -3,11 +3,10 @@
 
 use super::common;
 use super::common::{
-    check_schedulers, emit, interrupted_search, json_text, load, log_search, options, planned_name,
-    problem_of, record_err, spinner, Failure, PlanArgs, RecordArgs, SearchProgress,
+    emit, install_interrupt, interrupted_search, json_text, load, log_search, plan_with_progress,
+    record_err, Failure, PlanArgs, RecordArgs, Setup,
 };
 use crate::output::report::{self, Timing};
-use crate::sim::experiment;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -63,32 +62,26 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
         checkpoint,
         json,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let scheduler = planned_name(&scheduler, &plan)?;
-    check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
+    let setup = Setup::new(&scenario, &plan)?;
+    let scheduler = setup
+        .schedulers(std::slice::from_ref(&scheduler), "--scheduler", &plan)?
+        .remove(0);
     let checkpoint = match checkpoint {
         Some(path) => {
             crate::output::atomic::check(&path, rec.force, &[scenario.as_path()], "--checkpoint")
                 .map_err(Failure::input)?;
             Some(common::Checkpoint {
                 path,
-                scenario: s.file.clone(),
+                scenario: setup.s.file.clone(),
                 scheduler: scheduler.clone(),
             })
         }
         None => None,
     };
-    let mut recorder = rec.open(&s, s.seed)?;
-    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-    let bar = spinner(false, &format!("planning {scheduler}"));
-    let planned = {
-        let _progress = SearchProgress::attach_with(&bar, false, checkpoint.clone());
-        experiment::plan(&problem, &scheduler, &opts)
-    };
-    bar.finish_and_clear();
-    let planned = planned?;
+    let mut recorder = rec.open(&setup.s, setup.s.seed)?;
+    install_interrupt()?;
+    let planned = plan_with_progress(&setup, &scheduler, false, checkpoint.clone())?;
+    let Setup { s, problem, .. } = setup;
     if let Some(ck) = &checkpoint {
         ck.write_final(report::schedule_json(
             &problem,

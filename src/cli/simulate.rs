@@ -2,14 +2,12 @@
 //! several side by side with paired gains, as text, JSON, CSV, figures or a recording.
 
 use super::common::{
-    check_schedulers, emit, interrupted_failure, json_text, load, log_search, options,
-    planned_name, plant_of, problem_of, record_err, sim_config, spinner, Failure, Format, PlanArgs,
-    RecordArgs, SearchProgress, SimArgs,
+    emit, install_interrupt, interrupted_failure, json_text, log_search, plan_with_progress,
+    plant_of, record_err, sim_config, spinner, Failure, Format, PlanArgs, RecordArgs,
+    SearchProgress, Setup, SimArgs,
 };
 use super::feeder;
 use crate::output::report::{self, Timing};
-use crate::scenario::Scenario;
-use crate::schedule::SchedulerOptions;
 use crate::sim::closed_loop::SimConfig;
 use crate::sim::experiment;
 use clap::Args;
@@ -43,12 +41,12 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
         rec,
         json,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let mut cfg = sim_config(&s, &sim)?;
-    let scheduler = planned_name(&scheduler, &plan)?;
-    check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
+    let setup = Setup::new(&scenario, &plan)?;
+    let mut cfg = sim_config(&setup.s, &sim)?;
+    let scheduler = setup
+        .schedulers(std::slice::from_ref(&scheduler), "--scheduler", &plan)?
+        .remove(0);
+    let s = &setup.s;
     if s.truth == crate::scenario::TruthKind::Ac {
         return Err(Failure::input(format!(
             "gridpoll: {}: simulation.truth: \"ac\" is simulated by compare (each \
@@ -58,21 +56,16 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
         )));
     }
     // DER limits of a feeder scenario apply to the linear truth too.
-    let plant = plant_of(&s)?;
-    let mut recorder = rec.open(&s, cfg.seed)?;
+    let plant = plant_of(s)?;
+    let mut recorder = rec.open(s, cfg.seed)?;
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
     let lqr = s
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
-    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-    let bar = spinner(sim.quiet, &format!("planning {scheduler}"));
-    let planned = {
-        let _progress = SearchProgress::attach(&bar, sim.quiet);
-        experiment::plan(&problem, &scheduler, &opts)
-    };
-    bar.finish_and_clear();
-    let planned = planned?;
+    install_interrupt()?;
+    let planned = plan_with_progress(&setup, &scheduler, sim.quiet, None)?;
+    let Setup { s, problem, .. } = setup;
     let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
     let result = experiment::simulate_on(&plant, &problem, &lqr, planned, &cfg);
     bar.finish_and_clear();
@@ -151,25 +144,17 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
         rec,
         format,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let mut cfg = sim_config(&s, &sim)?;
-    if let Some(v) = &schedulers {
-        check_schedulers(v, "--schedulers", &opts)?;
-    }
-    let recorder = rec.open(&s, cfg.seed)?;
+    let setup = Setup::new(&scenario, &plan)?;
+    let mut cfg = sim_config(&setup.s, &sim)?;
+    let schedulers = schedulers
+        .map(|v| setup.schedulers(&v, "--schedulers", &plan))
+        .transpose()?;
+    let recorder = rec.open(&setup.s, cfg.seed)?;
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
-    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-    let schedulers = schedulers
-        .map(|v| {
-            v.iter()
-                .map(|n| planned_name(n, &plan))
-                .collect::<Result<Vec<_>, _>>()
-        })
-        .transpose()?;
-    let (rows, truth) = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
+    install_interrupt()?;
+    let (rows, truth) = compare_rows(&setup, schedulers, &cfg, sim.quiet)?;
+    let Setup { s, problem, .. } = setup;
     let interrupted =
         rows.iter().any(|r| r.sim.mc.interrupted) || crate::util::interrupt::interrupted();
     // After Ctrl-C every row holds the same first runs (paired).
@@ -250,13 +235,11 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
         plan,
         sim,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let mut cfg = sim_config(&s, &sim)?;
-    if let Some(v) = &schedulers {
-        check_schedulers(v, "--schedulers", &opts)?;
-    }
+    let setup = Setup::new(&scenario, &plan)?;
+    let mut cfg = sim_config(&setup.s, &sim)?;
+    let schedulers = schedulers
+        .map(|v| setup.schedulers(&v, "--schedulers", &plan))
+        .transpose()?;
     cfg.keep_example = true;
     cfg.keep_bands = true;
     // The figures every report writes, checked before the long part;
@@ -268,8 +251,8 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
                 .map_err(Failure::input)?;
         }
     }
-    let (rows, _) = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
-    let set = crate::output::views::figures_of(&s, &problem, &rows, &cfg);
+    let (rows, _) = compare_rows(&setup, schedulers, &cfg, sim.quiet)?;
+    let set = crate::output::views::figures_of(&setup.s, &setup.problem, &rows, &cfg);
     let files =
         crate::output::plot::write_figures_with(&set, &out, force).map_err(|e| match e {
             crate::output::plot::PlotError::Exists { .. } => {
@@ -294,10 +277,8 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
 /// For feeder scenarios the runs are on the scenario's plant (DER limits,
 /// and `truth = "ac"`), and the plant comparison comes back beside the rows.
 fn compare_rows(
-    s: &Scenario,
-    problem: &crate::model::problem::Problem,
+    setup: &Setup,
     schedulers: Option<Vec<String>>,
-    opts: &SchedulerOptions,
     cfg: &SimConfig,
     quiet: bool,
 ) -> Result<
@@ -307,13 +288,14 @@ fn compare_rows(
     ),
     Failure,
 > {
+    let Setup { s, problem, opts } = setup;
     let lqr = s
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
     let plant = plant_of(s)?;
     let names = schedulers.unwrap_or_else(|| s.compare.clone());
     let bar = spinner(quiet, "comparing");
-    let _progress = SearchProgress::attach(&bar, quiet);
+    let _progress = SearchProgress::attach(&bar, quiet, None);
     let out = experiment::compare_on(
         &plant,
         problem,

@@ -2,8 +2,8 @@
 //! reproduction study of the seed paper.
 
 use super::common::{
-    check_schedulers, emit, interrupted_search, json_text, load, options, planned_name, problem_of,
-    spinner, Failure, PlanArgs, SearchProgress,
+    emit, install_interrupt, interrupted_search, json_text, load, with_progress, Failure, PlanArgs,
+    Setup,
 };
 use crate::output::report::Timing;
 use clap::Args;
@@ -31,22 +31,17 @@ pub(super) fn study(a: StudyArgs) -> Result<(), Failure> {
         plan,
         json,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let names = schedulers
-        .unwrap_or_else(crate::study::scaling::default_schedulers)
-        .iter()
-        .map(|n| planned_name(n, &plan))
-        .collect::<Result<Vec<_>, _>>()?;
-    check_schedulers(&names, "--schedulers", &opts)?;
-    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-    let bar = spinner(false, "study");
-    let study = {
-        let _progress = SearchProgress::attach(&bar, false);
-        crate::study::scaling::run(&problem, &names, &opts)
-    };
-    bar.finish_and_clear();
+    let setup = Setup::new(&scenario, &plan)?;
+    let names = setup.schedulers(
+        &schedulers.unwrap_or_else(crate::study::scaling::default_schedulers),
+        "--schedulers",
+        &plan,
+    )?;
+    install_interrupt()?;
+    let study = with_progress("study", false, None, || {
+        crate::study::scaling::run(&setup.problem, &names, &setup.opts)
+    });
+    let Setup { s, problem, .. } = setup;
     let timing = Timing(!plan.no_timing);
     if json {
         let rows: Vec<serde_json::Value> = study

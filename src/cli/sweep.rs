@@ -376,7 +376,7 @@ impl SweepOutputs {
         use crate::study::sweep;
         let mut written = Vec::new();
         if let Some(p) = &self.json {
-            crate::output::atomic::write(p, sweep::json_text(doc).as_bytes())
+            crate::output::atomic::write(p, super::common::json_text(doc).as_bytes())
                 .map_err(Failure::other)?;
             written.push(p.clone());
         }
@@ -469,7 +469,7 @@ pub(super) fn merge_command(shards: &[PathBuf], out: &SweepOutputs) -> Result<()
     let name = doc["scenario"]["name"].as_str().unwrap_or("").to_string();
     let written = out.write(&doc, &name)?;
     if written.is_empty() {
-        emit(&crate::study::sweep::json_text(&doc))
+        emit(&super::common::json_text(&doc))
     } else {
         if !out.quiet {
             eprintln!(

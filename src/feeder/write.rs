@@ -212,40 +212,79 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
         let _ = writeln!(w, "# (18, 22, 25, 33) and mid-lateral 29, where the unstable modes live: the scheduler must trade");
         let _ = writeln!(w, "# accuracy against where the information is.");
     }
+    write_tail(
+        w,
+        model,
+        &Tail {
+            compare: &["round-robin", "greedy", "sliding"],
+            nominal_pct: true,
+            order_comment: true,
+            window: opts.window,
+            slots_per_step: opts.slots_per_step,
+            runs: opts.runs,
+            seed: opts.seed,
+        },
+    );
+    Ok(o)
+}
+
+/// What differs between the writers in the sections they both end with.
+struct Tail<'a> {
+    /// `schedule.compare`.
+    compare: &'a [&'a str],
+    /// The sensor headers also give the noise in % of nominal.
+    nominal_pct: bool,
+    /// A comment above `round_robin_order`.
+    order_comment: bool,
+    window: usize,
+    slots_per_step: usize,
+    runs: usize,
+    seed: u64,
+}
+
+/// The `[[sensors]]`, `[schedule]` and `[simulation]` sections every feeder
+/// scenario ends with.
+fn write_tail(w: &mut String, model: &LinearModel, t: &Tail) {
     for (i, s) in model.sensors.iter().enumerate() {
         let _ = writeln!(w);
+        let pct = if t.nominal_pct {
+            format!(" = {} % of nominal", s.noise_std_pu * 100.0)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             w,
-            "[[sensors]]  # sensor {}: bus {}, noise std {} p.u. = {} % of nominal",
+            "[[sensors]]  # sensor {}: bus {}, noise std {} p.u.{pct}",
             i + 1,
             s.bus,
-            s.noise_std_pu,
-            s.noise_std_pu * 100.0
+            s.noise_std_pu
         );
         let _ = writeln!(w, "name = {}", toml_string(&s.name));
-        let row: Vec<String> =
+        let row: Vec<&str> =
             s.h.row(0)
                 .iter()
-                .map(|v| if *v == 1.0 { "1".into() } else { "0".into() })
+                .map(|v| if *v == 1.0 { "1" } else { "0" })
                 .collect();
         let _ = writeln!(w, "H = [[{}]]", row.join(", "));
         let _ = writeln!(w, "R = [[{}]]", num(s.r[(0, 0)]));
     }
     let order: Vec<String> = (1..=model.sensors.len()).map(|k| k.to_string()).collect();
+    let compare: Vec<String> = t.compare.iter().map(|c| format!("\"{c}\"")).collect();
     let _ = writeln!(w);
     let _ = writeln!(w, "[schedule]");
     let _ = writeln!(w, "objective = \"trace\"");
-    let _ = writeln!(w, "# Poll the sensors in the order listed above.");
+    if t.order_comment {
+        let _ = writeln!(w, "# Poll the sensors in the order listed above.");
+    }
     let _ = writeln!(w, "round_robin_order = [{}]", order.join(", "));
-    let _ = writeln!(w, "window = {}", opts.window);
-    let _ = writeln!(w, "slots_per_step = {}", opts.slots_per_step);
-    let _ = writeln!(w, "compare = [\"round-robin\", \"greedy\", \"sliding\"]");
+    let _ = writeln!(w, "window = {}", t.window);
+    let _ = writeln!(w, "slots_per_step = {}", t.slots_per_step);
+    let _ = writeln!(w, "compare = [{}]", compare.join(", "));
     let _ = writeln!(w, "baseline = \"round-robin\"");
     let _ = writeln!(w);
     let _ = writeln!(w, "[simulation]");
-    let _ = writeln!(w, "runs = {}", opts.runs);
-    let _ = writeln!(w, "seed = {}", opts.seed);
-    Ok(o)
+    let _ = writeln!(w, "runs = {}", t.runs);
+    let _ = writeln!(w, "seed = {}", t.seed);
 }
 
 /// Loads the feeder from `data_dir` (`buses.csv`, `lines.csv`), builds the
@@ -464,37 +503,19 @@ pub fn imported_scenario_toml(imp: &Imported, opts: &ImportOptions, name: &str) 
             c.name, c.std_pu
         );
     }
-    for (i, s) in model.sensors.iter().enumerate() {
-        let _ = writeln!(w);
-        let _ = writeln!(
-            w,
-            "[[sensors]]  # sensor {}: bus {}, noise std {} p.u.",
-            i + 1,
-            s.bus,
-            s.noise_std_pu
-        );
-        let _ = writeln!(w, "name = {}", toml_string(&s.name));
-        let row: Vec<&str> =
-            s.h.row(0)
-                .iter()
-                .map(|v| if *v == 1.0 { "1" } else { "0" })
-                .collect();
-        let _ = writeln!(w, "H = [[{}]]", row.join(", "));
-        let _ = writeln!(w, "R = [[{}]]", num(s.r[(0, 0)]));
-    }
-    let order: Vec<String> = (1..=model.sensors.len()).map(|k| k.to_string()).collect();
-    let _ = writeln!(w);
-    let _ = writeln!(w, "[schedule]");
-    let _ = writeln!(w, "objective = \"trace\"");
-    let _ = writeln!(w, "round_robin_order = [{}]", order.join(", "));
-    let _ = writeln!(w, "window = {}", opts.window);
-    let _ = writeln!(w, "slots_per_step = {}", opts.slots_per_step);
-    let _ = writeln!(w, "compare = [\"round-robin\", \"greedy\"]");
-    let _ = writeln!(w, "baseline = \"round-robin\"");
-    let _ = writeln!(w);
-    let _ = writeln!(w, "[simulation]");
-    let _ = writeln!(w, "runs = {}", opts.runs);
-    let _ = writeln!(w, "seed = {}", opts.seed);
+    write_tail(
+        w,
+        model,
+        &Tail {
+            compare: &["round-robin", "greedy"],
+            nominal_pct: false,
+            order_comment: false,
+            window: opts.window,
+            slots_per_step: opts.slots_per_step,
+            runs: opts.runs,
+            seed: opts.seed,
+        },
+    );
     Ok(o)
 }
 

@@ -3,10 +3,19 @@
 //! the scenario being read is never overwritten (not even with `--force`),
 //! and every file is written under a hidden temporary name in its directory
 //! and renamed, so an interrupted or failed run never leaves a truncated
-//! file under the requested name.
+//! file under the requested name. JSON is written (to files and to standard
+//! output alike) in one layout, [`json_text`].
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
+
+/// A JSON value as gridpoll writes it: pretty-printed, with a final newline
+/// (the byte-identical outputs of `--no-timing` depend on one layout).
+pub fn json_text(v: &serde_json::Value) -> String {
+    let mut s = serde_json::to_string_pretty(v).expect("JSON values always serialise");
+    s.push('\n');
+    s
+}
 
 /// Checks `path` before any work is done, so a bad destination fails fast.
 /// `protect` are inputs that must never be overwritten (the scenario).

@@ -143,13 +143,6 @@ pub fn merge(docs: &[(String, Value)]) -> Result<Value, String> {
     Ok(assemble(&header, None, false, points))
 }
 
-/// The document as pretty JSON with a final newline.
-pub fn json_text(doc: &Value) -> String {
-    let mut s = serde_json::to_string_pretty(doc).expect("JSON values serialise");
-    s.push('\n');
-    s
-}
-
 pub(super) fn csv_field(v: &Value) -> String {
     let s = match v {
         Value::Null => String::new(),

@@ -43,7 +43,7 @@ mod set;
 mod tests;
 
 use document::*;
-pub use document::{cost_lines, csv_text, json_text, merge, table_text, CostLine};
+pub use document::{cost_lines, csv_text, merge, table_text, CostLine};
 use set::*;
 pub use set::{parse_set, Num, SetSpec};
 
