@@ -285,7 +285,8 @@ impl SearchProgress {
 /// temporary name and renamed whenever either bound moves, so a search killed
 /// outright (`kill -9`, a batch time limit) still leaves its certificate; at
 /// the end the schedule itself (`"final": true`, `sequence`). The open
-/// nodes are not saved: a killed search restarts from its root.
+/// nodes go to `FILE.nodes` (`cli::resume`), from which `--resume FILE`
+/// continues a killed search.
 #[derive(Clone)]
 pub(super) struct Checkpoint {
     pub(super) path: PathBuf,

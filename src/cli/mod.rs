@@ -13,6 +13,7 @@ use clap::{Parser, Subcommand};
 mod common;
 mod feeder;
 mod plan;
+mod resume;
 mod simulate;
 mod study;
 mod sweep;

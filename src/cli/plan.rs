@@ -48,6 +48,11 @@ pub(super) struct ScheduleArgs {
     /// FILE while it runs, and the schedule when it ends (optimal).
     #[arg(long, value_name = "FILE.json")]
     pub(super) checkpoint: Option<PathBuf>,
+    /// Continue the optimal search saved by `--checkpoint FILE` (its open
+    /// nodes are in FILE.nodes), checkpointing into FILE unless
+    /// --checkpoint names another file.
+    #[arg(long, value_name = "FILE.json")]
+    pub(super) resume: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub(super) json: bool,
@@ -61,6 +66,7 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
         plan,
         rec,
         checkpoint,
+        resume,
         json,
     } = a;
     let mut s = load(&scenario)?;
@@ -68,9 +74,14 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
     let opts = options(&s, &plan)?;
     let scheduler = planned_name(&scheduler, &plan)?;
     check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
-    let checkpoint = match checkpoint {
+    let saved = match &resume {
+        Some(p) => Some(super::resume::read(p, &problem, &scheduler)?),
+        None => None,
+    };
+    let checkpoint = match checkpoint.or_else(|| resume.clone()) {
         Some(path) => {
-            crate::output::atomic::check(&path, rec.force, &[scenario.as_path()], "--checkpoint")
+            let force = rec.force || resume.as_ref() == Some(&path);
+            crate::output::atomic::check(&path, force, &[scenario.as_path()], "--checkpoint")
                 .map_err(Failure::input)?;
             Some(common::Checkpoint {
                 path,
@@ -85,6 +96,10 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
     let bar = spinner(false, &format!("planning {scheduler}"));
     let planned = {
         let _progress = SearchProgress::attach_with(&bar, false, checkpoint.clone());
+        let _session = super::resume::SessionGuard::attach(
+            checkpoint.as_ref().map(|c| c.path.as_path()),
+            saved,
+        );
         experiment::plan(&problem, &scheduler, &opts)
     };
     bar.finish_and_clear();

@@ -55,6 +55,7 @@ pub mod dominance;
 mod incumbent;
 mod level;
 pub mod progress;
+pub mod resume;
 mod search;
 
 use super::{Schedule, ScheduleError, Scheduler};
@@ -178,6 +179,10 @@ pub struct Optimal {
     pub observer: Option<Observer>,
     /// Stop on Ctrl-C (`crate::util::interrupt`), reporting incumbent and bound.
     pub interruptible: bool,
+    /// Save the search's state, and continue a saved one ([`resume`]);
+    /// without it, the process-wide session of
+    /// [`resume::set_global_session`] applies.
+    pub session: Option<resume::Session>,
 }
 
 impl std::fmt::Debug for Optimal {
@@ -207,7 +212,14 @@ impl Optimal {
             extra_bound: None,
             observer: None,
             interruptible: false,
+            session: None,
         }
+    }
+
+    /// The same search, saving its state and continuing a saved one.
+    pub fn with_session(mut self, session: resume::Session) -> Self {
+        self.session = Some(session);
+        self
     }
 
     /// The same search with other rules.
@@ -273,6 +285,16 @@ impl Scheduler for Optimal {
 
     fn schedule(&self, problem: &Problem) -> Result<Schedule, ScheduleError> {
         Optimal::check_size(problem)?;
+        let session = self.session.clone().or_else(resume::global_session);
+        if let Some(v) = session.as_ref().and_then(|s| s.resume.as_ref()) {
+            if !v.matches(problem) {
+                return Err(ScheduleError::Failed(
+                    "the saved search is of another problem (scenario, objective or flags differ)"
+                        .into(),
+                ));
+            }
+            v.check_choices(problem).map_err(ScheduleError::Failed)?;
+        }
         let out = search::run(self, problem, self.rules.clone());
         let slots: Vec<Selection> = out.inc.slots(problem);
         let mut s = Schedule::plain(self.label(), slots);
@@ -351,6 +373,9 @@ impl Scheduler for Optimal {
             ),
         );
         info.insert("trace".into(), out.trace.to_json(true));
+        if let Some(at) = out.resumed_at {
+            info.insert("resumed_at_nodes".into(), at.into());
+        }
         Ok(s)
     }
 }

@@ -38,6 +38,7 @@ use super::dominance;
 use super::incumbent::{self, Incumbent};
 use super::level::{path_of, Level, NO_MODEL};
 use super::progress::{Progress, StopReason, Trace};
+use super::resume::{self, SavedSearch, StateSink};
 use super::{Optimal, Rules, MARGIN};
 use crate::model::kalman::CovWorkspace;
 use crate::model::problem::{Problem, StepCost};
@@ -113,6 +114,64 @@ impl Stats {
             + self.pruned_stale
     }
 
+    /// The counters a saved search carries, in a fixed order (the first is
+    /// `expanded`; [`SavedSearch::nodes_expanded`] reads it).
+    fn counters(&self) -> Vec<u64> {
+        vec![
+            self.expanded,
+            self.generated,
+            self.pruned_prefix,
+            self.pruned_table,
+            self.pruned_all_sensors,
+            self.pruned_per_slot,
+            self.pruned_lookahead,
+            self.pruned_linear,
+            self.pruned_cut,
+            self.pruned_solve,
+            self.pruned_extra,
+            self.pruned_stale,
+            self.pruned_dominance,
+            self.pruned_convex,
+            self.convex_tests,
+            self.max_level,
+            self.incumbent_updates,
+            self.solves,
+            self.solve_iterations,
+            self.solves_cached,
+            self.cuts,
+            self.dives,
+            self.polishes,
+        ]
+    }
+
+    /// The counters of [`Stats::counters`] set back (missing ones are 0).
+    fn set_counters(&mut self, v: &[u64]) {
+        let at = |i: usize| v.get(i).copied().unwrap_or(0);
+        self.expanded = at(0);
+        self.generated = at(1);
+        self.pruned_prefix = at(2);
+        self.pruned_table = at(3);
+        self.pruned_all_sensors = at(4);
+        self.pruned_per_slot = at(5);
+        self.pruned_lookahead = at(6);
+        self.pruned_linear = at(7);
+        self.pruned_cut = at(8);
+        self.pruned_solve = at(9);
+        self.pruned_extra = at(10);
+        self.pruned_stale = at(11);
+        self.pruned_dominance = at(12);
+        self.pruned_convex = at(13);
+        self.convex_tests = at(14);
+        self.max_level = at(15);
+        self.incumbent_updates = at(16);
+        self.solves = at(17);
+        self.solve_iterations = at(18);
+        self.solves_cached = at(19);
+        self.cuts = at(20);
+        self.dives = at(21);
+        self.polishes = at(22);
+    }
+
     fn add(&mut self, o: &Stats) {
         self.expanded += o.expanded;
         self.generated += o.generated;
@@ -141,6 +200,8 @@ pub(super) struct Outcome {
     pub monotone: bool,
     pub passes: Vec<(f64, bool)>,
     pub seconds: f64,
+    /// Nodes the saved search this one continued had expanded.
+    pub resumed_at: Option<u64>,
 }
 
 /// How a pass ended.
@@ -203,6 +264,19 @@ struct Search<'a> {
     exceeded: Vec<f64>,
     /// The process-wide observer (the CLI's progress line).
     global_observer: Option<super::progress::Observer>,
+    /// Where the state goes ([`resume`]), and when it last went.
+    sink: Option<StateSink>,
+    last_save: f64,
+    /// Seconds run by the searches this one continues.
+    seconds_before: f64,
+    fingerprint: u64,
+    /// Counters at the start of the pass in progress, and whether it is
+    /// the budgeted exact pass.
+    pass_expanded0: u64,
+    pass_generated0: u64,
+    pass_direct: bool,
+    /// Thresholds of the passes run and whether each completed.
+    passes_done: Vec<(f64, bool)>,
 }
 
 /// The branch and bound's calibration of the step cost: prediction `2n³`
@@ -352,6 +426,11 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
     // Every rule needs W_k ⪰ 0 (slot costs ≥ 0, monotone in the bounding
     // state); dominance also needs the cost to be a function of P alone,
     // which the lqg objective is only with a consistent prior.
+    let session = opt.session.clone().or_else(resume::global_session);
+    let (sink, saved) = match session {
+        Some(s) => (s.save, s.resume),
+        None => (None, None),
+    };
     let monotone = bounds::weights_are_psd(&b);
     if !monotone {
         rules = Rules {
@@ -402,6 +481,18 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         polished: Default::default(),
         exceeded: Vec::new(),
         global_observer: super::progress::global_observer(),
+        fingerprint: if sink.is_some() || saved.is_some() {
+            resume::fingerprint(problem)
+        } else {
+            0
+        },
+        sink,
+        last_save: 0.0,
+        seconds_before: 0.0,
+        pass_expanded0: 0,
+        pass_generated0: 0,
+        pass_direct: false,
+        passes_done: Vec::new(),
     };
     if rules.seed_incumbent {
         // A scheduler that refuses the problem seeds nothing; the search
@@ -466,12 +557,43 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
     s.lb = root_bound.min(s.inc.cost);
     s.record(0);
 
-    let mut passes = Vec::new();
     let mut proven = false;
     let budget = DIRECT_BUDGET * step_flops_paper() / step_flops(problem);
     let mut next_t = f64::INFINITY;
     let mut direct = true;
-    loop {
+    let mut start: Option<Arc<SavedSearch>> = None;
+    let resumed_at = saved.as_ref().map(|v| v.nodes_expanded());
+    if let Some(v) = saved.filter(|v| v.fingerprint == s.fingerprint) {
+        // The caller checked the file against the problem; a mismatch here
+        // would be a bug, and starting afresh is still a valid search.
+        let path: Vec<usize> = v.inc_path.iter().map(|&c| c as usize).collect();
+        if !path.is_empty() {
+            let cost = incumbent::path_cost(problem, &path);
+            s.offer(&path, cost, &v.inc_source);
+        }
+        s.raise_bound(v.lb);
+        s.stats.set_counters(&v.counters);
+        s.step_work = v.step_work;
+        s.solve_work = v.solve_work;
+        s.seconds_before = v.seconds;
+        s.passes_done = v.passes.clone();
+        s.pass = v.pass.saturating_sub(1);
+        next_t = v.t_pass;
+        direct = v.direct;
+        if v.finished {
+            proven = true;
+            s.lb = s.inc.cost;
+        } else {
+            start = Some(v);
+        }
+        s.record(0);
+    }
+    if !proven && start.is_none() {
+        // A search continued from inside a pass keeps the state it started
+        // from until its first save.
+        s.save_boundary(s.pass + 1, next_t, direct);
+    }
+    while !proven {
         if s.gap_reached() {
             s.stop = Some(StopReason::GapTol);
             break;
@@ -479,11 +601,15 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         s.pass += 1;
         s.t_pass = next_t;
         s.exceeded.clear();
-        let expanded_before = s.stats.expanded;
+        let resumed = start.take();
+        let expanded_before = s.stats.expanded - resumed.as_ref().map_or(0, |v| v.expanded_in_pass);
         let pass_budget = if direct { Some(budget) } else { None };
-        let end = s.pass_once(root_solve.clone(), pass_budget);
+        s.pass_expanded0 = expanded_before;
+        s.pass_direct = direct;
+        let end = s.pass_once(root_solve.clone(), pass_budget, resumed.as_deref());
         let expanded = s.stats.expanded - expanded_before;
-        passes.push((s.t_pass, matches!(end, PassEnd::Complete)));
+        s.passes_done
+            .push((s.t_pass, matches!(end, PassEnd::Complete)));
         let gap = (s.inc.cost - s.lb).max(0.0);
         next_t = match end {
             PassEnd::Stopped => break,
@@ -499,6 +625,7 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
                 proven = true;
                 s.lb = s.inc.cost;
                 s.record(horizon);
+                s.save_finished();
                 break;
             }
             PassEnd::Complete => {
@@ -529,6 +656,7 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         if next_t >= s.inc.cost || s.inc.cost - s.lb <= 2.0 * s.tau {
             next_t = f64::INFINITY;
         }
+        s.save_boundary(s.pass + 1, next_t, false);
         if next_t <= s.lb {
             // The memory cannot hold even the level just above the bound.
             s.stop = Some(StopReason::Memory);
@@ -561,7 +689,8 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         relaxation_note: s.relax_note,
         table_window: s.table_window,
         monotone,
-        passes,
+        passes: s.passes_done,
+        resumed_at,
     }
 }
 
@@ -598,13 +727,46 @@ fn auto_window(problem: &Problem) -> usize {
 }
 
 impl<'a> Search<'a> {
-    /// One pass with threshold `self.t_pass`.
-    fn pass_once(&mut self, root_solve: Option<Solved>, budget: Option<f64>) -> PassEnd {
+    /// One pass with threshold `self.t_pass`, from its root or from the
+    /// open level of a saved search.
+    fn pass_once(
+        &mut self,
+        root_solve: Option<Solved>,
+        budget: Option<f64>,
+        start: Option<&SavedSearch>,
+    ) -> PassEnd {
         let horizon = self.p.horizon();
         let n = self.n;
         let nn = n * n;
         let cuts_on = self.relax_on;
         let info_len = if cuts_on { nn } else { 0 };
+        if let Some(v) = start.filter(|v| !v.tree.is_empty()) {
+            let (states, cost) = resume::replay(self.p, &v.tree);
+            let m = cost.len();
+            let level = Level {
+                states,
+                stride: self.sl,
+                cost,
+                lb: v.open_lb.clone(),
+                parent: Vec::new(),
+                choice: Vec::new(),
+                model: vec![NO_MODEL; m],
+                lin: vec![f64::NEG_INFINITY; m],
+                // NaN: no cut is evaluated at a node after its level's solves.
+                info: vec![f64::NAN; m * info_len],
+                info_len,
+                solved: vec![false; m],
+            };
+            self.exceeded = v.exceeded.clone();
+            let generated0 = self.stats.generated - v.generated_in_pass;
+            return self.pass_from(
+                level,
+                v.tree.clone(),
+                v.level_sizes.clone(),
+                budget,
+                generated0,
+            );
+        }
         let mut level = Level::new(self.sl, info_len);
         level.states.extend_from_slice(&self.p.initial_state());
         level.cost.push(0.0);
@@ -626,12 +788,33 @@ impl<'a> Search<'a> {
         if cuts_on {
             level.info.extend(std::iter::repeat_n(0.0, nn));
         }
-        let mut history: Vec<(Vec<u32>, Vec<u32>)> = Vec::with_capacity(horizon);
-        let mut level_sizes = Vec::with_capacity(horizon);
-        let generated_at_start = self.stats.generated;
+        let generated0 = self.stats.generated;
+        self.pass_from(
+            level,
+            Vec::with_capacity(horizon),
+            Vec::with_capacity(horizon),
+            budget,
+            generated0,
+        )
+    }
+
+    /// The pass from `level` (the open nodes at depth `history.len()`) on.
+    fn pass_from(
+        &mut self,
+        mut level: Level,
+        mut history: Vec<(Vec<u32>, Vec<u32>)>,
+        mut level_sizes: Vec<u64>,
+        budget: Option<f64>,
+        generated_at_start: u64,
+    ) -> PassEnd {
+        let horizon = self.p.horizon();
+        let n = self.n;
+        let info_len = level.info_len;
+        let cuts_on = self.relax_on;
+        self.pass_generated0 = generated_at_start;
         let mut path_buf = Vec::with_capacity(horizon);
 
-        for t in 0..horizon {
+        for t in history.len()..horizon {
             let d = t + 1;
             if let Some(b) = budget {
                 if (self.stats.generated - generated_at_start) as f64 > b {
@@ -648,6 +831,7 @@ impl<'a> Search<'a> {
             }
             if self.stop.is_some() {
                 self.note_open(&level, f64::INFINITY);
+                self.save_level(&level, &history, &level_sizes, true);
                 return PassEnd::Stopped;
             }
             let tail = if cuts_on && d < horizon {
@@ -695,6 +879,9 @@ impl<'a> Search<'a> {
                         StopReason::TimeLimit
                     });
                 }
+                // The parents are still open: every schedule goes through
+                // one of them.
+                self.save_level(&level, &history, &level_sizes, true);
                 return PassEnd::Stopped;
             }
             if self.rules.dominance && next.len() > 1 {
@@ -764,7 +951,11 @@ impl<'a> Search<'a> {
             let bound = open.min(thr_now).min(self.inc.cost);
             self.raise_bound(bound);
             self.record(d);
-            if self.gap_reached() {
+            let gap = self.gap_reached();
+            if d < horizon && level.len() > 0 {
+                self.save_level(&level, &history, &level_sizes, gap);
+            }
+            if gap {
                 self.stop = Some(StopReason::GapTol);
                 self.stats.level_sizes = level_sizes;
                 return PassEnd::Stopped;
@@ -786,6 +977,91 @@ impl<'a> Search<'a> {
             self.exceeded.select_nth_unstable_by(KEEP, f64::total_cmp);
             self.exceeded.truncate(KEEP);
         }
+    }
+
+    /// Whether a save is due (always when `force`).
+    fn save_due(&self, force: bool) -> bool {
+        self.sink.is_some() && (force || self.elapsed() - self.last_save >= resume::SAVE_INTERVAL)
+    }
+
+    /// The state with everything but the open nodes.
+    fn saved_base(&self, pass: u32, t_pass: f64, direct: bool) -> SavedSearch {
+        SavedSearch {
+            fingerprint: self.fingerprint,
+            finished: false,
+            pass,
+            t_pass,
+            direct,
+            lb: self.lb,
+            inc_path: self.inc.path.iter().map(|&c| c as u32).collect(),
+            inc_cost: self.inc.cost,
+            inc_source: self.inc.source.clone(),
+            passes: Vec::new(),
+            exceeded: Vec::new(),
+            counters: self.stats.counters(),
+            expanded_in_pass: 0,
+            generated_in_pass: 0,
+            step_work: self.step_work,
+            solve_work: self.solve_work,
+            level_sizes: Vec::new(),
+            tree: Vec::new(),
+            open_lb: Vec::new(),
+            seconds: self.seconds_before + self.elapsed(),
+        }
+    }
+
+    fn emit(&mut self, saved: SavedSearch) {
+        if let Some(sink) = &self.sink {
+            sink(&saved);
+        }
+        self.last_save = self.elapsed();
+    }
+
+    /// Saves the pass in progress with `level` (depth `history.len()`) open.
+    fn save_level(
+        &mut self,
+        level: &Level,
+        history: &[(Vec<u32>, Vec<u32>)],
+        level_sizes: &[u64],
+        force: bool,
+    ) {
+        if !self.save_due(force) {
+            return;
+        }
+        let mut v = self.saved_base(self.pass, self.t_pass, self.pass_direct);
+        v.passes = self.passes_done.clone();
+        v.exceeded = self.exceeded.clone();
+        v.expanded_in_pass = self.stats.expanded - self.pass_expanded0;
+        v.generated_in_pass = self.stats.generated - self.pass_generated0;
+        v.level_sizes = level_sizes.to_vec();
+        v.tree = resume::compact_tree(history);
+        v.open_lb = if history.is_empty() {
+            Vec::new()
+        } else {
+            level.lb.clone()
+        };
+        self.emit(v);
+    }
+
+    /// Saves the start of pass `pass` (threshold `t_pass`).
+    fn save_boundary(&mut self, pass: u32, t_pass: f64, direct: bool) {
+        if !self.save_due(true) {
+            return;
+        }
+        let mut v = self.saved_base(pass, t_pass, direct);
+        v.passes = self.passes_done.clone();
+        self.emit(v);
+    }
+
+    /// Saves the proven optimum.
+    fn save_finished(&mut self) {
+        if !self.save_due(true) {
+            return;
+        }
+        let mut v = self.saved_base(self.pass, f64::INFINITY, false);
+        v.finished = true;
+        v.passes = self.passes_done.clone();
+        self.emit(v);
     }
 
     /// Records the bound of a pass stopped with `level` open (and, for
