@@ -47,6 +47,11 @@ pub(super) struct ScheduleArgs {
     /// FILE while it runs, and the schedule when it ends (optimal).
     #[arg(long, value_name = "FILE.json")]
     pub(super) checkpoint: Option<PathBuf>,
+    /// Continue the optimal search saved by `--checkpoint FILE` (its open
+    /// nodes are in FILE.nodes), checkpointing into FILE unless
+    /// --checkpoint names another file.
+    #[arg(long, value_name = "FILE.json")]
+    pub(super) resume: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub(super) json: bool,
@@ -60,15 +65,21 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
         plan,
         rec,
         checkpoint,
+        resume,
         json,
     } = a;
     let setup = Setup::new(&scenario, &plan)?;
     let scheduler = setup
         .schedulers(std::slice::from_ref(&scheduler), "--scheduler", &plan)?
         .remove(0);
-    let checkpoint = match checkpoint {
+    let saved = match &resume {
+        Some(p) => Some(super::resume::read(p, &setup.problem, &scheduler)?),
+        None => None,
+    };
+    let checkpoint = match checkpoint.or_else(|| resume.clone()) {
         Some(path) => {
-            crate::output::atomic::check(&path, rec.force, &[scenario.as_path()], "--checkpoint")
+            let force = rec.force || resume.as_ref() == Some(&path);
+            crate::output::atomic::check(&path, force, &[scenario.as_path()], "--checkpoint")
                 .map_err(Failure::input)?;
             Some(common::Checkpoint {
                 path,
@@ -80,7 +91,13 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
     };
     let mut recorder = rec.open(&setup.s, setup.s.seed)?;
     install_interrupt()?;
-    let planned = plan_with_progress(&setup, &scheduler, false, checkpoint.clone())?;
+    let planned = {
+        let _session = super::resume::SessionGuard::attach(
+            checkpoint.as_ref().map(|c| c.path.as_path()),
+            saved,
+        );
+        plan_with_progress(&setup, &scheduler, false, checkpoint.clone())?
+    };
     let Setup { s, problem, .. } = setup;
     if let Some(ck) = &checkpoint {
         ck.write_final(report::schedule_json(
