@@ -12,8 +12,8 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use gridpoll::output::record::{
-    EpisodeTrace, MonteCarloBands, RecordError, Recorder, RecordingMeta, RelaxTrace,
-    SchedulerTrace, Sink,
+    EpisodeTrace, MonteCarloBands, RecordError, Recorder, RecordingLayout, RecordingMeta,
+    RelaxTrace, SchedulerTrace, Sink,
 };
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
@@ -141,7 +141,12 @@ fn bands(sequence: &[Vec<usize>], covs: &[Vec<f64>]) -> MonteCarloBands {
     }
 }
 
-fn scheduler(name: &str, sequence: Vec<Vec<usize>>) -> SchedulerTrace {
+/// The recorder borrows the covariances; a test's few kilobytes may live forever.
+fn leak(covs: Vec<Vec<f64>>) -> &'static [Vec<f64>] {
+    Vec::leak(covs)
+}
+
+fn scheduler(name: &str, sequence: Vec<Vec<usize>>) -> SchedulerTrace<'static> {
     let (trace_p, covs) = covariances(&sequence);
     SchedulerTrace {
         name: name.to_owned(),
@@ -149,7 +154,7 @@ fn scheduler(name: &str, sequence: Vec<Vec<usize>>) -> SchedulerTrace {
         bands: Some(bands(&sequence, &covs)),
         sequence,
         trace_p,
-        covariances: covs,
+        covariances: leak(covs),
     }
 }
 
@@ -207,7 +212,7 @@ fn meta() -> RecordingMeta {
 }
 
 struct Compare {
-    schedulers: Vec<SchedulerTrace>,
+    schedulers: Vec<SchedulerTrace<'static>>,
     relax: RelaxTrace,
 }
 
@@ -227,8 +232,23 @@ fn compare() -> Compare {
     }
 }
 
+/// The layout of [`compare`], declared before anything is logged.
+fn layout(data: &Compare) -> RecordingLayout {
+    RecordingLayout {
+        schedulers: data.schedulers.iter().map(|s| s.name.clone()).collect(),
+        horizon: K,
+        n_state: N,
+        n_control: 1,
+        state_names: Vec::new(),
+        episodes: true,
+        relaxation: true,
+        feeder: None,
+    }
+}
+
 fn record(path: &Path, data: &Compare) -> Result<(), RecordError> {
     let mut rec = Recorder::open(Sink::File(path.to_path_buf()), false, &meta())?;
+    rec.declare_layout(&layout(data))?;
     for s in &data.schedulers {
         rec.log_scheduler(s)?;
     }
@@ -243,8 +263,12 @@ fn record(path: &Path, data: &Compare) -> Result<(), RecordError> {
 struct Decoded {
     /// Every entity path with any recording data, without the leading '/'.
     entities: BTreeSet<String>,
-    /// Scalar series: entity → (step, value), sorted by step.
+    /// Scalar series: entity → (step, value), sorted by step (every instance).
     scalars: BTreeMap<String, Vec<(i64, f64)>>,
+    /// Scalar rows: entity → (step, the values of all instances), sorted by step.
+    rows: BTreeMap<String, Vec<(i64, Vec<f64>)>>,
+    /// Series names (SeriesLines or SeriesPoints), static: entity → names.
+    names: BTreeMap<String, Vec<String>>,
     /// StateChange texts: entity → (step, states).
     states: BTreeMap<String, Vec<(i64, Vec<String>)>>,
     /// Static text documents: entity → text.
@@ -253,9 +277,12 @@ struct Decoded {
     tensors: BTreeSet<String>,
     blueprint_chunks: usize,
     activations: usize,
-    /// Message index of the last blueprint chunk and of the first activation.
+    /// Message index of the first and last blueprint chunk, of the first activation
+    /// and of the first data chunk.
+    first_blueprint_msg: Option<usize>,
     last_blueprint_msg: Option<usize>,
     first_activation_msg: Option<usize>,
+    first_data_msg: Option<usize>,
 }
 
 fn decode(path: &Path) -> Decoded {
@@ -266,6 +293,8 @@ fn decode(path: &Path) -> Decoded {
     let state_id = rerun::StateChange::descriptor_state().component;
     let text_id = rerun::TextDocument::descriptor_text().component;
     let tensor_id = rerun::Tensor::descriptor_data().component;
+    let lines_names = rerun::SeriesLines::descriptor_names().component;
+    let points_names = rerun::SeriesPoints::descriptor_names().component;
     for (idx, msg) in DecoderApp::decode_lazy(BufReader::new(file)).enumerate() {
         let msg = msg.expect("the file decodes");
         match msg {
@@ -277,6 +306,7 @@ fn decode(path: &Path) -> Decoded {
             LogMsg::ArrowMsg(store, arrow) => {
                 if store.kind() == rerun::StoreKind::Blueprint {
                     out.blueprint_chunks += 1;
+                    out.first_blueprint_msg.get_or_insert(idx);
                     out.last_blueprint_msg = Some(idx);
                     continue;
                 }
@@ -287,11 +317,16 @@ fn decode(path: &Path) -> Decoded {
                     continue; // recording properties
                 }
                 out.entities.insert(entity.clone());
+                out.first_data_msg.get_or_insert(idx);
                 let times: Vec<i64> = match chunk.timelines().get(&step) {
                     Some(col) => col.times_raw().to_vec(),
                     None => vec![-1; chunk.num_rows()],
                 };
                 for (t, vals) in times.iter().zip(chunk.iter_slices::<f64>(scalar_id)) {
+                    out.rows
+                        .entry(entity.clone())
+                        .or_default()
+                        .push((*t, vals.to_vec()));
                     for v in vals {
                         out.scalars
                             .entry(entity.clone())
@@ -304,6 +339,14 @@ fn decode(path: &Path) -> Decoded {
                         .entry(entity.clone())
                         .or_default()
                         .push((*t, vals.iter().map(ToString::to_string).collect()));
+                }
+                for id in [lines_names, points_names] {
+                    for vals in chunk.iter_slices::<String>(id) {
+                        out.names.insert(
+                            entity.clone(),
+                            vals.iter().map(ToString::to_string).collect(),
+                        );
+                    }
                 }
                 for vals in chunk.iter_slices::<String>(text_id) {
                     if let Some(v) = vals.first() {
@@ -327,7 +370,28 @@ fn decode(path: &Path) -> Decoded {
     for v in out.states.values_mut() {
         v.sort_by_key(|(t, _)| *t);
     }
+    for v in out.rows.values_mut() {
+        v.sort_by_key(|(t, _)| *t);
+    }
     out
+}
+
+/// Steps of a family, checking that every row has `n` instances.
+fn family_steps(d: &Decoded, entity: &str, n: usize) -> Vec<i64> {
+    let rows = d
+        .rows
+        .get(entity)
+        .unwrap_or_else(|| panic!("no scalar family at {entity}"));
+    assert!(
+        rows.iter().all(|(_, v)| v.len() == n),
+        "{entity}: {n} instances per row"
+    );
+    rows.iter().map(|(t, _)| *t).collect()
+}
+
+/// Instance `i` of a family over its steps.
+fn instance(d: &Decoded, entity: &str, i: usize) -> Vec<f64> {
+    d.rows[entity].iter().map(|(_, v)| v[i]).collect()
 }
 
 fn steps_of(d: &Decoded, entity: &str) -> Vec<i64> {
@@ -381,32 +445,57 @@ fn recording_decodes_with_expected_entities_steps_and_selection() {
             .map(|(_, v)| *v)
             .collect();
         assert_eq!(logged, s.trace_p);
-        for i in 1..=N {
-            assert_eq!(steps_of(&d, &format!("{n}/covariance/var{i}")), range(1, k));
-            // The episode has the initial state too: k = 0..K.
-            assert_eq!(steps_of(&d, &format!("{n}/state/v{i}")), range(0, k));
-            assert_eq!(steps_of(&d, &format!("{n}/estimate/v{i}")), range(0, k));
+        // One entity per family, one instance per state, named v1..v3.
+        assert_eq!(
+            family_steps(&d, &format!("{n}/covariance/variance"), N),
+            range(1, k)
+        );
+        // The episode has the initial state too: k = 0..K.
+        assert_eq!(family_steps(&d, &format!("{n}/state"), N), range(0, k));
+        assert_eq!(family_steps(&d, &format!("{n}/estimate"), N), range(0, k));
+        for side in ["upper", "lower"] {
             assert_eq!(
-                steps_of(&d, &format!("{n}/estimate/v{i}/upper")),
+                family_steps(&d, &format!("{n}/estimate/{side}"), N),
                 range(1, k)
             );
-            assert_eq!(
-                steps_of(&d, &format!("{n}/estimate/v{i}/lower")),
-                range(1, k)
-            );
-            for stat in ["mean", "p05", "p95"] {
-                assert_eq!(
-                    steps_of(&d, &format!("{n}/mc/state/v{i}/{stat}")),
-                    range(0, k)
-                );
-            }
-            // The band is ±2σ around the estimate.
-            let up = &d.scalars[&format!("{n}/estimate/v{i}/upper")];
-            let lo = &d.scalars[&format!("{n}/estimate/v{i}/lower")];
-            let sigma = s.covariances[0][(i - 1) * N + (i - 1)].sqrt();
-            assert!((up[0].1 - lo[0].1 - 4.0 * sigma).abs() < 1e-9);
         }
-        assert_eq!(steps_of(&d, &format!("{n}/control/u1")), range(0, k - 1));
+        for stat in ["mean", "p05", "p95"] {
+            assert_eq!(
+                family_steps(&d, &format!("{n}/mc/state/{stat}"), N),
+                range(0, k)
+            );
+        }
+        assert_eq!(
+            d.names[&format!("{n}/state")],
+            ["v1 true", "v2 true", "v3 true"]
+        );
+        assert_eq!(
+            d.names[&format!("{n}/covariance/variance")],
+            ["var v1", "var v2", "var v3"]
+        );
+        let ex = s.example.as_ref().expect("an episode");
+        let b = s.bands.as_ref().expect("bands");
+        for i in 0..N {
+            // Each instance is that state's series.
+            let var: Vec<f64> = s.covariances.iter().map(|p| p[i * N + i]).collect();
+            assert_eq!(instance(&d, &format!("{n}/covariance/variance"), i), var);
+            let x: Vec<f64> = ex.state.iter().map(|x| x[i]).collect();
+            assert_eq!(instance(&d, &format!("{n}/state"), i), x);
+            let m: Vec<f64> = b.state_p95.iter().map(|x| x[i]).collect();
+            assert_eq!(instance(&d, &format!("{n}/mc/state/p95"), i), m);
+            // The band is ±2σ around the estimate, σ² = P_k(i,i).
+            let up = instance(&d, &format!("{n}/estimate/upper"), i);
+            let lo = instance(&d, &format!("{n}/estimate/lower"), i);
+            for (k, p) in s.covariances.iter().enumerate() {
+                let sigma = p[i * N + i].sqrt();
+                assert!((up[k] - ex.estimate[k + 1][i] - 2.0 * sigma).abs() < 1e-12);
+                assert!((up[k] - lo[k] - 4.0 * sigma).abs() < 1e-12);
+            }
+        }
+        assert_eq!(
+            family_steps(&d, &format!("{n}/control"), 1),
+            range(0, k - 1)
+        );
         assert_eq!(steps_of(&d, &format!("{n}/cost/cumulative")), range(1, k));
         for stat in ["mean", "p05", "p95"] {
             assert_eq!(steps_of(&d, &format!("{n}/mc/cost/{stat}")), range(1, k));
@@ -439,31 +528,28 @@ fn recording_decodes_with_expected_entities_steps_and_selection() {
             .collect();
         assert_eq!(read_back, s.sequence);
 
-        // The per-sensor scatter marks exactly the slots where that sensor reports.
+        // The scatter: instance i is at height i + 1 exactly in the slots where
+        // sensor i reports, and missing (NaN: no point) in the others.
+        let path = format!("{n}/selection/sensors");
+        assert_eq!(family_steps(&d, &path, N_SENSORS), range(1, k));
         for i in 0..N_SENSORS {
-            let expect: Vec<i64> = s
-                .sequence
-                .iter()
-                .enumerate()
-                .filter(|(_, set)| set.contains(&i))
-                .map(|(k, _)| k as i64 + 1)
-                .collect();
-            let path = format!("{n}/selection/S{}", i + 1);
-            let got = d.scalars.get(&path).cloned().unwrap_or_default();
-            assert_eq!(got.iter().map(|(t, _)| *t).collect::<Vec<_>>(), expect);
-            assert!(got.iter().all(|(_, h)| *h == (i + 1) as f64));
+            for (set, h) in s.sequence.iter().zip(instance(&d, &path, i)) {
+                if set.contains(&i) {
+                    assert_eq!(h, (i + 1) as f64);
+                } else {
+                    assert!(h.is_nan());
+                }
+            }
         }
+        assert_eq!(d.names[&path], ["S1", "S2", "S3"]);
     }
 
     // Relaxation.
     assert!(d.tensors.contains("relaxed/weights"));
-    for i in 1..=N_SENSORS {
-        let w = &d.scalars[&format!("relaxed/weights/S{i}")];
-        assert_eq!(w.iter().map(|(t, _)| *t).collect::<Vec<_>>(), range(1, k));
-        assert_eq!(
-            w.iter().map(|(_, v)| *v).collect::<Vec<_>>(),
-            data.relax.weights[i - 1]
-        );
+    let w = "relaxed/weights/sensors";
+    assert_eq!(family_steps(&d, w, N_SENSORS), range(1, k));
+    for i in 0..N_SENSORS {
+        assert_eq!(instance(&d, w, i), data.relax.weights[i]);
     }
     let lb = &d.scalars["relaxed/lower_bound"];
     assert_eq!(lb.len(), K);
@@ -481,9 +567,58 @@ fn recording_decodes_with_expected_entities_steps_and_selection() {
     assert!(d.activations > 0, "blueprint never activated");
     // The viewer must not switch to a half-received layout.
     assert!(d.last_blueprint_msg < d.first_activation_msg);
+    // The declared layout comes before the first data chunk and covers what was
+    // logged: it is the only one.
+    assert!(
+        matches!((d.first_activation_msg, d.first_data_msg), (Some(a), Some(f)) if a < f),
+        "{:?} {:?}",
+        d.first_activation_msg,
+        d.first_data_msg
+    );
+    assert_eq!(d.activations, 1);
+    // One entity per family, whatever n: 24 per scheduler (the module doc's
+    // table, with three coloured allocation bars), 3 for the relaxation, 4 meta.
+    assert_eq!(d.entities.len(), 2 * 24 + 3 + 4, "{:?}", d.entities);
 
     // Nothing but the final file remains.
     assert_eq!(dir_entries(dir.path()), vec!["compare.rrd".to_owned()]);
+}
+
+/// Without a declared layout the dashboard is sent by `finish`, after the data; a
+/// scheduler the declared layout did not name makes `finish` send the completed one.
+#[test]
+fn undeclared_content_gets_its_layout_at_finish() {
+    let dir = tempdir();
+    let data = compare();
+    let path = dir.path().join("plain.rrd");
+    let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).unwrap();
+    rec.log_scheduler(&data.schedulers[0]).unwrap();
+    rec.finish().unwrap();
+    let d = decode(&path);
+    assert_eq!(d.activations, 1);
+    assert!(d.first_data_msg < d.first_blueprint_msg);
+
+    let path = dir.path().join("more.rrd");
+    let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).unwrap();
+    let mut l = layout(&data);
+    l.schedulers.truncate(1);
+    l.relaxation = false;
+    rec.declare_layout(&l).unwrap();
+    for s in &data.schedulers {
+        rec.log_scheduler(s).unwrap();
+    }
+    rec.finish().unwrap();
+    let d = decode(&path);
+    assert_eq!(
+        d.activations, 2,
+        "the declared layout, then the completed one"
+    );
+    assert!(d.first_blueprint_msg < d.first_data_msg);
+    // Declaring twice, or after logging, is refused.
+    let path = dir.path().join("twice.rrd");
+    let mut rec = Recorder::open(Sink::File(path), false, &meta()).unwrap();
+    rec.declare_layout(&l).unwrap();
+    assert!(rec.declare_layout(&l).is_err());
 }
 
 // ---------------------------------------------------------------------------
@@ -611,7 +746,7 @@ fn failed_log_then_drop_leaves_nothing() {
     assert!(dir_entries(dir.path()).is_empty());
 }
 
-type Spoiler = Box<dyn Fn(&mut SchedulerTrace)>;
+type Spoiler = Box<dyn Fn(&mut SchedulerTrace<'static>)>;
 
 #[test]
 fn inconsistent_inputs_are_errors_not_panics() {
@@ -626,7 +761,11 @@ fn inconsistent_inputs_are_errors_not_panics() {
         ),
         (
             "non-square covariance",
-            Box::new(|s| s.covariances[0].push(1.0)),
+            Box::new(|s| {
+                let mut c = s.covariances.to_vec();
+                c[0].push(1.0);
+                s.covariances = leak(c);
+            }),
         ),
         ("bad name", Box::new(|s| s.name = "a/b".to_owned())),
         ("reserved name", Box::new(|s| s.name = "meta".to_owned())),
@@ -635,7 +774,7 @@ fn inconsistent_inputs_are_errors_not_panics() {
             Box::new(|s| {
                 s.sequence.clear();
                 s.trace_p.clear();
-                s.covariances.clear();
+                s.covariances = &[];
             }),
         ),
         (
@@ -723,21 +862,6 @@ fn demo_recording() {
     eprintln!("wrote {}", path.display());
 }
 
-/// Streams the synthetic compare to a running viewer (`$GRIDPOLL_DEMO_CONNECT`,
-/// e.g. `127.0.0.1:9876`).
-#[test]
-#[ignore = "needs a running viewer; run with GRIDPOLL_DEMO_CONNECT=host:port -- --ignored"]
-fn demo_connect() {
-    let addr = std::env::var("GRIDPOLL_DEMO_CONNECT").ok();
-    let data = compare();
-    let mut rec = Recorder::open(Sink::Connect(addr), false, &meta()).expect("a viewer listens");
-    for s in &data.schedulers {
-        rec.log_scheduler(s).expect("log");
-    }
-    rec.log_relaxation(&data.relax).expect("relax");
-    rec.finish().expect("finish");
-}
-
 /// Through the binary: `compare --record` on the paper scenario, decoded back.
 /// The selection lane of each scheduler equals the library's schedule.
 #[test]
@@ -781,7 +905,7 @@ fn paper_compare_recording_matches_the_library_schedules() {
             steps_of(&d, &format!("{name}/covariance/trace")),
             range(1, 40)
         );
-        assert_eq!(steps_of(&d, &format!("{name}/state/v1")), range(0, 40));
+        assert_eq!(family_steps(&d, &format!("{name}/state"), 3), range(0, 40));
         let lane = &d.states[&format!("{name}/selection")];
         assert_eq!(lane.len(), 40, "{name}");
         for ((step, states), sel) in lane.iter().zip(&slots) {

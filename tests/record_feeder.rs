@@ -134,6 +134,38 @@ fn rgba([r, g, b]: [u8; 3]) -> u32 {
     u32::from_be_bytes([r, g, b, 255])
 }
 
+/// The legend's colour scale written from its published definition, not from
+/// the recorder: ColorBrewer's 5-class RdBu (#2166ac #67a9cf #f7f7f7 #ef8a62
+/// #b2182b, blue = low), the class centres at −scale, −scale/2, 0, scale/2,
+/// scale, straight lines between them in RGB, clamped outside ±scale.
+fn rdbu(v: f64, scale: f64) -> [u8; 3] {
+    let hex = ["2166ac", "67a9cf", "f7f7f7", "ef8a62", "b2182b"];
+    let rgb = |h: &str| -> [f64; 3] {
+        [0, 2, 4].map(|o| f64::from(u8::from_str_radix(&h[o..o + 2], 16).unwrap()))
+    };
+    let at = [-scale, -scale / 2.0, 0.0, scale / 2.0, scale];
+    let v = v.clamp(-scale, scale);
+    let j = (0..4).find(|&j| v <= at[j + 1]).unwrap_or(3);
+    let f = (v - at[j]) / (at[j + 1] - at[j]);
+    let (a, b) = (rgb(hex[j]), rgb(hex[j + 1]));
+    [0, 1, 2].map(|c| (a[c] + f * (b[c] - a[c])).round() as u8)
+}
+
+#[test]
+fn the_colour_scale_is_colorbrewer_rdbu() {
+    // The class colours themselves, and the oracle against the recorder on a grid.
+    assert_eq!(rdbu(-2.0, 2.0), [0x21, 0x66, 0xac]);
+    assert_eq!(rdbu(0.0, 2.0), [0xf7, 0xf7, 0xf7]);
+    assert_eq!(rdbu(5.0, 2.0), [0xb2, 0x18, 0x2b]);
+    assert_eq!(rdbu(1.0, 2.0), [0xef, 0x8a, 0x62]);
+    // A grid off the points where a channel is a rounding tie (x.5), where the two
+    // formulas may round apart by floating-point noise alone.
+    for k in -25..=25 {
+        let v = f64::from(k) * 0.0937;
+        assert_eq!(deviation_color(v, 2.0), rdbu(v, 2.0), "v = {v}");
+    }
+}
+
 #[test]
 fn feeder_tab_decodes_to_what_was_logged() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -182,7 +214,7 @@ fn feeder_tab_decodes_to_what_was_logged() {
                 let want: Vec<u32> = l
                     .state_of_bus
                     .iter()
-                    .map(|i| rgba(deviation_color(i.map_or(0.0, |i| values[k][i]), scale)))
+                    .map(|i| rgba(rdbu(i.map_or(0.0, |i| values[k][i]), scale)))
                     .collect();
                 assert_eq!(colors, &want, "{entity} at step {k}");
             }

@@ -81,6 +81,11 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
         None => None,
     };
     let mut recorder = rec.open(&s, s.seed)?;
+    if let Some(r) = recorder.as_mut() {
+        let names = std::slice::from_ref(&scheduler);
+        let layout = crate::output::views::layout_of(&s, &problem, names, None, &opts, false);
+        r.declare_layout(&layout).map_err(record_err)?;
+    }
     crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
     let bar = spinner(false, &format!("planning {scheduler}"));
     let planned = {

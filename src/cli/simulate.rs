@@ -60,6 +60,11 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
     // DER limits of a feeder scenario apply to the linear truth too.
     let plant = plant_of(&s)?;
     let mut recorder = rec.open(&s, cfg.seed)?;
+    if let Some(r) = recorder.as_mut() {
+        let names = std::slice::from_ref(&scheduler);
+        let layout = crate::output::views::layout_of(&s, &problem, names, None, &opts, true);
+        r.declare_layout(&layout).map_err(record_err)?;
+    }
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
     let lqr = s
@@ -158,7 +163,7 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
     if let Some(v) = &schedulers {
         check_schedulers(v, "--schedulers", &opts)?;
     }
-    let recorder = rec.open(&s, cfg.seed)?;
+    let mut recorder = rec.open(&s, cfg.seed)?;
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
     crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
@@ -169,6 +174,12 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
                 .collect::<Result<Vec<_>, _>>()
         })
         .transpose()?;
+    if let Some(r) = recorder.as_mut() {
+        let names = schedulers.clone().unwrap_or_else(|| s.compare.clone());
+        let base = Some(s.baseline.as_str());
+        let layout = crate::output::views::layout_of(&s, &problem, &names, base, &opts, true);
+        r.declare_layout(&layout).map_err(record_err)?;
+    }
     let (rows, truth) = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
     let interrupted =
         rows.iter().any(|r| r.sim.mc.interrupted) || crate::util::interrupt::interrupted();

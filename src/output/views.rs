@@ -1,18 +1,78 @@
-//! The output stage's views of simulation results: the recorder's traces
-//! ([`trace_of`], [`relax_trace_of`]) and the figures' data ([`figures_of`]),
+//! The output stage's views of simulation results: the recorder's layout
+//! ([`layout_of`], known before the runs) and traces ([`trace_of`],
+//! [`relax_trace_of`]), and the figures' data ([`figures_of`]),
 //! built from what [`crate::sim::experiment`] returns. The recorder and the
 //! plots themselves take plain vectors and know nothing of the simulation.
 
 use crate::model::problem::Problem;
 use crate::model::Objective;
 use crate::output::plot::{Band, FigureSet, SchedulerFigureData};
-use crate::output::record::{EpisodeTrace, MonteCarloBands, RelaxTrace, SchedulerTrace};
+use crate::output::record::{
+    EpisodeTrace, MonteCarloBands, RecordingLayout, RelaxTrace, SchedulerTrace,
+};
 use crate::scenario::Scenario;
+use crate::schedule::SchedulerOptions;
 use crate::sim::closed_loop::{McResult, SimConfig};
 use crate::sim::experiment::{CompareRow, Planned};
 
+/// The recording's layout for the schedulers `names` (strategy names, as given to
+/// `compare`; `baseline` is added first when none of them is it), known before
+/// anything runs: their labels, the model's sizes, the feeder's bus numbers as the
+/// state names, and whether episodes (a simulation) and a relaxation will follow.
+/// Names that do not build are left out (the caller checked them already).
+pub fn layout_of(
+    scenario: &Scenario,
+    problem: &Problem,
+    names: &[String],
+    baseline: Option<&str>,
+    opts: &SchedulerOptions,
+    episodes: bool,
+) -> RecordingLayout {
+    let label = |n: &str| crate::schedule::from_name(n, opts).ok().map(|s| s.label());
+    let mut labels: Vec<String> = Vec::new();
+    for l in names.iter().filter_map(|n| label(n)) {
+        if !labels.contains(&l) {
+            labels.push(l);
+        }
+    }
+    if let Some(b) = baseline.and_then(label) {
+        if !labels.contains(&b) {
+            labels.insert(0, b);
+        }
+    }
+    let feeder = scenario.feeder.as_ref().map(|f| f.recording_layout());
+    let n = problem.n();
+    let state_names = feeder
+        .as_ref()
+        .map(|f| {
+            let mut names = vec![String::new(); n];
+            for (b, s) in f.state_of_bus.iter().enumerate() {
+                if let Some(i) = s.filter(|&i| i < n) {
+                    names[i] = format!("bus {}", f.bus_names[b]);
+                }
+            }
+            names
+        })
+        .filter(|v| v.iter().all(|s| !s.is_empty()))
+        .unwrap_or_default();
+    RecordingLayout {
+        relaxation: labels.iter().any(|l| l.starts_with("relaxed")),
+        schedulers: labels,
+        horizon: problem.horizon(),
+        n_state: n,
+        n_control: problem.model.m(),
+        state_names,
+        episodes,
+        feeder,
+    }
+}
+
 /// The recorder's view of a planned (and possibly simulated) schedule.
-pub fn trace_of(problem: &Problem, planned: &Planned, sim: Option<&McResult>) -> SchedulerTrace {
+pub fn trace_of<'a>(
+    problem: &Problem,
+    planned: &'a Planned,
+    sim: Option<&McResult>,
+) -> SchedulerTrace<'a> {
     let n = problem.n();
     let example = sim.and_then(|m| m.example.as_ref()).map(|e| EpisodeTrace {
         state: e.state.clone(),
@@ -53,7 +113,7 @@ pub fn trace_of(problem: &Problem, planned: &Planned, sim: Option<&McResult>) ->
             .enumerate()
             .map(|(k, p)| Objective::Trace.slot_cost(k, p, n))
             .collect(),
-        covariances: planned.covariances.clone(),
+        covariances: &planned.covariances,
         example,
         bands,
     }

@@ -10,8 +10,8 @@ use super::*;
 mod search;
 
 impl Recorder {
-    pub(super) fn blueprint(&self) -> (Blueprint, Props) {
-        let scheds = &self.schedulers;
+    pub(super) fn blueprint(&self, plan: &layout::Plan) -> (Blueprint, Props) {
+        let scheds = &plan.scheds;
         let n_sensors = self.sensor_names.len();
         let mut props = Props::new();
         let legend_top_right = PlotLegend::new().with_corner(Corner2D::RightTop);
@@ -25,9 +25,29 @@ impl Recorder {
         let sensor_axis = ScalarAxis::new()
             .with_range(rerun::components::Range1D::new(0.5, n_sensors as f64 + 0.5));
         let allocation_contents = |n: &str| -> Vec<String> {
-            (1..=n_sensors)
-                .map(|i| format!("/{n}/allocation/S{i}"))
-                .collect()
+            if n_sensors <= SENSOR_PALETTE.len() {
+                (1..=n_sensors)
+                    .map(|i| format!("/{n}/allocation/S{i}"))
+                    .collect()
+            } else {
+                vec![format!("/{n}/allocation")]
+            }
+        };
+        let heatmap = |title: String, path: String, colormap, props: &mut Props| {
+            with_props(
+                TensorView::new(title).with_contents([path]),
+                props,
+                &[
+                    (
+                        "TensorViewFit",
+                        &TensorViewFit::new().with_scaling(ViewFit::Fill),
+                    ),
+                    (
+                        "TensorScalarMapping",
+                        &TensorScalarMapping::new().with_colormap(colormap),
+                    ),
+                ],
+            )
         };
 
         // Compare: one column per scheduler, then the relaxation and the summary.
@@ -36,12 +56,25 @@ impl Recorder {
             let n = &s.name;
             let mut views: Vec<ContainerLike> = Vec::new();
             let mut shares: Vec<f32> = Vec::new();
+            let feeder_scale = s.n_state > FEEDER_SCALE;
+            if s.has_example && feeder_scale {
+                views.push(heatmap(
+                    format!("{n} · true voltage deviation: rows bus, columns slot k; cyan low → yellow high"),
+                    format!("/{n}/heatmap/voltage"),
+                    rerun::components::Colormap::CyanToYellow,
+                    &mut props,
+                ));
+                shares.push(2.5);
+            }
             if s.has_example {
+                let title = if feeder_scale {
+                    format!("{n} · the {WORST_BUSES} buses of largest deviation: true (thick), estimate (thin); the others in the legend")
+                } else {
+                    format!("{n} · voltages: true (thick), estimate (thin)")
+                };
                 views.push(series(
-                    format!("{n} · voltages: true (thick), estimate (thin)"),
-                    (1..=s.n_state)
-                        .flat_map(|i| [format!("/{n}/state/v{i}"), format!("/{n}/estimate/v{i}")])
-                        .collect(),
+                    title,
+                    vec![format!("/{n}/state"), format!("/{n}/estimate")],
                     &mut props,
                 ));
                 shares.push(3.0);
@@ -60,7 +93,7 @@ impl Recorder {
             shares.push(1.2);
             views.push(with_props(
                 TimeSeriesView::new(format!("{n} · reporting sensor per slot"))
-                    .with_contents((1..=n_sensors).map(|i| format!("/{n}/selection/S{i}"))),
+                    .with_contents([format!("/{n}/selection/sensors")]),
                 &mut props,
                 &[
                     ("PlotLegend", &legend_top_right),
@@ -81,7 +114,7 @@ impl Recorder {
         }
         let mut side: Vec<ContainerLike> = Vec::new();
         let mut side_shares: Vec<f32> = Vec::new();
-        if self.relax.is_some() {
+        if plan.relax {
             side.push(with_props(
                 TensorView::new(format!(
                     "relaxed · weights π: rows S1 (top) … S{n_sensors}, columns slot k; 0 dark → 1 yellow"
@@ -99,7 +132,7 @@ impl Recorder {
             side_shares.push(2.0);
             side.push(series(
                 "relaxed · weight π_{i,k} per sensor".to_owned(),
-                vec!["/relaxed/weights/**".to_owned()],
+                vec!["/relaxed/weights/sensors".to_owned()],
                 &mut props,
             ));
             side_shares.push(2.0);
@@ -108,7 +141,7 @@ impl Recorder {
             .iter()
             .map(|s| format!("/{}/covariance/trace_sum", s.name))
             .collect();
-        let bound_title = if self.relax.is_some() {
+        let bound_title = if plan.relax {
             bound_contents.push("/relaxed/lower_bound".to_owned());
             "Σ_{j≤k} trace P_j vs relaxed lower bound (compare at k = K)"
         } else {
@@ -144,13 +177,44 @@ impl Recorder {
             .filter(|s| s.has_example)
             .map(|s| {
                 let n = &s.name;
-                let rows: Vec<ContainerLike> = (1..=s.n_state)
-                    .map(|i| {
+                let family = [
+                    format!("/{n}/state"),
+                    format!("/{n}/estimate"),
+                    format!("/{n}/estimate/upper"),
+                    format!("/{n}/estimate/lower"),
+                ];
+                if s.n_state > FEEDER_SCALE {
+                    return Vertical::new([
                         series(
-                            format!("{n} · v{i}: true, estimate ±2σ"),
-                            vec![format!("/{n}/state/v{i}"), format!("/{n}/estimate/v{i}/**")],
+                            format!("{n} · the {WORST_BUSES} buses of largest deviation: true, estimate ±2σ; the others in the legend"),
+                            family.to_vec(),
                             &mut props,
-                        )
+                        ),
+                        heatmap(
+                            format!("{n} · variance P_k(i,i): rows bus, columns slot k; dark low → yellow high"),
+                            format!("/{n}/heatmap/variance"),
+                            rerun::components::Colormap::Viridis,
+                            &mut props,
+                        ),
+                    ])
+                    .into();
+                }
+                // One row per state: the families with only state i shown.
+                let rows: Vec<ContainerLike> = (0..s.n_state)
+                    .map(|i| {
+                        let only: Vec<bool> = (0..s.n_state).map(|j| j == i).collect();
+                        let mut view = TimeSeriesView::new(format!(
+                            "{n} · {}: true, estimate ±2σ",
+                            self.state_label(i)
+                        ))
+                        .with_contents(family.iter().cloned());
+                        for path in &family {
+                            view = view.with_override(
+                                path.as_str(),
+                                &rerun::SeriesLines::new().with_visible_series(only.iter().copied()),
+                            );
+                        }
+                        with_props(view, &mut props, &[("PlotLegend", &legend_top_right)])
                     })
                     .collect();
                 Vertical::new(rows).into()
@@ -184,9 +248,15 @@ impl Recorder {
             .iter()
             .map(|s| {
                 let n = &s.name;
-                let top = Horizontal::new([
+                let stride = super::scheduler::matrix_stride(s.n_state, s.horizon);
+                let matrix_title = if stride == 1 {
+                    format!("{n} · P_k at the time cursor")
+                } else {
+                    format!("{n} · P_k, logged every {stride} slots: the latest at or before the cursor")
+                };
+                let mut top: Vec<ContainerLike> = vec![
                     with_props(
-                        TensorView::new(format!("{n} · P_k at the time cursor"))
+                        TensorView::new(matrix_title)
                             .with_contents([format!("/{n}/covariance/matrix")]),
                         &mut props,
                         &[
@@ -204,14 +274,24 @@ impl Recorder {
                     TextDocumentView::new(format!("{n} · allocation"))
                         .with_contents([format!("/{n}/allocation/table")])
                         .into(),
-                ]);
+                ];
+                if s.n_state > FEEDER_SCALE {
+                    top.insert(
+                        1,
+                        heatmap(
+                            format!("{n} · variance P_k(i,i): rows bus, columns slot k"),
+                            format!("/{n}/heatmap/variance"),
+                            rerun::components::Colormap::Viridis,
+                            &mut props,
+                        ),
+                    );
+                }
+                let top = Horizontal::new(top);
                 let mut v: Vec<ContainerLike> = vec![
                     top.into(),
                     series(
                         format!("{n} · variances P_k(i,i)"),
-                        (1..=s.n_state)
-                            .map(|i| format!("/{n}/covariance/var{i}"))
-                            .collect(),
+                        vec![format!("/{n}/covariance/variance")],
                         &mut props,
                     ),
                 ];
@@ -219,7 +299,7 @@ impl Recorder {
                     if s.n_control > 0 {
                         v.push(series(
                             format!("{n} · control u_k"),
-                            vec![format!("/{n}/control/**")],
+                            vec![format!("/{n}/control")],
                             &mut props,
                         ));
                     }
@@ -251,7 +331,7 @@ impl Recorder {
         .with_name("Scenario");
 
         let mut tabs: Vec<ContainerLike> = Vec::new();
-        if let Some(lines) = &self.sweep {
+        if let Some(lines) = &plan.sweep {
             let mut v: Vec<ContainerLike> = vec![series(
                 "sweep · mean cost J (95 % CI) and exact E[J] per point".into(),
                 lines.iter().map(|n| format!("/sweep/{n}/**")).collect(),
@@ -269,7 +349,7 @@ impl Recorder {
                     .into(),
             );
         }
-        if !scheds.is_empty() || self.sweep.is_none() {
+        if !scheds.is_empty() || plan.sweep.is_none() {
             tabs.push(compare.into());
         }
         if n_state > 0 {
@@ -308,7 +388,7 @@ impl Recorder {
         if !searches.is_empty() {
             tabs.push(Horizontal::new(searches).with_name("Search").into());
         }
-        if let Some(f) = &self.feeder {
+        if let Some(f) = &plan.feeder {
             tabs.push(feeder_tab(f, &mut props));
         }
         tabs.push(scenario.into());
@@ -320,7 +400,7 @@ impl Recorder {
             .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
             .with_time_panel(
                 TimePanel::new()
-                    .with_timeline(if self.sweep.is_some() {
+                    .with_timeline(if plan.sweep.is_some() {
                         SWEEP_TIMELINE
                     } else {
                         TIMELINE
@@ -335,8 +415,8 @@ impl Recorder {
     /// corner, axis range, tensor fit), so its messages are captured in memory,
     /// the properties are added to the same blueprint store, and everything is
     /// forwarded to the recording with the activation last.
-    pub(super) fn send_blueprint(&self) -> Result<(), RecordError> {
-        let (bp, props) = self.blueprint();
+    pub(super) fn send_blueprint(&self, plan: &layout::Plan) -> Result<(), RecordError> {
+        let (bp, props) = self.blueprint(plan);
         let (scratch, storage) = RecordingStreamBuilder::new(APP_ID)
             .enabled(true)
             .send_properties(false)

@@ -284,11 +284,29 @@ pub fn deviation_color(v: f64, scale: f64) -> [u8; 3] {
 const BUS_RADIUS: f32 = 0.28;
 
 /// What the blueprint needs to lay out the Feeder tab.
+#[derive(Debug, Clone, PartialEq)]
 pub(super) struct FeederTab {
     /// Scheduler entity names, one row of views each.
     pub(super) names: Vec<String>,
     /// Largest x (depth) and y (row) of the layout, for the views' bounds.
     pub(super) extent: [f32; 2],
+}
+
+impl FeederTab {
+    /// The tab for `names` on `layout`, before anything is logged.
+    pub(super) fn of(layout: &FeederLayout, names: &[String]) -> Result<FeederTab, RecordError> {
+        check_layout(layout, None)?;
+        let pos = tree_layout(&layout.parent).map_err(|r| invalid("feeder", r))?;
+        Ok(FeederTab {
+            names: names.to_vec(),
+            extent: extent(&pos),
+        })
+    }
+}
+
+fn extent(pos: &[[f32; 2]]) -> [f32; 2] {
+    pos.iter()
+        .fold([0.0f32; 2], |m, p| [m[0].max(p[0]), m[1].max(p[1])])
 }
 
 fn check_layout(layout: &FeederLayout, n_state: Option<usize>) -> Result<(), RecordError> {
@@ -355,6 +373,7 @@ impl Recorder {
                 ));
             }
         }
+        self.begin()?;
         let rec = self.rec();
         let err = |e: rerun::RecordingStreamError| self.err(e);
         rec.log_static(
@@ -520,12 +539,9 @@ impl Recorder {
             }
         );
         self.text_static("feeder/legend", &legend, true)?;
-        let extent = pos
-            .iter()
-            .fold([0.0f32; 2], |m, p| [m[0].max(p[0]), m[1].max(p[1])]);
         self.feeder = Some(FeederTab {
             names: series.iter().map(|s| s.name.to_owned()).collect(),
-            extent,
+            extent: extent(&pos),
         });
         Ok(())
     }

@@ -6,11 +6,16 @@ use super::*;
 // Finishing: summary, blueprint, flush, rename
 
 impl Recorder {
-    /// Sends the summary and the dashboard layout, flushes, and (for a file)
-    /// renames the temporary file to the requested name.
+    /// Sends the summary (and the dashboard layout, unless the declared one already
+    /// covers everything logged), flushes, and (for a file) renames the temporary file
+    /// to the requested name.
     pub fn finish(mut self) -> Result<(), RecordError> {
+        self.begin()?;
         self.log_summary()?;
-        self.send_blueprint()?;
+        let logged = self.logged_plan();
+        if self.declared.as_ref() != Some(&logged) {
+            self.send_blueprint(&logged)?;
+        }
 
         let rec = self.rec.take().expect("present until finish");
         let flushed = rec.flush_with_timeout(Duration::from_secs(60));

@@ -30,6 +30,60 @@ impl Recorder {
             .map_err(|e| self.err(e))
     }
 
+    /// A family of series in one entity: `rows[r]` (one value per instance) at step
+    /// `from + r`, drawn as lines named `names` with one colour each and width `width`;
+    /// only the instances where `visible` is true are drawn at first (all when `None`),
+    /// the others stay in the legend.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn family<'r>(
+        &self,
+        path: &str,
+        names: Vec<String>,
+        colors: Vec<rerun::Color>,
+        width: f32,
+        visible: Option<&[bool]>,
+        from: usize,
+        rows: impl ExactSizeIterator<Item = &'r [f64]>,
+    ) -> Result<(), RecordError> {
+        let n = names.len();
+        let mut style = rerun::SeriesLines::new()
+            .with_names(names)
+            .with_colors(colors)
+            .with_widths(vec![width; n]);
+        if let Some(v) = visible {
+            style = style.with_visible_series(v.iter().copied());
+        }
+        self.rec()
+            .log_static(path, &style)
+            .map_err(|e| self.err(e))?;
+        self.family_values(path, n, from, rows)
+    }
+
+    /// The values of a family (see [`Recorder::family`]) in one chunk.
+    pub(super) fn family_values<'r>(
+        &self,
+        path: &str,
+        n: usize,
+        from: usize,
+        rows: impl ExactSizeIterator<Item = &'r [f64]>,
+    ) -> Result<(), RecordError> {
+        let len = rows.len();
+        let mut flat = Vec::with_capacity(n * len);
+        for r in rows {
+            flat.extend_from_slice(&r[..n]);
+        }
+        let cols = rerun::Scalars::new(flat)
+            .columns(std::iter::repeat_n(n, len))
+            .map_err(|e| self.err(e))?;
+        self.rec()
+            .send_columns(
+                path,
+                [rerun::TimeColumn::new_sequence(TIMELINE, steps(from, len))],
+                cols,
+            )
+            .map_err(|e| self.err(e))
+    }
+
     pub(super) fn line_style(
         &self,
         path: &str,

@@ -21,10 +21,17 @@
 //! Sink            File(PathBuf) | Connect(Option<String>)
 //!
 //! Recorder::open(sink, force, &meta)   -> Result<Recorder, RecordError>  // checks the destination first
+//! recorder.declare_layout(&layout)     -> Result<(), RecordError>       // optional: the blueprint, sent first
 //! recorder.log_scheduler(&trace)       -> Result<(), RecordError>       // once per scheduler
 //! recorder.log_relaxation(&relax)      -> Result<(), RecordError>       // at most once
-//! recorder.finish()                    -> Result<(), RecordError>       // layout, flush, rename
+//! recorder.finish()                    -> Result<(), RecordError>       // summary, flush, rename
 //! ```
+//!
+//! With a declared [`RecordingLayout`] the blueprint is the first thing in the
+//! recording (before the metadata), so a viewer opening a file still being
+//! written, or a live stream, shows gridpoll's tabs at once; `finish` sends the
+//! layout again only when something was logged that the declaration did not name.
+//! Without one, `finish` sends it after the data.
 //!
 //! A file recording is written to a hidden temporary file next to the target
 //! (`.NAME.partial-PID`) and renamed to the final name only by [`Recorder::finish`];
@@ -41,8 +48,13 @@
 //! # Entity paths
 //!
 //! All temporal data is on the sequence timeline `step` (= slot k). `<s>` is the
-//! scheduler name, `i` is 1-based (state / sensor number), `j` is 1-based (control).
-//! Sensor entity names are always `S{i}`; the labels shown are `sensor_names[i-1]`.
+//! scheduler name, `i` is 1-based (sensor number). One entity holds a whole
+//! family (every state, every sensor) as a multi-instance `Scalars`, the
+//! instances named in its `SeriesLines`/`SeriesPoints` (`v{i}`, or the bus
+//! numbers the layout declares, e.g. `bus 87`), so the entity tree and the
+//! number of chunks do not grow with n. Above [`FEEDER_SCALE`] states only the
+//! [`WORST_BUSES`] largest are drawn at first (`visible_series`; the others are in
+//! the legend) and (bus, slot) heat maps are added.
 //!
 //! | entity path | archetype | steps | content |
 //! |---|---|---|---|
@@ -50,25 +62,27 @@
 //! | `meta/seed` | TextDocument, static | – | the seed |
 //! | `meta/version` | TextDocument, static | – | gridpoll version |
 //! | `meta/summary` | TextDocument (markdown), static | – | comparison table of all schedulers (+ lower bound), written by `finish` |
-//! | `<s>/state/v{i}` | Scalars + SeriesLines | 0..K | true voltage deviation of the example episode |
-//! | `<s>/estimate/v{i}` | Scalars + SeriesLines | 0..K | Kalman estimate |
-//! | `<s>/estimate/v{i}/upper`, `…/lower` | Scalars + SeriesLines | 1..K | estimate ± 2σ, σ² = P_k(i,i) |
+//! | `<s>/state` | Scalars ×n + SeriesLines | 0..K | true voltage deviations of the example episode |
+//! | `<s>/estimate` | Scalars ×n + SeriesLines | 0..K | Kalman estimates |
+//! | `<s>/estimate/upper`, `…/lower` | Scalars ×n + SeriesLines | 1..K | estimate ± 2σ, σ² = P_k(i,i) |
 //! | `<s>/covariance/trace` | Scalars + SeriesLines | 1..K | trace(P_k) |
-//! | `<s>/covariance/var{i}` | Scalars + SeriesLines | 1..K | P_k(i,i) |
+//! | `<s>/covariance/variance` | Scalars ×n + SeriesLines | 1..K | P_k(i,i) |
 //! | `<s>/covariance/trace_sum` | Scalars + SeriesLines | 1..K | Σ_{j≤k} trace(P_j) (compare with `relaxed/lower_bound`) |
-//! | `<s>/covariance/matrix` | Tensor n×n | 1..K | P_k |
+//! | `<s>/covariance/matrix` | Tensor n×n (f32) | 1..K | P_k (at feeder scale every few slots, within a fixed budget) |
+//! | `<s>/heatmap/voltage` | Tensor n×(K+1) (f32), static | – | feeder scale: true deviations, rows bus, columns slot |
+//! | `<s>/heatmap/variance` | Tensor n×K (f32), static | – | feeder scale: P_k(i,i), rows bus, columns slot |
 //! | `<s>/selection` | StateChange (+ StateConfiguration, static) | 1..K | names of the reporting sensors, e.g. `S2` (`S1+S3` if several) |
-//! | `<s>/selection/S{i}` | Scalars + SeriesPoints | slots where S{i} reports | height i: a per-sensor scatter |
+//! | `<s>/selection/sensors` | Scalars ×N + SeriesPoints | 1..K | height i where S{i} reports, NaN (no point) elsewhere |
 //! | `<s>/selection/log` | TextLog | 1..K | `slot k: S2 reports` |
 //! | `<s>/allocation` | BarChart | 1..K | slots per sensor so far (at step K: the paper's Table I) |
-//! | `<s>/allocation/S{i}` | BarChart (one bar, colour of S{i}) | 1..K | slots of S{i} so far |
+//! | `<s>/allocation/S{i}` | BarChart (one bar, colour of S{i}) | 1..K | slots of S{i} so far (up to ten sensors) |
 //! | `<s>/allocation/table` | TextDocument (markdown), static | – | slots and share per sensor |
-//! | `<s>/control/u{j}` | Scalars + SeriesLines | 0..K-1 | control input of the example episode |
+//! | `<s>/control` | Scalars ×m + SeriesLines | 0..K-1 | control inputs u1..um of the example episode |
 //! | `<s>/cost/cumulative` | Scalars + SeriesLines | 1..K | cumulative LQR cost of the example episode |
 //! | `<s>/mc/cost/{mean,p05,p95}` | Scalars + SeriesLines | 1..K | Monte Carlo cumulative cost band over the first `runs` runs (named so) |
-//! | `<s>/mc/state/v{i}/{mean,p05,p95}` | Scalars + SeriesLines | 0..K | Monte Carlo state band, same runs |
+//! | `<s>/mc/state/{mean,p05,p95}` | Scalars ×n + SeriesLines | 0..K | Monte Carlo state band, same runs |
 //! | `relaxed/weights` | Tensor N×K, static | – | relaxed weights π_{i,k} (heatmap; rows = sensors, columns = slots) |
-//! | `relaxed/weights/S{i}` | Scalars + SeriesLines | 1..K | π_{i,k} |
+//! | `relaxed/weights/sensors` | Scalars ×N + SeriesLines | 1..K | π_{i,k} |
 //! | `relaxed/lower_bound` | Scalars + SeriesLines (1..K), TextDocument (static) | 1..K | lower bound on Σ_k trace(P_k), constant |
 //!
 //! Colours: sensor S{i} has the same colour in the selection lane, scatter, text
@@ -98,6 +112,7 @@ mod blueprint;
 mod feeder;
 mod feeder_layout;
 mod finish;
+mod layout;
 mod logging;
 mod open;
 mod palette;
@@ -110,6 +125,7 @@ use palette::*;
 use validate::*;
 
 pub use feeder::{branch_strips, deviation_color, tree_layout, FeederLayout, FeederSeries};
+pub use layout::{RecordingLayout, FEEDER_SCALE, WORST_BUSES};
 
 /// The timeline every temporal value is logged on: slot k.
 pub const TIMELINE: &str = "step";
@@ -165,9 +181,10 @@ pub struct RecordingMeta {
     pub sensor_names: Vec<String>,
 }
 
-/// One scheduler's result.
+/// One scheduler's result. The covariances are borrowed: at feeder scale they are
+/// the largest item of a run (n² per slot) and the recorder only reads them.
 #[derive(Debug, Clone, Default)]
-pub struct SchedulerTrace {
+pub struct SchedulerTrace<'a> {
     /// Entity-path-safe label (letters, digits, `-`, `_`, `.`), e.g. "round-robin".
     pub name: String,
     /// `sequence[k-1]` = sensors (0-based) reporting in slot k, k = 1..K.
@@ -175,7 +192,7 @@ pub struct SchedulerTrace {
     /// trace(P_k), k = 1..K.
     pub trace_p: Vec<f64>,
     /// P_k column-major n×n, k = 1..K.
-    pub covariances: Vec<Vec<f64>>,
+    pub covariances: &'a [Vec<f64>],
     /// One closed-loop episode (the first Monte Carlo run).
     pub example: Option<EpisodeTrace>,
     pub bands: Option<MonteCarloBands>,
@@ -292,6 +309,7 @@ impl Dest {
 /// What `finish` needs to lay out the dashboard and the summary table.
 struct SchedulerSummary {
     name: String,
+    horizon: usize,
     n_state: usize,
     n_control: usize,
     has_example: bool,
@@ -310,7 +328,14 @@ struct RelaxSummary {
 pub struct Recorder {
     rec: Option<RecordingStream>,
     dest: Dest,
+    /// Logged by the first call that logs anything (after a declared layout's blueprint).
+    meta: RecordingMeta,
+    started: bool,
+    /// The plan whose blueprint was sent first, if a layout was declared.
+    declared: Option<layout::Plan>,
     sensor_names: Vec<String>,
+    /// Legend names of the states (empty: `v{i}`).
+    state_names: Vec<String>,
     schedulers: Vec<SchedulerSummary>,
     relax: Option<RelaxSummary>,
     /// Entity names of the sweep lines, when a sweep was logged.

@@ -47,17 +47,19 @@ impl Recorder {
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
 
-        let mut recorder = Recorder {
+        Ok(Recorder {
             rec: Some(rec),
             dest,
+            meta: meta.clone(),
+            started: false,
+            declared: None,
             sensor_names: meta.sensor_names.clone(),
+            state_names: Vec::new(),
             schedulers: Vec::new(),
             relax: None,
             sweep: None,
             feeder: None,
-        };
-        recorder.log_meta(meta)?;
-        Ok(recorder)
+        })
     }
 
     pub(super) fn rec(&self) -> &RecordingStream {

@@ -8,11 +8,21 @@ use super::*;
 
 impl Recorder {
     /// Logs one scheduler under `<name>/…` (see the table in the module doc).
-    pub fn log_scheduler(&mut self, trace: &SchedulerTrace) -> Result<(), RecordError> {
+    pub fn log_scheduler(&mut self, trace: &SchedulerTrace<'_>) -> Result<(), RecordError> {
         let n_sensors = self.sensor_names.len();
         let (k_len, n, m) = validate_scheduler(trace, n_sensors, &self.schedulers)?;
         let s = trace.name.as_str();
         let idx = self.schedulers.len();
+
+        self.begin()?;
+        let feeder_scale = n > FEEDER_SCALE;
+        let labels: Vec<String> = (0..n).map(|i| self.state_label(i)).collect();
+        let named = |suffix: &str| -> Vec<String> {
+            labels.iter().map(|l| format!("{l}{suffix}")).collect()
+        };
+        let colors = |alpha: u8| -> Vec<rerun::Color> {
+            (0..n).map(|i| rgba(state_color(i), alpha)).collect()
+        };
 
         // Covariance.
         self.styled_line(
@@ -40,22 +50,29 @@ impl Recorder {
             steps(1, k_len),
             cumsum,
         )?;
-        for i in 0..n {
-            let var: Vec<f64> = trace.covariances.iter().map(|p| p[i * n + i]).collect();
-            self.styled_line(
-                &format!("{s}/covariance/var{}", i + 1),
-                &format!("var v{}", i + 1),
-                rgb(state_color(i)),
-                1.5,
-                steps(1, k_len),
-                var,
-            )?;
-        }
-        for (k, p) in trace.covariances.iter().enumerate() {
+        let var: Vec<Vec<f64>> = trace
+            .covariances
+            .iter()
+            .map(|p| (0..n).map(|i| p[i * n + i]).collect())
+            .collect();
+        let mean_var: Vec<f64> = (0..n)
+            .map(|i| var.iter().map(|v| v[i]).sum::<f64>() / k_len as f64)
+            .collect();
+        let var_worst = feeder_scale.then(|| worst(&mean_var, WORST_BUSES));
+        self.family(
+            &format!("{s}/covariance/variance"),
+            named("").iter().map(|l| format!("var {l}")).collect(),
+            colors(255),
+            1.5,
+            var_worst.as_deref(),
+            1,
+            var.iter().map(Vec::as_slice),
+        )?;
+        let stride = matrix_stride(n, k_len);
+        for (k, p) in trace.covariances.iter().enumerate().step_by(stride) {
             // Input is column-major; the tensor is row-major. f32 halves the
-            // recording's largest item (n² per slot: 30 of 46 MB at n = 140),
-            // and a colour map shows no more; the exact P_k(i,i) are the
-            // `var{i}` series and the JSON.
+            // matrices, and a colour map shows no more; the exact P_k(i,i)
+            // are the variance family and the JSON.
             let row_major: Vec<f32> = (0..n * n).map(|r| p[(r % n) * n + r / n] as f32).collect();
             let data = rerun::TensorData::new(
                 vec![n as u64, n as u64],
@@ -66,6 +83,9 @@ impl Recorder {
             self.rec()
                 .log(format!("{s}/covariance/matrix"), &rerun::Tensor::new(data))
                 .map_err(|e| self.err(e))?;
+        }
+        if feeder_scale {
+            self.heatmap(&format!("{s}/heatmap/variance"), &var, n, None)?;
         }
 
         // Selection: lane (StateChange), scatter per sensor, text log, allocation.
@@ -81,53 +101,62 @@ impl Recorder {
         // Example episode.
         let mut final_cost = None;
         if let Some(ep) = &trace.example {
-            for i in 0..n {
-                let c = state_color(i);
-                self.styled_line(
-                    &format!("{s}/state/v{}", i + 1),
-                    &format!("v{} true", i + 1),
-                    rgb(c),
-                    2.5,
-                    steps(0, k_len + 1),
-                    ep.state.iter().map(|x| x[i]).collect(),
-                )?;
-                self.styled_line(
-                    &format!("{s}/estimate/v{}", i + 1),
-                    &format!("v{} estimate", i + 1),
-                    rgba(c, 170),
-                    1.0,
-                    steps(0, k_len + 1),
-                    ep.estimate.iter().map(|x| x[i]).collect(),
-                )?;
-                let sigma2: Vec<f64> = trace
-                    .covariances
+            let peak: Vec<f64> = (0..n)
+                .map(|i| ep.state.iter().fold(0.0f64, |m, x| m.max(x[i].abs())))
+                .collect();
+            let v_worst = feeder_scale.then(|| worst(&peak, WORST_BUSES));
+            let shown = v_worst.as_deref();
+            self.family(
+                &format!("{s}/state"),
+                named(" true"),
+                colors(255),
+                2.5,
+                shown,
+                0,
+                ep.state.iter().map(Vec::as_slice),
+            )?;
+            self.family(
+                &format!("{s}/estimate"),
+                named(" estimate"),
+                colors(170),
+                1.0,
+                shown,
+                0,
+                ep.estimate.iter().map(Vec::as_slice),
+            )?;
+            for (side, sign) in [("upper", 1.0), ("lower", -1.0)] {
+                let rows: Vec<Vec<f64>> = ep.estimate[1..]
                     .iter()
-                    .map(|p| 2.0 * p[i * n + i].max(0.0).sqrt())
+                    .zip(&var)
+                    .map(|(x, v)| {
+                        (0..n)
+                            .map(|i| x[i] + sign * 2.0 * v[i].max(0.0).sqrt())
+                            .collect()
+                    })
                     .collect();
-                for (side, sign) in [("upper", 1.0), ("lower", -1.0)] {
-                    let vals = ep.estimate[1..]
-                        .iter()
-                        .zip(&sigma2)
-                        .map(|(x, w)| x[i] + sign * w)
-                        .collect();
-                    self.styled_line(
-                        &format!("{s}/estimate/v{}/{side}", i + 1),
-                        &format!("v{} ±2σ", i + 1),
-                        rgba(c, 80),
-                        0.75,
-                        steps(1, k_len),
-                        vals,
-                    )?;
-                }
+                self.family(
+                    &format!("{s}/estimate/{side}"),
+                    named(" ±2σ"),
+                    colors(80),
+                    0.75,
+                    shown,
+                    1,
+                    rows.iter().map(Vec::as_slice),
+                )?;
             }
-            for j in 0..m {
-                self.styled_line(
-                    &format!("{s}/control/u{}", j + 1),
-                    &format!("u{}", j + 1),
-                    rgb(state_color(j)),
+            if feeder_scale {
+                let scale = peak.iter().fold(0.0f64, |m, v| m.max(*v));
+                self.heatmap(&format!("{s}/heatmap/voltage"), &ep.state, n, Some(scale))?;
+            }
+            if m > 0 {
+                self.family(
+                    &format!("{s}/control"),
+                    (1..=m).map(|j| format!("u{j}")).collect(),
+                    (0..m).map(|j| rgb(state_color(j))).collect(),
                     1.5,
-                    steps(0, k_len),
-                    ep.control.iter().map(|u| u[j]).collect(),
+                    None,
+                    0,
+                    ep.control.iter().map(Vec::as_slice),
                 )?;
             }
             self.styled_line(
@@ -159,22 +188,29 @@ impl Recorder {
                     vals.clone(),
                 )?;
             }
-            for i in 0..n {
-                let c = state_color(i);
-                for (stat, rows, alpha, width) in [
-                    ("mean", &b.state_mean, 255, 2.0),
-                    ("p05", &b.state_p05, 110, 1.0),
-                    ("p95", &b.state_p95, 110, 1.0),
-                ] {
-                    self.styled_line(
-                        &format!("{s}/mc/state/v{}/{stat}", i + 1),
-                        &format!("v{} {stat}, first {} runs", i + 1, b.runs),
-                        rgba(c, alpha),
-                        width,
-                        steps(0, k_len + 1),
-                        rows.iter().map(|x| x[i]).collect(),
-                    )?;
-                }
+            let spread: Vec<f64> = (0..n)
+                .map(|i| {
+                    b.state_p05
+                        .iter()
+                        .zip(&b.state_p95)
+                        .fold(0.0f64, |m, (lo, hi)| m.max(lo[i].abs()).max(hi[i].abs()))
+                })
+                .collect();
+            let mc_worst = feeder_scale.then(|| worst(&spread, WORST_BUSES));
+            for (stat, rows, alpha, width) in [
+                ("mean", &b.state_mean, 255, 2.0),
+                ("p05", &b.state_p05, 110, 1.0),
+                ("p95", &b.state_p95, 110, 1.0),
+            ] {
+                self.family(
+                    &format!("{s}/mc/state/{stat}"),
+                    named(&format!(" {stat}, first {} runs", b.runs)),
+                    colors(alpha),
+                    width,
+                    mc_worst.as_deref(),
+                    0,
+                    rows.iter().map(Vec::as_slice),
+                )?;
             }
             if let (Some(&mean), Some(&lo), Some(&hi)) =
                 (b.cost_mean.last(), b.cost_p05.last(), b.cost_p95.last())
@@ -185,6 +221,7 @@ impl Recorder {
 
         self.schedulers.push(SchedulerSummary {
             name: s.to_owned(),
+            horizon: k_len,
             n_state: n,
             n_control: m,
             has_example: trace.example.is_some(),
@@ -240,28 +277,33 @@ impl Recorder {
             )
             .map_err(|e| self.err(e))?;
 
-        // Scatter: sensor i at height i, only where it reports.
-        for (i, name) in names.iter().enumerate() {
-            let ks: Vec<i64> = sequence
-                .iter()
-                .enumerate()
-                .filter(|(_, set)| set.contains(&i))
-                .map(|(k, _)| (k + 1) as i64)
-                .collect();
-            let path = format!("{s}/selection/S{}", i + 1);
-            self.rec()
-                .log_static(
-                    path.as_str(),
-                    &rerun::SeriesPoints::new()
-                        .with_names([name.as_str()])
-                        .with_colors([rgb(sensor_color(i))])
-                        .with_marker_sizes([4.0]),
-                )
-                .map_err(|e| self.err(e))?;
-            let heights = vec![(i + 1) as f64; ks.len()];
-            if !ks.is_empty() {
-                self.series(&path, ks, heights)?;
-            }
+        // Scatter: sensor i at height i where it reports, NaN (no point) elsewhere.
+        let path = format!("{s}/selection/sensors");
+        self.rec()
+            .log_static(
+                path.as_str(),
+                &rerun::SeriesPoints::new()
+                    .with_names(names.iter().map(String::as_str))
+                    .with_colors((0..n_sensors).map(|i| rgb(sensor_color(i))))
+                    .with_marker_sizes(vec![4.0; n_sensors]),
+            )
+            .map_err(|e| self.err(e))?;
+        let heights: Vec<Vec<f64>> = sequence
+            .iter()
+            .map(|set| {
+                (0..n_sensors)
+                    .map(|i| {
+                        if set.contains(&i) {
+                            (i + 1) as f64
+                        } else {
+                            f64::NAN
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        if n_sensors > 0 {
+            self.family_values(&path, n_sensors, 1, heights.iter().map(Vec::as_slice))?;
         }
 
         // Text log and growing allocation bars.
@@ -292,8 +334,14 @@ impl Recorder {
                         .with_widths([BAR_WIDTH as f32]),
                 )
                 .map_err(|e| self.err(e))?;
-            // One chart per sensor as well, so each bar carries its sensor's colour.
-            for (i, c) in counts.iter().enumerate() {
+            // A few sensors get one chart each as well, so each bar carries its
+            // sensor's colour; past the palette's size colours would repeat anyway.
+            let coloured = if n_sensors <= SENSOR_PALETTE.len() {
+                n_sensors
+            } else {
+                0
+            };
+            for (i, c) in counts.iter().enumerate().take(coloured) {
                 self.rec()
                     .log(
                         format!("{s}/allocation/S{}", i + 1),
@@ -338,6 +386,7 @@ impl Recorder {
             return Err(invalid(name, "weights has no slots (K = 0)"));
         }
         check_rows(name, "weights", &relax.weights, n_sensors, k_len)?;
+        self.begin()?;
 
         let flat: Vec<f64> = relax.weights.iter().flatten().copied().collect();
         let data = rerun::TensorData::new(
@@ -352,16 +401,18 @@ impl Recorder {
                     .with_value_range(rerun::components::ValueRange::new(0.0, 1.0)),
             )
             .map_err(|e| self.err(e))?;
-        for (i, row) in relax.weights.iter().enumerate() {
-            self.styled_line(
-                &format!("relaxed/weights/S{}", i + 1),
-                &self.sensor_label(i),
-                rgb(sensor_color(i)),
-                2.0,
-                steps(1, k_len),
-                row.clone(),
-            )?;
-        }
+        let per_slot: Vec<Vec<f64>> = (0..k_len)
+            .map(|k| relax.weights.iter().map(|row| row[k]).collect())
+            .collect();
+        self.family(
+            "relaxed/weights/sensors",
+            (0..n_sensors).map(|i| self.sensor_label(i)).collect(),
+            (0..n_sensors).map(|i| rgb(sensor_color(i))).collect(),
+            2.0,
+            None,
+            1,
+            per_slot.iter().map(Vec::as_slice),
+        )?;
         self.styled_line(
             "relaxed/lower_bound",
             "relaxed lower bound on Σ trace P",
@@ -382,5 +433,56 @@ impl Recorder {
             lower_bound: relax.lower_bound,
         });
         Ok(())
+    }
+}
+
+/// Values of the covariance matrices logged per scheduler at most (about 512 KiB as f32):
+/// at feeder scale a matrix every slot would be most of the file, and the variance family
+/// and heat map already show every P_k(i,i).
+const MATRIX_BUDGET: usize = 1 << 17;
+
+/// Every how many slots P_k is logged: every slot while the matrices fit the budget.
+pub(super) fn matrix_stride(n: usize, k_len: usize) -> usize {
+    if n <= FEEDER_SCALE {
+        return 1;
+    }
+    (k_len * n * n)
+        .div_ceil(MATRIX_BUDGET)
+        .clamp(1, k_len.max(1))
+}
+
+/// The `count` instances with the largest `score` (ties: the lower index), as a mask.
+pub(super) fn worst(score: &[f64], count: usize) -> Vec<bool> {
+    let mut order: Vec<usize> = (0..score.len()).collect();
+    order.sort_by(|&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
+    let mut mask = vec![false; score.len()];
+    for &i in order.iter().take(count) {
+        mask[i] = true;
+    }
+    mask
+}
+
+impl Recorder {
+    /// A (bus, slot) heat map of `rows[k][i]`, i < n, static: rows of the tensor are the
+    /// states, columns the slots. `scale` makes the colour range symmetric (±scale).
+    fn heatmap(
+        &self,
+        path: &str,
+        rows: &[Vec<f64>],
+        n: usize,
+        scale: Option<f64>,
+    ) -> Result<(), RecordError> {
+        let k = rows.len();
+        let data: Vec<f32> = (0..n * k).map(|r| rows[r % k][r / k] as f32).collect();
+        let tensor = rerun::TensorData::new(
+            vec![n as u64, k as u64],
+            rerun::TensorBuffer::F32(data.into()),
+        )
+        .with_dim_names(["bus", "slot"]);
+        let mut t = rerun::Tensor::new(tensor);
+        if let Some(s) = scale.filter(|s| *s > 0.0) {
+            t = t.with_value_range(rerun::components::ValueRange::new(-s, s));
+        }
+        self.rec().log_static(path, &t).map_err(|e| self.err(e))
     }
 }

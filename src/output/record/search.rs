@@ -37,6 +37,7 @@ impl Recorder {
         if points.windows(2).any(|w| w[1].0 < w[0].0) {
             return Err(invalid(name, "the search trace is not in time order"));
         }
+        self.begin()?;
         let secs: Vec<f64> = points.iter().map(|p| p.0).collect();
         for (leaf, label, color, width, values) in [
             (

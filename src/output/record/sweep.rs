@@ -23,6 +23,7 @@ impl Recorder {
     /// position along the swept values; the values themselves are the series
     /// `sweep/parameter`): `sweep/<line>/{mean_cost,ci95_lo,ci95_hi,expected_cost}`.
     pub fn log_sweep(&mut self, sweep: &SweepTrace) -> Result<(), RecordError> {
+        self.begin()?;
         let mut names = Vec::new();
         let sweep_series = |rec: &Recorder, path: &str, v: &[f64]| -> Result<(), RecordError> {
             let (steps, vals): (Vec<i64>, Vec<f64>) = v

@@ -47,7 +47,7 @@ pub(super) fn check_len(name: &str, what: &str, v: &[f64], len: usize) -> Result
 
 /// Returns (K, n, m).
 pub(super) fn validate_scheduler(
-    t: &SchedulerTrace,
+    t: &SchedulerTrace<'_>,
     n_sensors: usize,
     taken: &[SchedulerSummary],
 ) -> Result<(usize, usize, usize), RecordError> {
@@ -110,7 +110,7 @@ pub(super) fn validate_scheduler(
             format!("covariance has {nn} entries, not n*n"),
         ));
     }
-    check_rows(name, "covariances", &t.covariances, k_len, nn)?;
+    check_rows(name, "covariances", t.covariances, k_len, nn)?;
     let mut m = 0;
     if let Some(ep) = &t.example {
         check_rows(name, "example.state", &ep.state, k_len + 1, n)?;
