@@ -58,6 +58,12 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
     // DER limits of a feeder scenario apply to the linear truth too.
     let plant = plant_of(s)?;
     let mut recorder = rec.open(s, cfg.seed)?;
+    if let Some(r) = recorder.as_mut() {
+        let names = std::slice::from_ref(&scheduler);
+        let layout =
+            crate::output::views::layout_of(s, &setup.problem, names, None, &setup.opts, true);
+        r.declare_layout(&layout).map_err(record_err)?;
+    }
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
     let lqr = s
@@ -149,10 +155,18 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
     let schedulers = schedulers
         .map(|v| setup.schedulers(&v, "--schedulers", &plan))
         .transpose()?;
-    let recorder = rec.open(&setup.s, cfg.seed)?;
+    let mut recorder = rec.open(&setup.s, cfg.seed)?;
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
     install_interrupt()?;
+    if let Some(r) = recorder.as_mut() {
+        let s = &setup.s;
+        let names = schedulers.clone().unwrap_or_else(|| s.compare.clone());
+        let base = Some(s.baseline.as_str());
+        let layout =
+            crate::output::views::layout_of(s, &setup.problem, &names, base, &setup.opts, true);
+        r.declare_layout(&layout).map_err(record_err)?;
+    }
     let (rows, truth) = compare_rows(&setup, schedulers, &cfg, sim.quiet)?;
     let Setup { s, problem, .. } = setup;
     let interrupted =
