@@ -111,6 +111,7 @@ fn a_named_feeder_equals_the_expanded_scenario_the_command_writes() {
             "feeder",
             "--matpower",
             &case,
+            "--expanded",
             "--out",
             out.to_str().unwrap(),
         ];

@@ -1,165 +1,161 @@
 //! Every bad value of every flag of every subcommand is bad input: exit code
-//! 2, one line on stderr, naming the flag, and nothing on stdout. The walk
-//! lists each flag that takes a value with a value it must refuse; boolean
-//! flags have none.
+//! 2, one line on stderr, naming the flag, and nothing on stdout.
+//!
+//! The flags are read from clap's own command tree (`Cli::command()`), not
+//! listed by hand: a flag added to any command without a bad value in
+//! [`bad_value`] fails the walk by name. Boolean flags (no value) have
+//! nothing to refuse and are skipped; positional arguments are the scenario
+//! files, whose errors have tests of their own.
 
 mod common;
 
+use clap::CommandFactory;
+use gridpoll::cli::Cli;
 use std::process::Command;
 
 const P: &str = "scenarios/paper.toml";
 const CASE: &str = "scenarios/data/matpower/case33bw.m";
+/// A directory that does not exist: an output path in it is refused up front.
+const NOWHERE: &str = "/nonexistent-gridpoll-dir";
 
-/// (arguments, the text the error must contain)
-fn cases() -> Vec<(Vec<String>, String)> {
-    let mut v: Vec<(Vec<&str>, &str)> = Vec::new();
-    let plan_flags: [(&str, &str); 5] = [
-        ("--window", "0"),
-        ("--max-nodes", "many"),
-        ("--objective", "trace2"),
-        ("--time-limit", "0"),
-        ("--gap-tol", "-1"),
-    ];
-    let sim_flags: [(&str, &str); 3] = [("--runs", "0"), ("--seed", "x"), ("--threads", "0")];
-    let rec_flags: [(&str, &str); 2] = [
-        ("--record", "/proc/gridpoll-x.rrd"),
-        ("--connect", "bad:addr:x"),
-    ];
-    type Cmd = (&'static str, Vec<&'static str>, bool, bool);
-    // (subcommand, its own required arguments, has SimArgs, has RecordArgs)
-    let cmds: Vec<Cmd> = vec![
-        ("schedule", vec![P, "--scheduler", "greedy"], false, true),
-        (
-            "run",
-            vec![P, "--scheduler", "greedy", "--runs", "3"],
-            true,
-            true,
-        ),
-        ("compare", vec![P, "--runs", "3"], true, true),
-        ("study", vec![P, "--schedulers", "greedy"], false, false),
-        (
-            "report",
-            vec![P, "--out", "/tmp/gridpoll-flags-never"],
-            true,
-            false,
-        ),
-    ];
-    for (c, base, sim, rec) in &cmds {
-        let mut flags: Vec<(&str, &str)> = plan_flags.to_vec();
-        if *sim {
-            flags.extend(sim_flags);
-        }
-        if *rec {
-            flags.extend(rec_flags);
-        }
-        for (f, bad) in flags {
-            let mut a = vec![*c];
-            a.extend(base.iter().copied());
-            a.extend([f, bad]);
-            v.push((a, f));
-        }
-    }
-    v.push((
-        vec!["schedule", P, "--scheduler", "sliding-d0"],
-        "--scheduler",
-    ));
-    v.push((
-        vec!["run", P, "--scheduler", "sliding-d0", "--runs", "3"],
-        "--scheduler",
-    ));
-    v.push((
-        vec!["compare", P, "--schedulers", "greedy,sliding-d0"],
-        "--schedulers",
-    ));
-    v.push((vec!["study", P, "--schedulers", "nosuch"], "--schedulers"));
-    v.push((
-        vec![
-            "report",
-            P,
-            "--out",
-            "/tmp/gridpoll-flags-never",
-            "--schedulers",
-            "sliding-d0",
-        ],
-        "--schedulers",
-    ));
-    v.push((vec!["report", P, "--out", "/proc/gridpoll-x"], "--out"));
-    v.push((vec!["compare", P, "--format", "yaml"], "--format"));
-    let sw = |extra: &[&'static str]| {
-        let mut a = vec!["sweep", P, "--set", "horizon=4", "--runs", "3"];
-        a.extend_from_slice(extra);
-        a
+/// The arguments a subcommand needs before a flag can be tried on it.
+fn base(cmd: &str) -> Vec<String> {
+    let v: Vec<&str> = match cmd {
+        "check" | "reproduce" => vec![P],
+        "schedule" => vec![P, "--scheduler", "greedy"],
+        "run" => vec![P, "--scheduler", "greedy", "--runs", "3"],
+        "compare" => vec![P, "--runs", "3"],
+        "study" => vec![P, "--schedulers", "greedy"],
+        "report" => vec![P, "--out", "/tmp/gridpoll-flags-never", "--runs", "3"],
+        "sweep" => vec![P, "--set", "horizon=4", "--runs", "3"],
+        "merge" => vec!["/nonexistent/shard-1.json"],
+        "feeder" => vec![],
+        other => panic!("no base arguments for `{other}`: add them to tests/flags.rs"),
     };
-    v.push((vec!["sweep", P, "--set", "horizon"], "--set"));
-    v.push((
-        vec!["sweep", "scenarios/case33bw_ac.toml", "--set", "horizon=4"],
-        "simulation.truth",
-    ));
-    v.push((sw(&["--schedulers", "sliding-d0"]), "--schedulers"));
-    v.push((sw(&["--runs", "0"]), "--runs"));
-    v.push((sw(&["--threads", "0"]), "--threads"));
-    v.push((sw(&["--max-nodes", "-5"]), "--max-nodes"));
-    v.push((sw(&["--time-limit", "0"]), "--time-limit"));
-    v.push((sw(&["--gap-tol", "-1"]), "--gap-tol"));
-    v.push((sw(&["--shard", "0/2"]), "--shard"));
-    v.push((sw(&["--record", "/proc/gridpoll-x.rrd"]), "--record"));
-    v.push((sw(&["--json", "/proc/gridpoll-x.json"]), "--json"));
-    v.push((sw(&["--csv", "/proc/gridpoll-x.csv"]), "--csv"));
-    v.push((sw(&["--plot", "/proc/gridpoll-x.png"]), "--plot"));
-    v.push((
-        vec!["merge", "/nonexistent/shard-1.json"],
-        "/nonexistent/shard-1.json",
-    ));
-    let feeder: [(&str, &str, &str); 20] = [
-        ("--dynamics", "chaotic", "--dynamics"),
-        ("--rho", "nan", "--rho"),
-        ("--walk-step", "-1", "--walk-step"),
-        ("--der-buses", "999", "999"),
-        ("--sensors", "999:0.1", "999"),
-        ("--meter-std", "-1", "--meter-std"),
-        ("--der-step-mvar", "0", "--der-step-mvar"),
-        ("--voltage-unit-pu", "0", "--voltage-unit-pu"),
-        ("--a-self", "nan", "--a-self"),
-        ("--a-coupling", "nan", "--a-coupling"),
-        ("--load-fluctuation", "-1", "--load-fluctuation"),
-        ("--noise-floor-std-pu", "-1", "--noise-floor-std-pu"),
-        ("--load-step", "nan", "--load-step"),
-        ("--deviation-weight", "-1", "--deviation-weight"),
-        ("--der-cost", "-1", "--der-cost"),
-        ("--horizon", "0", "--horizon"),
-        ("--window", "0", "--window"),
-        ("--slots-per-step", "0", "--slots-per-step"),
-        ("--runs", "0", "--runs"),
-        ("--seed", "x", "--seed"),
-    ];
-    for (f, bad, needle) in feeder {
-        // The stylised options on the CSV path, the load walk's on a case.
-        let walk = matches!(f, "--rho" | "--walk-step" | "--meter-std");
-        let mut a = vec!["feeder"];
-        if walk {
-            a.extend(["--matpower", CASE]);
+    v.into_iter().map(String::from).collect()
+}
+
+/// For flag `flag` of `cmd`: extra arguments it needs, a value it must
+/// refuse, and the text the one-line error must contain.
+fn bad_value(cmd: &str, flag: &str) -> Option<(Vec<&'static str>, String, String)> {
+    let plain = |bad: &str| Some((vec![], bad.to_string(), flag.to_string()));
+    let walk = ["--matpower", CASE];
+    match (cmd, flag) {
+        ("feeder", "--data") => Some((vec![], NOWHERE.into(), NOWHERE.into())),
+        ("feeder", "--matpower") => {
+            Some((vec![], "/nonexistent.m".into(), "/nonexistent.m".into()))
         }
-        a.extend([f, bad]);
-        v.push((a, needle));
+        ("feeder", "--out") => plain("/proc/gridpoll-x.toml"),
+        // Bus numbers that are not on the feeder: the message names the bus.
+        ("feeder", "--der-buses") => Some((vec![], "999".into(), "999".into())),
+        ("feeder", "--sensors") => Some((vec![], "999:0.1".into(), "999".into())),
+        ("feeder", "--q-max-mvar") => Some((walk.to_vec(), "-1".into(), flag.into())),
+        ("feeder", "--truth") => Some((walk.to_vec(), "dc".into(), flag.into())),
+        // The load walk's options, and the name, belong to a MATPOWER case.
+        ("feeder", "--rho") => Some((walk.to_vec(), "nan".into(), flag.into())),
+        ("feeder", "--walk-step" | "--meter-std") => {
+            Some((walk.to_vec(), "-1".into(), flag.into()))
+        }
+        ("feeder", "--name") => Some((walk.to_vec(), String::new(), flag.into())),
+        ("feeder", "--dynamics") => plain("chaotic"),
+        ("feeder", "--der-step-mvar" | "--voltage-unit-pu" | "--horizon" | "--window") => {
+            plain("0")
+        }
+        ("feeder", "--slots-per-step" | "--runs") => plain("0"),
+        ("feeder", "--a-self" | "--a-coupling" | "--load-step") => plain("nan"),
+        ("feeder", "--load-fluctuation" | "--noise-floor-std-pu") => plain("-1"),
+        ("feeder", "--deviation-weight" | "--der-cost") => plain("-1"),
+        ("feeder", "--seed") => plain("x"),
+        ("sweep", "--set") => plain("horizon"),
+        ("sweep", "--shard") => plain("0/2"),
+        ("sweep", "--max-nodes") => plain("-5"),
+        (_, "--window") => plain("0"),
+        (_, "--max-nodes") => plain("many"),
+        (_, "--objective") => plain("trace2"),
+        (_, "--time-limit") => plain("0"),
+        (_, "--gap-tol") => plain("-1"),
+        (_, "--runs" | "--threads") => plain("0"),
+        (_, "--seed") => plain("x"),
+        (_, "--record") => plain("/proc/gridpoll-x.rrd"),
+        (_, "--connect") => plain("bad:addr:x"),
+        (_, "--format") => plain("yaml"),
+        (_, "--scheduler") => plain("sliding-d0"),
+        (_, "--schedulers") => plain("greedy,sliding-d0"),
+        ("report", "--out") => plain("/proc/gridpoll-x"),
+        (_, "--checkpoint" | "--json" | "--csv" | "--plot") => {
+            Some((vec![], format!("{NOWHERE}/x.out"), flag.into()))
+        }
+        _ => None,
     }
-    v.push((
-        vec!["feeder", "--data", "/nonexistent-dir"],
-        "/nonexistent-dir",
-    ));
-    v.push((
-        vec!["feeder", "--matpower", "/nonexistent.m"],
-        "/nonexistent.m",
-    ));
-    v.push((vec!["feeder", "--out", "/proc/gridpoll-x.toml"], "--out"));
-    v.into_iter()
-        .map(|(a, n)| (a.into_iter().map(String::from).collect(), n.to_string()))
-        .collect()
+}
+
+/// Every (arguments, needle) of the walk, and the flags it has no bad value for.
+fn cases() -> (Vec<(Vec<String>, String)>, Vec<String>) {
+    let mut v = Vec::new();
+    let mut missing = Vec::new();
+    let cli = Cli::command();
+    for sub in cli.get_subcommands() {
+        let cmd = sub.get_name();
+        for arg in sub.get_arguments() {
+            let Some(long) = arg.get_long() else {
+                continue;
+            };
+            if arg.is_positional() || !arg.get_action().takes_values() {
+                continue;
+            }
+            let flag = format!("--{long}");
+            match bad_value(cmd, &flag) {
+                Some((extra, bad, needle)) => {
+                    let mut a = vec![cmd.to_string()];
+                    a.extend(base(cmd));
+                    // A flag already in the base gets the bad value instead.
+                    if let Some(i) = a.iter().position(|x| *x == flag) {
+                        if flag != "--set" {
+                            a.drain(i..i + 2);
+                        }
+                    }
+                    a.extend(extra.iter().map(|s| s.to_string()));
+                    a.extend([flag.clone(), bad]);
+                    v.push((a, needle));
+                }
+                None => missing.push(format!("{cmd} {flag}")),
+            }
+        }
+    }
+    (v, missing)
+}
+
+#[test]
+fn the_walk_covers_every_flag_that_takes_a_value() {
+    let (all, missing) = cases();
+    assert!(
+        missing.is_empty(),
+        "flags with no bad value in tests/flags.rs: {}",
+        missing.join(", ")
+    );
+    // The walk reads clap's tree: the flags the issues named are in it.
+    for want in [
+        "schedule --checkpoint",
+        "feeder --name",
+        "merge --json",
+        "merge --csv",
+        "merge --plot",
+        "sweep --shard",
+    ] {
+        let (cmd, flag) = want.split_once(' ').expect("pair");
+        assert!(
+            all.iter()
+                .any(|(a, n)| a[0] == cmd && a.contains(&flag.to_string()) && n == flag),
+            "{want} is not walked"
+        );
+    }
+    assert!(all.len() > 70, "the walk covers every flag: {}", all.len());
 }
 
 #[test]
 fn every_bad_flag_value_is_one_line_exit_2_naming_the_flag() {
+    let (all, _) = cases();
     let mut wrong = Vec::new();
-    let all = cases();
     for (args, needle) in &all {
         let o = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
             .args(args)
@@ -181,7 +177,6 @@ fn every_bad_flag_value_is_one_line_exit_2_naming_the_flag() {
             ));
         }
     }
-    assert!(all.len() > 60, "the walk covers every flag: {}", all.len());
     assert!(
         wrong.is_empty(),
         "{} of {}:\n{}",
@@ -189,4 +184,85 @@ fn every_bad_flag_value_is_one_line_exit_2_naming_the_flag() {
         all.len(),
         wrong.join("\n")
     );
+}
+
+/// Scenario-level refusals the walk above cannot reach from one flag.
+#[test]
+fn scenario_refusals_are_one_line_exit_2() {
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["compare", P, "--runs", "3", "--window", "3"],
+            "--window",
+        ),
+        (
+            vec!["schedule", P, "--scheduler", "sliding-d5", "--window", "3"],
+            "--window",
+        ),
+        (
+            vec![
+                "sweep",
+                P,
+                "--set",
+                "schedule.window=1:3:1",
+                "--runs",
+                "3",
+                "--schedulers",
+                "greedy,sliding-d5",
+            ],
+            "schedule.window",
+        ),
+        (
+            vec![
+                "merge",
+                "/nonexistent/shard-1.json",
+                "--json",
+                "/tmp/gridpoll-flags-same.out",
+                "--plot",
+                "/tmp/gridpoll-flags-same.out",
+            ],
+            "--plot",
+        ),
+        (
+            vec![
+                "sweep",
+                P,
+                "--set",
+                "horizon=4",
+                "--runs",
+                "3",
+                "--json",
+                "/tmp/gridpoll-flags-same.out",
+                "--csv",
+                "/tmp/gridpoll-flags-same.out",
+            ],
+            "--csv",
+        ),
+        (
+            vec!["reproduce", "scenarios/paper-events.toml"],
+            "reproduce",
+        ),
+    ];
+    let mut wrong = Vec::new();
+    for (args, needle) in &cases {
+        let o = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+            .args(args)
+            .current_dir(common::root())
+            .output()
+            .expect("binary runs");
+        let err = String::from_utf8_lossy(&o.stderr);
+        if !(o.status.code() == Some(2)
+            && err.trim_end().lines().count() == 1
+            && err.contains(needle)
+            && o.stdout.is_empty())
+        {
+            wrong.push(format!(
+                "{} -> exit {:?}, stderr {:?} (want {needle:?})",
+                args.join(" "),
+                o.status.code(),
+                err.trim_end()
+            ));
+        }
+    }
+    assert!(!std::path::Path::new("/tmp/gridpoll-flags-same.out").exists());
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
 }

@@ -573,8 +573,7 @@ fn gap_tol_stops_optimal_at_every_point_and_is_in_the_fingerprint() {
 
 /// A feeder scenario's DER limits apply at every point of a sweep, as in
 /// `compare` (case141's default limits clip about a fifth of the commands, so
-/// the linear model without them would give other numbers); a scenario on
-/// the AC truth is refused in one line.
+/// the linear model without them would give other numbers).
 #[test]
 fn a_feeder_sweep_runs_with_the_der_limits_compare_uses() {
     let dir = tempfile::tempdir().unwrap();
@@ -615,6 +614,4 @@ fn a_feeder_sweep_runs_with_the_der_limits_compare_uses() {
     );
     let compared = v["schedulers"][0]["mean_cost"].as_f64().unwrap();
     assert_eq!(swept, compared, "the same runs with the same limits");
-    let ac = gridpoll(&["sweep", "scenarios/case33bw_ac.toml", "--set", "horizon=4"]);
-    input_error(&ac, &["simulation.truth"]);
 }

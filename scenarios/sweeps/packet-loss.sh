@@ -4,6 +4,8 @@
 # swept over the event's probability events[0].p.
 # Run from the repository root: sh scenarios/sweeps/packet-loss.sh [OUTDIR]
 set -eu
+# The binary: $GRIDPOLL, or the release build (cargo build --release).
+gridpoll=${GRIDPOLL:-target/release/gridpoll}
 out=${1:-sweep-out}
 mkdir -p "$out"
 scenario="$out/paper-loss.toml"
@@ -15,7 +17,7 @@ sensor = 3
 p = 0.2
 at = 1
 TOML
-exec cargo run --release --quiet -- sweep "$scenario" \
+exec "$gridpoll" sweep "$scenario" \
   --set 'events[0].p=0:0.5:0.1' \
   --schedulers round-robin,greedy,sliding-d5 --runs 2000 \
   --json "$out/packet-loss.json" --csv "$out/packet-loss.csv" \

@@ -12,7 +12,8 @@
 # (sweep-out/window-I.json.journal), so finished points are not recomputed
 # and the outputs are byte-identical to an uninterrupted run's; a task that
 # had finished does nothing. --force only lets a first run replace stale
-# outputs of an older sweep.
+# outputs of an older sweep. The binary is $GRIDPOLL (exported to the
+# tasks by sbatch), or the release build.
 #SBATCH --job-name=gridpoll-sweep
 #SBATCH --cpus-per-task=4
 #SBATCH --output=sweep-out/slurm-%A_%a.log
@@ -20,7 +21,7 @@
 #SBATCH --requeue
 set -eu
 mkdir -p sweep-out
-exec target/release/gridpoll sweep scenarios/paper.toml \
+exec "${GRIDPOLL:-target/release/gridpoll}" sweep scenarios/paper.toml \
   --set schedule.window=1:8:1 --set 'sensors[2].R[0][0]=0.5,1,2,4' \
   --schedulers round-robin,greedy,sliding --runs 2000 \
   --threads "${SLURM_CPUS_PER_TASK:-1}" \

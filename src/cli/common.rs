@@ -32,6 +32,11 @@ pub(super) struct PlanArgs {
     /// Report `seconds` as null, so output is byte-identical across runs.
     #[arg(long)]
     pub(super) no_timing: bool,
+    /// Print the branch and bound's last progress line (incumbent, bound,
+    /// gap, nodes) on stderr when it ends, also without a terminal (batch
+    /// logs); on a terminal the line is drawn while it runs anyway.
+    #[arg(long)]
+    pub(super) progress: bool,
 }
 
 #[derive(Args, Debug)]
@@ -167,7 +172,8 @@ impl Setup {
     }
 
     /// The scheduler names as they run (`--gap-tol` applied), each built
-    /// once so that a bad name is bad input naming `flag`.
+    /// once so that a bad name is bad input naming `flag`, and `--window`
+    /// refused when none of them reads it.
     pub(super) fn schedulers(
         &self,
         names: &[String],
@@ -179,8 +185,58 @@ impl Setup {
             .map(|n| planned_name(n, plan))
             .collect::<Result<Vec<_>, _>>()?;
         check_schedulers(&names, flag, &self.opts)?;
+        if let Some(w) = plan.window {
+            if !names.iter().any(|n| reads_window(n)) {
+                return Err(Failure::input(format!(
+                    "gridpoll: --window {w} sets the window of `sliding` only, which {flag} \
+                     does not name ({}); name sliding (or sliding-d{w}) there",
+                    crate::util::text::one_line(&names.join(", "))
+                )));
+            }
+        }
         Ok(names)
     }
+
+    /// Refuses, before any planning, schedulers the simulation would refuse
+    /// after it: under packet loss with `loss_planning = "realised"` every
+    /// strategy re-plans from the realised covariance, which the tree
+    /// searches and the relaxation cannot, and the re-planning loop has no
+    /// DER limits.
+    pub(super) fn check_simulatable(&self, names: &[String]) -> Result<(), Failure> {
+        use crate::model::events::LossPlanning;
+        let p = &self.problem;
+        if !(p.has_loss() && p.loss_planning() == LossPlanning::Realised) {
+            return Ok(());
+        }
+        if plant_of(&self.s)?.limits.is_some() {
+            return Err(Failure::input(format!(
+                "gridpoll: {}: schedule.loss_planning: \"realised\" is not simulated with the \
+                 DER limits of [feeder] (the re-planning loop runs without limits); use \
+                 loss_planning = \"expected\"",
+                self.s.file
+            )));
+        }
+        for n in names {
+            let planner = crate::schedule::from_name(n, &self.opts)?;
+            if planner.online() == crate::schedule::Online::Unsupported {
+                return Err(Failure::input(format!(
+                    "gridpoll: {}: schedule.loss_planning: {} cannot plan on the realised \
+                     covariance (it would re-solve the whole tail at every slot of every run); \
+                     use loss_planning = \"expected\" or a receding-horizon strategy (greedy, \
+                     sliding-dN)",
+                    self.s.file,
+                    crate::util::text::one_line(n)
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Whether scheduler `name` takes its window from `--window` (or the
+/// scenario's `schedule.window`): `sliding` does, `sliding-dN` names its own.
+pub(super) fn reads_window(name: &str) -> bool {
+    name.trim().eq_ignore_ascii_case("sliding")
 }
 
 /// Ctrl-C from here on stops the work cleanly (the output has what was done).
@@ -193,12 +249,13 @@ pub(super) fn install_interrupt() -> Result<(), Failure> {
 pub(super) fn with_progress<T>(
     msg: &str,
     quiet: bool,
+    final_line: bool,
     checkpoint: Option<Checkpoint>,
     work: impl FnOnce() -> T,
 ) -> T {
     let bar = spinner(quiet, msg);
     let out = {
-        let _progress = SearchProgress::attach(&bar, quiet, checkpoint);
+        let _progress = SearchProgress::attach(&bar, quiet, final_line, checkpoint);
         work()
     };
     bar.finish_and_clear();
@@ -210,9 +267,11 @@ pub(super) fn plan_with_progress(
     setup: &Setup,
     scheduler: &str,
     quiet: bool,
+    final_line: bool,
     checkpoint: Option<Checkpoint>,
 ) -> Result<crate::sim::experiment::Planned, Failure> {
-    with_progress(&format!("planning {scheduler}"), quiet, checkpoint, || {
+    let msg = format!("planning {scheduler}");
+    with_progress(&msg, quiet, final_line, checkpoint, || {
         crate::sim::experiment::plan(&setup.problem, scheduler, &setup.opts)
     })
     .map_err(Failure::from)
@@ -299,11 +358,14 @@ pub(super) fn planned_name(name: &str, plan: &PlanArgs) -> Result<String, Failur
     Ok(crate::schedule::with_gap_tol(name, gap_tol(plan)?))
 }
 
-/// While it lives, every branch and bound reports its progress: on a
-/// terminal in `bar`'s line (incumbent, bound, gap, nodes/s), redrawn after
-/// each level; without one (a batch log) one line on stderr when a pass
-/// starts; nothing with `quiet`.
-pub(super) struct SearchProgress;
+/// While it lives, every branch and bound reports its progress in `bar`'s
+/// line (incumbent, bound, gap, nodes/s), which indicatif draws on a
+/// terminal only; with `final_line` the last report is also printed on
+/// stderr when the search ends (a batch log gets the final state, not a
+/// stale one); nothing with `quiet`.
+pub(super) struct SearchProgress {
+    last: Option<std::sync::Arc<std::sync::Mutex<Option<String>>>>,
+}
 
 impl SearchProgress {
     /// Reports on `bar`, and with a checkpoint rewrites the certificate so
@@ -311,25 +373,23 @@ impl SearchProgress {
     pub(super) fn attach(
         bar: &ProgressBar,
         quiet: bool,
+        final_line: bool,
         checkpoint: Option<Checkpoint>,
     ) -> SearchProgress {
-        use std::io::IsTerminal;
         if quiet && checkpoint.is_none() {
-            return SearchProgress;
+            return SearchProgress { last: None };
         }
         let bar = bar.clone();
-        let terminal = std::io::stderr().is_terminal();
-        let last_pass = std::sync::atomic::AtomicU32::new(0);
+        let last = (final_line && !quiet).then(|| std::sync::Arc::new(std::sync::Mutex::new(None)));
+        let keep = last.clone();
         let written = std::sync::Mutex::new((f64::NAN, f64::NAN));
         crate::schedule::optimal::progress::set_global_observer(Some(std::sync::Arc::new(
             move |p: &crate::schedule::optimal::progress::Progress| {
                 if !quiet {
-                    if terminal {
-                        bar.set_message(p.line());
-                    } else if last_pass.swap(p.pass, std::sync::atomic::Ordering::Relaxed) != p.pass
-                    {
-                        eprintln!("{}", p.line());
-                    }
+                    bar.set_message(p.line());
+                }
+                if let Some(k) = &keep {
+                    *k.lock().unwrap_or_else(|e| e.into_inner()) = Some(p.line());
                 }
                 if let Some(ck) = &checkpoint {
                     let mut w = written.lock().unwrap_or_else(|e| e.into_inner());
@@ -342,7 +402,7 @@ impl SearchProgress {
                 }
             },
         )));
-        SearchProgress
+        SearchProgress { last }
     }
 }
 
@@ -405,6 +465,11 @@ impl Checkpoint {
 impl Drop for SearchProgress {
     fn drop(&mut self) {
         crate::schedule::optimal::progress::set_global_observer(None);
+        if let Some(last) = &self.last {
+            if let Some(line) = last.lock().unwrap_or_else(|e| e.into_inner()).take() {
+                eprintln!("{line}");
+            }
+        }
     }
 }
 

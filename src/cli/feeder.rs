@@ -34,6 +34,19 @@ pub(super) struct FeederArgs {
     /// Scenario name (default: the case's function name, or ieee33).
     #[arg(long)]
     pub(super) name: Option<String>,
+    /// With --matpower: write every matrix out instead of the compact
+    /// `[feeder]` section that names the case file (no AC truth, no DER
+    /// limits then).
+    #[arg(long)]
+    pub(super) expanded: bool,
+    /// With --matpower: the plant the closed loop runs on, `linear` (the
+    /// model, default) or `ac` (the AC power flow of the case).
+    #[arg(long, value_name = "linear|ac")]
+    pub(super) truth: Option<String>,
+    /// With --matpower: reactive capability of every DER, MVAr each way
+    /// (`feeder.q_max_mvar`; default: the generator's limits, else 1).
+    #[arg(long, value_name = "MVAR", allow_hyphen_values = true)]
+    pub(super) q_max_mvar: Option<String>,
     /// load-walk (default with --matpower) or stylised (the CSV path's).
     #[arg(long, value_name = "load-walk|stylised")]
     pub(super) dynamics: Option<String>,
@@ -190,6 +203,9 @@ fn csv_scenario(a: &FeederArgs) -> Result<(String, serde_json::Value), Failure> 
         (a.rho.is_some(), "--rho"),
         (a.walk_step.is_some(), "--walk-step"),
         (a.name.is_some(), "--name"),
+        (a.expanded, "--expanded"),
+        (a.truth.is_some(), "--truth"),
+        (a.q_max_mvar.is_some(), "--q-max-mvar"),
     ] {
         if given {
             return Err(Failure::input(format!(
@@ -388,17 +404,99 @@ fn matpower_scenario(
         imp.spec.sensors.len(),
     )
     .map_err(fail)?;
+    if let Some(n) = &a.name {
+        if n.trim().is_empty() || n.contains(['\n', '\r']) {
+            return Err(Failure::input(format!(
+                "gridpoll: feeder: --name {:?}: must be a non-empty name on one line",
+                crate::util::text::one_line(n)
+            )));
+        }
+    }
+    let truth = match a.truth.as_deref().map(str::trim) {
+        None => None,
+        Some(t @ ("linear" | "ac")) => Some(t),
+        Some(other) => {
+            return Err(Failure::input(format!(
+                "gridpoll: feeder: --truth {}: expected linear or ac",
+                crate::util::text::one_line(other)
+            )))
+        }
+    };
+    let q_max_mvar = match a.q_max_mvar.as_deref() {
+        None => None,
+        Some(q) => match q.trim().parse::<f64>() {
+            Ok(v) if v > 0.0 && v.is_finite() => Some(v),
+            _ => {
+                return Err(Failure::input(format!(
+                    "gridpoll: feeder: --q-max-mvar {}: must be a positive number of MVAr",
+                    crate::util::text::one_line(q)
+                )))
+            }
+        },
+    };
+    if a.expanded {
+        // The expanded form has no network left to run the AC power flow on
+        // or to hold the DER limits.
+        for (given, flag) in [
+            (truth == Some("ac"), "--truth ac"),
+            (q_max_mvar.is_some(), "--q-max-mvar"),
+        ] {
+            if given {
+                return Err(Failure::input(format!(
+                    "gridpoll: feeder: {flag} needs the compact [feeder] form, which names the \
+                     case file; drop --expanded"
+                )));
+            }
+        }
+    }
     let name = a.name.clone().unwrap_or_else(|| {
         imp.case.name.clone().unwrap_or_else(|| {
             case.file_stem()
                 .map_or("feeder".into(), |s| s.to_string_lossy().into_owned())
         })
     });
-    let text = crate::feeder::imported_scenario_toml(&imp, &o, &name).map_err(fail)?;
+    let text = if a.expanded {
+        crate::feeder::imported_scenario_toml(&imp, &o, &name).map_err(fail)?
+    } else {
+        let matpower = case_path_from(case, a.out.as_deref());
+        let plant = crate::feeder::CompactPlant {
+            matpower: &matpower,
+            truth,
+            q_max_mvar,
+        };
+        crate::feeder::compact_scenario_toml(&imp, &o, &name, &plant).map_err(fail)?
+    };
     let summary =
         crate::feeder::summary_json(&imp.feeder, &imp.model, &file, "matpower", Some(&imp))
             .map_err(fail)?;
     Ok((text, summary))
+}
+
+/// The case file as a scenario written to `out` names it: relative to the
+/// scenario's directory (where `[feeder] matpower` is resolved), so the pair
+/// can move together; as given when the scenario goes to standard output.
+fn case_path_from(case: &std::path::Path, out: Option<&std::path::Path>) -> String {
+    let given = || case.display().to_string();
+    let Some(out) = out else {
+        return given();
+    };
+    let dir = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let (Ok(c), Ok(d)) = (std::fs::canonicalize(case), std::fs::canonicalize(&dir)) else {
+        return given();
+    };
+    let (c, d): (Vec<_>, Vec<_>) = (c.components().collect(), d.components().collect());
+    let common = c.iter().zip(&d).take_while(|(x, y)| x == y).count();
+    let mut rel = PathBuf::new();
+    for _ in common..d.len() {
+        rel.push("..");
+    }
+    for part in &c[common..] {
+        rel.push(part);
+    }
+    rel.display().to_string()
 }
 
 /// The recording's Feeder tab, for a scenario that names its feeder

@@ -25,7 +25,8 @@ use study::{ReproduceArgs, StudyArgs};
 use sweep::{merge_command, sweep_command, MergeArgs, SweepArgs};
 
 /// Sensor scheduling for voltage regulation: Kalman filter + LQR over a shared
-/// channel, with round-robin, greedy, sliding-window and exhaustive schedules.
+/// channel, with round-robin, greedy, sliding-window, relaxed (certified lower
+/// bound) and optimal (branch and bound) schedules.
 #[derive(Parser, Debug)]
 #[command(name = "gridpoll", version, about, long_about = None)]
 pub struct Cli {
@@ -66,8 +67,9 @@ enum Command {
     /// Join the JSON outputs of `gridpoll sweep --shard I/N` (all N of them) into
     /// the output of the unsharded sweep, byte for byte.
     Merge(MergeArgs),
-    /// Generate the IEEE 33-bus scenario (scenarios/ieee33.toml) from the
-    /// public line and load data; the defaults give the committed file.
+    /// Write a feeder scenario: from a radial MATPOWER case (`--matpower`, the
+    /// compact `[feeder]` form, AC truth with `--truth ac`), or the IEEE 33-bus
+    /// scenarios/ieee33.toml from its CSV data (the defaults give the committed file).
     // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
     #[command(allow_negative_numbers = true)]
     Feeder(FeederArgs),

@@ -36,7 +36,10 @@ pub(super) fn check(a: CheckArgs) -> Result<(), Failure> {
 pub(super) struct ScheduleArgs {
     /// Scenario file (TOML).
     pub(super) scenario: PathBuf,
-    /// Strategy: round-robin, greedy, sliding, sliding-dN, brute-force.
+    /// Strategy: round-robin, greedy, sliding (window --window), sliding-dN,
+    /// brute-force, relaxed (also relaxed-argmax, -sigma-delta, -random,
+    /// -receding, -best, -polish, relaxed-sdp…, relaxed-fo…), optimal,
+    /// optimal-gP.
     #[arg(long)]
     pub(super) scheduler: String,
     #[command(flatten)]
@@ -80,7 +83,7 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
     };
     let mut recorder = rec.open(&setup.s, setup.s.seed)?;
     install_interrupt()?;
-    let planned = plan_with_progress(&setup, &scheduler, false, checkpoint.clone())?;
+    let planned = plan_with_progress(&setup, &scheduler, false, plan.progress, checkpoint.clone())?;
     let Setup { s, problem, .. } = setup;
     if let Some(ck) = &checkpoint {
         ck.write_final(report::schedule_json(
@@ -140,6 +143,9 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
                 .as_str()
                 .map_or(String::new(), |w| format!(", stopped by {w}"));
             text.push_str(&format!("  proven optimal: {v}{why}\n"));
+        }
+        if let Some(why) = report::stopped_text(&planned) {
+            text.push_str(&format!("  {why}\n"));
         }
         if timing.0 {
             text.push_str(&format!("  planned in {:.4} s\n", planned.seconds));

@@ -17,7 +17,10 @@ use std::path::PathBuf;
 pub(super) struct RunArgs {
     /// Scenario file (TOML).
     pub(super) scenario: PathBuf,
-    /// Strategy: round-robin, greedy, sliding, sliding-dN, brute-force.
+    /// Strategy: round-robin, greedy, sliding (window --window), sliding-dN,
+    /// brute-force, relaxed (also relaxed-argmax, -sigma-delta, -random,
+    /// -receding, -best, -polish, relaxed-sdp…, relaxed-fo…), optimal,
+    /// optimal-gP.
     #[arg(long)]
     pub(super) scheduler: String,
     #[command(flatten)]
@@ -47,6 +50,7 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
         .schedulers(std::slice::from_ref(&scheduler), "--scheduler", &plan)?
         .remove(0);
     let s = &setup.s;
+    setup.check_simulatable(std::slice::from_ref(&scheduler))?;
     if s.truth == crate::scenario::TruthKind::Ac {
         return Err(Failure::input(format!(
             "gridpoll: {}: simulation.truth: \"ac\" is simulated by compare (each \
@@ -64,7 +68,7 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
     install_interrupt()?;
-    let planned = plan_with_progress(&setup, &scheduler, sim.quiet, None)?;
+    let planned = plan_with_progress(&setup, &scheduler, sim.quiet, plan.progress, None)?;
     let Setup { s, problem, .. } = setup;
     let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
     let result = experiment::simulate_on(&plant, &problem, &lqr, planned, &cfg);
@@ -92,13 +96,18 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
         ))))
     } else {
         let m = result.mc.mean;
+        let ci = if runs < 2 {
+            "95% CI n/a (1 run)".to_string()
+        } else {
+            format!("95% CI [{:.4}, {:.4}]", m.lo, m.hi)
+        };
+        let stopped =
+            report::stopped_text(&result.planned).map_or(String::new(), |w| format!("  {w}\n"));
         emit(&format!(
-            "{} on {}: mean J = {:.4}  95% CI [{:.4}, {:.4}]  ({} runs, seed {})\n  exact E[J] = {}\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n",
+            "{} on {}: mean J = {:.4}  {ci}  ({} runs, seed {})\n  exact E[J] = {}\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n{stopped}",
             result.planned.schedule.scheduler,
             s.name,
             m.mean,
-            m.lo,
-            m.hi,
             cfg.runs,
             cfg.seed,
             result.expected_cost.map_or(
@@ -146,14 +155,22 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
     } = a;
     let setup = Setup::new(&scenario, &plan)?;
     let mut cfg = sim_config(&setup.s, &sim)?;
-    let schedulers = schedulers
-        .map(|v| setup.schedulers(&v, "--schedulers", &plan))
-        .transpose()?;
+    let flag = if schedulers.is_some() {
+        "--schedulers"
+    } else {
+        "the scenario's schedule.compare"
+    };
+    let schedulers = setup.schedulers(
+        &schedulers.unwrap_or_else(|| setup.s.compare.clone()),
+        flag,
+        &plan,
+    )?;
+    setup.check_simulatable(&schedulers)?;
     let recorder = rec.open(&setup.s, cfg.seed)?;
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
     install_interrupt()?;
-    let (rows, truth) = compare_rows(&setup, schedulers, &cfg, sim.quiet)?;
+    let (rows, truth) = compare_rows(&setup, &schedulers, &cfg, sim.quiet, plan.progress)?;
     let Setup { s, problem, .. } = setup;
     let interrupted =
         rows.iter().any(|r| r.sim.mc.interrupted) || crate::util::interrupt::interrupted();
@@ -181,7 +198,9 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
     }
     let timing = Timing(!plan.no_timing);
     let mut text = match format {
-        Format::Table => report::compare_table(&problem, &rows, runs, cfg.seed, timing),
+        Format::Table => {
+            report::compare_table(&problem, &rows, runs, cfg.seed, timing, truth.as_ref())
+        }
         Format::Json => {
             let rows_json = report::compare_json(&problem, &rows, runs, cfg.seed, timing);
             json_text(&match &truth {
@@ -193,7 +212,7 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
                 None => rows_json,
             })
         }
-        Format::Csv => report::compare_csv(&problem, &rows, runs, cfg.seed, timing),
+        Format::Csv => report::compare_csv(&problem, &rows, runs, cfg.seed, timing, truth.as_ref()),
     };
     if let (Some(tc), Format::Table) = (&truth, &format) {
         text.push('\n');
@@ -237,9 +256,17 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
     } = a;
     let setup = Setup::new(&scenario, &plan)?;
     let mut cfg = sim_config(&setup.s, &sim)?;
-    let schedulers = schedulers
-        .map(|v| setup.schedulers(&v, "--schedulers", &plan))
-        .transpose()?;
+    let flag = if schedulers.is_some() {
+        "--schedulers"
+    } else {
+        "the scenario's schedule.compare"
+    };
+    let schedulers = setup.schedulers(
+        &schedulers.unwrap_or_else(|| setup.s.compare.clone()),
+        flag,
+        &plan,
+    )?;
+    setup.check_simulatable(&schedulers)?;
     cfg.keep_example = true;
     cfg.keep_bands = true;
     // The figures every report writes, checked before the long part;
@@ -251,7 +278,7 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
                 .map_err(Failure::input)?;
         }
     }
-    let (rows, _) = compare_rows(&setup, schedulers, &cfg, sim.quiet)?;
+    let (rows, _) = compare_rows(&setup, &schedulers, &cfg, sim.quiet, plan.progress)?;
     let set = crate::output::views::figures_of(&setup.s, &setup.problem, &rows, &cfg);
     let files =
         crate::output::plot::write_figures_with(&set, &out, force).map_err(|e| match e {
@@ -272,15 +299,15 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
     )
 }
 
-/// Plans and simulates the named strategies (default: the scenario's
-/// `schedule.compare`) with a progress spinner; shared by compare and report.
+/// Plans and simulates the named strategies with a progress spinner; shared by compare and report.
 /// For feeder scenarios the runs are on the scenario's plant (DER limits,
 /// and `truth = "ac"`), and the plant comparison comes back beside the rows.
 fn compare_rows(
     setup: &Setup,
-    schedulers: Option<Vec<String>>,
+    names: &[String],
     cfg: &SimConfig,
     quiet: bool,
+    final_line: bool,
 ) -> Result<
     (
         Vec<experiment::CompareRow>,
@@ -293,14 +320,13 @@ fn compare_rows(
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
     let plant = plant_of(s)?;
-    let names = schedulers.unwrap_or_else(|| s.compare.clone());
     let bar = spinner(quiet, "comparing");
-    let _progress = SearchProgress::attach(&bar, quiet, None);
+    let _progress = SearchProgress::attach(&bar, quiet, final_line, None);
     let out = experiment::compare_on(
         &plant,
         problem,
         &lqr,
-        &names,
+        names,
         &s.baseline,
         opts,
         cfg,

@@ -38,7 +38,7 @@ pub(super) fn study(a: StudyArgs) -> Result<(), Failure> {
         &plan,
     )?;
     install_interrupt()?;
-    let study = with_progress("study", false, None, || {
+    let study = with_progress("study", false, plan.progress, None, || {
         crate::study::scaling::run(&setup.problem, &names, &setup.opts)
     });
     let Setup { s, problem, .. } = setup;
@@ -105,6 +105,16 @@ pub(super) struct ReproduceArgs {
 pub(super) fn reproduce(a: ReproduceArgs) -> Result<(), Failure> {
     let ReproduceArgs { scenario, json } = a;
     let s = load(&scenario)?;
+    // The study replays the paper's own setting: events change the sensors
+    // a slot can choose from, which the paper's plans never face.
+    if !s.timeline.descriptions.is_empty() {
+        return Err(Failure::input(format!(
+            "{}: events: reproduce runs the paper scenario without events \
+             ({} here); use scenarios/paper.toml",
+            s.file,
+            s.timeline.descriptions.len()
+        )));
+    }
     if s.model.n_sensors() != 3 || s.model.horizon != 40 {
         return Err(Failure::input(format!(
             "{}: sensors: the reproduction study needs the paper's 3 sensors and K = 40",
@@ -118,6 +128,6 @@ pub(super) fn reproduce(a: ReproduceArgs) -> Result<(), Failure> {
             &serde_json::to_value(&rows).expect("rows serialise"),
         ))
     } else {
-        emit(&crate::study::reproduce::markdown(&rows))
+        emit(&(crate::study::reproduce::markdown(&rows) + crate::study::reproduce::legend()))
     }
 }

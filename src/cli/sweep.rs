@@ -88,13 +88,6 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
         .transpose()
         .map_err(|m| Failure::input(format!("gridpoll: {m}")))?;
     super::common::set_threads(a.threads)?;
-    if base.truth == crate::scenario::TruthKind::Ac {
-        return Err(Failure::input(format!(
-            "gridpoll: {}: simulation.truth: \"ac\" is not swept (a sweep compares on the linear \
-             truth, with the DER limits); run compare at the points of interest",
-            base.file
-        )));
-    }
     let gap_tol = super::common::parse_gap_tol(a.gap_tol.as_deref())?;
     // The tolerance travels in the scheduler's name, so it is part of the
     // sweep's fingerprint and of every row's label.
@@ -116,6 +109,8 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
             &crate::schedule::SchedulerOptions::default(),
         )?;
     }
+    let sweeps_window = sets.iter().any(|s| s.path == "schedule.window");
+    let names = schedulers.clone().unwrap_or_else(|| base.compare.clone());
     let spec = sweep::SweepSpec {
         sets,
         schedulers,
@@ -124,6 +119,15 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
         time_limit: a.time_limit,
     };
     let sw = sweep::Sweep::new(base.clone(), spec).map_err(sweep_failure)?;
+    // A swept window that no scheduler reads would give identical points
+    // (checked after the points, whose bad values name their field).
+    if sweeps_window && !names.iter().any(|n| super::common::reads_window(n)) {
+        return Err(Failure::input(format!(
+            "gridpoll: --set schedule.window: no scheduler of this sweep reads the window ({} \
+             name their own window or have none); add sliding to --schedulers",
+            crate::util::text::one_line(&names.join(", "))
+        )));
+    }
     let protect = [a.scenario.as_path()];
     let quiet = a.out.quiet;
 
@@ -181,7 +185,7 @@ pub(super) fn sweep_command(a: SweepArgs) -> Result<(), Failure> {
     // Resuming may replace the outputs of the run it continues (a Ctrl-C
     // writes them, a kill may leave some written before the journal's end).
     let replace = a.out.force || (a.resume && journal_exists);
-    a.out.check(&protect, replace)?;
+    a.out.check(&protect, replace, a.record.as_deref())?;
     let mut recorder = match &a.record {
         Some(p) => {
             crate::output::atomic::check(p, replace, &protect, "--record")
@@ -358,12 +362,32 @@ fn sweep_failure(e: crate::study::sweep::SweepError) -> Failure {
 impl SweepOutputs {
     /// Checks every output path before any work; `force`: existing files
     /// may be replaced.
-    fn check(&self, protect: &[&std::path::Path], force: bool) -> Result<(), Failure> {
-        for (flag, p) in [
-            ("--json", &self.json),
-            ("--csv", &self.csv),
-            ("--plot", &self.plot),
-        ] {
+    fn check(
+        &self,
+        protect: &[&std::path::Path],
+        force: bool,
+        record: Option<&std::path::Path>,
+    ) -> Result<(), Failure> {
+        let outputs = [
+            ("--json", self.json.as_deref()),
+            ("--csv", self.csv.as_deref()),
+            ("--plot", self.plot.as_deref()),
+            ("--record", record),
+        ];
+        // Two outputs to one file would leave only the last one written.
+        let named: Vec<(&str, std::path::PathBuf)> = outputs
+            .iter()
+            .filter_map(|(f, p)| Some((*f, std::path::absolute((*p)?).ok()?)))
+            .collect();
+        for (i, (flag, p)) in named.iter().enumerate() {
+            if let Some((first, _)) = named[..i].iter().find(|(_, q)| q == p) {
+                return Err(Failure::input(format!(
+                    "gridpoll: {flag} {}: the same file as {first}; give each output its own file",
+                    p.display()
+                )));
+            }
+        }
+        for (flag, p) in &outputs[..3] {
             if let Some(p) = p {
                 crate::output::atomic::check(p, force, protect, flag).map_err(Failure::input)?;
             }
@@ -452,7 +476,7 @@ pub(super) struct MergeArgs {
 /// `gridpoll merge`: read every shard, check they belong together, write.
 pub(super) fn merge_command(shards: &[PathBuf], out: &SweepOutputs) -> Result<(), Failure> {
     let protect: Vec<&std::path::Path> = shards.iter().map(PathBuf::as_path).collect();
-    out.check(&protect, out.force)?;
+    out.check(&protect, out.force, None)?;
     let mut docs = Vec::with_capacity(shards.len());
     for p in shards {
         let text = std::fs::read_to_string(p)

@@ -116,7 +116,8 @@ pub use imported::{
 pub use matpower::{feeder_from_case, parse_case, Case, CaseError, ImportNotes};
 pub use network::{min_voltage, Feeder, LinearProfile, Sensitivities};
 pub use write::{
-    ieee33_scenario, imported_scenario_toml, published_min_voltage, scenario_toml, summary_json,
+    compact_scenario_toml, ieee33_scenario, imported_scenario_toml, published_min_voltage,
+    scenario_toml, summary_json, CompactPlant,
 };
 
 /// Everything that can go wrong between the data files and the scenario text.

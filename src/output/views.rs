@@ -132,7 +132,12 @@ pub fn figures_of(
             .iter()
             .map(|s| s.name.clone())
             .collect(),
-        state_names: (1..=n).map(|i| format!("V{i}")).collect(),
+        // A feeder's states are bus voltages: named by their bus, as the
+        // meters are.
+        state_names: match &scenario.feeder {
+            Some(f) => f.state_buses().iter().map(|b| format!("V{b}")).collect(),
+            None => (1..=n).map(|i| format!("V{i}")).collect(),
+        },
         unit: "scenario units".into(),
         transition_state: None,
         schedulers,

@@ -30,9 +30,16 @@ impl Scheduler for BruteForce {
         }
         if nodes > self.max_nodes {
             let c = problem.choices(0).len();
+            // Suggest only what runs here: greedy always does, the branch
+            // and bound only if its levels fit in memory.
+            let also = if super::optimal::Optimal::check_size(problem).is_ok() {
+                ", sliding with a small --window, or optimal"
+            } else {
+                " or sliding with a small --window"
+            };
             return Err(ScheduleError::TooLarge(format!(
-                "brute-force: {c}^{horizon} = {} schedules ({} tree nodes) exceed the limit of {}; \
-                 use --scheduler sliding --window D, or optimal",
+                "brute-force: {c}^{horizon} = {} schedules ({} tree nodes) exceed the limit of {} \
+                 (--max-nodes); use --scheduler greedy{also}",
                 fmt_count(level),
                 fmt_count(nodes),
                 fmt_count(self.max_nodes)

@@ -387,13 +387,24 @@ impl Scheduler for SlidingWindow {
         let bytes = leaves
             .saturating_mul(nn as u64 + 3)
             .saturating_mul(8 * 3 / 2);
-        if leaves > self.max_nodes || bytes > super::MEMORY_LIMIT {
+        // Name the limit that binds, with its number: a count of leaves far
+        // below the node limit can still overflow the memory limit.
+        if leaves > self.max_nodes {
             return Err(ScheduleError::TooLarge(format!(
-                "sliding-d{}: a window has {c_max}^{d} = {} leaves (limit {} nodes, {} GiB of covariances); \
-                 use a smaller --window",
+                "sliding-d{}: a window has {c_max}^{d} = {} leaves, over the limit of {} nodes \
+                 (--max-nodes); use a smaller --window",
                 self.window,
                 fmt_count(leaves),
                 fmt_count(self.max_nodes),
+            )));
+        }
+        if bytes > super::MEMORY_LIMIT {
+            return Err(ScheduleError::TooLarge(format!(
+                "sliding-d{}: the {} leaves of a window ({c_max}^{d}, {nn} values each) need {:.1} GiB \
+                 of covariances, over the memory limit of {} GiB; use a smaller --window",
+                self.window,
+                fmt_count(leaves),
+                bytes as f64 / (1u64 << 30) as f64,
                 super::MEMORY_LIMIT >> 30
             )));
         }
@@ -407,7 +418,9 @@ impl Scheduler for SlidingWindow {
         let flops = steps * step_flops(problem);
         if flops > MAX_FLOPS {
             return Err(ScheduleError::TooLarge(format!(
-                "sliding-d{}: up to {:.1e} covariance steps of about {:.1e} floating-point                  operations each (K = {horizon}, {c_max} choices a slot, n = {n}) exceed the                  limit of {MAX_FLOPS:.0e}; use a smaller --window or greedy",
+                "sliding-d{}: up to {:.1e} covariance steps of about {:.1e} floating-point \
+                 operations each (K = {horizon}, {c_max} choices a slot, n = {n}) exceed the \
+                 limit of {MAX_FLOPS:.0e}; use a smaller --window or greedy",
                 self.window,
                 steps,
                 step_flops(problem),

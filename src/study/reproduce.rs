@@ -208,3 +208,13 @@ pub fn markdown(rows: &[Row]) -> String {
     }
     out
 }
+
+/// What the columns of [`markdown`] mean, printed below the table.
+pub fn legend() -> &'static str {
+    "\nP0: the prior covariance as a multiple of I; x̂0: the filter's initial estimate (0, or the \
+         true x0); d: the sliding window; window objective: Σ trace(P) over the window (sum) or \
+         trace(P) at its end (terminal); matches: slots equal to the paper's published sequence; \
+         allocation: slots per sensor (the paper's Table I); gain E[J]: exact gain over \
+         round-robin in the expected cost (the paper claims 40 %), with gridpoll's LQR index, \
+         with M_k read literally in Eq. (feedbackMatrix), and of the noise-free trajectories.\n"
+}

@@ -7,7 +7,7 @@ pub mod truth;
 use crate::model::problem::Problem;
 use crate::model::sensor_number;
 use crate::scenario::{ObjectiveSpec, Scenario};
-use crate::sim::experiment::{CompareRow, Planned, Simulated};
+use crate::sim::experiment::{CompareRow, Planned, Simulated, TruthCompare};
 use crate::sim::stats::Estimate;
 use serde_json::{json, Map, Value};
 
@@ -214,15 +214,53 @@ pub fn best_bound(rows: &[CompareRow]) -> Option<f64> {
         })
 }
 
-/// The comparison as an aligned text table.
+/// A 95 % CI as text, or `n/a` when one run leaves no interval.
+fn ci_text(e: &Estimate, runs: usize, fmt: impl Fn(f64) -> String) -> String {
+    if runs < 2 {
+        "n/a (1 run)".into()
+    } else {
+        format!("[{}, {}]", fmt(e.lo), fmt(e.hi))
+    }
+}
+
+/// Why a schedule stopped early, as a sentence for the text outputs (the
+/// JSON has `stopped_by` and `polish_stopped_by_time`), or `None`.
+pub fn stopped_text(p: &Planned) -> Option<String> {
+    let info = &p.schedule.info;
+    let name = &p.schedule.scheduler;
+    match info.get("stopped_by").and_then(Value::as_str) {
+        Some("time_limit") => Some(format!(
+            "{name}: stopped on the time limit (--time-limit): the schedule is the best found, \
+             the lower bound is proven, optimality is not"
+        )),
+        Some("max_nodes") => Some(format!(
+            "{name}: stopped at the node limit (--max-nodes): the schedule is the best found, \
+             the lower bound is proven, optimality is not"
+        )),
+        Some("memory") => Some(format!(
+            "{name}: stopped at the memory limit: the schedule is the best found, the lower \
+             bound is proven, optimality is not"
+        )),
+        _ if info.get("polish_stopped_by_time") == Some(&Value::Bool(true)) => Some(format!(
+            "{name}: the polishing stopped on the time limit (--time-limit)"
+        )),
+        _ => None,
+    }
+}
+
+/// The comparison as an aligned text table. With a plant comparison
+/// (`truth`, feeder scenarios) the Monte Carlo columns are labelled with the
+/// truth they ran on, the linear one (the plant's table follows).
 pub fn compare_table(
     problem: &Problem,
     rows: &[CompareRow],
     runs: usize,
     seed: u64,
     timing: Timing,
+    truth: Option<&TruthCompare>,
 ) -> String {
     let lb = best_bound(rows);
+    let on = if truth.is_some() { " linear" } else { "" };
     let obj = problem.objective.label();
     let mut head = vec!["scheduler".to_string(), "Σ trace(P_k)".to_string()];
     if obj != "trace" {
@@ -232,7 +270,7 @@ pub fn compare_table(
         head.push("gap to LB".into());
     }
     head.extend([
-        "mean J".to_string(),
+        format!("mean J{on}"),
         "95% CI".to_string(),
         "E[J] exact".to_string(),
         "gain vs baseline".to_string(),
@@ -267,12 +305,12 @@ pub fn compare_table(
         let g = &r.gain_vs_baseline;
         line.extend([
             format!("{:.2}", m.mean),
-            format!("[{:.2}, {:.2}]", m.lo, m.hi),
+            ci_text(m, r.sim.mc.costs.len(), |x| format!("{x:.2}")),
             r.sim
                 .expected_cost
                 .map_or("n/a (loss)".into(), |c| format!("{c:.2}")),
             format!("{:+.2} %", g.mean),
-            format!("[{:+.2}, {:+.2}]", g.lo, g.hi),
+            ci_text(g, r.sim.mc.costs.len(), |x| format!("{x:+.2}")),
             r.exact_gain_vs_baseline
                 .map_or("n/a".into(), |g| format!("{g:+.2} %")),
             p.schedule
@@ -288,14 +326,30 @@ pub fn compare_table(
         table.push(line);
     }
     let mut out = align(&table);
+    let exact = if rows.iter().any(|r| r.sim.expected_cost.is_some()) {
+        "E[J] exact and exact gain by moment propagation (no sampling)"
+    } else {
+        "E[J] exact and exact gain are not defined under packet loss: Monte Carlo only"
+    };
+    let plant = if truth.is_some() {
+        "; mean J on the linear truth with the DER limits"
+    } else {
+        ""
+    };
     out.push_str(&format!(
         "\n{runs} closed-loop runs per scheduler, seed {seed}, common random numbers; \
-         gain = 1 − mean J / mean J(baseline), paired;\nE[J] exact and exact gain by moment propagation (no sampling).\n"
+         gain = 1 − mean J / mean J(baseline), paired{plant};\n{exact}.\n"
     ));
     if let Some(lb) = lb {
         out.push_str(&format!(
             "Certified lower bound on Σ {obj} of every schedule: {lb:.4}\n"
         ));
+    }
+    for r in rows {
+        if let Some(why) = stopped_text(&r.sim.planned) {
+            out.push_str(&why);
+            out.push('\n');
+        }
     }
     for r in rows {
         out.push_str(&format!(
@@ -307,42 +361,65 @@ pub fn compare_table(
     out
 }
 
-/// The comparison as CSV (one header row).
+/// The comparison as CSV (one header row): the columns of
+/// `compare --format json`, flattened (`cost_ci95` → `cost_ci95_lo`,
+/// `cost_ci95_hi`; `cost_quantiles` → `cost_p05` … `cost_p95`), and with a
+/// plant comparison (`truth`) its numbers per schedule, prefixed `truth_`.
 pub fn compare_csv(
     problem: &Problem,
     rows: &[CompareRow],
     runs: usize,
     seed: u64,
     timing: Timing,
+    truth: Option<&TruthCompare>,
 ) -> String {
     let lb = best_bound(rows);
     let mut out = String::from(
-        "scheduler,objective,trace_cost,objective_cost,lower_bound,gap_pct,mean_cost,cost_ci95_lo,cost_ci95_hi,\
-         expected_cost,gain_vs_baseline_pct,gain_ci95_lo,gain_ci95_hi,exact_gain_vs_baseline_pct,runs,seed,allocation,sequence,seconds\n",
+        "scheduler,objective,baseline,trace_cost,objective_cost,lower_bound,gap_pct,mean_cost,cost_ci95_lo,cost_ci95_hi,\
+         cost_p05,cost_p25,cost_p50,cost_p75,cost_p95,\
+         expected_cost,gain_vs_baseline_pct,gain_ci95_lo,gain_ci95_hi,exact_gain_vs_baseline_pct,runs,seed,allocation,sequence,\
+         seconds,simulation_seconds",
     );
-    for r in rows {
+    if truth.is_some() {
+        out.push_str(
+            ",truth,truth_linear_mean_cost,truth_linear_ci95_lo,truth_linear_ci95_hi,\
+             truth_mean_cost,truth_ci95_lo,truth_ci95_hi,truth_linear_gain_vs_baseline_pct,\
+             truth_gain_vs_baseline_pct,truth_gain_ci95_lo,truth_gain_ci95_hi,\
+             truth_linear_saturated_fraction,truth_saturated_fraction,truth_converged_runs",
+        );
+    }
+    out.push('\n');
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
+    for (i, r) in rows.iter().enumerate() {
         let p = &r.sim.planned;
         let m = &r.sim.mc.mean;
         let g = &r.gain_vs_baseline;
-        let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
-        out.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            p.schedule.scheduler,
-            problem.objective.label(),
-            p.trace_cost,
-            p.objective_cost,
+        let q = cost_quantiles(&r.sim.mc.costs);
+        let qs: Vec<String> = ["p05", "p25", "p50", "p75", "p95"]
+            .iter()
+            .map(|k| opt(q[k].as_f64()))
+            .collect();
+        let mut f: Vec<String> = vec![
+            p.schedule.scheduler.clone(),
+            problem.objective.label().to_string(),
+            r.is_baseline.to_string(),
+            format!("{}", p.trace_cost),
+            format!("{}", p.objective_cost),
             opt(lb),
             opt(lb.and_then(|lb| crate::schedule::gap_pct(p.objective_cost, lb))),
-            m.mean,
-            m.lo,
-            m.hi,
+            format!("{}", m.mean),
+            format!("{}", m.lo),
+            format!("{}", m.hi),
+        ];
+        f.extend(qs);
+        f.extend([
             opt(r.sim.expected_cost),
-            g.mean,
-            g.lo,
-            g.hi,
+            format!("{}", g.mean),
+            format!("{}", g.lo),
+            format!("{}", g.hi),
             opt(r.exact_gain_vs_baseline),
-            runs,
-            seed,
+            runs.to_string(),
+            seed.to_string(),
             p.schedule
                 .allocation(problem.n_sensors())
                 .iter()
@@ -355,7 +432,36 @@ pub fn compare_csv(
             } else {
                 String::new()
             },
-        ));
+            if timing.0 {
+                format!("{}", r.sim.mc_seconds)
+            } else {
+                String::new()
+            },
+        ]);
+        if let Some(tc) = truth {
+            let pairs = (tc.runs * tc.horizon * tc.ders).max(1) as f64;
+            match tc.rows.get(i) {
+                Some(t) => f.extend([
+                    tc.kind.name().to_string(),
+                    format!("{}", t.linear.mean),
+                    format!("{}", t.linear.lo),
+                    format!("{}", t.linear.hi),
+                    format!("{}", t.truth.mean),
+                    format!("{}", t.truth.lo),
+                    format!("{}", t.truth.hi),
+                    format!("{}", t.linear_gain_vs_baseline.mean),
+                    format!("{}", t.truth_gain_vs_baseline.mean),
+                    format!("{}", t.truth_gain_vs_baseline.lo),
+                    format!("{}", t.truth_gain_vs_baseline.hi),
+                    format!("{}", t.linear_saturated as f64 / pairs),
+                    format!("{}", t.truth_saturated as f64 / pairs),
+                    (t.runs - t.failures.len()).to_string(),
+                ]),
+                None => f.extend(std::iter::repeat_n(String::new(), 14)),
+            }
+        }
+        out.push_str(&f.join(","));
+        out.push('\n');
     }
     out
 }
@@ -382,7 +488,43 @@ pub fn check_json(s: &Scenario) -> Value {
         "spectral_radius_A": spectral_radius(&m.a),
         "events": s.timeline.descriptions,
         "loss_planning": s.timeline.loss_planning.label(),
+        "truth": s.truth.name(),
+        "feeder": s.feeder.as_ref().map(|f| json!({
+            "matpower": f.path.display().to_string(),
+            "case_name": f.case_name,
+            "buses": f.feeder.n_buses(),
+            "ders": f.spec.der_buses.iter().zip(&f.der_q_limits_mvar).map(|(b, l)| json!({
+                "bus": b, "q_min_mvar": l.0, "q_max_mvar": l.1,
+            })).collect::<Vec<_>>(),
+        })),
     })
+}
+
+/// The plant a scenario's closed loop runs on, as `check` prints it.
+fn plant_text(s: &Scenario) -> String {
+    let truth = match s.truth {
+        crate::scenario::TruthKind::Linear => "linear (the model itself)",
+        crate::scenario::TruthKind::Ac => "ac (the AC power flow of the feeder)",
+    };
+    let Some(f) = &s.feeder else {
+        return format!("  plant: {truth}; no feeder, no DER limits\n");
+    };
+    let ders: Vec<String> = f
+        .spec
+        .der_buses
+        .iter()
+        .zip(&f.der_q_limits_mvar)
+        .map(|(b, l)| format!("{b} [{}, {}]", l.0, l.1))
+        .collect();
+    format!(
+        "  plant: {truth}; feeder {} ({} buses{}), DERs at bus [q_min, q_max] MVAr: {}\n",
+        f.path.display(),
+        f.feeder.n_buses(),
+        f.case_name
+            .as_ref()
+            .map_or(String::new(), |n| format!(", case {n}")),
+        ders.join(", ")
+    )
 }
 
 /// The `check` summary as text.
@@ -419,7 +561,7 @@ pub fn check_text(s: &Scenario) -> String {
         s.runs,
         s.seed
     );
-    head + &events
+    head + &plant_text(s) + &events
 }
 
 fn spectral_radius(a: &nalgebra::DMatrix<f64>) -> f64 {

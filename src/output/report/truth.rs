@@ -125,22 +125,26 @@ pub fn truth_table(tc: &TruthCompare) -> String {
         tc.seed,
         tc.paired_runs
     ));
-    let head = [
-        "scheduler",
-        "E[J] linear model",
-        "J linear",
-        "95% CI",
-        &format!("J {truth}"),
-        "95% CI",
-        "gain linear",
-        &format!("gain {truth}"),
-        "saturated linear",
-        &format!("saturated {truth}"),
-        "failed runs",
-    ];
-    let mut table: Vec<Vec<String>> = vec![head.iter().map(|s| s.to_string()).collect()];
+    // One set of columns per truth: on the linear truth (DER limits only)
+    // the model's world and the plant's are the same columns.
+    let two = tc.kind != crate::scenario::TruthKind::Linear;
+    let mut head: Vec<String> = vec!["scheduler".into(), "E[J] linear model".into()];
+    head.extend(["J linear".into(), "95% CI".into()]);
+    if two {
+        head.extend([format!("J {truth}"), "95% CI".into()]);
+    }
+    head.push("gain linear".into());
+    if two {
+        head.push(format!("gain {truth}"));
+    }
+    head.push("saturated linear".into());
+    if two {
+        head.push(format!("saturated {truth}"));
+    }
+    head.push("failed runs".into());
+    let mut table: Vec<Vec<String>> = vec![head];
     for (i, r) in tc.rows.iter().enumerate() {
-        table.push(vec![
+        let mut line = vec![
             format!(
                 "{}{}",
                 r.scheduler,
@@ -149,14 +153,26 @@ pub fn truth_table(tc: &TruthCompare) -> String {
             r.expected_cost.map_or("—".into(), |c| format!("{c:.4}")),
             format!("{:.4}", r.linear.mean),
             format!("[{:.4}, {:.4}]", r.linear.lo, r.linear.hi),
-            format!("{:.4}", r.truth.mean),
-            format!("[{:.4}, {:.4}]", r.truth.lo, r.truth.hi),
-            format!("{:+.2} %", r.linear_gain_vs_baseline.mean),
-            format!("{:+.2} %", r.truth_gain_vs_baseline.mean),
-            format!("{:.2} %", 100.0 * r.linear_saturated as f64 / pairs),
-            format!("{:.2} %", 100.0 * r.truth_saturated as f64 / pairs),
-            format!("{}", r.failures.len()),
-        ]);
+        ];
+        if two {
+            line.extend([
+                format!("{:.4}", r.truth.mean),
+                format!("[{:.4}, {:.4}]", r.truth.lo, r.truth.hi),
+            ]);
+        }
+        line.push(format!("{:+.2} %", r.linear_gain_vs_baseline.mean));
+        if two {
+            line.push(format!("{:+.2} %", r.truth_gain_vs_baseline.mean));
+        }
+        line.push(format!(
+            "{:.2} %",
+            100.0 * r.linear_saturated as f64 / pairs
+        ));
+        if two {
+            line.push(format!("{:.2} %", 100.0 * r.truth_saturated as f64 / pairs));
+        }
+        line.push(format!("{}", r.failures.len()));
+        table.push(line);
     }
     let widths: Vec<usize> = (0..table[0].len())
         .map(|c| {
@@ -226,10 +242,16 @@ pub fn truth_table(tc: &TruthCompare) -> String {
             format!("BROKEN: {}", broken.join("; "))
         }
     ));
-    out.push_str(
-        "E[J] linear model: exact, the linear model without DER limits; J linear / J truth: \
-         Monte Carlo with the limits\n",
-    );
+    out.push_str(&if two {
+        format!(
+            "E[J] linear model: exact, the linear model without DER limits; J linear / J {truth}: \
+             Monte Carlo with the limits\n"
+        )
+    } else {
+        "E[J] linear model: exact, the linear model without DER limits; J linear: Monte Carlo \
+         with the limits\n"
+            .to_string()
+    });
     out
 }
 

@@ -171,8 +171,21 @@ pub fn csv_text(doc: &Value) -> String {
     out.push_str(
         "scheduler,label,baseline,status,trace_cost,objective_cost,mean_cost,cost_ci95_lo,cost_ci95_hi,\
          expected_cost,gain_vs_baseline_pct,gain_ci95_lo,gain_ci95_hi,exact_gain_vs_baseline_pct,\
-         lower_bound,gap_pct,objective,runs,seed,allocation,sequence,refusal\n",
+         lower_bound,gap_pct,objective,runs,seed,allocation,sequence,refusal",
     );
+    // A sweep on the AC truth adds the plant's numbers of every row.
+    let ac = doc["points"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .any(|p| p.get("ac").is_some());
+    if ac {
+        out.push_str(
+            ",ac_mean_cost,ac_cost_ci95_lo,ac_cost_ci95_hi,ac_gain_vs_baseline_pct,\
+             ac_gain_ci95_lo,ac_gain_ci95_hi,ac_saturated_fraction,ac_converged_runs",
+        );
+    }
+    out.push('\n');
     for p in doc["points"].as_array().into_iter().flatten() {
         for r in p["rows"].as_array().into_iter().flatten() {
             let mut f = vec![csv_field(&p["index"])];
@@ -204,6 +217,17 @@ pub fn csv_text(doc: &Value) -> String {
             for k in ["allocation", "sequence", "refusal"] {
                 f.push(csv_field(&r[k]));
             }
+            if ac {
+                let a = &r["ac"];
+                f.push(csv_field(&a["mean_cost"]));
+                f.push(csv_field(&a["cost_ci95"][0]));
+                f.push(csv_field(&a["cost_ci95"][1]));
+                f.push(csv_field(&a["gain_vs_baseline_pct"]));
+                f.push(csv_field(&a["gain_ci95"][0]));
+                f.push(csv_field(&a["gain_ci95"][1]));
+                f.push(csv_field(&a["saturated_fraction"]));
+                f.push(csv_field(&a["converged_runs"]));
+            }
             out.push_str(&f.join(","));
             out.push('\n');
         }
@@ -213,20 +237,50 @@ pub fn csv_text(doc: &Value) -> String {
 
 /// A short aligned table for the terminal.
 pub fn table_text(doc: &Value) -> String {
-    let mut rows = vec![vec![
-        "point".to_string(),
-        "scheduler".into(),
-        "Σ trace(P)".into(),
-        "mean J".into(),
-        "95% CI".into(),
-        "E[J] exact".into(),
-        "gain".into(),
-        "note".into(),
-    ]];
+    let points: Vec<&Value> = doc["points"].as_array().into_iter().flatten().collect();
+    let all_rows = || {
+        points
+            .iter()
+            .flat_map(|p| p["rows"].as_array().into_iter().flatten())
+    };
+    // The bound and gap columns appear when a relaxed or optimal row proved
+    // a bound, the plant's when the sweep ran on the AC truth.
+    let bounded = all_rows().any(|r| r["lower_bound"].is_number());
+    let ac = points.iter().any(|p| p.get("ac").is_some());
+    let mut head: Vec<String> = [
+        "point",
+        "scheduler",
+        "Σ trace(P)",
+        "mean J",
+        "95% CI",
+        "E[J] exact",
+        "gain",
+    ]
+    .map(String::from)
+    .to_vec();
+    if ac {
+        head[3] = "mean J linear".into();
+        head[6] = "gain linear".into();
+        head.extend(["mean J ac".into(), "95% CI".into(), "gain ac".into()]);
+    }
+    if bounded {
+        head.extend(["lower bound".into(), "gap".into()]);
+    }
+    head.push("note".into());
+    let note = head.len() - 1;
+    let mut rows = vec![head];
     let f = |v: &Value, d: usize| v.as_f64().map_or("-".to_string(), |x| format!("{x:.d$}"));
-    for p in doc["points"].as_array().into_iter().flatten() {
+    let ci = |v: &Value| {
+        if v.is_array() {
+            format!("[{}, {}]", f(&v[0], 2), f(&v[1], 2))
+        } else {
+            "-".into()
+        }
+    };
+    let pct = |v: &Value| v.as_f64().map_or("-".into(), |g| format!("{g:+.2} %"));
+    for p in &points {
         for r in p["rows"].as_array().into_iter().flatten() {
-            rows.push(vec![
+            let mut line = vec![
                 p["label"].as_str().unwrap_or("").to_string(),
                 r["label"]
                     .as_str()
@@ -235,24 +289,31 @@ pub fn table_text(doc: &Value) -> String {
                     .to_string(),
                 f(&r["trace_cost"], 4),
                 f(&r["mean_cost"], 2),
-                if r["cost_ci95"].is_array() {
-                    format!(
-                        "[{}, {}]",
-                        f(&r["cost_ci95"][0], 2),
-                        f(&r["cost_ci95"][1], 2)
-                    )
-                } else {
-                    "-".into()
-                },
+                ci(&r["cost_ci95"]),
                 f(&r["expected_cost"], 2),
-                r["gain_vs_baseline_pct"]
-                    .as_f64()
-                    .map_or("-".into(), |g| format!("{g:+.2} %")),
-                r["refusal"].as_str().unwrap_or("").to_string(),
-            ]);
+                pct(&r["gain_vs_baseline_pct"]),
+            ];
+            if ac {
+                let a = &r["ac"];
+                line.extend([
+                    f(&a["mean_cost"], 2),
+                    ci(&a["cost_ci95"]),
+                    pct(&a["gain_vs_baseline_pct"]),
+                ]);
+            }
+            if bounded {
+                line.extend([
+                    f(&r["lower_bound"], 4),
+                    r["gap_pct"]
+                        .as_f64()
+                        .map_or("-".into(), |g| format!("{g:.2} %")),
+                ]);
+            }
+            line.push(r["refusal"].as_str().unwrap_or("").to_string());
+            rows.push(line);
         }
     }
-    report::align_columns(&rows, &[0, 1, 7])
+    report::align_columns(&rows, &[0, 1, note])
 }
 
 /// One line of cost against the first swept path.

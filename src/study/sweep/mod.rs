@@ -333,6 +333,57 @@ impl Sweep {
             .fold(None, |acc: Option<f64>, v| {
                 Some(acc.map_or(v, |a| a.max(v)))
             });
+        // On the AC truth every schedule that ran is compared again on the
+        // plant, as `compare` does: its truth cost, gain and saturation join
+        // its row, and the point says whether the ranking holds.
+        let truth = if s.truth == crate::scenario::TruthKind::Ac {
+            let ok: Vec<String> = self
+                .schedulers
+                .iter()
+                .zip(&sims)
+                .filter(|(_, r)| r.is_ok())
+                .map(|(n, _)| n.clone())
+                .collect();
+            if ok.is_empty() {
+                None
+            } else {
+                let (_, tc) = experiment::compare_on(
+                    &plant,
+                    &problem,
+                    &lqr,
+                    &ok,
+                    &s.baseline,
+                    &opts,
+                    &cfg,
+                    |_| {},
+                )
+                .map_err(|e| SweepError::Failed(format!("{}: {e}", s.file)))?;
+                tc
+            }
+        };
+        if crate::util::interrupt::interrupted() && truth.is_some() {
+            return Ok(None);
+        }
+        let truth_of = |label: &str| -> Value {
+            let Some(tc) = &truth else {
+                return Value::Null;
+            };
+            let pairs = (tc.runs * tc.horizon * tc.ders).max(1) as f64;
+            tc.rows
+                .iter()
+                .find(|r| r.scheduler == label)
+                .map_or(Value::Null, |r| {
+                    json!({
+                        "mean_cost": r.truth.mean,
+                        "cost_ci95": [r.truth.lo, r.truth.hi],
+                        "gain_vs_baseline_pct": r.truth_gain_vs_baseline.mean,
+                        "gain_ci95": [r.truth_gain_vs_baseline.lo, r.truth_gain_vs_baseline.hi],
+                        "saturated_fraction": r.truth_saturated as f64 / pairs,
+                        "converged_runs": r.runs - r.failures.len(),
+                    })
+                })
+        };
+        let ac = truth.is_some();
         let rows: Vec<Value> = self
             .schedulers
             .iter()
@@ -342,7 +393,7 @@ impl Sweep {
                     let p = &sim.planned;
                     let m = &sim.mc.mean;
                     let gain = base.map(|b| stats::paired_gain_pct(&sim.mc.costs, &b.mc.costs));
-                    json!({
+                    let mut row = json!({
                         "scheduler": name,
                         "label": p.schedule.scheduler,
                         "baseline": p.schedule.scheduler == base_label,
@@ -363,9 +414,14 @@ impl Sweep {
                         "gap_pct": lb.map(|lb| 100.0 * (p.objective_cost - lb) / lb),
                         "allocation": p.schedule.allocation(problem.n_sensors()),
                         "sequence": report::sequence_text(&p.schedule.slots),
-                    })
+                    });
+                    if ac {
+                        row["ac"] = truth_of(&p.schedule.scheduler);
+                    }
+                    row
                 }
-                Err(reason) => json!({
+                Err(reason) => {
+                    let mut row = json!({
                     "scheduler": name,
                     "label": null,
                     "baseline": false,
@@ -383,10 +439,15 @@ impl Sweep {
                     "gap_pct": null,
                     "allocation": null,
                     "sequence": null,
-                }),
+                    });
+                    if ac {
+                        row["ac"] = Value::Null;
+                    }
+                    row
+                }
             })
             .collect();
-        Ok(Some(json!({
+        let mut point = json!({
             "index": p,
             "label": point_label(&self.spec.sets, values),
             "values": values.iter().map(|v| v.json()).collect::<Vec<_>>(),
@@ -394,7 +455,16 @@ impl Sweep {
             "runs": cfg.runs,
             "seed": cfg.seed,
             "rows": rows,
-        })))
+        });
+        if let Some(tc) = &truth {
+            point["ac"] = json!({
+                "paired_runs": tc.paired_runs,
+                "failed_runs": tc.failure_count(),
+                "same_order": tc.same_order,
+                "ranking_holds": tc.ranking_holds,
+            });
+        }
+        Ok(Some(point))
     }
 
     /// Runs the points of `shard` in order, calling `progress(done, of, label)`
