@@ -360,6 +360,8 @@ impl Sweep {
                 .map_err(|e| SweepError::Failed(format!("{}: {e}", s.file)))?;
                 tc
             }
+        } else {
+            None
         };
         if crate::util::interrupt::interrupted() && truth.is_some() {
             return Ok(None);
