@@ -100,6 +100,11 @@ impl Recorder {
             self.state_names = layout.state_names.clone();
         }
         self.send_blueprint(&plan)?;
+        // The data goes through the SDK's batcher thread: without a flush its first
+        // chunk can overtake the blueprint on its way to the sink.
+        self.rec()
+            .flush_with_timeout(Duration::from_secs(60))
+            .map_err(|e| self.err(e))?;
         self.declared = Some(plan);
         self.begin()
     }
