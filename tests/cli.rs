@@ -668,6 +668,7 @@ fn ctrl_c_stops_the_search_and_reports_incumbent_and_bound() {
             "--time-limit",
             "300",
             "--json",
+            "--progress",
         ])
         .current_dir(common::root())
         .stdout(Stdio::piped())
@@ -676,7 +677,7 @@ fn ctrl_c_stops_the_search_and_reports_incumbent_and_bound() {
         .expect("binary starts");
     let mut err = BufReader::new(child.stderr.take().unwrap());
     let mut line = String::new();
-    // Without a terminal the search logs one line when each pass starts.
+    // Without a terminal, --progress logs one line when each pass starts.
     loop {
         line.clear();
         assert!(err.read_line(&mut line).unwrap() > 0, "search ended early");

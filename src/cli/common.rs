@@ -362,7 +362,8 @@ pub(super) fn planned_name(name: &str, plan: &PlanArgs) -> Result<String, Failur
 /// line (incumbent, bound, gap, nodes/s), which indicatif draws on a
 /// terminal only; with `final_line` the last report is also printed on
 /// stderr when the search ends (a batch log gets the final state, not a
-/// stale one); nothing with `quiet`.
+/// stale one) and, off a terminal, one line when each pass starts; nothing
+/// with `quiet`.
 pub(super) struct SearchProgress {
     last: Option<std::sync::Arc<std::sync::Mutex<Option<String>>>>,
 }
@@ -383,10 +384,20 @@ impl SearchProgress {
         let last = (final_line && !quiet).then(|| std::sync::Arc::new(std::sync::Mutex::new(None)));
         let keep = last.clone();
         let written = std::sync::Mutex::new((f64::NAN, f64::NAN));
+        // A batch log asked for with --progress also gets one line when each
+        // pass starts (a line that is never stale: it says which pass began).
+        let pass_lines =
+            final_line && !quiet && !std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let last_pass = std::sync::atomic::AtomicU32::new(0);
         crate::schedule::optimal::progress::set_global_observer(Some(std::sync::Arc::new(
             move |p: &crate::schedule::optimal::progress::Progress| {
                 if !quiet {
                     bar.set_message(p.line());
+                }
+                if pass_lines
+                    && last_pass.swap(p.pass, std::sync::atomic::Ordering::Relaxed) != p.pass
+                {
+                    eprintln!("{}", p.line());
                 }
                 if let Some(k) = &keep {
                     *k.lock().unwrap_or_else(|e| e.into_inner()) = Some(p.line());

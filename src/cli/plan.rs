@@ -95,8 +95,14 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
     let mut recorder = rec.open(&setup.s, setup.s.seed)?;
     if let Some(r) = recorder.as_mut() {
         let names = std::slice::from_ref(&scheduler);
-        let layout =
-            crate::output::views::layout_of(&setup.s, &setup.problem, names, None, &setup.opts, false);
+        let layout = crate::output::views::layout_of(
+            &setup.s,
+            &setup.problem,
+            names,
+            None,
+            &setup.opts,
+            false,
+        );
         r.declare_layout(&layout).map_err(record_err)?;
     }
     install_interrupt()?;

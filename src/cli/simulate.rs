@@ -179,8 +179,14 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
     if let Some(r) = recorder.as_mut() {
         let s = &setup.s;
         let base = Some(s.baseline.as_str());
-        let layout =
-            crate::output::views::layout_of(s, &setup.problem, &schedulers, base, &setup.opts, true);
+        let layout = crate::output::views::layout_of(
+            s,
+            &setup.problem,
+            &schedulers,
+            base,
+            &setup.opts,
+            true,
+        );
         r.declare_layout(&layout).map_err(record_err)?;
     }
     let (rows, truth) = compare_rows(&setup, &schedulers, &cfg, sim.quiet, plan.progress)?;

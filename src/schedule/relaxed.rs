@@ -189,7 +189,9 @@ impl Relaxed {
             .saturating_mul(n.saturating_mul(n));
         (bytes > super::MEMORY_LIMIT).then(|| {
             format!(
-                "{}: the relaxation needs about {} bytes (K = {k} slots × (N = {sensors} sensors                  + 3) matrices of n = {n} states squared), over the {} GiB limit; use                  --scheduler greedy, a shorter horizon or fewer meters",
+                "{}: the relaxation needs about {} bytes (K = {k} slots × (N = {sensors} sensors \
+                 + 3) matrices of n = {n} states squared), over the {} GiB limit; use \
+                 --scheduler greedy, a shorter horizon or fewer meters",
                 self.label,
                 crate::util::text::fmt_count(bytes),
                 super::MEMORY_LIMIT >> 30
