@@ -675,6 +675,7 @@ fn ctrl_c_stops_the_search_and_reports_incumbent_and_bound() {
             "--time-limit",
             "600",
             "--json",
+            "--progress",
         ])
         .current_dir(common::root())
         .stdout(Stdio::piped())

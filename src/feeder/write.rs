@@ -212,39 +212,224 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
         let _ = writeln!(w, "# (18, 22, 25, 33) and mid-lateral 29, where the unstable modes live: the scheduler must trade");
         let _ = writeln!(w, "# accuracy against where the information is.");
     }
+    write_tail(
+        w,
+        model,
+        &Tail {
+            compare: &["round-robin", "greedy", "sliding"],
+            nominal_pct: true,
+            order_comment: true,
+            window: opts.window,
+            slots_per_step: opts.slots_per_step,
+            runs: opts.runs,
+            seed: opts.seed,
+        },
+    );
+    Ok(o)
+}
+
+/// What differs between the writers in the sections they both end with.
+struct Tail<'a> {
+    /// `schedule.compare`.
+    compare: &'a [&'a str],
+    /// The sensor headers also give the noise in % of nominal.
+    nominal_pct: bool,
+    /// A comment above `round_robin_order`.
+    order_comment: bool,
+    window: usize,
+    slots_per_step: usize,
+    runs: usize,
+    seed: u64,
+}
+
+/// The `[[sensors]]`, `[schedule]` and `[simulation]` sections every
+/// expanded feeder scenario ends with.
+fn write_tail(w: &mut String, model: &LinearModel, t: &Tail) {
+    write_sensors(w, model, t.nominal_pct);
+    write_settings(w, model.sensors.len(), t, None);
+}
+
+/// One `[[sensors]]` entry per meter, `H` and `R` written out.
+fn write_sensors(w: &mut String, model: &LinearModel, nominal_pct: bool) {
     for (i, s) in model.sensors.iter().enumerate() {
         let _ = writeln!(w);
+        let pct = if nominal_pct {
+            format!(" = {} % of nominal", s.noise_std_pu * 100.0)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             w,
-            "[[sensors]]  # sensor {}: bus {}, noise std {} p.u. = {} % of nominal",
+            "[[sensors]]  # sensor {}: bus {}, noise std {} p.u.{pct}",
             i + 1,
             s.bus,
-            s.noise_std_pu,
-            s.noise_std_pu * 100.0
+            s.noise_std_pu
         );
         let _ = writeln!(w, "name = {}", toml_string(&s.name));
-        let row: Vec<String> =
+        let row: Vec<&str> =
             s.h.row(0)
                 .iter()
-                .map(|v| if *v == 1.0 { "1".into() } else { "0".into() })
+                .map(|v| if *v == 1.0 { "1" } else { "0" })
                 .collect();
         let _ = writeln!(w, "H = [[{}]]", row.join(", "));
         let _ = writeln!(w, "R = [[{}]]", num(s.r[(0, 0)]));
     }
-    let order: Vec<String> = (1..=model.sensors.len()).map(|k| k.to_string()).collect();
+}
+
+/// The `[schedule]` and `[simulation]` sections for `sensors` sensors, and
+/// the plant's truth when it is not the default linear one.
+fn write_settings(w: &mut String, sensors: usize, t: &Tail, truth: Option<&str>) {
+    let order: Vec<String> = (1..=sensors).map(|k| k.to_string()).collect();
+    let compare: Vec<String> = t.compare.iter().map(|c| format!("\"{c}\"")).collect();
     let _ = writeln!(w);
     let _ = writeln!(w, "[schedule]");
     let _ = writeln!(w, "objective = \"trace\"");
-    let _ = writeln!(w, "# Poll the sensors in the order listed above.");
+    if t.order_comment {
+        let _ = writeln!(w, "# Poll the sensors in the order listed above.");
+    }
     let _ = writeln!(w, "round_robin_order = [{}]", order.join(", "));
-    let _ = writeln!(w, "window = {}", opts.window);
-    let _ = writeln!(w, "slots_per_step = {}", opts.slots_per_step);
-    let _ = writeln!(w, "compare = [\"round-robin\", \"greedy\", \"sliding\"]");
+    let _ = writeln!(w, "window = {}", t.window);
+    let _ = writeln!(w, "slots_per_step = {}", t.slots_per_step);
+    let _ = writeln!(w, "compare = [{}]", compare.join(", "));
     let _ = writeln!(w, "baseline = \"round-robin\"");
     let _ = writeln!(w);
     let _ = writeln!(w, "[simulation]");
-    let _ = writeln!(w, "runs = {}", opts.runs);
-    let _ = writeln!(w, "seed = {}", opts.seed);
+    let _ = writeln!(w, "runs = {}", t.runs);
+    let _ = writeln!(w, "seed = {}", t.seed);
+    if let Some(truth) = truth {
+        let _ = writeln!(w, "truth = {}", toml_string(truth));
+    }
+}
+
+/// A TOML float: the shortest text that reads back as `v`, with a decimal
+/// point so that it stays a float.
+fn float(v: f64) -> String {
+    let s = format!("{v}");
+    if s.contains(['.', 'e', 'E', 'n', 'i']) {
+        s
+    } else {
+        format!("{s}.0")
+    }
+}
+
+/// The plant of a compact scenario: where the case file is, as the
+/// scenario names it (relative to the scenario's directory), the truth the
+/// closed loop runs on and the DERs' reactive capability.
+pub struct CompactPlant<'a> {
+    pub matpower: &'a str,
+    /// `"linear"` (default, not written) or `"ac"`.
+    pub truth: Option<&'a str>,
+    /// MVAr each way of every DER (default: the import's).
+    pub q_max_mvar: Option<f64>,
+}
+
+/// Renders the compact scenario TOML of an imported feeder: a `[feeder]`
+/// section naming the case file and every option the import used, so the
+/// model is derived again when the scenario is loaded (and `truth = "ac"`
+/// and the DER limits, which need the network, are available). `opts` must
+/// be the options `imp` was built with.
+pub fn compact_scenario_toml(
+    imp: &Imported,
+    opts: &ImportOptions,
+    name: &str,
+    plant: &CompactPlant,
+) -> Result<String> {
+    let spec = &imp.spec;
+    let file = &imp.case.file;
+    let case_name = imp.case.name.clone().unwrap_or_else(|| name.to_string());
+    let mut o = String::new();
+    let w = &mut o;
+    let _ = writeln!(
+        w,
+        "# gridpoll scenario: the {case_name} radial distribution feeder, read from its MATPOWER case"
+    );
+    let _ = writeln!(
+        w,
+        "# ({file}) when the scenario is loaded; the matrices are derived then (src/feeder/,"
+    );
+    let _ = writeln!(
+        w,
+        "# papers/feeder-model.md). Generated by `gridpoll feeder --matpower`; `--expanded` writes them out."
+    );
+    let _ = writeln!(w);
+    let _ = writeln!(w, "name = {}", toml_string(name));
+    let _ = writeln!(
+        w,
+        "description = {}",
+        toml_string(&format!(
+            "{case_name} (MATPOWER), {} dynamics, {} DERs at buses {}, {} voltage meters.",
+            spec.dynamics.name(),
+            spec.der_buses.len(),
+            spec.der_buses
+                .iter()
+                .map(|b| b.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            spec.sensors.len()
+        ))
+    );
+    let _ = writeln!(w, "horizon = {}", opts.horizon);
+    let _ = writeln!(w);
+    let _ = writeln!(w, "[feeder]");
+    let _ = writeln!(w, "matpower = {}", toml_string(plant.matpower));
+    let _ = writeln!(w, "dynamics = {}", toml_string(spec.dynamics.name()));
+    match &opts.dynamics {
+        Dynamics::LoadWalk { rho, step } => {
+            let _ = writeln!(w, "rho = {}", float(*rho));
+            let _ = writeln!(w, "walk_step = {}", float(*step));
+        }
+        Dynamics::Stylised {
+            a_self,
+            a_coupling,
+            load_fluctuation,
+        } => {
+            let _ = writeln!(w, "a_self = {}", float(*a_self));
+            let _ = writeln!(w, "a_coupling = {}", float(*a_coupling));
+            let _ = writeln!(w, "load_fluctuation = {}", float(*load_fluctuation));
+        }
+    }
+    let list = |v: &[usize]| {
+        v.iter()
+            .map(|b| b.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let _ = writeln!(w, "der_buses = [{}]", list(&spec.der_buses));
+    let _ = writeln!(w, "der_step_mvar = {}", float(opts.der_step_mvar));
+    if let Some(q) = plant.q_max_mvar {
+        let _ = writeln!(w, "q_max_mvar = {}", float(q));
+    }
+    let _ = writeln!(w, "voltage_unit_pu = {}", float(opts.voltage_unit_pu));
+    let _ = writeln!(w, "noise_floor_std_pu = {}", float(opts.noise_floor_std_pu));
+    let _ = writeln!(w, "load_step = {}", float(opts.load_step));
+    let _ = writeln!(w, "deviation_weight = {}", float(opts.deviation_weight));
+    let _ = writeln!(w, "der_cost = {}", float(opts.der_cost));
+    for c in &opts.meters {
+        let _ = writeln!(w);
+        let _ = writeln!(w, "[[feeder.meters]]");
+        let _ = writeln!(w, "name = {}", toml_string(&c.name));
+        let _ = writeln!(w, "std = {}", float(c.std_pu));
+        let buses = match &c.buses {
+            MeterSet::All => "\"all\"".to_string(),
+            MeterSet::Leaves => "\"leaves\"".to_string(),
+            MeterSet::Buses(b) => format!("[{}]", list(b)),
+        };
+        let _ = writeln!(w, "buses = {buses}");
+    }
+    write_settings(
+        w,
+        spec.sensors.len(),
+        &Tail {
+            compare: &["round-robin", "greedy"],
+            nominal_pct: false,
+            order_comment: false,
+            window: opts.window,
+            slots_per_step: opts.slots_per_step,
+            runs: opts.runs,
+            seed: opts.seed,
+        },
+        plant.truth.filter(|t| *t != "linear"),
+    );
     Ok(o)
 }
 
@@ -464,37 +649,19 @@ pub fn imported_scenario_toml(imp: &Imported, opts: &ImportOptions, name: &str) 
             c.name, c.std_pu
         );
     }
-    for (i, s) in model.sensors.iter().enumerate() {
-        let _ = writeln!(w);
-        let _ = writeln!(
-            w,
-            "[[sensors]]  # sensor {}: bus {}, noise std {} p.u.",
-            i + 1,
-            s.bus,
-            s.noise_std_pu
-        );
-        let _ = writeln!(w, "name = {}", toml_string(&s.name));
-        let row: Vec<&str> =
-            s.h.row(0)
-                .iter()
-                .map(|v| if *v == 1.0 { "1" } else { "0" })
-                .collect();
-        let _ = writeln!(w, "H = [[{}]]", row.join(", "));
-        let _ = writeln!(w, "R = [[{}]]", num(s.r[(0, 0)]));
-    }
-    let order: Vec<String> = (1..=model.sensors.len()).map(|k| k.to_string()).collect();
-    let _ = writeln!(w);
-    let _ = writeln!(w, "[schedule]");
-    let _ = writeln!(w, "objective = \"trace\"");
-    let _ = writeln!(w, "round_robin_order = [{}]", order.join(", "));
-    let _ = writeln!(w, "window = {}", opts.window);
-    let _ = writeln!(w, "slots_per_step = {}", opts.slots_per_step);
-    let _ = writeln!(w, "compare = [\"round-robin\", \"greedy\"]");
-    let _ = writeln!(w, "baseline = \"round-robin\"");
-    let _ = writeln!(w);
-    let _ = writeln!(w, "[simulation]");
-    let _ = writeln!(w, "runs = {}", opts.runs);
-    let _ = writeln!(w, "seed = {}", opts.seed);
+    write_tail(
+        w,
+        model,
+        &Tail {
+            compare: &["round-robin", "greedy"],
+            nominal_pct: false,
+            order_comment: false,
+            window: opts.window,
+            slots_per_step: opts.slots_per_step,
+            runs: opts.runs,
+            seed: opts.seed,
+        },
+    );
     Ok(o)
 }
 
