@@ -195,9 +195,13 @@ fn linear_truth_with_a_singular_q_stays_in_its_range_and_adds_load_steps() {
             .expect("linear");
         let w = DVector::from_column_slice(&x0)
             - (a * DVector::from_row_slice(&x) + b * DVector::from_row_slice(&u));
-        // w ∥ g: its component orthogonal to g vanishes.
+        // w ∥ g: its component orthogonal to g vanishes, up to the eigen
+        // square root's rounding: Q's zero eigenvalues come out as about
+        // ε·λ_max ≈ 1e-15, whose roots (≈ 3e-8) scale two of the normals.
         let along = g.dot(&w) / g.norm_squared();
-        assert!((&w - &g * along).amax() < 1e-12, "slot {k}: {w}");
+        let floor = (3.0 * f64::EPSILON * g.norm_squared()).sqrt();
+        assert!(along.abs() > 1e-3, "slot {k}: a draw along g: {w}");
+        assert!((&w - &g * along).amax() < 10.0 * floor, "slot {k}: {w}");
         let jump: Vec<f64> = x1.iter().zip(&x0).map(|(p, q)| p - q).collect();
         let want = if k == 2 { [0.75, 1.0, -1.0] } else { [0.0; 3] };
         for i in 0..3 {
@@ -255,14 +259,30 @@ fn ac_truth_is_the_reference_power_flow_of_the_walked_loads() {
         let v = f.ac_power_flow(p, q).expect("converges");
         v.iter().map(|v| v.norm()).collect()
     };
-    // The truth's own power flow stops at a mismatch of 1e-9 p.u., so its
-    // voltages agree with the reference to about that: 1e-7 state units.
+    // The truth's own power flow stops once no bus mismatches by 1e-9 p.u.
+    // (|ΔS_k| < tol): to first order its voltages are then off by
+    // |ΔV_i| ≤ Σ_k |Z_ik| |ΔS_k| / |V_k|, with Z = R + jX the common-path
+    // impedances of LinDistFlow. Twice that (the reference's error is far
+    // smaller, it sweeps to a 1e-14 change; the rest is the second order),
+    // in state units.
     let v_op = mags(&f.p_load_pu, &f.q_load_pu);
+    let s = f.sensitivities();
+    assert_eq!(s.buses, f.bus_ids[1..].to_vec(), "states in bus order");
+    let v_min = v_op.iter().copied().fold(f64::INFINITY, f64::min);
+    let tol: Vec<f64> = (0..n)
+        .map(|i| {
+            let z: f64 = (0..n).map(|k| s.r[(i, k)].hypot(s.x[(i, k)])).sum();
+            2.0 * 1e-9 * z / v_min / unit
+        })
+        .collect();
     for i in 0..n {
         assert!(
-            (truth.v_op()[i] - v_op[i + 1]).abs() < 1e-9,
-            "bus {}",
-            i + 2
+            (truth.v_op()[i] - v_op[i + 1]).abs() < tol[i] * unit,
+            "bus {}: {} vs {} (bound {})",
+            i + 2,
+            truth.v_op()[i],
+            v_op[i + 1],
+            tol[i] * unit
         );
     }
     let p_start: Vec<f64> = f.p_load_pu.iter().map(|p| p * 1.1).collect();
@@ -272,7 +292,14 @@ fn ac_truth_is_the_reference_power_flow_of_the_walked_loads() {
     let mut x = vec![0.0; n];
     truth.start(&mut plant, &mut x).expect("solves");
     for i in 0..n {
-        assert!((x[i] - (v_start[i + 1] - v_op[i + 1]) / unit).abs() < 1e-6);
+        // Both ends of the difference carry the truth's error.
+        let want = (v_start[i + 1] - v_op[i + 1]) / unit;
+        assert!(
+            (x[i] - want).abs() < 2.0 * tol[i],
+            "bus {}: {} vs {want}",
+            i + 2,
+            x[i]
+        );
     }
     assert!(
         x.iter().all(|&xi| xi < 0.0),
@@ -313,7 +340,7 @@ fn ac_truth_is_the_reference_power_flow_of_the_walked_loads() {
         for i in 0..n {
             let want = (v[i + 1] - v_op[i + 1]) / unit + off[i];
             assert!(
-                (x[i] - want).abs() < 1e-6,
+                (x[i] - want).abs() < 2.0 * tol[i],
                 "slot {k}, bus {}: {} vs {want}",
                 i + 2,
                 x[i]
