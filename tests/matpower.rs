@@ -182,9 +182,11 @@ fn ac_power_flow_gives_the_published_minimum_voltages() {
             "{name}: {quoted} vs {vmin}"
         );
     }
-    // case141 (Khodr et al. 2008) has no figure in the table: its operating
-    // point is the one the sweep and the independent Newton power flow of
-    // src/feeder/tests.rs agree on bus by bus, min |V| 0.9279 p.u. at bus 87.
+    // case141 (Khodr et al. 2008) has no published figure in the table; its
+    // minimum, 0.9279 p.u. at bus 87, is the Newton power flow's of
+    // `shipped_feeders_match_newton_bus_by_bus` (derived there from the
+    // admittance matrix, not from the sweep).
+    assert_eq!(gridpoll::feeder::published_min_voltage("case141"), None);
     let f = shipped("case141");
     let ac = f.ac_profile(1.0).expect("converges");
     let (b, vmin) = min_voltage(&f.bus_ids, &ac);
@@ -433,9 +435,9 @@ fn newton(
         let i1 = C::new(0.0, 1.0);
         let mut jac = DMatrix::zeros(2 * (n - 1), 2 * (n - 1));
         for i in 1..n {
-            for j in 1..n {
-                let mut de = v[i] * y[i][j].conj();
-                let mut df = -i1 * v[i] * y[i][j].conj();
+            for (j, yij) in y[i].iter().enumerate().skip(1) {
+                let mut de = v[i] * yij.conj();
+                let mut df = -i1 * v[i] * yij.conj();
                 if i == j {
                     de += cur[i].conj();
                     df += i1 * cur[i].conj();
@@ -494,18 +496,32 @@ fn newton_of(f: &Feeder, p: &[f64], q: &[f64]) -> (Vec<C>, f64) {
 #[test]
 fn shipped_feeders_match_newton_bus_by_bus() {
     // The published loads of every shipped radial case: the sweep's voltages
-    // against Newton on the admittance matrix, bus by bus (the minimum is
-    // then the same bus and value by two formulations).
-    for name in ["case33bw", "case69", "case141"] {
+    // against Newton on the admittance matrix, bus by bus. Newton's own
+    // mismatch floor is ε|Y| (about 1e-10 on case141's 1e-5 Ω branch); the
+    // sweep stops at a 1e-14 change, so 1e-9 leaves room for both.
+    for (name, min_bus, min_pu) in [
+        ("case33bw", 18, 0.9131_f64),
+        ("case69", 65, 0.9092),
+        ("case141", 87, 0.9279),
+    ] {
         let f = shipped(name);
         let (exact, mismatch) = newton_of(&f, &f.p_load_pu, &f.q_load_pu);
+        assert!(mismatch < 1e-9, "{name}: Newton mismatch {mismatch:e}");
+        // The minimum as Newton has it: the published figures for the two
+        // Baran & Wu feeders (four digits), and case141's, which rests on
+        // this solution alone.
+        let (k, v) = exact
+            .iter()
+            .map(|v| v.norm())
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("buses");
+        let b = f.bus_ids[k];
+        assert_eq!(b, min_bus, "{name}");
+        assert_eq!((v * 1e4).round(), (min_pu * 1e4).round(), "{name}: {v}");
         let sweep = f
             .ac_power_flow(&f.p_load_pu, &f.q_load_pu)
             .expect("sweep converges");
-        let worst = (0..f.n_buses())
-            .map(|k| (sweep[k] - exact[k]).norm())
-            .fold(0.0, f64::max);
-        eprintln!("{name}: mismatch {mismatch:e}, worst {worst:e}");
         for k in 0..f.n_buses() {
             assert!(
                 (sweep[k] - exact[k]).norm() < 1e-9,
