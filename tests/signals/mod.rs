@@ -4,8 +4,8 @@
 //! prints, which in gridpoll is the one doing the work) until the test
 //! reads; `/proc` says when a thread is blocked there; `SIGINT` is sent
 //! with the C library's `kill` (declared here, so no crate and no external
-//! `kill` binary). Linux only: `/proc/PID/task/*/syscall` and the pipe's
-//! `O_NONBLOCK` second opening through `/proc/self/fd`.
+//! `kill` binary). Linux only: `/proc/PID/task/*/{syscall,comm}` and the
+//! pipe's `O_NONBLOCK` second opening through `/proc/self/fd`.
 #![allow(dead_code)]
 
 use std::io::{PipeReader, PipeWriter, Read, Write};
@@ -21,11 +21,6 @@ extern "C" {
 const SIGINT: i32 = 2;
 const O_NONBLOCK: i32 = 0o4000;
 /// System call numbers as `/proc/PID/task/TID/syscall` shows them.
-const SYS_READ: &str = if cfg!(target_arch = "aarch64") {
-    "63"
-} else {
-    "0"
-};
 const SYS_WRITE: &str = if cfg!(target_arch = "aarch64") {
     "64"
 } else {
@@ -37,9 +32,12 @@ const SYS_FUTEX: &str = if cfg!(target_arch = "aarch64") {
     "202"
 };
 
-/// Each thread of `pid` with the system call it is blocked in (`None` when
-/// running): the number and the first argument.
-fn syscalls(pid: u32) -> Vec<(String, Option<(String, String)>)> {
+/// A system call a thread is blocked in: its number and first argument.
+type Call = Option<(String, String)>;
+
+/// Each thread of `pid`: its id, its name and the system call it is
+/// blocked in (`None` when running).
+fn threads(pid: u32) -> Vec<(String, String, Call)> {
     let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
         return Vec::new();
     };
@@ -53,31 +51,48 @@ fn syscalls(pid: u32) -> Vec<(String, Option<(String, String)>)> {
                     let (n, a) = (f.next()?.to_string(), f.next()?.to_string());
                     n.parse::<u32>().is_ok().then_some((n, a))
                 });
-            (t.file_name().to_string_lossy().into_owned(), call)
+            let name = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+            (
+                t.file_name().to_string_lossy().into_owned(),
+                name.trim().to_string(),
+                call,
+            )
         })
         .collect()
 }
 
-/// Sends `SIGINT` (Ctrl-C) to `child` and waits until its handler has run:
-/// gridpoll's handler thread (the `ctrlc` crate's) sleeps in `read` on its
-/// own pipe, and on a signal sets the stop flag and then prints, which,
-/// while another thread is stuck in a write to stderr, parks it on the
-/// stderr lock (a futex). So the flag is set once a thread that was in
-/// `read` before the signal is in a futex wait after it.
+/// Sends `SIGINT` (Ctrl-C) to `child` and waits until its handler has run.
+/// The handler is the `ctrlc` crate's thread named `ctrl-c`: it waits for
+/// the signal (on a semaphore, a futex), then sets gridpoll's stop flag and
+/// prints, which, while another thread is stuck in a write to stderr, parks
+/// it on the stderr lock: another futex, at another address. So the flag
+/// is set once that thread waits in a futex other than the one it waited
+/// in before the signal.
 pub fn interrupt(child: &Child) {
     let pid = child.id();
-    let readers: Vec<String> = syscalls(pid)
-        .into_iter()
-        .filter(|(_, c)| c.as_ref().is_some_and(|(n, _)| n == SYS_READ))
-        .map(|(t, _)| t)
-        .collect();
+    let handlers = || -> Vec<(String, Call)> {
+        threads(pid)
+            .into_iter()
+            .filter(|(_, name, _)| name == "ctrl-c")
+            .map(|(tid, _, call)| (tid, call))
+            .collect()
+    };
+    // Its wait before the signal, once it is in it (a thread just started
+    // may not be yet).
+    let mut before = Vec::new();
+    wait_until("the ctrl-c thread waiting for a signal", || {
+        before = handlers();
+        !before.is_empty() && before.iter().all(|(_, c)| c.is_some())
+    });
     // SAFETY: kill(2) with a pid this process spawned and has not reaped.
     let r = unsafe { kill(pid as i32, SIGINT) };
     assert_eq!(r, 0, "kill(SIGINT): {}", std::io::Error::last_os_error());
     wait_until("the Ctrl-C handler", || {
-        syscalls(pid)
-            .iter()
-            .any(|(t, c)| readers.contains(t) && c.as_ref().is_some_and(|(n, _)| n == SYS_FUTEX))
+        threads(pid).iter().any(|(tid, _, call)| {
+            before.iter().any(|(t, was)| {
+                t == tid && call.as_ref().is_some_and(|(n, _)| n == SYS_FUTEX) && call != was
+            })
+        })
     });
 }
 
@@ -87,7 +102,7 @@ pub fn wait_until(what: &str, mut done: impl FnMut() -> bool) {
     let start = Instant::now();
     while !done() {
         assert!(
-            start.elapsed() < Duration::from_secs(1800),
+            start.elapsed() < Duration::from_secs(600),
             "still waiting for {what}"
         );
         std::thread::sleep(Duration::from_millis(10));
@@ -97,7 +112,7 @@ pub fn wait_until(what: &str, mut done: impl FnMut() -> bool) {
 /// Whether a thread of process `pid` is inside `write(2, …)`: blocked on
 /// the full stderr pipe.
 pub fn blocked_on_stderr(pid: u32) -> bool {
-    syscalls(pid).iter().any(|(_, c)| {
+    threads(pid).iter().any(|(_, _, c)| {
         c.as_ref()
             .is_some_and(|(n, a)| n == SYS_WRITE && a == "0x2")
     })
