@@ -3,14 +3,17 @@
 //!
 //! The flags are read from clap's own command tree (`Cli::command()`), not
 //! listed by hand: a flag added to any command without a bad value in
-//! [`bad_value`] fails the walk by name. Boolean flags (no value) have
-//! nothing to refuse and are skipped; positional arguments are the scenario
-//! files, whose errors have tests of their own.
+//! [`bad_value`] fails the walk by name, and the tree as the walk reads it
+//! is checked against a second source, the flags each command's `--help`
+//! prints. A boolean flag (no value) is refused when given one
+//! (`--quiet=x`); positional arguments are the scenario files, whose errors
+//! have tests of their own.
 
 mod common;
 
 use clap::CommandFactory;
 use gridpoll::cli::Cli;
+use std::collections::BTreeSet;
 use std::process::Command;
 
 const P: &str = "scenarios/paper.toml";
@@ -82,6 +85,7 @@ fn bad_value(cmd: &str, flag: &str) -> Option<(Vec<&'static str>, String, String
         (_, "--scheduler") => plain("sliding-d0"),
         (_, "--schedulers") => plain("greedy,sliding-d0"),
         ("report", "--out") => plain("/proc/gridpoll-x"),
+        ("schedule", "--resume") => plain(&format!("{NOWHERE}/ck.json")),
         (_, "--checkpoint" | "--json" | "--csv" | "--plot") => {
             Some((vec![], format!("{NOWHERE}/x.out"), flag.into()))
         }
@@ -89,21 +93,48 @@ fn bad_value(cmd: &str, flag: &str) -> Option<(Vec<&'static str>, String, String
     }
 }
 
-/// Every (arguments, needle) of the walk, and the flags it has no bad value for.
-fn cases() -> (Vec<(Vec<String>, String)>, Vec<String>) {
-    let mut v = Vec::new();
-    let mut missing = Vec::new();
+/// The walk: every (arguments, needle), the flags it has no bad value for,
+/// every `command --flag` it read from the tree and those it has a case for.
+struct Walk {
+    cases: Vec<(Vec<String>, String)>,
+    missing: Vec<String>,
+    seen: BTreeSet<String>,
+    tried: BTreeSet<String>,
+}
+
+fn walk() -> Walk {
+    let mut w = Walk {
+        cases: Vec::new(),
+        missing: Vec::new(),
+        seen: BTreeSet::new(),
+        tried: BTreeSet::new(),
+    };
     let cli = Cli::command();
     for sub in cli.get_subcommands() {
         let cmd = sub.get_name();
         for arg in sub.get_arguments() {
-            let Some(long) = arg.get_long() else {
-                continue;
-            };
-            if arg.is_positional() || !arg.get_action().takes_values() {
+            if arg.is_positional() {
                 continue;
             }
+            // A flag with a short form only would be invisible to the walk.
+            let Some(long) = arg.get_long() else {
+                w.missing
+                    .push(format!("{cmd} -{:?} (no long form)", arg.get_short()));
+                continue;
+            };
             let flag = format!("--{long}");
+            w.seen.insert(format!("{cmd} {flag}"));
+            if !arg.get_action().takes_values() {
+                // Help and version print and exit 0 whatever else is there.
+                if long != "help" && long != "version" {
+                    let mut a = vec![cmd.to_string()];
+                    a.extend(base(cmd));
+                    a.push(format!("{flag}=x"));
+                    w.tried.insert(format!("{cmd} {flag}"));
+                    w.cases.push((a, flag));
+                }
+                continue;
+            }
             match bad_value(cmd, &flag) {
                 Some((extra, bad, needle)) => {
                     let mut a = vec![cmd.to_string()];
@@ -116,24 +147,88 @@ fn cases() -> (Vec<(Vec<String>, String)>, Vec<String>) {
                     }
                     a.extend(extra.iter().map(|s| s.to_string()));
                     a.extend([flag.clone(), bad]);
-                    v.push((a, needle));
+                    w.tried.insert(format!("{cmd} {flag}"));
+                    w.cases.push((a, needle));
                 }
-                None => missing.push(format!("{cmd} {flag}")),
+                None => w.missing.push(format!("{cmd} {flag}")),
             }
         }
     }
-    (v, missing)
+    w
+}
+
+/// Every `command --flag` the binary's `--help` pages list: the option
+/// lines (`  -q, --quiet  …`, `      --runs <RUNS>  …`), read as text.
+fn help_flags() -> BTreeSet<String> {
+    let o = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .arg("--help")
+        .output()
+        .expect("binary runs");
+    let top = String::from_utf8_lossy(&o.stdout).into_owned();
+    // The commands, from the top page's "Commands:" section.
+    let commands: Vec<String> = top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next().map(String::from))
+        .filter(|c| c != "help")
+        .collect();
+    assert!(commands.len() >= 10, "commands in --help: {commands:?}");
+    let mut out = BTreeSet::new();
+    for cmd in commands {
+        let o = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+            .args([cmd.as_str(), "--help"])
+            .output()
+            .expect("binary runs");
+        assert!(o.status.success(), "{cmd} --help");
+        for line in String::from_utf8_lossy(&o.stdout).lines() {
+            let t = line.trim_start();
+            // An option line starts with its flag; a short form comes first.
+            let t = match t.as_bytes() {
+                [b'-', c, b',', b' ', ..] if c.is_ascii_alphanumeric() => &t[4..],
+                _ => t,
+            };
+            let Some(rest) = t.strip_prefix("--") else {
+                continue;
+            };
+            let name: String = rest
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '-')
+                .collect();
+            // clap adds --help to every page; it is no flag of ours.
+            if !name.is_empty() && name != "help" {
+                out.insert(format!("{cmd} --{name}"));
+            }
+        }
+    }
+    out
 }
 
 #[test]
-fn the_walk_covers_every_flag_that_takes_a_value() {
-    let (all, missing) = cases();
+fn the_walk_covers_every_flag_of_every_command() {
+    let w = walk();
     assert!(
-        missing.is_empty(),
+        w.missing.is_empty(),
         "flags with no bad value in tests/flags.rs: {}",
-        missing.join(", ")
+        w.missing.join(", ")
     );
-    // The walk reads clap's tree: the flags the issues named are in it.
+    // The tree as the walk read it is the command line the user sees.
+    let help = help_flags();
+    let only_help: Vec<_> = help.difference(&w.seen).collect();
+    let only_tree: Vec<_> = w.seen.difference(&help).collect();
+    assert!(
+        only_help.is_empty() && only_tree.is_empty(),
+        "in --help only: {only_help:?}; in the tree only: {only_tree:?}"
+    );
+    // Every flag read, except help and version, has its case.
+    let untried: Vec<_> = w
+        .seen
+        .iter()
+        .filter(|f| !f.ends_with(" --help") && !f.ends_with(" --version") && !w.tried.contains(*f))
+        .collect();
+    assert!(untried.is_empty(), "flags with no case: {untried:?}");
+    // The flags the issues named are in it.
     for want in [
         "schedule --checkpoint",
         "feeder --name",
@@ -144,17 +239,17 @@ fn the_walk_covers_every_flag_that_takes_a_value() {
     ] {
         let (cmd, flag) = want.split_once(' ').expect("pair");
         assert!(
-            all.iter()
+            w.cases
+                .iter()
                 .any(|(a, n)| a[0] == cmd && a.contains(&flag.to_string()) && n == flag),
             "{want} is not walked"
         );
     }
-    assert!(all.len() > 70, "the walk covers every flag: {}", all.len());
 }
 
 #[test]
 fn every_bad_flag_value_is_one_line_exit_2_naming_the_flag() {
-    let (all, _) = cases();
+    let all = walk().cases;
     let mut wrong = Vec::new();
     for (args, needle) in &all {
         let o = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
