@@ -5,6 +5,8 @@
 //! and `--resume` are in `sweep_resume.rs`).
 
 mod common;
+#[cfg(target_os = "linux")]
+mod signals;
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -310,8 +312,10 @@ fn outputs_are_not_overwritten_without_force_and_the_scenario_never() {
         let mut a = vec![
             "sweep".to_string(),
             p(&scenario).to_string(),
+            // A value every scheduler reads (a window would be refused:
+            // paper.toml's schedulers name their own).
             "--set".into(),
-            "schedule.window=1".into(),
+            "simulation.seed=1".into(),
             "--runs".into(),
             "5".into(),
             "--json".into(),
@@ -372,14 +376,17 @@ fn plot_and_recording_are_written() {
 }
 
 /// Ctrl-C (SIGINT) during a sweep: exit 130, and the JSON holds the points
-/// finished before it, marked interrupted.
-#[cfg(unix)]
+/// finished before it, marked interrupted. The moment is the test's: the
+/// sweep is stuck printing "point 1/400 done" into a full stderr pipe
+/// (tests/signals) when the signal arrives, so exactly one point is done,
+/// however fast the points are.
+#[cfg(target_os = "linux")]
 #[test]
 fn ctrl_c_stops_the_sweep_and_keeps_the_completed_points() {
-    use std::io::{BufRead, BufReader};
     use std::process::Stdio;
     let dir = tempfile::tempdir().unwrap();
     let j = dir.path().join("partial.json");
+    let (stalled, writer) = signals::stalled_stderr();
     let mut child = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
         .args([
             "sweep",
@@ -393,37 +400,26 @@ fn ctrl_c_stops_the_sweep_and_keeps_the_completed_points() {
         ])
         .current_dir(common::root())
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(writer)
         .spawn()
         .expect("binary starts");
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    // Without a terminal the sweep logs one line per finished point.
-    loop {
-        line.clear();
-        assert!(err.read_line(&mut line).unwrap() > 0, "sweep ended early");
-        if line.contains("point 1/400 done") {
-            break;
-        }
-    }
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let mut rest = String::new();
-    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
+    let pid = child.id();
+    signals::wait_until("the first progress line", || {
+        signals::blocked_on_stderr(pid)
+    });
+    signals::interrupt(&child);
+    let rest = stalled.release();
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130), "{rest}");
+    assert!(rest.contains("point 1/400 done"), "{rest}");
     assert!(
         rest.contains("interrupted after") && rest.contains("partial.json"),
         "{rest}"
     );
     let v = json_file(&j);
     assert_eq!(v["interrupted"], true);
-    let done = v["points_done"].as_u64().unwrap();
-    assert!((1..400).contains(&done), "{done}");
-    assert_eq!(v["points"].as_array().unwrap().len() as u64, done);
+    assert_eq!(v["points_done"], 1);
+    assert_eq!(v["points"].as_array().unwrap().len(), 1);
     assert_eq!(v["points"][0]["rows"][0]["status"], "ok");
 }
 
@@ -479,11 +475,7 @@ fn ctrl_c_during_a_monte_carlo_keeps_the_finished_runs() {
         .spawn()
         .expect("binary starts");
     wait_for_sigint_handler(&mut child);
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
+    signals::send_sigint(&child);
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(130), "{err}");

@@ -84,9 +84,7 @@ pub fn interrupt(child: &Child) {
         before = handlers();
         !before.is_empty() && before.iter().all(|(_, c)| c.is_some())
     });
-    // SAFETY: kill(2) with a pid this process spawned and has not reaped.
-    let r = unsafe { kill(pid as i32, SIGINT) };
-    assert_eq!(r, 0, "kill(SIGINT): {}", std::io::Error::last_os_error());
+    send_sigint(child);
     wait_until("the Ctrl-C handler", || {
         threads(pid).iter().any(|(tid, _, call)| {
             before.iter().any(|(t, was)| {
@@ -94,6 +92,13 @@ pub fn interrupt(child: &Child) {
             })
         })
     });
+}
+
+/// Sends `SIGINT` to `child`, nothing more.
+pub fn send_sigint(child: &Child) {
+    // SAFETY: kill(2) with a pid this process spawned and has not reaped.
+    let r = unsafe { kill(child.id() as i32, SIGINT) };
+    assert_eq!(r, 0, "kill(SIGINT): {}", std::io::Error::last_os_error());
 }
 
 /// Polls `done` every 10 ms until it holds. The limit is a safety net for a
