@@ -555,9 +555,11 @@ fn committed_scenarios_schedule_and_simulate() {
         let cost = v["trace_cost"].as_f64().expect("a number");
         let (_, own) = problem.evaluate(&slots);
         assert!((cost - own).abs() <= 1e-9 * own, "{name}: {cost} vs {own}");
-        // Between two independent bounds: every meter every slot is a lower
-        // bound on any schedule (a measurement never raises P), and greedy
-        // must beat the fixed rotation on these feeders.
+        // Below: every meter at every slot costs less than any schedule (a
+        // measurement never raises P). Above: the fixed rotation, which
+        // ignores where the meters are; greedy beating it is not a theorem,
+        // but on feeders this uneven losing to it would mean greedy is not
+        // choosing at all.
         let all: Vec<Vec<usize>> = (0..96)
             .map(|t| {
                 (0..problem.n_sensors())

@@ -324,8 +324,9 @@ fn ieee33_ac_power_flow_matches_published_minimum() {
     let (bus, v) = min_voltage(&ieee33().bus_ids, &ac);
     assert_eq!(bus, 18);
     // Baran & Wu publish four digits, 0.9131: the solution must round to
-    // them (it agrees with the Newton solution to 1e-9, so the only slack
-    // left is the publication's rounding, half a unit of its last digit).
+    // them (it agrees with the Newton solution to 1e-9 bus by bus, see
+    // `ieee33_sweep_matches_newton`, so the only slack left is the
+    // publication's rounding, half a unit of its last digit).
     assert_eq!((v * 1e4).round(), 9131.0, "AC min {v}");
 }
 
