@@ -428,7 +428,7 @@ fn greedy_and_exact_cost_refuse_up_front_with_the_numbers() {
     );
     // The big problem is refused before any work (its LQR is never needed).
     assert!(expected::try_expected_cost(&p, &lqr, &slots, Prior::Fixed).is_err());
-    // The feeders of the issue are within both limits.
+    // The two large shipped feeders are within both limits.
     for name in ["case141", "case533mt_lo"] {
         let p = scenario(name).problem().unwrap();
         assert!(Greedy::refusal(&p).is_none(), "{name}");

@@ -228,7 +228,7 @@ fn the_walk_covers_every_flag_of_every_command() {
         .filter(|f| !f.ends_with(" --help") && !f.ends_with(" --version") && !w.tried.contains(*f))
         .collect();
     assert!(untried.is_empty(), "flags with no case: {untried:?}");
-    // The flags the issues named are in it.
+    // Flags a hand-kept list once missed are in it.
     for want in [
         "schedule --checkpoint",
         "feeder --name",
