@@ -320,17 +320,23 @@ fn progress_goes_to_a_terminal_only_and_progress_gives_the_final_line() {
     ]);
     let err = stderr(&o);
     let lines: Vec<&str> = err.lines().collect();
-    assert_eq!(lines.len(), 1, "{err}");
+    // Off a terminal, --progress logs one line as each pass starts and the
+    // final one; the paper's search is one pass.
+    let passes = v["passes"].as_array().expect("passes").len();
+    assert_eq!(lines.len(), passes + 1, "{err}");
+    assert!(lines.iter().all(|l| l.starts_with("optimal:")), "{err}");
+    for (p, l) in lines[..passes].iter().enumerate() {
+        assert!(l.contains(&format!("pass {} ", p + 1)), "{err}");
+    }
     // The final line is the search's end state: its incumbent is the cost
     // of the schedule the JSON reports.
     let want = format!(
         "incumbent {:.6}",
         v["objective_cost"].as_f64().expect("cost")
     );
-    assert!(
-        lines[0].starts_with("optimal:") && lines[0].contains(&want),
-        "{err} / {want}"
-    );
+    let last = lines.last().expect("a final line");
+    assert!(last.contains(&want), "{err} / {want}");
+    assert!(last.contains("gap 0.000 %"), "{err}");
 }
 
 #[test]
