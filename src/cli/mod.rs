@@ -73,7 +73,7 @@ enum Command {
     /// scenarios/ieee33.toml from its CSV data (the defaults give the committed file).
     // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
     #[command(allow_negative_numbers = true)]
-    Feeder(FeederArgs),
+    Feeder(Box<FeederArgs>),
     /// Plan and simulate several strategies side by side (paired comparison).
     // Negative values reach the flag's own check ("--gap-tol -1: must be ≥ 0").
     #[command(allow_negative_numbers = true)]
@@ -91,7 +91,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Command::Report(a) => simulate::report(a),
         Command::Sweep(args) => sweep_command(args),
         Command::Merge(a) => merge_command(&a.shards, &a.out),
-        Command::Feeder(args) => feeder_command(args),
+        Command::Feeder(args) => feeder_command(*args),
         Command::Compare(a) => simulate::compare(a),
     }
 }
