@@ -9,7 +9,7 @@
 mod common;
 
 use gridpoll::feeder::{
-    import_file, AcPowerFlow, Dynamics, ImportOptions, Imported, MeterClass, MeterSet,
+    import_file, AcPowerFlow, Dynamics, FeederOptions, Imported, MeterClass, MeterSet,
 };
 use gridpoll::model::kalman::CovWorkspace;
 use gridpoll::model::problem::{Problem, Selection};
@@ -26,7 +26,7 @@ fn case(name: &str) -> std::path::PathBuf {
     common::root().join(format!("scenarios/data/matpower/{name}.m"))
 }
 
-fn import(name: &str, opts: &ImportOptions) -> Imported {
+fn import(name: &str, opts: &FeederOptions) -> Imported {
     import_file(&case(name), opts).expect("imports")
 }
 
@@ -45,9 +45,9 @@ fn load_walk_q_is_the_covariance_of_the_load_model() {
     // changes with LinDistFlow, and compare every entry of the sample
     // covariance with Q minus its floor, within 5 standard errors.
     let step = 0.05;
-    let opts = ImportOptions {
+    let opts = FeederOptions {
         dynamics: Dynamics::LoadWalk { rho: 1.0, step },
-        ..ImportOptions::default()
+        ..FeederOptions::imported()
     };
     let imp = import("case33bw", &opts);
     let (f, m) = (&imp.feeder, &imp.model);
@@ -99,9 +99,9 @@ fn load_walk_q_matches_the_ac_power_flow_at_light_load() {
     // loads (where LinDistFlow is the AC derivative to about 1 %): every
     // bus's variance within the statistical error plus 3 %.
     let step = 0.05;
-    let opts = ImportOptions {
+    let opts = FeederOptions {
         dynamics: Dynamics::LoadWalk { rho: 1.0, step },
-        ..ImportOptions::default()
+        ..FeederOptions::imported()
     };
     let imp = import("case69", &opts);
     let (f, m) = (&imp.feeder, &imp.model);
@@ -145,12 +145,12 @@ fn load_walk_q_matches_the_ac_power_flow_at_light_load() {
 
 #[test]
 fn load_walk_model_has_the_stated_shape() {
-    let opts = ImportOptions {
+    let opts = FeederOptions {
         dynamics: Dynamics::LoadWalk {
             rho: 0.9,
             step: 0.02,
         },
-        ..ImportOptions::default()
+        ..FeederOptions::imported()
     };
     let imp = import("case141", &opts);
     let (f, m) = (&imp.feeder, &imp.model);
@@ -194,7 +194,7 @@ fn load_walk_model_has_the_stated_shape() {
 
 #[test]
 fn meter_classes_resolve_in_order() {
-    let opts = ImportOptions {
+    let opts = FeederOptions {
         meters: vec![
             MeterClass {
                 name: "monitor".into(),
@@ -207,7 +207,7 @@ fn meter_classes_resolve_in_order() {
                 buses: MeterSet::All,
             },
         ],
-        ..ImportOptions::default()
+        ..FeederOptions::imported()
     };
     let imp = import("case33bw", &opts);
     let buses = imp.meter_buses();
@@ -217,13 +217,13 @@ fn meter_classes_resolve_in_order() {
     assert!(imp.spec.sensors[2..]
         .iter()
         .all(|s| s.noise_std_pu == 0.004));
-    let twice = ImportOptions {
+    let twice = FeederOptions {
         meters: vec![MeterClass {
             name: "x".into(),
             std_pu: 0.001,
             buses: MeterSet::Buses(vec![6, 6]),
         }],
-        ..ImportOptions::default()
+        ..FeederOptions::imported()
     };
     let e = import_file(&case("case33bw"), &twice).unwrap_err();
     assert_eq!(e.to_string(), "options: sensor bus 6 listed twice");

@@ -20,7 +20,9 @@
 
 #![no_main]
 
-use gridpoll::feeder::{self, Feeder, FeederOptions, SensorSpec};
+use gridpoll::feeder::{
+    self, Dynamics, Feeder, FeederOptions, MeterClass, MeterSet, ScenarioCounts,
+};
 use gridpoll::scenario::Scenario;
 use libfuzzer_sys::fuzz_target;
 
@@ -34,39 +36,55 @@ fn one_line(msg: &str) {
     );
 }
 
-fn options(text: &str) -> FeederOptions {
-    let mut o = FeederOptions::default();
+/// The fuzzed options: the model's, the counts, and the data's bases.
+struct Fuzzed {
+    opts: FeederOptions,
+    counts: ScenarioCounts,
+    base_kv: f64,
+    base_mva: f64,
+}
+
+fn options(text: &str) -> Fuzzed {
+    let mut o = FeederOptions::ieee33();
+    let mut counts = ScenarioCounts::ieee33();
+    let (mut base_kv, mut base_mva) = (feeder::csv::IEEE33_BASE_KV, feeder::csv::IEEE33_BASE_MVA);
+    let (mut a_self, mut a_coupling, mut load_fluctuation) = (
+        feeder::DEFAULT_A_SELF,
+        feeder::DEFAULT_A_COUPLING,
+        feeder::DEFAULT_LOAD_FLUCTUATION,
+    );
     for line in text.lines() {
         let Some((k, v)) = line.split_once('=') else {
             continue;
         };
         let v = v.trim();
         macro_rules! set {
-            ($($f:ident),*) => {
+            ($($target:expr => $f:ident),*) => {
                 match k.trim() {
                     $(stringify!($f) => {
                         if let Ok(x) = v.parse() {
-                            o.$f = x;
+                            $target = x;
                         }
                     })*
                     "der_buses" => {
                         if let Ok(b) = v.split(',').map(|b| b.trim().parse()).collect() {
-                            o.der_buses = b;
+                            o.der_buses = Some(b);
                         }
                     }
                     "sensors" => {
-                        let parsed: Option<Vec<SensorSpec>> = v
+                        let parsed: Option<Vec<MeterClass>> = v
                             .split(',')
                             .map(|s| {
                                 let (b, n) = s.split_once(':')?;
-                                Some(SensorSpec {
-                                    bus: b.trim().parse().ok()?,
-                                    noise_std_pu: n.trim().parse().ok()?,
+                                Some(MeterClass {
+                                    name: b.trim().to_string(),
+                                    std_pu: n.trim().parse().ok()?,
+                                    buses: MeterSet::Buses(vec![b.trim().parse().ok()?]),
                                 })
                             })
                             .collect();
                         if let Some(s) = parsed {
-                            o.sensors = s;
+                            o.meters = s;
                         }
                     }
                     _ => {}
@@ -74,25 +92,35 @@ fn options(text: &str) -> FeederOptions {
             };
         }
         set!(
-            base_kv,
-            base_mva,
-            der_step_mvar,
-            voltage_unit_pu,
-            a_self,
-            a_coupling,
-            load_fluctuation,
-            noise_floor_std_pu,
-            load_step,
-            deviation_weight,
-            der_cost,
-            horizon,
-            window,
-            slots_per_step,
-            runs,
-            seed
+            base_kv => base_kv,
+            base_mva => base_mva,
+            o.der_step_mvar => der_step_mvar,
+            o.voltage_unit_pu => voltage_unit_pu,
+            a_self => a_self,
+            a_coupling => a_coupling,
+            load_fluctuation => load_fluctuation,
+            o.noise_floor_std_pu => noise_floor_std_pu,
+            o.load_step => load_step,
+            o.deviation_weight => deviation_weight,
+            o.der_cost => der_cost,
+            counts.horizon => horizon,
+            counts.window => window,
+            counts.slots_per_step => slots_per_step,
+            counts.runs => runs,
+            counts.seed => seed
         );
     }
-    o
+    o.dynamics = Dynamics::Stylised {
+        a_self,
+        a_coupling,
+        load_fluctuation,
+    };
+    Fuzzed {
+        opts: o,
+        counts,
+        base_kv,
+        base_mva,
+    }
 }
 
 fuzz_target!(|data: &[u8]| {
@@ -101,7 +129,12 @@ fuzz_target!(|data: &[u8]| {
     };
     let mut parts = text.splitn(3, "\n%%\n");
     let (bus_text, line_text) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
-    let opts = options(parts.next().unwrap_or(""));
+    let Fuzzed {
+        opts,
+        counts,
+        base_kv,
+        base_mva,
+    } = options(parts.next().unwrap_or(""));
     let buses = match feeder::parse_buses(bus_text, "buses.csv") {
         Ok(b) => b,
         Err(e) => {
@@ -126,8 +159,8 @@ fuzz_target!(|data: &[u8]| {
     let f = match Feeder::new(
         &buses,
         &branches,
-        opts.base_kv,
-        opts.base_mva,
+        base_kv,
+        base_mva,
         "buses.csv",
         "lines.csv",
     ) {
@@ -138,19 +171,32 @@ fuzz_target!(|data: &[u8]| {
         Ok(m) => m,
         Err(e) => return one_line(&e.to_string()),
     };
-    let toml = match feeder::scenario_toml(&f, &model, &opts) {
+    let wide = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
+    let raw_counts = gridpoll::scenario::Counts {
+        horizon: wide(counts.horizon as u64),
+        window: wide(counts.window as u64),
+        slots_per_step: wide(counts.slots_per_step as u64),
+        runs: wide(counts.runs as u64),
+        seed: wide(counts.seed),
+    };
+    if let Err((field, message)) =
+        gridpoll::scenario::check_counts(&raw_counts, model.sensors.len())
+    {
+        return one_line(&format!("{field}: {message}"));
+    }
+    let toml = match feeder::scenario_toml(&f, &model, &opts, &counts) {
         Ok(t) => t,
         Err(e) => return one_line(&e.to_string()),
     };
     let s = Scenario::parse("feeder.toml", &toml)
         .unwrap_or_else(|e| panic!("the feeder wrote a scenario gridpoll refuses: {e}"));
     assert_eq!(s.model.n(), f.n_buses() - 1, "one state per non-slack bus");
-    assert_eq!(s.model.m(), opts.der_buses.len(), "one input per DER");
+    assert_eq!(s.model.m(), model.der_buses.len(), "one input per DER");
     assert_eq!(
         s.model.n_sensors(),
-        opts.sensors.len(),
+        model.sensors.len(),
         "one sensor per meter"
     );
-    assert_eq!(s.model.horizon, opts.horizon);
-    assert_eq!((s.runs, s.seed), (opts.runs, opts.seed));
+    assert_eq!(s.model.horizon, counts.horizon);
+    assert_eq!((s.runs, s.seed), (counts.runs, counts.seed));
 });

@@ -21,7 +21,7 @@
 
 #![no_main]
 
-use gridpoll::feeder::{import_case, parse_case, ImportOptions};
+use gridpoll::feeder::{import_case, parse_case, FeederOptions};
 use libfuzzer_sys::fuzz_target;
 
 const MAX_BUSES: usize = 60;
@@ -53,7 +53,7 @@ fuzz_target!(|data: &[u8]| {
         return;
     }
     let n_buses_in_service = case.buses.len();
-    let imp = match import_case(case, &ImportOptions::default()) {
+    let imp = match import_case(case, &FeederOptions::imported()) {
         Ok(i) => i,
         Err(e) => {
             one_line(&e.to_string());

@@ -4,7 +4,8 @@
 
 use super::common::{emit, json_text, record_err, Failure};
 use crate::feeder::{
-    Dynamics, FeederError, ImportOptions, MeterClass, MeterSet, DEFAULT_METER_STD_PU,
+    Dynamics, FeederError, FeederOptions, MeterClass, MeterSet, ScenarioCounts,
+    DEFAULT_METER_STD_PU,
 };
 use crate::output::record::{FeederSeries, Recorder, SchedulerTrace};
 use crate::scenario::Scenario;
@@ -185,7 +186,6 @@ pub(super) fn feeder_command(a: FeederArgs) -> Result<(), Failure> {
 /// The CSV path: the IEEE 33-bus data with the stylised dynamics, whose
 /// defaults reproduce `scenarios/ieee33.toml` byte for byte.
 fn csv_scenario(a: &FeederArgs) -> Result<(String, serde_json::Value), Failure> {
-    use crate::feeder::FeederOptions;
     for (given, flag) in [
         (a.rho.is_some(), "--rho"),
         (a.walk_step.is_some(), "--walk-step"),
@@ -208,40 +208,33 @@ fn csv_scenario(a: &FeederArgs) -> Result<(String, serde_json::Value), Failure> 
             )))
         }
     }
-    let mut o = FeederOptions::default();
+    let mut o = FeederOptions::ieee33();
     if let Some(v) = &a.der_buses {
-        o.der_buses = v.clone();
+        o.der_buses = Some(v.clone());
     }
-    let feeder = crate::feeder::Feeder::load(&a.data, o.base_kv, o.base_mva)
-        .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
+    o.dynamics = Dynamics::Stylised {
+        a_self: a.a_self.unwrap_or(crate::feeder::DEFAULT_A_SELF),
+        a_coupling: a.a_coupling.unwrap_or(crate::feeder::DEFAULT_A_COUPLING),
+        load_fluctuation: a
+            .load_fluctuation
+            .unwrap_or(crate::feeder::DEFAULT_LOAD_FLUCTUATION),
+    };
+    let feeder = crate::feeder::Feeder::load(
+        &a.data,
+        crate::feeder::csv::IEEE33_BASE_KV,
+        crate::feeder::csv::IEEE33_BASE_MVA,
+    )
+    .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
     if let Some(list) = &a.sensors {
-        let classes = meter_classes(list, a.meter_std.unwrap_or(DEFAULT_METER_STD_PU))
+        o.meters = meter_classes(list, a.meter_std.unwrap_or(DEFAULT_METER_STD_PU))
             .map_err(Failure::input)?;
-        o.sensors = crate::feeder::resolve_meters(&feeder, &classes)
-            .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
     }
-    macro_rules! set {
-        ($($f:ident),*) => { $( if let Some(v) = a.$f { o.$f = v; } )* };
-    }
-    set!(
-        der_step_mvar,
-        voltage_unit_pu,
-        a_self,
-        a_coupling,
-        load_fluctuation,
-        noise_floor_std_pu,
-        load_step,
-        deviation_weight,
-        der_cost,
-        horizon,
-        window,
-        slots_per_step,
-        runs,
-        seed
-    );
+    set_options(&mut o, a);
+    let counts = counts_of(a, ScenarioCounts::ieee33());
     let model = crate::feeder::build_model(&feeder, &o)
         .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
-    let text = crate::feeder::scenario_toml(&feeder, &model, &o)
+    check_counts(&counts, model.sensors.len()).map_err(Failure::input)?;
+    let text = crate::feeder::scenario_toml(&feeder, &model, &o, &counts)
         .map_err(|e| Failure::input(format!("gridpoll: feeder: {}", cli_error(&e))))?;
     let summary =
         crate::feeder::summary_json(&feeder, &model, &a.data.display().to_string(), "csv", None)
@@ -252,7 +245,7 @@ fn csv_scenario(a: &FeederArgs) -> Result<(String, serde_json::Value), Failure> 
 /// Model options the feeder flags set one for one (`--walk-step` sets
 /// `walk_step`, …): the library's errors name the option, which is also the
 /// scenario section's key, so the command line gets the flag instead.
-const OPTION_FLAGS: [&str; 16] = [
+const OPTION_FLAGS: [&str; 11] = [
     "rho",
     "walk_step",
     "der_step_mvar",
@@ -264,12 +257,48 @@ const OPTION_FLAGS: [&str; 16] = [
     "load_step",
     "deviation_weight",
     "der_cost",
-    "horizon",
-    "window",
-    "slots_per_step",
-    "runs",
-    "seed",
 ];
+
+/// The model options both paths set one for one from their flags.
+fn set_options(o: &mut FeederOptions, a: &FeederArgs) {
+    macro_rules! set {
+        ($($f:ident),*) => { $( if let Some(v) = a.$f { o.$f = v; } )* };
+    }
+    set!(
+        der_step_mvar,
+        voltage_unit_pu,
+        noise_floor_std_pu,
+        load_step,
+        deviation_weight,
+        der_cost
+    );
+}
+
+/// The counts the flags give, over a path's defaults.
+fn counts_of(a: &FeederArgs, mut c: ScenarioCounts) -> ScenarioCounts {
+    macro_rules! set {
+        ($($f:ident),*) => { $( if let Some(v) = a.$f { c.$f = v; } )* };
+    }
+    set!(horizon, window, slots_per_step, runs, seed);
+    c
+}
+
+/// The scenario loader's check of the counts ([`crate::scenario::check_counts`]),
+/// its field named by the flag that sets it.
+fn check_counts(c: &ScenarioCounts, n_sensors: usize) -> Result<(), String> {
+    let wide = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
+    let counts = crate::scenario::Counts {
+        horizon: wide(c.horizon as u64),
+        window: wide(c.window as u64),
+        slots_per_step: wide(c.slots_per_step as u64),
+        runs: wide(c.runs as u64),
+        seed: wide(c.seed),
+    };
+    crate::scenario::check_counts(&counts, n_sensors).map_err(|(field, message)| {
+        let key = field.rsplit('.').next().unwrap_or(field);
+        format!("gridpoll: feeder: --{}: {message}", key.replace('_', "-"))
+    })
+}
 
 /// A feeder error as the command line shows it: in an options error every
 /// whole word (letters, digits, `_`) that is the name of an option a flag
@@ -316,21 +345,20 @@ fn matpower_scenario(
             other => format!("gridpoll: feeder: {file}: {}", cli_error(&other)),
         })
     };
-    let mut o = ImportOptions::default();
+    let mut o = FeederOptions::imported();
     let walk = !matches!(a.dynamics.as_deref(), Some("stylised"));
     o.dynamics = match a.dynamics.as_deref() {
         None | Some("load-walk") => Dynamics::LoadWalk {
             rho: a.rho.unwrap_or(1.0),
             step: a.walk_step.unwrap_or(crate::feeder::DEFAULT_WALK_STEP),
         },
-        Some("stylised") => {
-            let d = crate::feeder::FeederOptions::default();
-            Dynamics::Stylised {
-                a_self: a.a_self.unwrap_or(d.a_self),
-                a_coupling: a.a_coupling.unwrap_or(d.a_coupling),
-                load_fluctuation: a.load_fluctuation.unwrap_or(d.load_fluctuation),
-            }
-        }
+        Some("stylised") => Dynamics::Stylised {
+            a_self: a.a_self.unwrap_or(crate::feeder::DEFAULT_A_SELF),
+            a_coupling: a.a_coupling.unwrap_or(crate::feeder::DEFAULT_A_COUPLING),
+            load_fluctuation: a
+                .load_fluctuation
+                .unwrap_or(crate::feeder::DEFAULT_LOAD_FLUCTUATION),
+        },
         Some(other) => {
             return Err(Failure::input(format!(
                 "gridpoll: feeder: --dynamics {other}: expected load-walk or stylised"
@@ -363,38 +391,17 @@ fn matpower_scenario(
     } else if let Some(std) = a.meter_std {
         o.meters[0].std_pu = std;
     }
-    macro_rules! set {
-        ($($f:ident),*) => { $( if let Some(v) = a.$f { o.$f = v; } )* };
-    }
-    set!(
-        der_step_mvar,
-        voltage_unit_pu,
-        noise_floor_std_pu,
-        load_step,
-        deviation_weight,
-        der_cost,
-        horizon,
-        window,
-        slots_per_step,
-        runs,
-        seed
-    );
+    set_options(&mut o, a);
+    let counts = counts_of(a, ScenarioCounts::imported());
     let imp = crate::feeder::import_file(case, &o).map_err(fail)?;
-    crate::feeder::check_counts(
-        o.horizon,
-        o.window,
-        o.slots_per_step,
-        o.runs,
-        imp.spec.sensors.len(),
-    )
-    .map_err(fail)?;
+    check_counts(&counts, imp.spec.sensors.len()).map_err(Failure::input)?;
     let name = a.name.clone().unwrap_or_else(|| {
         imp.case.name.clone().unwrap_or_else(|| {
             case.file_stem()
                 .map_or("feeder".into(), |s| s.to_string_lossy().into_owned())
         })
     });
-    let text = crate::feeder::imported_scenario_toml(&imp, &o, &name).map_err(fail)?;
+    let text = crate::feeder::imported_scenario_toml(&imp, &o, &counts, &name).map_err(fail)?;
     let summary =
         crate::feeder::summary_json(&imp.feeder, &imp.model, &file, "matpower", Some(&imp))
             .map_err(fail)?;

@@ -5,6 +5,11 @@
 use super::{FeederError, Result};
 use crate::util::text::one_line;
 
+/// Base voltage of the Baran–Wu data, kV (line to line).
+pub const IEEE33_BASE_KV: f64 = 12.66;
+/// Base power of the Baran–Wu data, MVA.
+pub const IEEE33_BASE_MVA: f64 = 10.0;
+
 /// One row of `buses.csv`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BusRecord {

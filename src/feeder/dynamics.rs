@@ -4,6 +4,7 @@
 use nalgebra::{Cholesky, DMatrix, DVector, SymmetricEigen};
 
 use super::network::Feeder;
+use super::options::FeederOptions;
 use super::{FeederError, Result};
 
 // ---------------------------------------------------------------------------
@@ -16,93 +17,6 @@ pub struct SensorSpec {
     pub bus: usize,
     /// Standard deviation of the measurement noise, per unit voltage.
     pub noise_std_pu: f64,
-}
-
-/// Every modelling knob, with defaults matching the documented scenario.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FeederOptions {
-    pub base_kv: f64,
-    pub base_mva: f64,
-    /// Buses with a reactive-power DER (one input each). Default 12, 18, 22,
-    /// 25, 30, 33: the ends of all four branches of the feeder (18, 22, 25,
-    /// 33), where the voltage is lowest and `X_jj` largest, plus the middle of
-    /// the long trunk (12) and bus 30 with the feeder's largest reactive load
-    /// (600 kvar, the classic capacitor location).
-    pub der_buses: Vec<usize>,
-    /// MVAr of one input unit (default 0.1 MVAr = 0.01 p.u.).
-    pub der_step_mvar: f64,
-    /// Default: eight meters. Feeder monitors (0.1 % noise) at the trunk
-    /// buses 6 (junction of the 26–33 lateral), 9 and 14; inverter/AMI-grade
-    /// meters (0.5 %) at the lateral ends 18, 22, 25, 33 and mid-lateral 29.
-    /// The noisy meters sit where the unstable mode lives, so the scheduler
-    /// has a real trade-off (the seed paper's noisy sensor 3 plays this role).
-    pub sensors: Vec<SensorSpec>,
-    /// Per-unit voltage of one state unit (default 0.01: state in % of
-    /// nominal), for numerical scaling.
-    pub voltage_unit_pu: f64,
-    /// `a` in `A = a·I + c·X/λ_max(X)` (default 0.99: load changes mostly
-    /// persist from one step to the next, with 1 % reversion per step).
-    pub a_self: f64,
-    /// `c` in `A = a·I + c·X/λ_max(X)` (default 0.04, so that the spectral
-    /// radius is `a + c` = 1.03).
-    pub a_coupling: f64,
-    /// Per-step standard deviation of each bus's P and Q, as a fraction of
-    /// that bus's load, independent across buses and between P and Q
-    /// (default 0.05).
-    pub load_fluctuation: f64,
-    /// Standard deviation (p.u.) of an independent per-bus noise added to
-    /// `Q` (unmodelled dynamics) so that `Q` is positive definite
-    /// (default 1e-4 p.u. = 0.01 %).
-    pub noise_floor_std_pu: f64,
-    /// Uniform load step (fraction of every bus load) that creates `x0`
-    /// (default 0.2). `P0 = x0 x0ᵀ + (per-bus independent steps of the same
-    /// relative size) + floor`: a common-mode step of unknown size (one
-    /// standard deviation = `x0`) plus per-bus scatter.
-    pub load_step: f64,
-    /// `D = deviation_weight · I` (default 1 per (state unit)²).
-    pub deviation_weight: f64,
-    /// `E = der_cost · I` (default 5 per (DER step)², the seed paper's E).
-    pub der_cost: f64,
-    pub horizon: usize,
-    pub window: usize,
-    pub slots_per_step: usize,
-    pub runs: usize,
-    pub seed: u64,
-}
-
-impl Default for FeederOptions {
-    fn default() -> Self {
-        let s = |bus, noise_std_pu| SensorSpec { bus, noise_std_pu };
-        FeederOptions {
-            base_kv: 12.66,
-            base_mva: 10.0,
-            der_buses: vec![12, 18, 22, 25, 30, 33],
-            der_step_mvar: 0.1,
-            sensors: vec![
-                s(6, 0.001),
-                s(9, 0.001),
-                s(14, 0.001),
-                s(18, 0.005),
-                s(22, 0.005),
-                s(25, 0.005),
-                s(29, 0.005),
-                s(33, 0.005),
-            ],
-            voltage_unit_pu: 0.01,
-            a_self: 0.99,
-            a_coupling: 0.04,
-            load_fluctuation: 0.05,
-            noise_floor_std_pu: 1e-4,
-            load_step: 0.2,
-            deviation_weight: 1.0,
-            der_cost: 5.0,
-            horizon: 40,
-            window: 3,
-            slots_per_step: 1,
-            runs: 200,
-            seed: 1,
-        }
-    }
 }
 
 /// A sensor in model units.
@@ -195,6 +109,13 @@ fn congruence(s: &DMatrix<f64>, sd: &DVector<f64>) -> DMatrix<f64> {
     &scaled * scaled.transpose()
 }
 
+/// `a` of the default stylised dynamics ([`Dynamics::default_stylised`]).
+pub const DEFAULT_A_SELF: f64 = 0.99;
+/// `c` of the default stylised dynamics.
+pub const DEFAULT_A_COUPLING: f64 = 0.04;
+/// Per-step load fluctuation of the default stylised dynamics.
+pub const DEFAULT_LOAD_FLUCTUATION: f64 = 0.05;
+
 /// How the state evolves from slot to slot (`papers/feeder-model.md`
 /// derives both).
 #[derive(Debug, Clone, PartialEq)]
@@ -216,6 +137,18 @@ pub enum Dynamics {
 }
 
 impl Dynamics {
+    /// The stylised dynamics of `scenarios/ieee33.toml`: `a = 0.99` (load
+    /// changes mostly persist from one step to the next, with 1 % reversion
+    /// per step), `c = 0.04` (so that the spectral radius `a + c` is 1.03,
+    /// inside the seed paper's 1.02–1.05), per-step load fluctuations of 5 %.
+    pub fn default_stylised() -> Self {
+        Dynamics::Stylised {
+            a_self: DEFAULT_A_SELF,
+            a_coupling: DEFAULT_A_COUPLING,
+            load_fluctuation: DEFAULT_LOAD_FLUCTUATION,
+        }
+    }
+
     /// Short name (`stylised`, `load-walk`), as the CLI and scenarios spell it.
     pub fn name(&self) -> &'static str {
         match self {
@@ -247,65 +180,10 @@ pub struct ModelSpec {
     pub der_cost: f64,
 }
 
-impl FeederOptions {
-    /// The model part of the options (stylised dynamics).
-    pub fn spec(&self) -> ModelSpec {
-        ModelSpec {
-            dynamics: Dynamics::Stylised {
-                a_self: self.a_self,
-                a_coupling: self.a_coupling,
-                load_fluctuation: self.load_fluctuation,
-            },
-            der_buses: self.der_buses.clone(),
-            der_step_mvar: self.der_step_mvar,
-            sensors: self.sensors.clone(),
-            voltage_unit_pu: self.voltage_unit_pu,
-            noise_floor_std_pu: self.noise_floor_std_pu,
-            load_step: self.load_step,
-            deviation_weight: self.deviation_weight,
-            der_cost: self.der_cost,
-        }
-    }
-}
-
-/// Builds the gridpoll model from the feeder (see [`FeederOptions`] and the
-/// module documentation for each choice).
+/// Builds the gridpoll model from the feeder under `opts` (see
+/// [`FeederOptions`] and the module documentation for each choice).
 pub fn build_model(feeder: &Feeder, opts: &FeederOptions) -> Result<LinearModel> {
-    check_counts(
-        opts.horizon,
-        opts.window,
-        opts.slots_per_step,
-        opts.runs,
-        opts.sensors.len(),
-    )?;
-    build_feeder_model(feeder, &opts.spec())
-}
-
-/// The counts a scenario needs: all at least 1, and no more sensors per slot
-/// than sensors.
-pub fn check_counts(
-    horizon: usize,
-    window: usize,
-    slots_per_step: usize,
-    runs: usize,
-    sensors: usize,
-) -> Result<()> {
-    for (v, what) in [
-        (horizon, "horizon"),
-        (window, "window"),
-        (slots_per_step, "slots_per_step"),
-        (runs, "runs"),
-    ] {
-        if v == 0 {
-            return Err(FeederError::Options(format!("{what} must be at least 1")));
-        }
-    }
-    if slots_per_step > sensors {
-        return Err(FeederError::Options(format!(
-            "slots_per_step = {slots_per_step} exceeds the {sensors} sensors"
-        )));
-    }
-    Ok(())
+    build_feeder_model(feeder, &opts.resolve(feeder)?)
 }
 
 /// Builds the gridpoll model of `feeder` under `spec`: state = `Δ|V|` at the

@@ -1,22 +1,20 @@
-//! A MATPOWER case made into a gridpoll model: the options a user chooses
-//! (`gridpoll feeder --matpower …` or a scenario's `[feeder]` section), the
-//! defaults and the rules behind them, and the result with everything a
+//! A MATPOWER case made into a gridpoll model (under the
+//! [`FeederOptions`] a user chooses with `gridpoll feeder --matpower …` or a
+//! scenario's `[feeder]` section), the defaults behind them, and the result with everything a
 //! consumer needs to know about the network (the tree, bus numbers, DER and
 //! meter buses) — what the scenario writer, the scenario loader and the AC
 //! truth model of the closed loop read.
 
 use std::path::Path;
 
-use super::dynamics::{
-    build_feeder_model, default_der_buses, resolve_meters, Dynamics, LinearModel, MeterClass,
-    MeterSet, ModelSpec,
-};
+use super::dynamics::{build_feeder_model, LinearModel, ModelSpec};
 use super::matpower::{feeder_from_case, Case, ImportNotes};
 use super::network::Feeder;
+use super::options::FeederOptions;
 use super::{read_case, FeederError, Result};
 
 /// Default number of DERs of an imported feeder (sites by
-/// [`default_der_buses`]).
+/// [`super::default_der_buses`]).
 pub const DEFAULT_DER_COUNT: usize = 6;
 /// Default relative per-slot step of every bus load in the load walk.
 pub const DEFAULT_WALK_STEP: f64 = 0.02;
@@ -31,70 +29,6 @@ pub const DEFAULT_Q_MAX_MVAR: f64 = 1.0;
 /// Default noise of a meter named without its own (an AMI-grade meter,
 /// 0.5 % of nominal).
 pub const DEFAULT_METER_STD_PU: f64 = 0.005;
-
-/// Every choice of an imported feeder's scenario, with the defaults of
-/// `gridpoll feeder --matpower`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ImportOptions {
-    /// Default: [`Dynamics::LoadWalk`] with `ρ = 1` (a random walk) and a
-    /// step of [`DEFAULT_WALK_STEP`].
-    pub dynamics: Dynamics,
-    /// DER buses; `None`: the [`DEFAULT_DER_COUNT`] largest loads
-    /// ([`default_der_buses`]).
-    pub der_buses: Option<Vec<usize>>,
-    /// MVAr of one input unit (default 0.1).
-    pub der_step_mvar: f64,
-    /// Meter classes; default one AMI class (0.5 %) at every lateral end.
-    pub meters: Vec<MeterClass>,
-    /// Per-unit voltage of one state unit (default 0.01: percent).
-    pub voltage_unit_pu: f64,
-    /// Per-bus process-noise floor (default 1e-4 p.u.).
-    pub noise_floor_std_pu: f64,
-    /// Uniform load step creating `x0` (default 0.2).
-    pub load_step: f64,
-    /// `D = w·I` (default 1).
-    pub deviation_weight: f64,
-    /// `E = c·I` (default 5).
-    pub der_cost: f64,
-    /// Horizon (default 96: a day of 15-minute slots).
-    pub horizon: usize,
-    /// `schedule.window` (default 2).
-    pub window: usize,
-    /// `schedule.slots_per_step` (default 1).
-    pub slots_per_step: usize,
-    /// `simulation.runs` (default 200).
-    pub runs: usize,
-    /// `simulation.seed` (default 1).
-    pub seed: u64,
-}
-
-impl Default for ImportOptions {
-    fn default() -> Self {
-        ImportOptions {
-            dynamics: Dynamics::LoadWalk {
-                rho: 1.0,
-                step: DEFAULT_WALK_STEP,
-            },
-            der_buses: None,
-            der_step_mvar: 0.1,
-            meters: vec![MeterClass {
-                name: "AMI".into(),
-                std_pu: DEFAULT_METER_STD_PU,
-                buses: MeterSet::Leaves,
-            }],
-            voltage_unit_pu: 0.01,
-            noise_floor_std_pu: 1e-4,
-            load_step: 0.2,
-            deviation_weight: 1.0,
-            der_cost: 5.0,
-            horizon: 96,
-            window: 2,
-            slots_per_step: 1,
-            runs: 200,
-            seed: 1,
-        }
-    }
-}
 
 /// An imported feeder and its model.
 #[derive(Debug, Clone)]
@@ -131,7 +65,7 @@ impl Imported {
 }
 
 /// Imports `case` and builds its model under `opts`.
-pub fn import_case(case: Case, opts: &ImportOptions) -> Result<Imported> {
+pub fn import_case(case: Case, opts: &FeederOptions) -> Result<Imported> {
     let (feeder, notes) = feeder_from_case(&case)?;
     if feeder.n_buses() < 2 {
         return Err(FeederError::Options(format!(
@@ -140,22 +74,7 @@ pub fn import_case(case: Case, opts: &ImportOptions) -> Result<Imported> {
         )));
     }
     let default_ders = opts.der_buses.is_none();
-    let der_buses = match &opts.der_buses {
-        Some(b) => b.clone(),
-        None => default_der_buses(&feeder, DEFAULT_DER_COUNT),
-    };
-    let sensors = resolve_meters(&feeder, &opts.meters)?;
-    let spec = ModelSpec {
-        dynamics: opts.dynamics.clone(),
-        der_buses,
-        der_step_mvar: opts.der_step_mvar,
-        sensors,
-        voltage_unit_pu: opts.voltage_unit_pu,
-        noise_floor_std_pu: opts.noise_floor_std_pu,
-        load_step: opts.load_step,
-        deviation_weight: opts.deviation_weight,
-        der_cost: opts.der_cost,
-    };
+    let spec = opts.resolve(&feeder)?;
     let model = build_feeder_model(&feeder, &spec)?;
     Ok(Imported {
         case,
@@ -168,7 +87,7 @@ pub fn import_case(case: Case, opts: &ImportOptions) -> Result<Imported> {
 }
 
 /// Reads the case file at `path` and imports it.
-pub fn import_file(path: &Path, opts: &ImportOptions) -> Result<Imported> {
+pub fn import_file(path: &Path, opts: &FeederOptions) -> Result<Imported> {
     import_case(read_case(path)?, opts)
 }
 
@@ -192,10 +111,14 @@ pub struct FeederInfo {
     /// bus with an in-service generator, else `±q_max_mvar` (the scenario's
     /// option, default ±[`DEFAULT_Q_MAX_MVAR`]).
     pub der_q_limits_mvar: Vec<(f64, f64)>,
-    /// Where each DER's limits came from (`"gen"` or `"option"`).
+    /// Where each DER's limits came from (`"gen"`, `"option"`, or
+    /// `"inverter"`: `±S` of a rated inverter, whose headroom the day
+    /// narrows).
     pub der_q_limit_source: Vec<&'static str>,
     /// In-service generators off the slack bus: `(bus, QMIN, QMAX)`, MVAr.
     pub gen_limits: Vec<(usize, f64, f64)>,
+    /// The scenario's day (`[feeder] profile`), if it has one.
+    pub day: Option<super::profile::Day>,
 }
 
 impl FeederInfo {
@@ -220,6 +143,7 @@ impl FeederInfo {
             der_q_limits_mvar: Vec::new(),
             der_q_limit_source: Vec::new(),
             gen_limits: Vec::new(),
+            day: None,
         };
         let m = info.spec.der_buses.len();
         info.gen_limits = gens;

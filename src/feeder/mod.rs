@@ -15,8 +15,14 @@
 //! - `dynamics.rs` — the model: [`Dynamics::Stylised`] (`scenarios/ieee33.toml`)
 //!   or [`Dynamics::LoadWalk`] (`A = ρI`, `Q = R Σp Rᵀ + X Σq Xᵀ`), DER and
 //!   meter defaults;
-//! - `imported.rs` — the options and the result of importing a case, and
-//!   [`FeederInfo`], what a scenario keeps of its network;
+//! - `options.rs` — [`FeederOptions`], every modelling choice (one struct
+//!   for the CSV data, a MATPOWER case and a scenario's `[feeder]`), and
+//!   [`ScenarioCounts`], what the writer adds;
+//! - `profile.rs` — a day: the [`Profile`] file (load multipliers, PV
+//!   output per slot) and the [`Day`] it makes on a network (slot loads,
+//!   inverter headroom, the known LinDistFlow offset);
+//! - `imported.rs` — the result of importing a case, and [`FeederInfo`],
+//!   what a scenario keeps of its network;
 //! - `view.rs` — the network as the recording's Feeder tab draws it;
 //! - `write.rs` — the scenario TOML with comments giving every choice, and
 //!   the JSON summary of `gridpoll feeder --json`.
@@ -74,7 +80,7 @@
 //! sharing a path with `k` in proportion to `X_ik`). `A` is symmetric, so its
 //! spectral radius is exactly `a + c` (defaults 0.99 + 0.04 = 1.03, inside
 //! the paper's 1.02–1.05); only the two modes concentrated at the far ends
-//! of the trunk and of the 26–33 lateral are unstable. See [`FeederOptions`]
+//! of the trunk and of the 26–33 lateral are unstable. See [`FeederOptions::ieee33`]
 //! for `B`, `Q`, `x0`, `P0`, `D`, `E` and the sensors, and
 //! `papers/ieee33-model.md` in gridpoll.
 //!
@@ -101,20 +107,25 @@ mod dynamics;
 mod imported;
 pub mod matpower;
 mod network;
+mod options;
+mod profile;
 mod write;
 
 pub use acpf::{AcPowerFlow, PfReport, PfSettings};
 pub use csv::{parse_buses, parse_lines, BranchRecord, BusRecord};
 pub use dynamics::{
-    build_feeder_model, build_model, check_counts, default_der_buses, resolve_meters, Dynamics,
-    FeederOptions, LinearModel, MeterClass, MeterSet, ModelSpec, Sensor, SensorSpec,
+    build_feeder_model, build_model, default_der_buses, resolve_meters, Dynamics, LinearModel,
+    MeterClass, MeterSet, ModelSpec, Sensor, SensorSpec, DEFAULT_A_COUPLING, DEFAULT_A_SELF,
+    DEFAULT_LOAD_FLUCTUATION,
 };
 pub use imported::{
-    import_case, import_file, FeederInfo, ImportOptions, Imported, DEFAULT_DER_COUNT,
-    DEFAULT_METER_STD_PU, DEFAULT_Q_MAX_MVAR, DEFAULT_WALK_STEP,
+    import_case, import_file, FeederInfo, Imported, DEFAULT_DER_COUNT, DEFAULT_METER_STD_PU,
+    DEFAULT_Q_MAX_MVAR, DEFAULT_WALK_STEP,
 };
 pub use matpower::{feeder_from_case, parse_case, Case, CaseError, ImportNotes};
 pub use network::{min_voltage, Feeder, LinearProfile, Sensitivities};
+pub use options::{FeederOptions, ScenarioCounts};
+pub use profile::{Day, Profile, PvSite, Series, MAX_PROFILE_ROWS};
 pub use write::{
     ieee33_scenario, imported_scenario_toml, published_min_voltage, scenario_toml, summary_json,
 };

@@ -478,7 +478,7 @@ fn missing_data_dir_is_an_io_error() {
 #[test]
 fn model_is_coupled_and_mildly_unstable() {
     let f = ieee33();
-    let opts = FeederOptions::default();
+    let opts = FeederOptions::ieee33();
     let m = build_model(&f, &opts).expect("model");
     let n = 32;
     assert_eq!((m.a.nrows(), m.a.ncols()), (n, n));
@@ -509,7 +509,7 @@ fn model_is_coupled_and_mildly_unstable() {
 
 #[test]
 fn q_and_p0_are_symmetric_positive_definite() {
-    let m = build_model(&ieee33(), &FeederOptions::default()).expect("model");
+    let m = build_model(&ieee33(), &FeederOptions::ieee33()).expect("model");
     for (name, mat) in [("Q", &m.q), ("P0", &m.p0)] {
         assert_eq!(mat, &mat.transpose(), "{name} symmetric");
         assert!(Cholesky::new(mat.clone()).is_some(), "{name} PD");
@@ -520,7 +520,7 @@ fn q_and_p0_are_symmetric_positive_definite() {
 fn unstable_modes_are_controllable_and_observable() {
     // PBH: every eigenvector of A with |λ| ≥ 1 must be seen by some DER
     // column and by some sensor, or regulation would be impossible.
-    let m = build_model(&ieee33(), &FeederOptions::default()).expect("model");
+    let m = build_model(&ieee33(), &FeederOptions::ieee33()).expect("model");
     let eig = SymmetricEigen::new(m.a.clone());
     let mut unstable = 0;
     for (k, l) in eig.eigenvalues.iter().enumerate() {
@@ -546,7 +546,7 @@ fn unstable_modes_are_controllable_and_observable() {
 #[test]
 fn physical_signs() {
     let f = ieee33();
-    let m = build_model(&f, &FeederOptions::default()).expect("model");
+    let m = build_model(&f, &FeederOptions::ieee33()).expect("model");
     // A load increase lowers every voltage, most at the trunk end.
     assert!(m.x0.iter().all(|v| *v < 0.0));
     assert_eq!(m.state_buses[m.x0.imin()], 18);
@@ -561,23 +561,29 @@ fn physical_signs() {
 fn bad_options_are_rejected() {
     let f = ieee33();
     let with = |g: &dyn Fn(&mut FeederOptions)| {
-        let mut o = FeederOptions::default();
+        let mut o = FeederOptions::ieee33();
         g(&mut o);
         build_model(&f, &o)
     };
-    let e = with(&|o| o.der_buses = vec![1])
+    let meters = |bus, std_pu| {
+        vec![MeterClass {
+            name: "m".into(),
+            std_pu,
+            buses: MeterSet::Buses(vec![bus]),
+        }]
+    };
+    let e = with(&|o| o.der_buses = Some(vec![1]))
         .expect_err("slack DER")
         .to_string();
     assert!(e.contains("slack"), "{e}");
-    let e = with(&|o| o.sensors[0].bus = 99)
+    let e = with(&|o| o.meters = meters(99, 0.001))
         .expect_err("bus 99")
         .to_string();
     assert!(e.contains("99"), "{e}");
-    assert!(with(&|o| o.sensors[0].noise_std_pu = 0.0).is_err());
-    assert!(with(&|o| o.der_buses = vec![18, 18]).is_err());
-    assert!(with(&|o| o.sensors.clear()).is_err());
+    assert!(with(&|o| o.meters = meters(6, 0.0)).is_err());
+    assert!(with(&|o| o.der_buses = Some(vec![18, 18])).is_err());
+    assert!(with(&|o| o.meters.clear()).is_err());
     assert!(with(&|o| o.noise_floor_std_pu = f64::NAN).is_err());
-    assert!(with(&|o| o.horizon = 0).is_err());
 }
 
 // ----- the scenario text
@@ -617,11 +623,12 @@ fn close(a: &DMatrix<f64>, b: &DMatrix<f64>) -> bool {
 
 #[test]
 fn scenario_toml_parses_with_the_right_dimensions() {
-    let opts = FeederOptions::default();
-    let text = ieee33_scenario(&data_dir(), &opts).expect("scenario");
+    let opts = FeederOptions::ieee33();
+    let text = ieee33_scenario(&data_dir(), &opts, &ScenarioCounts::ieee33()).expect("scenario");
     let v: toml::Value = toml::from_str(&text).expect("valid TOML");
     let m = build_model(&ieee33(), &opts).expect("model");
-    let (n, nu, ns) = (32, opts.der_buses.len(), opts.sensors.len());
+    let specs = opts.resolve(&ieee33()).expect("meters").sensors;
+    let (n, nu, ns) = (32, m.der_buses.len(), specs.len());
     assert_eq!(v["name"].as_str(), Some("ieee33"));
     assert_eq!(v["horizon"].as_integer(), Some(40));
     let model = &v["model"];
@@ -655,7 +662,7 @@ fn scenario_toml_parses_with_the_right_dimensions() {
 
     let sensors = v["sensors"].as_array().expect("sensors");
     assert_eq!(sensors.len(), ns);
-    for (s, spec) in sensors.iter().zip(&opts.sensors) {
+    for (s, spec) in sensors.iter().zip(&specs) {
         assert_eq!(s["name"].as_str(), Some(format!("V{}", spec.bus).as_str()));
         let h = parsed_matrix(s, "H");
         assert_eq!(h.shape(), (1, n));
@@ -684,22 +691,21 @@ fn scenario_toml_parses_with_the_right_dimensions() {
 
 #[test]
 fn scenario_follows_the_options() {
-    let opts = FeederOptions {
-        der_buses: vec![18, 33],
-        sensors: vec![
-            SensorSpec {
-                bus: 18,
-                noise_std_pu: 0.002,
-            },
-            SensorSpec {
-                bus: 25,
-                noise_std_pu: 0.004,
-            },
-        ],
-        horizon: 10,
-        ..FeederOptions::default()
+    let class = |bus, std_pu| MeterClass {
+        name: format!("at {bus}"),
+        std_pu,
+        buses: MeterSet::Buses(vec![bus]),
     };
-    let text = ieee33_scenario(&data_dir(), &opts).expect("scenario");
+    let opts = FeederOptions {
+        der_buses: Some(vec![18, 33]),
+        meters: vec![class(18, 0.002), class(25, 0.004)],
+        ..FeederOptions::ieee33()
+    };
+    let counts = ScenarioCounts {
+        horizon: 10,
+        ..ScenarioCounts::ieee33()
+    };
+    let text = ieee33_scenario(&data_dir(), &opts, &counts).expect("scenario");
     let v: toml::Value = toml::from_str(&text).expect("valid TOML");
     assert_eq!(parsed_matrix(&v["model"], "B").shape(), (32, 2));
     assert_eq!(parsed_matrix(&v["cost"], "E").shape(), (2, 2));
@@ -711,7 +717,12 @@ fn scenario_follows_the_options() {
 fn scenario_has_exactly_the_gridpoll_keys() {
     // Through gridpoll's own parser and validation (unknown keys are
     // errors there), not a copy of its schema.
-    let text = ieee33_scenario(&data_dir(), &FeederOptions::default()).expect("scenario");
+    let text = ieee33_scenario(
+        &data_dir(),
+        &FeederOptions::ieee33(),
+        &ScenarioCounts::ieee33(),
+    )
+    .expect("scenario");
     let s =
         crate::scenario::Scenario::parse("ieee33.toml", &text).expect("a valid gridpoll scenario");
     assert_eq!(s.model.n(), 32);

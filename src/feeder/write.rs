@@ -6,9 +6,10 @@ use std::path::Path;
 
 use nalgebra::DMatrix;
 
-use super::dynamics::{build_model, Dynamics, FeederOptions, LinearModel, MeterSet};
-use super::imported::{ImportOptions, Imported};
+use super::dynamics::{build_model, Dynamics, LinearModel, MeterSet};
+use super::imported::Imported;
 use super::network::{min_voltage, Feeder};
+use super::options::{FeederOptions, ScenarioCounts};
 use super::Result;
 
 // ---------------------------------------------------------------------------
@@ -51,7 +52,22 @@ fn toml_string(s: &str) -> String {
 /// Renders the scenario TOML for `model`, with comments giving the source,
 /// derivation and every choice (`opts` must be the options `model` was built
 /// with; the feeder supplies the reference figures quoted in the comments).
-pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions) -> Result<String> {
+pub fn scenario_toml(
+    feeder: &Feeder,
+    model: &LinearModel,
+    opts: &FeederOptions,
+    counts: &ScenarioCounts,
+) -> Result<String> {
+    let Dynamics::Stylised {
+        a_self,
+        a_coupling,
+        load_fluctuation,
+    } = opts.dynamics
+    else {
+        return Err(super::FeederError::Options(
+            "the IEEE 33-bus CSV scenario has the stylised dynamics only".into(),
+        ));
+    };
     let n = model.state_buses.len();
     let m = model.der_buses.len();
     let lin = feeder.lindistflow_profile(1.0)?;
@@ -67,7 +83,7 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
     let q_max = q_diag.iter().copied().fold(0.0, f64::max);
     let x0_min = model.x0.min();
     let x0_bus = model.state_buses[model.x0.imin()];
-    let defaults = FeederOptions::default();
+    let defaults = FeederOptions::ieee33();
     let bus_of = |i: usize| format!("bus {}", model.state_buses[i]);
     let der_list = model
         .der_buses
@@ -118,19 +134,19 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
     let _ = writeln!(w, "#");
     let _ = writeln!(w, "# Units. State k = deviation of |V| at the k-th non-slack bus (buses 2..33 in order, n = {n}) from its");
     let _ = writeln!(w, "# operating point, in units of {} p.u. = {unit_pct} % of nominal. Input j = reactive power injected", opts.voltage_unit_pu);
-    let _ = writeln!(w, "# by the DER at bus number der_buses[j], in steps of {} MVAr = {} p.u. One time step = one polling", opts.der_step_mvar, opts.der_step_mvar / opts.base_mva);
+    let _ = writeln!(w, "# by the DER at bus number der_buses[j], in steps of {} MVAr = {} p.u. One time step = one polling", opts.der_step_mvar, opts.der_step_mvar / feeder.base_mva);
     let _ = writeln!(w, "# slot of the control loop (the model is quasi-static; the step length is not tied to a physical time).");
     let _ = writeln!(w);
     let _ = writeln!(w, "name = \"ieee33\"");
     let _ = writeln!(w, "description = {}", toml_string(&format!(
         "IEEE 33-bus feeder (Baran & Wu 1989), LinDistFlow sensitivities: {n} bus-voltage deviations (in {unit_pct} % of nominal), \
          {m} reactive-power DERs at buses {der_list}, {} voltage meters; A = {}*I + {}*X/lambda_max(X), spectral radius {:.4}.",
-        model.sensors.len(), opts.a_self, opts.a_coupling, model.spectral_radius()
+        model.sensors.len(), a_self, a_coupling, model.spectral_radius()
     )));
-    let _ = writeln!(w, "horizon = {}", opts.horizon);
+    let _ = writeln!(w, "horizon = {}", counts.horizon);
     let _ = writeln!(w);
     let _ = writeln!(w, "[model]");
-    let _ = writeln!(w, "# A = a*I + c*X/lambda_max(X), a = {}, c = {}, X = the p.u. reactance sensitivity matrix (header),", opts.a_self, opts.a_coupling);
+    let _ = writeln!(w, "# A = a*I + c*X/lambda_max(X), a = {}, c = {}, X = the p.u. reactance sensitivity matrix (header),", a_self, a_coupling);
     let _ = writeln!(w, "# lambda_max(X) = {:.4} p.u. Reading: a deviation at bus j changes the draw of voltage-sensitive load", model.x_lambda_max.unwrap_or(f64::NAN));
     let _ = writeln!(w, "# there, which moves every bus sharing a path with j in proportion to X_ij (network positive feedback,");
     let _ = writeln!(w, "# strongest along the same lateral); a just below 1 says load-driven deviations mostly persist from one");
@@ -144,7 +160,9 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
         w,
         "# unregulated deviations grow (cf. the seed paper's 1.02-1.05)."
     );
-    if opts.a_self == defaults.a_self && opts.a_coupling == defaults.a_coupling {
+    if matches!(defaults.dynamics, Dynamics::Stylised { a_self: a, a_coupling: c, .. }
+        if a == a_self && c == a_coupling)
+    {
         let _ = writeln!(w, "# The growing modes: the whole feeder sagging together (1.03; largest at the trunk end 13-18, about half");
         let _ = writeln!(
             w,
@@ -152,7 +170,7 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
         );
     }
     matrix(w, "A", &model.a, &bus_of);
-    let _ = writeln!(w, "# B[:, j] = X[:, DER bus j] * {} p.u. per step / {} p.u. per state unit: the voltage rise at every", opts.der_step_mvar / opts.base_mva, opts.voltage_unit_pu);
+    let _ = writeln!(w, "# B[:, j] = X[:, DER bus j] * {} p.u. per step / {} p.u. per state unit: the voltage rise at every", opts.der_step_mvar / feeder.base_mva, opts.voltage_unit_pu);
     let _ = writeln!(
         w,
         "# bus per {} MVAr step of DER j. Columns = DER buses [{der_list}].",
@@ -164,7 +182,7 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
     }
     matrix(w, "B", &model.b, &bus_of);
     let _ = writeln!(w, "# Q = R Sp R^T + X Sq X^T + s^2 I (state units): load fluctuation per step with independent standard");
-    let _ = writeln!(w, "# deviation {} x each bus's P and (separately) Q, mapped through the sensitivities; plus an independent", opts.load_fluctuation);
+    let _ = writeln!(w, "# deviation {} x each bus's P and (separately) Q, mapped through the sensitivities; plus an independent", load_fluctuation);
     let _ = writeln!(w, "# floor s = {} p.u. per bus (unmodelled dynamics) that makes Q positive definite. diag(Q) in", opts.noise_floor_std_pu);
     let _ = writeln!(
         w,
@@ -207,7 +225,7 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
         "# Sensors: |V| meters, H_i = e_bus^T, R_i = (noise std / {} p.u.)^2.",
         opts.voltage_unit_pu
     );
-    if opts.sensors == defaults.sensors {
+    if opts.resolve(feeder)?.sensors == defaults.resolve(feeder)?.sensors {
         let _ = writeln!(w, "# Feeder monitors (0.1 %) on the trunk (6, 9, 14); inverter/AMI-grade meters (0.5 %) at the lateral ends");
         let _ = writeln!(w, "# (18, 22, 25, 33) and mid-lateral 29, where the unstable modes live: the scheduler must trade");
         let _ = writeln!(w, "# accuracy against where the information is.");
@@ -237,23 +255,31 @@ pub fn scenario_toml(feeder: &Feeder, model: &LinearModel, opts: &FeederOptions)
     let _ = writeln!(w, "objective = \"trace\"");
     let _ = writeln!(w, "# Poll the sensors in the order listed above.");
     let _ = writeln!(w, "round_robin_order = [{}]", order.join(", "));
-    let _ = writeln!(w, "window = {}", opts.window);
-    let _ = writeln!(w, "slots_per_step = {}", opts.slots_per_step);
+    let _ = writeln!(w, "window = {}", counts.window);
+    let _ = writeln!(w, "slots_per_step = {}", counts.slots_per_step);
     let _ = writeln!(w, "compare = [\"round-robin\", \"greedy\", \"sliding\"]");
     let _ = writeln!(w, "baseline = \"round-robin\"");
     let _ = writeln!(w);
     let _ = writeln!(w, "[simulation]");
-    let _ = writeln!(w, "runs = {}", opts.runs);
-    let _ = writeln!(w, "seed = {}", opts.seed);
+    let _ = writeln!(w, "runs = {}", counts.runs);
+    let _ = writeln!(w, "seed = {}", counts.seed);
     Ok(o)
 }
 
 /// Loads the feeder from `data_dir` (`buses.csv`, `lines.csv`), builds the
 /// model with `opts` and renders the scenario TOML.
-pub fn ieee33_scenario(data_dir: &Path, opts: &FeederOptions) -> Result<String> {
-    let feeder = Feeder::load(data_dir, opts.base_kv, opts.base_mva)?;
+pub fn ieee33_scenario(
+    data_dir: &Path,
+    opts: &FeederOptions,
+    counts: &ScenarioCounts,
+) -> Result<String> {
+    let feeder = Feeder::load(
+        data_dir,
+        super::csv::IEEE33_BASE_KV,
+        super::csv::IEEE33_BASE_MVA,
+    )?;
     let model = build_model(&feeder, opts)?;
-    scenario_toml(&feeder, &model, opts)
+    scenario_toml(&feeder, &model, opts, counts)
 }
 
 // ---------------------------------------------------------------------------
@@ -274,7 +300,12 @@ pub fn published_min_voltage(case_name: &str) -> Option<(usize, f64)> {
 /// Renders the expanded scenario TOML of an imported feeder: every matrix
 /// written out, with comments giving the source, the checks and every
 /// choice (`opts` must be the options `imp` was built with).
-pub fn imported_scenario_toml(imp: &Imported, opts: &ImportOptions, name: &str) -> Result<String> {
+pub fn imported_scenario_toml(
+    imp: &Imported,
+    opts: &FeederOptions,
+    counts: &ScenarioCounts,
+    name: &str,
+) -> Result<String> {
     let (feeder, model, spec) = (&imp.feeder, &imp.model, &imp.spec);
     let n = model.state_buses.len();
     let m = model.der_buses.len();
@@ -384,7 +415,7 @@ pub fn imported_scenario_toml(imp: &Imported, opts: &ImportOptions, name: &str) 
             spec.dynamics.name()
         ))
     );
-    let _ = writeln!(w, "horizon = {}", opts.horizon);
+    let _ = writeln!(w, "horizon = {}", counts.horizon);
     let _ = writeln!(w);
     let _ = writeln!(w, "[model]");
     match &spec.dynamics {
@@ -487,14 +518,14 @@ pub fn imported_scenario_toml(imp: &Imported, opts: &ImportOptions, name: &str) 
     let _ = writeln!(w, "[schedule]");
     let _ = writeln!(w, "objective = \"trace\"");
     let _ = writeln!(w, "round_robin_order = [{}]", order.join(", "));
-    let _ = writeln!(w, "window = {}", opts.window);
-    let _ = writeln!(w, "slots_per_step = {}", opts.slots_per_step);
+    let _ = writeln!(w, "window = {}", counts.window);
+    let _ = writeln!(w, "slots_per_step = {}", counts.slots_per_step);
     let _ = writeln!(w, "compare = [\"round-robin\", \"greedy\"]");
     let _ = writeln!(w, "baseline = \"round-robin\"");
     let _ = writeln!(w);
     let _ = writeln!(w, "[simulation]");
-    let _ = writeln!(w, "runs = {}", opts.runs);
-    let _ = writeln!(w, "seed = {}", opts.seed);
+    let _ = writeln!(w, "runs = {}", counts.runs);
+    let _ = writeln!(w, "seed = {}", counts.seed);
     Ok(o)
 }
 

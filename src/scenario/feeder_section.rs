@@ -14,7 +14,7 @@ pub(super) fn feeder_model(
     horizon: usize,
 ) -> Result<(ModelParts, Option<crate::feeder::FeederInfo>), ScenarioError> {
     use crate::feeder::{self as fd, Dynamics, FeederError, MeterClass, MeterSet};
-    let mut o = fd::ImportOptions::default();
+    let mut o = fd::FeederOptions::imported();
     let positive = |key: &str, v: Option<f64>, default: f64| -> Result<f64, ScenarioError> {
         match v {
             None => Ok(default),
@@ -74,7 +74,6 @@ pub(super) fn feeder_model(
                     "applies to dynamics = \"load-walk\" only".into(),
                 ));
             }
-            let d = fd::FeederOptions::default();
             let finite = |key: &str, v: Option<f64>, default: f64| match v {
                 Some(x) if !x.is_finite() => Err(err(
                     &format!("feeder.{key}"),
@@ -83,12 +82,12 @@ pub(super) fn feeder_model(
                 _ => Ok(v.unwrap_or(default)),
             };
             Dynamics::Stylised {
-                a_self: finite("a_self", f.a_self, d.a_self)?,
-                a_coupling: finite("a_coupling", f.a_coupling, d.a_coupling)?,
+                a_self: finite("a_self", f.a_self, fd::DEFAULT_A_SELF)?,
+                a_coupling: finite("a_coupling", f.a_coupling, fd::DEFAULT_A_COUPLING)?,
                 load_fluctuation: non_negative(
                     "load_fluctuation",
                     f.load_fluctuation,
-                    d.load_fluctuation,
+                    fd::DEFAULT_LOAD_FLUCTUATION,
                 )?,
             }
         }
@@ -194,7 +193,6 @@ pub(super) fn feeder_model(
         }
         o.meters = out;
     }
-    o.horizon = horizon;
     let imp = fd::import_case(case, &o).map_err(|e| match e {
         FeederError::Options(m) => err("feeder", m),
         other => err("feeder.matpower", other.to_string()),
@@ -220,6 +218,16 @@ pub(super) fn feeder_model(
         info.set_q_max(&per_der)
             .map_err(|m| err("feeder.q_max_mvar", m))?;
     }
+    info.day = day(err, f, dir, horizon, &info)?;
+    if let Some(d) = &info.day {
+        for j in 0..info.der_q_limits_mvar.len() {
+            if let Some(s) = d.rating_pu(j) {
+                let s = s * info.feeder.base_mva;
+                info.der_q_limits_mvar[j] = (-s, s);
+                info.der_q_limit_source[j] = "inverter";
+            }
+        }
+    }
     Ok((
         ModelParts {
             a: m.a,
@@ -234,4 +242,166 @@ pub(super) fn feeder_model(
         },
         Some(info),
     ))
+}
+
+/// The `[feeder]` keys of a day (`profile`, `slot_minutes`, `pv_buses`,
+/// `pv_mw`, `s_rating_mva`): the profile read and put on the network, or
+/// `None` without a `profile`.
+fn day(
+    err: &ErrFn,
+    f: &RawFeeder,
+    dir: &Path,
+    horizon: usize,
+    info: &crate::feeder::FeederInfo,
+) -> Result<Option<crate::feeder::Day>, ScenarioError> {
+    use crate::feeder::{Day, Profile, PvSite};
+    let Some(file) = &f.profile else {
+        for (given, key) in [
+            (f.slot_minutes.is_some(), "slot_minutes"),
+            (f.profile_start.is_some(), "profile_start"),
+            (f.pv_buses.is_some(), "pv_buses"),
+            (f.pv_mw.is_some(), "pv_mw"),
+            (f.s_rating_mva.is_some(), "s_rating_mva"),
+        ] {
+            if given {
+                return Err(err(
+                    &format!("feeder.{key}"),
+                    "applies to a day only: give feeder.profile".into(),
+                ));
+            }
+        }
+        return Ok(None);
+    };
+    let path = dir.join(file);
+    let profile = Profile::read(&path).map_err(|e| err("feeder.profile", e.to_string()))?;
+    let start = match f.profile_start {
+        None => 0,
+        Some(v) if v >= 0 && (v as u64) < profile.slots as u64 => v as usize,
+        Some(v) => {
+            return Err(err(
+                "feeder.profile_start",
+                format!(
+                    "must be a row of the profile, 0..{} ({v})",
+                    profile.slots.saturating_sub(1)
+                ),
+            ))
+        }
+    };
+    let minutes = f.slot_minutes.unwrap_or(15.0);
+    if !(minutes > 0.0 && minutes.is_finite()) {
+        return Err(err(
+            "feeder.slot_minutes",
+            format!("must be positive and finite ({minutes})"),
+        ));
+    }
+    let tree = &info.feeder;
+    let ders = info.der_buses();
+    let numbers = |key: &str, v: &RawNumbers, count: usize| -> Result<Vec<f64>, ScenarioError> {
+        let list = match v {
+            RawNumbers::One(x) => vec![*x; count],
+            RawNumbers::Many(v) => v.clone(),
+        };
+        if list.len() != count {
+            return Err(err(
+                &format!("feeder.{key}"),
+                format!(
+                    "{} values for {count} sites (give one number, or one per site)",
+                    list.len()
+                ),
+            ));
+        }
+        if let Some(x) = list.iter().find(|x| !(**x > 0.0 && x.is_finite())) {
+            return Err(err(
+                &format!("feeder.{key}"),
+                format!("must be positive and finite ({x})"),
+            ));
+        }
+        Ok(list)
+    };
+    if f.s_rating_mva.is_some() && f.q_max_mvar.is_some() {
+        return Err(err(
+            "feeder.s_rating_mva",
+            "give s_rating_mva (an inverter's headroom follows its PV) or q_max_mvar (fixed \
+             limits), not both"
+                .into(),
+        ));
+    }
+    let rating = match &f.s_rating_mva {
+        Some(v) => Some(numbers("s_rating_mva", v, ders.len())?),
+        None => None,
+    };
+    // PV sites: the buses named, or the DER buses when they are rated inverters.
+    let pv_buses: Vec<usize> = match (&f.pv_buses, &rating) {
+        (Some(list), _) => {
+            let mut out = Vec::with_capacity(list.len());
+            for (i, &v) in list.iter().enumerate() {
+                let key = format!("feeder.pv_buses[{i}]");
+                let b = usize::try_from(v)
+                    .ok()
+                    .filter(|b| tree.index_of(*b).is_some_and(|k| k > 0))
+                    .ok_or_else(|| {
+                        err(
+                            &key,
+                            format!("bus {v} is not a non-slack bus of {}", info.path.display()),
+                        )
+                    })?;
+                if out.contains(&b) {
+                    return Err(err(&key, format!("bus {b} listed twice")));
+                }
+                out.push(b);
+            }
+            out
+        }
+        (None, Some(_)) => ders.to_vec(),
+        (None, None) => {
+            if f.pv_mw.is_some() {
+                return Err(err(
+                    "feeder.pv_mw",
+                    "needs feeder.pv_buses (or s_rating_mva: PV at the DER buses)".into(),
+                ));
+            }
+            Vec::new()
+        }
+    };
+    let pv_mw = match (&f.pv_mw, &f.pv_buses, &rating) {
+        (Some(v), _, _) => numbers("pv_mw", v, pv_buses.len())?,
+        // PV at the rated DERs, as large as the inverter.
+        (None, None, Some(r)) => r.clone(),
+        (None, _, _) if pv_buses.is_empty() => Vec::new(),
+        (None, _, _) => {
+            return Err(err(
+                "feeder.pv_mw",
+                "missing: the rating of the PV at pv_buses (MW, one or one per site)".into(),
+            ))
+        }
+    };
+    let sites: Vec<PvSite> = pv_buses
+        .iter()
+        .zip(&pv_mw)
+        .map(|(&bus, &mw)| PvSite { bus, mw })
+        .collect();
+    // Only a DER without a generator's own limits is a rated inverter.
+    let s_rating: Vec<Option<f64>> = (0..ders.len())
+        .map(|j| {
+            rating
+                .as_ref()
+                .filter(|_| info.der_q_limit_source[j] == "option")
+                .map(|r| r[j])
+        })
+        .collect();
+    let day = Day::new(
+        tree,
+        &profile,
+        start,
+        horizon,
+        minutes / 60.0,
+        &sites,
+        ders,
+        &s_rating,
+    )
+    .map_err(|e| match e {
+        crate::feeder::FeederError::Options(m) => err("feeder.profile", m),
+        other => err("feeder.profile", other.to_string()),
+    })?;
+    Ok(Some(day))
 }

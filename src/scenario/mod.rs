@@ -30,6 +30,7 @@ use events::*;
 use feeder_section::*;
 use raw::*;
 use validate::*;
+pub use validate::{check_counts, check_horizon, Counts, MAX_RUNS};
 
 /// Largest state dimension accepted (a covariance of n = 2000 is 32 MB).
 pub const MAX_STATE_DIM: usize = 2000;

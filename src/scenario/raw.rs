@@ -24,7 +24,7 @@ pub(super) struct RawScenario {
 }
 
 /// The `[feeder]` section: a MATPOWER case and the options of its model
-/// (`crate::feeder::ImportOptions`; every key optional but `matpower`).
+/// (`crate::feeder::FeederOptions`; every key optional but `matpower`).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawFeeder {
@@ -45,6 +45,18 @@ pub(super) struct RawFeeder {
     pub(super) der_cost: Option<f64>,
     /// DER reactive capability, MVAr each way: one number or one per DER.
     pub(super) q_max_mvar: Option<RawNumbers>,
+    /// A day: the profile file (relative to the scenario's directory).
+    pub(super) profile: Option<String>,
+    /// The profile row of the scenario's first slot (default 0).
+    pub(super) profile_start: Option<i64>,
+    /// Minutes per slot of the profile (default 15).
+    pub(super) slot_minutes: Option<f64>,
+    /// PV sites: buses, and rating in MW (one number or one per site).
+    pub(super) pv_buses: Option<Vec<i64>>,
+    pub(super) pv_mw: Option<RawNumbers>,
+    /// DER inverter rating in MVA (one number or one per DER): the
+    /// headroom `√(S² − P(t)²)` replaces `q_max_mvar`.
+    pub(super) s_rating_mva: Option<RawNumbers>,
 }
 
 /// One number, or a list of them.

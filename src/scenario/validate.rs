@@ -4,6 +4,70 @@
 
 use super::*;
 
+/// The counts of a scenario, as written: `horizon`, `[schedule] window` and
+/// `slots_per_step`, `[simulation] runs` and `seed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Counts {
+    pub horizon: i64,
+    pub window: i64,
+    pub slots_per_step: i64,
+    pub runs: i64,
+    pub seed: i64,
+}
+
+/// Most Monte Carlo runs a scenario may ask for.
+pub const MAX_RUNS: i64 = 100_000_000;
+
+/// The horizon, checked: at least 1 and at most [`MAX_HORIZON`]; else the
+/// field and what is wrong.
+pub fn check_horizon(horizon: i64) -> Result<usize, (&'static str, String)> {
+    if horizon < 1 {
+        return Err(("horizon", format!("must be at least 1 ({horizon})")));
+    }
+    if horizon as u64 > MAX_HORIZON {
+        return Err((
+            "horizon",
+            format!("{horizon} exceeds the limit of {MAX_HORIZON} slots"),
+        ));
+    }
+    Ok(horizon as usize)
+}
+
+/// Every check of the counts, for scenario files and for the scenarios
+/// `gridpoll feeder` writes alike: on failure the scenario field
+/// (`schedule.window`) and what is wrong.
+pub fn check_counts(c: &Counts, n_sensors: usize) -> Result<(), (&'static str, String)> {
+    check_horizon(c.horizon)?;
+    if c.slots_per_step < 1 || c.slots_per_step as u64 > n_sensors as u64 {
+        return Err((
+            "schedule.slots_per_step",
+            format!(
+                "must be between 1 and the {n_sensors} sensors ({})",
+                c.slots_per_step
+            ),
+        ));
+    }
+    if c.window < 1 {
+        return Err((
+            "schedule.window",
+            format!("must be at least 1 ({})", c.window),
+        ));
+    }
+    if c.runs < 1 || c.runs > MAX_RUNS {
+        return Err((
+            "simulation.runs",
+            format!("must be between 1 and 1e8 ({})", c.runs),
+        ));
+    }
+    if c.seed < 0 {
+        return Err((
+            "simulation.seed",
+            format!("must be non-negative ({})", c.seed),
+        ));
+    }
+    Ok(())
+}
+
 pub(super) fn validate(
     file: &str,
     text: &str,
@@ -15,19 +79,7 @@ pub(super) fn validate(
         field: one_line(field),
         message: one_line(&message),
     };
-    if raw.horizon < 1 {
-        return Err(err(
-            "horizon",
-            format!("must be at least 1 ({})", raw.horizon),
-        ));
-    }
-    if raw.horizon as u64 > MAX_HORIZON {
-        return Err(err(
-            "horizon",
-            format!("{} exceeds the limit of {MAX_HORIZON} slots", raw.horizon),
-        ));
-    }
-    let horizon = raw.horizon as usize;
+    let horizon = check_horizon(raw.horizon).map_err(|(f, m)| err(f, m))?;
     let (parts, feeder) = match &raw.feeder {
         Some(f) => {
             for (given, key) in [
@@ -119,15 +171,18 @@ pub(super) fn validate(
             ))
         }
     };
-    if sch.slots_per_step < 1 || sch.slots_per_step as usize > n_sensors {
-        return Err(err(
-            "schedule.slots_per_step",
-            format!(
-                "must be between 1 and the {n_sensors} sensors ({})",
-                sch.slots_per_step
-            ),
-        ));
-    }
+    let sim = &raw.simulation;
+    check_counts(
+        &Counts {
+            horizon: raw.horizon,
+            window: sch.window,
+            slots_per_step: sch.slots_per_step,
+            runs: sim.runs,
+            seed: sim.seed,
+        },
+        n_sensors,
+    )
+    .map_err(|(f, m)| err(f, m))?;
     let choices = binomial(n_sensors as u64, sch.slots_per_step as u64);
     if choices > MAX_CHOICES {
         return Err(err(
@@ -138,12 +193,6 @@ pub(super) fn validate(
                 crate::util::text::fmt_count(choices),
                 crate::util::text::fmt_count(MAX_CHOICES)
             ),
-        ));
-    }
-    if sch.window < 1 {
-        return Err(err(
-            "schedule.window",
-            format!("must be at least 1 ({})", sch.window),
         ));
     }
     let order = match &sch.round_robin_order {
@@ -190,19 +239,6 @@ pub(super) fn validate(
     }
     crate::schedule::from_name(&sch.baseline, &opts)
         .map_err(|e| err("schedule.baseline", e.to_string()))?;
-    let sim = &raw.simulation;
-    if sim.runs < 1 || sim.runs > 100_000_000 {
-        return Err(err(
-            "simulation.runs",
-            format!("must be between 1 and 1e8 ({})", sim.runs),
-        ));
-    }
-    if sim.seed < 0 {
-        return Err(err(
-            "simulation.seed",
-            format!("must be non-negative ({})", sim.seed),
-        ));
-    }
     if raw.name.trim().is_empty() {
         return Err(err("name", "must not be empty".into()));
     }

@@ -34,6 +34,7 @@ use crate::model::kalman::CovWorkspace;
 use crate::model::lqr::FiniteLqr;
 use crate::model::problem::{Problem, Selection};
 use crate::schedule::{Online, ScheduleError, Scheduler};
+use crate::sim::day::{DayTerms, Utility, UtilityCounts};
 use crate::sim::stats;
 use crate::sim::truth::linear::{affine, diagonal_of, LinearPlant};
 use crate::sim::truth::{DerLimits, LinearTruth, PfFailure, Plant, Truth};
@@ -163,6 +164,8 @@ pub struct McResult {
     /// Runs whose plant could not be solved, in run order (never with the
     /// linear truth); their `costs` entry is NaN and `mean` leaves them out.
     pub failures: Vec<PfFailure>,
+    /// What utilities count, summed over the solved runs (a day only).
+    pub utility: Option<UtilityCounts>,
 }
 
 /// Runs per chunk between two looks at Ctrl-C ([`crate::util::interrupt`]): large
@@ -310,6 +313,13 @@ pub fn monte_carlo_on(
         return Ok(monte_carlo(problem, lqr, slots, cfg));
     }
     if problem.has_loss() {
+        if plant.day.is_some() {
+            return Err(ScheduleError::Failed(
+                "a day ([feeder] profile) is simulated with every report arriving only; this \
+                 scenario has packet_loss events"
+                    .into(),
+            ));
+        }
         if plant.ac.is_some() {
             return Err(ScheduleError::Failed(
                 "the AC truth is simulated with every report arriving only; this scenario has \
@@ -334,7 +344,19 @@ pub fn monte_carlo_on(
         ..cfg.clone()
     };
     let plan = FilterPlan::new(problem, slots);
-    let cl = ClosedLoop::new(problem, lqr, &plan);
+    let mut cl = ClosedLoop::new(problem, lqr, &plan);
+    if let Some(day) = &plant.day {
+        let utility = plant
+            .utility()
+            .expect("a plant with a day reads its states");
+        cl = match day.terms(&problem.model, lqr) {
+            Some(terms) => cl.with_day(&terms, utility),
+            None => ClosedLoop {
+                utility: Some(utility),
+                ..cl
+            },
+        };
+    }
     let unlimited;
     let limits = match &plant.limits {
         Some(l) => l,
@@ -423,6 +445,7 @@ fn traced_runs<W>(
     // folded into the saturation count and the (rare) failures.
     let mut saturated = 0u64;
     let mut failures = Vec::new();
+    let mut utility: Option<UtilityCounts> = None;
     let (costs, interrupted) = chunked(cfg.runs, |runs| {
         let first = runs.start;
         let mut out = Vec::with_capacity(runs.len());
@@ -461,6 +484,8 @@ fn traced_runs<W>(
                     slot,
                     report,
                 });
+            } else if let Some(u) = &o.utility {
+                utility.get_or_insert_with(UtilityCounts::default).add(u);
             }
             chunk_costs.push(o.cost);
         }
@@ -478,6 +503,7 @@ fn traced_runs<W>(
         mean,
         saturated,
         failures,
+        utility,
         costs,
         example,
         bands: cfg.keep_bands.then(|| bands.finish()),
@@ -617,6 +643,11 @@ pub struct ClosedLoop {
     upd_noise: Vec<usize>,
     total_rows: usize,
     x0_hat: Vec<f64>,
+    /// A day's feedforward `g_k` and drift `c_k` (`K × m`, `K × n`), and
+    /// the utility counts' reading of the state; empty / `None` without one.
+    feedforward: Vec<f64>,
+    drift: Vec<f64>,
+    utility: Option<Utility>,
 }
 
 /// Per-thread scratch of [`ClosedLoop`]: the episode's vectors, allocated
@@ -643,6 +674,8 @@ pub struct RunOutcome {
     /// The plant could not be solved: the slot (`1..=K`, 0 for `Δx_0`) and
     /// what the power flow reported. The run stops there.
     pub failure: Option<(usize, PfReport)>,
+    /// What utilities count, over a day only ([`ClosedLoop::with_day`]).
+    pub utility: Option<UtilityCounts>,
 }
 
 impl RunOutcome {
@@ -651,6 +684,7 @@ impl RunOutcome {
             cost,
             saturated: 0,
             failure: None,
+            utility: None,
         }
     }
 }
@@ -696,7 +730,30 @@ impl ClosedLoop {
             upd_noise,
             total_rows: noise.total_rows,
             x0_hat: model.x0_hat.as_slice().to_vec(),
+            feedforward: Vec::new(),
+            drift: Vec::new(),
+            utility: None,
         }
+    }
+
+    /// The loop over a day: the filter's prior moves by `o_0`, it predicts
+    /// with the drift `c_k`, the LQR adds the feedforward
+    /// (`u_k = −L_k Δx̂_k − g_k`), the model's own plant follows the drift
+    /// too, and every run counts what `utility` reads.
+    pub fn with_day(mut self, day: &DayTerms, utility: Utility) -> ClosedLoop {
+        for (x, o) in self.x0_hat.iter_mut().zip(&day.o0) {
+            *x += o;
+        }
+        self.feedforward = day.feedforward.clone();
+        self.drift = day.drift.clone();
+        self.linear = self.linear.with_day(day);
+        self.utility = Some(utility);
+        self
+    }
+
+    /// The model's own plant (with a day's drift when there is one).
+    pub fn linear_truth(&self) -> &LinearTruth {
+        &self.linear
     }
 
     /// A fresh scratch for [`ClosedLoop::cost`] and [`ClosedLoop::episode`].
@@ -841,6 +898,7 @@ impl ClosedLoop {
         }
         observe(ws, None);
         let mut cost = 0.0;
+        let mut counts = UtilityCounts::default();
         for k in 0..self.horizon {
             let EpisodeWorkspace {
                 x,
@@ -864,8 +922,13 @@ impl ClosedLoop {
             for (j, uj) in u.iter_mut().enumerate() {
                 *uj = -dot(&l[j * n..(j + 1) * n], xh);
             }
+            if !self.feedforward.is_empty() {
+                for (uj, gj) in u.iter_mut().zip(&self.feedforward[k * m..(k + 1) * m]) {
+                    *uj -= gj;
+                }
+            }
             if let Some(lim) = limits {
-                out.saturated += lim.apply(u, c);
+                out.saturated += lim.apply_at(k, u, c);
             }
             cost += quad(&self.e[..m * m], u);
             // Common random numbers: the truth draws its process noise,
@@ -888,6 +951,11 @@ impl ClosedLoop {
                 tmp,
             );
             xh.copy_from_slice(tmp);
+            if !self.drift.is_empty() {
+                for (xi, ci) in xh.iter_mut().zip(&self.drift[k * n..(k + 1) * n]) {
+                    *xi += ci;
+                }
+            }
             // Whitened measurements ỹ = H̃ x + ṽ, processed row by row with the
             // precomputed gains (Eq. measUpdate).
             for up in self.upd_start[k]..self.upd_start[k + 1] {
@@ -903,9 +971,13 @@ impl ClosedLoop {
                 Some(d) => quad_diag(&d[..n], x),
                 None => quad(&self.d[..n * n], x),
             };
+            if let Some(util) = &self.utility {
+                counts.slot(util, x, c);
+            }
             observe(ws, Some(cost));
         }
         out.cost = cost;
+        out.utility = self.utility.as_ref().map(|_| counts);
         out
     }
 }
@@ -984,7 +1056,7 @@ fn lossy_episode(
             *uj = -dot(&l[j * n..(j + 1) * n], &xh);
         }
         if let Some(lim) = limits {
-            saturated += lim.apply(&mut u, &mut c);
+            saturated += lim.apply_at(k, &mut u, &mut c);
         }
         cost += quad(model.e.as_slice(), &u);
         for zi in z.iter_mut() {
@@ -1052,6 +1124,7 @@ fn lossy_episode(
             cost,
             saturated,
             failure: None,
+            utility: None,
         },
         ep,
     )

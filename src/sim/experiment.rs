@@ -9,6 +9,7 @@ use crate::model::Objective;
 use crate::scenario::TruthKind;
 use crate::schedule::{self, Schedule, ScheduleError, SchedulerOptions};
 use crate::sim::closed_loop::{self, McResult, SimConfig};
+use crate::sim::day::UtilityCounts;
 use crate::sim::expected;
 use crate::sim::stats::{self, Estimate};
 use crate::sim::truth::{PfFailure, Plant};
@@ -126,7 +127,10 @@ pub fn simulate_on(
     };
     let mc_seconds = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let expected_cost = (!problem.has_loss())
+    // Over a (non-flat) day the means move: moment propagation of the
+    // zero-mean loop does not describe it.
+    let moving = plant.day.as_ref().is_some_and(|d| !d.flat);
+    let expected_cost = (!problem.has_loss() && !moving)
         .then(|| expected::expected_cost(problem, lqr, slots, expected::Prior::Fixed));
     let expected_seconds = t.elapsed().as_secs_f64();
     Ok(Simulated {
@@ -312,6 +316,11 @@ pub struct TruthRow {
     /// deviation), true and estimated.
     pub example_true_pu: Option<Vec<Vec<f64>>>,
     pub example_estimated_pu: Option<Vec<Vec<f64>>>,
+    /// Over a day, what utilities count ([`crate::sim::day::UtilityCounts`],
+    /// summed over the solved runs) on the linear truth and on the
+    /// scenario's truth.
+    pub linear_utility: Option<UtilityCounts>,
+    pub truth_utility: Option<UtilityCounts>,
 }
 
 /// A comparison under a plant ([`compare_on`]).
@@ -444,6 +453,8 @@ fn truth_compare(
             example: mc.example.clone(),
             example_true_pu: example.map(|e| to_pu(&e.state)),
             example_estimated_pu: example.map(|e| to_pu(&e.estimate)),
+            linear_utility: row.sim.mc.utility,
+            truth_utility: mc.utility,
         });
     }
     let linear_means: Vec<f64> = out_rows.iter().map(|r| r.linear.mean).collect();

@@ -27,14 +27,31 @@
 //! `…_saturated_fraction` (of `runs·K·m`), `converged_runs`, `failures[]`
 //! (`run` 1-based, `slot` `1..=K` whose `Δx_slot` failed, 0 for `Δx_0`,
 //! `max_mismatch_pu`, `worst_bus`, `sweeps`), and with timing
-//! `truth_seconds`.
+//! `truth_seconds`. Over a day (`[feeder] profile`) also `day`: for
+//! `linear` and `truth` each, what utilities count over the solved runs —
+//! `outside_range_a` and `outside_range_a_fraction` ((bus, slot) pairs
+//! outside ANSI C84.1 Range A, 0.95–1.05 p.u., of all pairs), `v_min_pu`,
+//! `v_max_pu` (the extreme bus voltages), `reactive_mvarh_per_run` (the
+//! energy `Σ |Q_DER|·Δt` of the DERs' reactive power, mean per run).
 
+use crate::sim::day::UtilityCounts;
 use crate::sim::experiment::TruthCompare;
 use crate::sim::stats::Estimate;
 use serde_json::{json, Value};
 
 fn ci(e: &Estimate) -> Value {
     json!([e.lo, e.hi])
+}
+
+/// The utility counts of one truth, `runs` solved runs.
+fn utility_json(u: &UtilityCounts, runs: usize) -> Value {
+    json!({
+        "outside_range_a": u.outside,
+        "outside_range_a_fraction": u.outside as f64 / u.pairs.max(1) as f64,
+        "v_min_pu": u.v_min,
+        "v_max_pu": u.v_max,
+        "reactive_mvarh_per_run": u.reactive_mvarh / runs.max(1) as f64,
+    })
 }
 
 /// The comparison under the plant as a JSON object (keys in the module
@@ -73,6 +90,12 @@ pub fn truth_json(tc: &TruthCompare, timing: bool) -> Value {
                     "sweeps": f.report.sweeps,
                 })).collect::<Vec<_>>(),
             });
+            if let (Some(lin), Some(tru)) = (&r.linear_utility, &r.truth_utility) {
+                o["day"] = json!({
+                    "linear": utility_json(lin, r.runs),
+                    "truth": utility_json(tru, r.runs - r.failures.len()),
+                });
+            }
             if timing {
                 o["truth_seconds"] = json!(r.truth_seconds);
             }
@@ -193,6 +216,31 @@ pub fn truth_table(tc: &TruthCompare) -> String {
                 "{}: and {} more failed runs\n",
                 r.scheduler,
                 r.failures.len() - LISTED_FAILURES
+            ));
+        }
+    }
+    if tc.rows.iter().any(|r| r.truth_utility.is_some()) {
+        out.push_str(&format!(
+            "day: (bus, slot) outside 0.95–1.05 p.u., extreme voltages, reactive energy per run — linear | {truth}\n"
+        ));
+        for r in &tc.rows {
+            let (Some(lin), Some(tru)) = (&r.linear_utility, &r.truth_utility) else {
+                continue;
+            };
+            let cell = |u: &UtilityCounts, runs: usize| {
+                format!(
+                    "{:.2} % [{:.4}, {:.4}] {:.3} MVArh",
+                    100.0 * u.outside as f64 / u.pairs.max(1) as f64,
+                    u.v_min,
+                    u.v_max,
+                    u.reactive_mvarh / runs.max(1) as f64
+                )
+            };
+            out.push_str(&format!(
+                "  {}: {} | {}\n",
+                r.scheduler,
+                cell(lin, r.runs),
+                cell(tru, r.runs - r.failures.len())
             ));
         }
     }

@@ -20,12 +20,17 @@
 //! linear truth in distribution ([`AcTruth::linearised`] is that map on the
 //! same draws, for the first-order tests).
 //!
+//! Over a day ([`AcTruth::with_day`]) the walk goes around each slot's
+//! loads instead of the case's: `p̄` becomes slot `k`'s `p̄·m_k − P_pv,k`
+//! (profile multipliers, PV at unity power factor), and `V_op` stays the
+//! case's operating point, so `Δx` includes the day's own voltage change.
+//!
 //! The power flow of every slot is warm-started from the previous slot's
 //! voltages; each run starts from the solution of its initial state, kept
 //! once, so a run never depends on which runs its thread did before.
 
 use super::Truth;
-use crate::feeder::{AcPowerFlow, Dynamics, Feeder, ModelSpec, PfReport};
+use crate::feeder::{AcPowerFlow, Day, Dynamics, Feeder, ModelSpec, PfReport};
 use crate::model::events::LoadStep;
 use crate::util::linalg::{dot, row_major};
 use nalgebra::Complex;
@@ -70,6 +75,11 @@ pub struct AcTruth {
     der_bus: Vec<usize>,
     step_pu: f64,
     load_steps: Vec<LoadStep>,
+    /// A day: every slot's net consumption per bus index (`K × (n + 1)`,
+    /// the profile's loads less its PV), around which the loads walk; empty
+    /// without one (the case's loads, `p̄`, `q̄`).
+    day_p: Vec<f64>,
+    day_q: Vec<f64>,
 }
 
 /// Per-run state of [`AcTruth`] and the power flow it warm-starts.
@@ -82,6 +92,8 @@ pub struct AcPlant {
     p_load: Vec<f64>,
     q_load: Vec<f64>,
     mag: Vec<f64>,
+    /// The day's total `δp` for the LinDistFlow map.
+    dp_total: Vec<f64>,
 }
 
 impl AcTruth {
@@ -154,7 +166,70 @@ impl AcTruth {
             der_bus,
             step_pu: spec.der_step_mvar / feeder.base_mva,
             load_steps,
+            day_p: Vec::new(),
+            day_q: Vec::new(),
         })
+    }
+
+    /// The same truth over a day: slot `k`'s loads are the day's (load
+    /// multipliers, PV) plus the walk, and a run starts at slot 0's loads
+    /// plus the load step. `Err` if the start has no AC solution.
+    pub fn with_day(mut self, feeder: &Feeder, day: &Day) -> Result<AcTruth, String> {
+        let nb = self.n + 1;
+        self.day_p = vec![0.0; day.slots * nb];
+        self.day_q = vec![0.0; day.slots * nb];
+        for k in 0..day.slots {
+            day.net_loads(
+                feeder,
+                k,
+                &mut self.day_p[k * nb..(k + 1) * nb],
+                &mut self.day_q[k * nb..(k + 1) * nb],
+            );
+        }
+        let (p0, q0) = self.start_loads();
+        let mut pf = self.pf.clone();
+        self.start_report = pf.solve(&p0, &q0);
+        if !self.start_report.converged {
+            return Err(format!(
+                "the AC power flow at the day's first slot does not converge (largest mismatch \
+                 {:.3e} p.u. at bus {})",
+                self.start_report.max_mismatch_pu, self.start_report.worst_bus
+            ));
+        }
+        let mut mag = vec![0.0; nb];
+        pf.magnitudes_into(&mut mag);
+        self.x0 = (0..self.n)
+            .map(|i| (mag[i + 1] - self.v_op[i]) / self.unit)
+            .collect();
+        self.v_start = pf.voltages().to_vec();
+        Ok(self)
+    }
+
+    /// A run's initial loads: slot 0's (the case's without a day) plus the
+    /// load step `load_step·p̄`.
+    fn start_loads(&self) -> (Vec<f64>, Vec<f64>) {
+        let nb = self.n + 1;
+        let (bp, bq) = self.slot_loads(0);
+        let p = (0..nb)
+            .map(|i| bp[i] + self.load_step * self.p_bar[i])
+            .collect();
+        let q = (0..nb)
+            .map(|i| bq[i] + self.load_step * self.q_bar[i])
+            .collect();
+        (p, q)
+    }
+
+    /// The loads the walk of slot `k` goes around.
+    fn slot_loads(&self, k: usize) -> (&[f64], &[f64]) {
+        let nb = self.n + 1;
+        if self.day_p.is_empty() {
+            (&self.p_bar, &self.q_bar)
+        } else {
+            (
+                &self.day_p[k * nb..(k + 1) * nb],
+                &self.day_q[k * nb..(k + 1) * nb],
+            )
+        }
     }
 
     /// The same experiment with LinDistFlow in place of the AC power flow
@@ -164,9 +239,16 @@ impl AcTruth {
     pub fn linearised(&self, feeder: &Feeder) -> AcTruth {
         let s = feeder.sensitivities();
         let unit = self.unit;
-        let x0 = (&s.r * nalgebra::DVector::from_column_slice(&self.p_bar[1..])
-            + &s.x * nalgebra::DVector::from_column_slice(&self.q_bar[1..]))
-            * (-self.load_step / unit);
+        let x0 = if self.day_p.is_empty() {
+            (&s.r * nalgebra::DVector::from_column_slice(&self.p_bar[1..])
+                + &s.x * nalgebra::DVector::from_column_slice(&self.q_bar[1..]))
+                * (-self.load_step / unit)
+        } else {
+            let (p, q) = self.start_loads();
+            let dp = nalgebra::DVector::from_fn(self.n, |i, _| p[i + 1] - self.p_bar[i + 1]);
+            let dq = nalgebra::DVector::from_fn(self.n, |i, _| q[i + 1] - self.q_bar[i + 1]);
+            (&s.r * dp + &s.x * dq) * (-1.0 / unit)
+        };
         AcTruth {
             map: VoltageMap::LinDistFlow {
                 r: row_major(&s.r),
@@ -216,6 +298,7 @@ impl Truth for AcTruth {
             p_load: self.p_bar.clone(),
             q_load: self.q_bar.clone(),
             mag: vec![0.0; self.n + 1],
+            dp_total: vec![0.0; self.n],
         }
     }
 
@@ -262,9 +345,10 @@ impl Truth for AcTruth {
                 *fi += di;
             }
         }
+        let (bp, bq) = self.slot_loads(k);
         for i in 0..n {
-            plant.p_load[i + 1] = self.p_bar[i + 1] + plant.dp[i];
-            plant.q_load[i + 1] = self.q_bar[i + 1] + plant.dq[i];
+            plant.p_load[i + 1] = bp[i + 1] + plant.dp[i];
+            plant.q_load[i + 1] = bq[i + 1] + plant.dq[i];
         }
         for (&b, cj) in self.der_bus.iter().zip(c) {
             plant.q_load[b] -= self.step_pu * cj;
@@ -285,8 +369,18 @@ impl Truth for AcTruth {
                 for i in 0..n {
                     plant.mag[i] = plant.q_load[i + 1] - self.q_bar[i + 1];
                 }
+                // Over a day δp is the change from the case's loads, the
+                // day's and the walk's together.
+                let dp: &[f64] = if self.day_p.is_empty() {
+                    &plant.dp
+                } else {
+                    for i in 0..n {
+                        plant.dp_total[i] = plant.p_load[i + 1] - self.p_bar[i + 1];
+                    }
+                    &plant.dp_total
+                };
                 for i in 0..n {
-                    let dv = -dot(&r[i * n..(i + 1) * n], &plant.dp)
+                    let dv = -dot(&r[i * n..(i + 1) * n], dp)
                         - dot(&xs[i * n..(i + 1) * n], &plant.mag[..n]);
                     x[i] = dv / self.unit + plant.f[i];
                 }

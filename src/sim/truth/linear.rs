@@ -30,6 +30,8 @@ pub struct LinearTruth {
     load_slot: Vec<usize>,
     load_delta: Vec<f64>,
     x0: Vec<f64>,
+    /// A day's known drift `c_k` (`K × n`), empty without a day.
+    drift: Vec<f64>,
 }
 
 /// Per-run scratch of [`LinearTruth`]: the slot's draws and `A x + B u`.
@@ -114,7 +116,18 @@ impl LinearTruth {
                 .flat_map(|l| l.delta.iter().copied())
                 .collect(),
             x0: model.x0.as_slice().to_vec(),
+            drift: Vec::new(),
         }
+    }
+
+    /// The same plant over a day: the start moves by the offset `o_0` and
+    /// every slot by the drift `c_k` ([`crate::sim::day::DayTerms`]).
+    pub fn with_day(mut self, day: &crate::sim::day::DayTerms) -> LinearTruth {
+        for (x, o) in self.x0.iter_mut().zip(&day.o0) {
+            *x += o;
+        }
+        self.drift = day.drift.clone();
+        self
     }
 
     /// The true initial state.
@@ -165,6 +178,11 @@ impl Truth for LinearTruth {
         let q_half = &self.q_half[self.q_offset[k]..self.q_offset[k] + n * n];
         for i in 0..n {
             x[i] = tmp[i] + dot(&q_half[i * n..(i + 1) * n], z);
+        }
+        if !self.drift.is_empty() {
+            for (xi, ci) in x.iter_mut().zip(&self.drift[k * n..(k + 1) * n]) {
+                *xi += ci;
+            }
         }
         // A load step the centre is not told about: a jump of the state.
         if let Ok(first) = self.load_slot.binary_search(&k) {

@@ -38,6 +38,10 @@ pub struct DerLimits {
     /// Lowest and highest set-point of each DER (`lo ≤ 0 ≤ hi`).
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
+    /// Over a day, the per-slot headroom of rated inverters,
+    /// `√(S² − P(k)²)` in DER steps, `K × m` row-major (NaN: the DER's
+    /// `lo`/`hi` hold); empty otherwise.
+    pub headroom: Vec<f64>,
 }
 
 impl DerLimits {
@@ -47,7 +51,36 @@ impl DerLimits {
             rho,
             lo: vec![f64::NEG_INFINITY; m],
             hi: vec![f64::INFINITY; m],
+            headroom: Vec::new(),
         }
+    }
+
+    /// [`DerLimits::apply`] in slot `k`: a rated inverter's set-point stays
+    /// within `±` its headroom of the slot.
+    #[inline]
+    pub fn apply_at(&self, k: usize, u: &mut [f64], c: &mut [f64]) -> u32 {
+        if self.headroom.is_empty() {
+            return self.apply(u, c);
+        }
+        let m = u.len();
+        let room = &self.headroom[k * m..(k + 1) * m];
+        let mut clipped = 0;
+        for j in 0..m {
+            let (lo, hi) = if room[j].is_nan() {
+                (self.lo[j], self.hi[j])
+            } else {
+                (-room[j], room[j])
+            };
+            let carried = self.rho * c[j];
+            let wanted = carried + u[j];
+            let got = wanted.clamp(lo, hi);
+            if got != wanted {
+                clipped += 1;
+                u[j] = got - carried;
+            }
+            c[j] = got;
+        }
+        clipped
     }
 
     /// Moves the set-points `c` by the commands `u` and clips them to the
@@ -129,6 +162,34 @@ pub struct Plant {
     /// of every state's bus (p.u.), to turn states into bus voltages.
     pub voltage_unit_pu: f64,
     pub v_op: Vec<f64>,
+    /// The scenario's day, if it has one.
+    pub day: Option<PlantDay>,
+}
+
+/// A day as the closed loop sees it: the known offsets and the units of
+/// the utility counts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlantDay {
+    /// `o_k` per state `Δx_k`, `k = 0..K`, state units: the LinDistFlow
+    /// offset of the slot that produced it (slot 0 for the start too).
+    /// All zero on a flat day.
+    pub offsets: Vec<Vec<f64>>,
+    /// Every multiplier 1 and no PV: nothing moves, only the counts are kept.
+    pub flat: bool,
+    /// MVArh of one DER step held for one slot.
+    pub step_mvarh: f64,
+}
+
+impl PlantDay {
+    /// The day's known terms for `model` and its LQR (`None` on a flat day,
+    /// whose loop is today's exactly).
+    pub fn terms(
+        &self,
+        model: &crate::model::Model,
+        lqr: &crate::model::lqr::FiniteLqr,
+    ) -> Option<crate::sim::day::DayTerms> {
+        (!self.flat).then(|| crate::sim::day::DayTerms::new(model, lqr, &self.offsets))
+    }
 }
 
 impl Plant {
@@ -143,6 +204,7 @@ impl Plant {
             limits_mvar: Vec::new(),
             voltage_unit_pu: 1.0,
             v_op: Vec::new(),
+            day: None,
         }
     }
 
@@ -172,9 +234,25 @@ impl Plant {
             rho,
             lo: info.der_q_limits_mvar.iter().map(|l| l.0 / step).collect(),
             hi: info.der_q_limits_mvar.iter().map(|l| l.1 / step).collect(),
+            headroom: info.day.as_ref().map_or_else(Vec::new, |d| {
+                let per_step = step / info.feeder.base_mva;
+                (0..d.slots)
+                    .flat_map(|k| {
+                        (0..spec.der_buses.len())
+                            .map(move |j| d.q_headroom_pu(k, j).map_or(f64::NAN, |q| q / per_step))
+                    })
+                    .collect()
+            }),
         };
         let ac = match AcTruth::new(&info.feeder, spec, s.timeline.load_steps.clone()) {
-            Ok(ac) => Some(ac),
+            Ok(ac) => match &info.day {
+                Some(d) if !d.is_flat() => match ac.with_day(&info.feeder, d) {
+                    Ok(ac) => Some(ac),
+                    Err(e) if s.truth == TruthKind::Ac => return Err(located(e)),
+                    Err(_) => None,
+                },
+                _ => Some(ac),
+            },
             Err(e) if s.truth == TruthKind::Ac => return Err(located(e)),
             // The linear truth needs the AC operating point only to draw bus
             // voltages; LinDistFlow's profile stands in.
@@ -188,8 +266,27 @@ impl Plant {
                 .map(|p| p.v_magnitude[1..].to_vec())
                 .map_err(|e| located(e.to_string()))?,
         };
+        let day = info.day.as_ref().map(|d| {
+            let sens = info.feeder.sensitivities();
+            let unit = spec.voltage_unit_pu;
+            let of_slot = |k: usize| -> Vec<f64> {
+                d.offset_pu(&info.feeder, &sens.r, &sens.x, k)
+                    .iter()
+                    .map(|v| v / unit)
+                    .collect()
+            };
+            let mut offsets = Vec::with_capacity(d.slots + 1);
+            offsets.push(of_slot(0));
+            offsets.extend((0..d.slots).map(of_slot));
+            PlantDay {
+                offsets,
+                flat: d.is_flat(),
+                step_mvarh: spec.der_step_mvar * d.slot_hours,
+            }
+        });
         Ok(Plant {
             kind: s.truth,
+            day,
             limits: Some(limits),
             v_op,
             ac: ac.filter(|_| s.truth == TruthKind::Ac),
@@ -207,6 +304,15 @@ impl Plant {
             ac: None,
             ..self.clone()
         }
+    }
+
+    /// How the utility counts read this plant's states (a day only).
+    pub fn utility(&self) -> Option<crate::sim::day::Utility> {
+        self.day.as_ref().map(|d| crate::sim::day::Utility {
+            v_op: self.v_op.clone(),
+            unit: self.voltage_unit_pu,
+            step_mvarh: d.step_mvarh,
+        })
     }
 
     /// Bus voltage magnitudes (p.u.) of a state in state units: the

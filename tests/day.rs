@@ -1,0 +1,583 @@
+//! A day on the feeder (`[feeder] profile`): the profile's errors, the AC
+//! power flow at every profile point against an independent Newton solve,
+//! the model's per-slot offset against LinDistFlow, the LQR's feedforward
+//! against a brute-force least-squares solve, the inverters' headroom, and a
+//! flat day against no day at all.
+
+mod common;
+
+use gridpoll::feeder::{AcPowerFlow, Feeder};
+use gridpoll::model::lqr;
+use gridpoll::scenario::Scenario;
+use gridpoll::schedule::SchedulerOptions;
+use gridpoll::sim::closed_loop::{ClosedLoop, FilterPlan, SimConfig};
+use gridpoll::sim::day::DayTerms;
+use gridpoll::sim::experiment;
+use gridpoll::sim::truth::{Plant, Truth};
+use nalgebra::{Complex, DMatrix, DVector};
+use rand::SeedableRng;
+use std::path::{Path, PathBuf};
+
+fn dir() -> PathBuf {
+    common::root().join("scenarios")
+}
+
+/// The PV-heavy day on case33bw: the shipped day, PV at the six DER
+/// inverters of 1 MVA each (3.7 MW peak load, so 6 MW of PV at noon).
+const DAY: &str = "profile = \"data/day/day-aug11.csv\"\ns_rating_mva = 1.0\n";
+
+/// `scenarios/<name>.toml` with `extra` added to `[feeder]` and text
+/// replacements applied, parsed in `scenarios/` (or `dir`).
+fn text_of(name: &str, extra: &str, replace: &[(&str, &str)]) -> String {
+    let mut text = std::fs::read_to_string(dir().join(format!("{name}.toml"))).expect("reads");
+    text = text.replacen("[feeder]\n", &format!("[feeder]\n{extra}"), 1);
+    for (from, to) in replace {
+        assert!(text.contains(from), "{name} has no {from:?}");
+        text = text.replace(from, to);
+    }
+    text
+}
+
+fn scenario_in(name: &str, extra: &str, replace: &[(&str, &str)], dir: &Path) -> Scenario {
+    Scenario::parse_in(&format!("{name}.toml"), &text_of(name, extra, replace), dir)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn scenario(name: &str, extra: &str, replace: &[(&str, &str)]) -> Scenario {
+    scenario_in(name, extra, replace, &dir())
+}
+
+fn parse_err(name: &str, extra: &str, dir: &Path) -> String {
+    match Scenario::parse_in(&format!("{name}.toml"), &text_of(name, extra, &[]), dir) {
+        Ok(_) => panic!("{extra:?} accepted"),
+        Err(e) => e.to_string(),
+    }
+}
+
+// ---------------------------------------------------------------------------
+// The profile as input
+// ---------------------------------------------------------------------------
+
+#[test]
+fn bad_profiles_are_refused_in_one_line_naming_the_field() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    // The scenario's case file is found relative to the scenario's directory.
+    std::fs::create_dir_all(tmp.path().join("data/matpower")).unwrap();
+    std::fs::copy(
+        dir().join("data/matpower/case33bw.m"),
+        tmp.path().join("data/matpower/case33bw.m"),
+    )
+    .unwrap();
+    let write = |name: &str, text: &str| std::fs::write(tmp.path().join(name), text).unwrap();
+    let rows = |f: &dyn Fn(usize) -> String| -> String {
+        (0..96).map(|k| f(k) + "\n").collect::<String>()
+    };
+    write(
+        "short.csv",
+        &format!(
+            "slot,load,pv\n{}",
+            (0..95).map(|k| format!("{k},1,0\n")).collect::<String>()
+        ),
+    );
+    write(
+        "nan.csv",
+        &format!(
+            "load,pv\n{}",
+            rows(&|k| if k == 40 {
+                "NaN,0".into()
+            } else {
+                "1,0".into()
+            })
+        ),
+    );
+    write(
+        "neg.csv",
+        &format!(
+            "load,pv\n{}",
+            rows(&|k| if k == 50 {
+                "1,-0.1".into()
+            } else {
+                "1,0.5".into()
+            })
+        ),
+    );
+    write("bus.csv", &format!("load_999\n{}", rows(&|_| "1".into())));
+    write("pvbus.csv", &format!("pv_7\n{}", rows(&|_| "0.5".into())));
+    write(
+        "both.csv",
+        &format!("load,load_5\n{}", rows(&|_| "1,1".into())),
+    );
+    let cases: [(&str, &str, &[&str]); 9] = [
+        (
+            "profile = \"short.csv\"\n",
+            "feeder.profile",
+            &["95 slots", "horizon of 96"],
+        ),
+        (
+            "profile = \"nan.csv\"\n",
+            "feeder.profile",
+            &["nan.csv:42", "load", "finite"],
+        ),
+        (
+            "profile = \"neg.csv\"\npv_buses = [18]\npv_mw = 1.0\n",
+            "feeder.profile",
+            &["neg.csv:52", "pv", "negative"],
+        ),
+        ("profile = \"bus.csv\"\n", "feeder.profile", &["999"]),
+        (
+            "profile = \"pvbus.csv\"\npv_buses = [18]\npv_mw = 1.0\n",
+            "feeder.profile",
+            &["pv_7", "no PV site"],
+        ),
+        ("profile = \"both.csv\"\n", "feeder.profile", &["not both"]),
+        (
+            "profile = \"missing.csv\"\n",
+            "feeder.profile",
+            &["missing.csv"],
+        ),
+        (
+            "profile = \"short.csv\"\npv_buses = [999]\npv_mw = 1.0\n",
+            "feeder.pv_buses[0]",
+            &["999"],
+        ),
+        ("pv_buses = [18]\n", "feeder.pv_buses", &["profile"]),
+    ];
+    for (extra, field, needles) in cases {
+        let e = parse_err("case33bw_ac", extra, tmp.path());
+        assert!(!e.contains('\n'), "one line: {e}");
+        assert!(
+            e.starts_with(&format!("case33bw_ac.toml: {field}:")),
+            "{extra:?}: {e}"
+        );
+        for n in needles {
+            assert!(e.contains(n), "{extra:?}: {e} lacks {n:?}");
+        }
+    }
+    let e = parse_err(
+        "case33bw_ac",
+        "profile = \"short.csv\"\ns_rating_mva = 1.0\nq_max_mvar = 1.0\n",
+        tmp.path(),
+    );
+    assert!(e.contains("not both"), "{e}");
+}
+
+#[test]
+fn a_bad_profile_exits_with_code_2_and_no_output() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let scen = tmp.path().join("day.toml");
+    let text = text_of("case33bw_ac", "profile = \"nan.csv\"\n", &[]).replace(
+        "data/matpower/case33bw.m",
+        &dir().join("data/matpower/case33bw.m").display().to_string(),
+    );
+    std::fs::write(&scen, text).unwrap();
+    std::fs::write(tmp.path().join("nan.csv"), "load\nnan\n").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args(["compare", scen.to_str().unwrap(), "--runs", "2"])
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("feeder.profile") && err.contains("nan.csv:2"),
+        "{err}"
+    );
+}
+
+// ---------------------------------------------------------------------------
+// The AC truth at every profile point, against an independent Newton solve
+// ---------------------------------------------------------------------------
+
+/// Full Newton–Raphson on the bus admittance matrix, polar coordinates,
+/// Jacobian by central differences of the mismatch: `|V|` per bus index.
+/// Knows nothing of the sweep; case33bw has no shunts, taps or charging.
+fn newton(f: &Feeder, p: &[f64], q: &[f64]) -> Vec<f64> {
+    let nb = f.n_buses();
+    let mut y = DMatrix::<Complex<f64>>::zeros(nb, nb);
+    for i in 1..nb {
+        let j = f.parent[i].expect("a tree");
+        let yl = Complex::new(1.0, 0.0) / Complex::new(f.r_pu[i], f.x_pu[i]);
+        y[(i, i)] += yl;
+        y[(j, j)] += yl;
+        y[(i, j)] -= yl;
+        y[(j, i)] -= yl;
+    }
+    // Unknowns: angles then magnitudes of buses 1..nb.
+    let n = nb - 1;
+    let v_of = |z: &DVector<f64>| -> Vec<Complex<f64>> {
+        let mut v = vec![Complex::new(f.slack_voltage, 0.0); nb];
+        for i in 1..nb {
+            v[i] = Complex::from_polar(z[n + i - 1], z[i - 1]);
+        }
+        v
+    };
+    let mismatch = |z: &DVector<f64>| -> DVector<f64> {
+        let v = v_of(z);
+        let mut out = DVector::zeros(2 * n);
+        for i in 1..nb {
+            let mut cur = Complex::new(0.0, 0.0);
+            for k in 0..nb {
+                cur += y[(i, k)] * v[k];
+            }
+            let s = v[i] * cur.conj();
+            out[i - 1] = s.re + p[i];
+            out[n + i - 1] = s.im + q[i];
+        }
+        out
+    };
+    let mut z = DVector::from_fn(2 * n, |r, _| if r < n { 0.0 } else { 1.0 });
+    for _ in 0..30 {
+        let g = mismatch(&z);
+        if g.amax() < 1e-13 {
+            break;
+        }
+        let mut jac = DMatrix::zeros(2 * n, 2 * n);
+        let h = 1e-7;
+        for c in 0..2 * n {
+            let (mut zp, mut zm) = (z.clone(), z.clone());
+            zp[c] += h;
+            zm[c] -= h;
+            jac.set_column(c, &((mismatch(&zp) - mismatch(&zm)) / (2.0 * h)));
+        }
+        z -= jac.lu().solve(&g).expect("a regular Jacobian");
+    }
+    assert!(mismatch(&z).amax() < 1e-10, "Newton converges");
+    v_of(&z).iter().map(|v| v.norm()).collect()
+}
+
+#[test]
+fn the_ac_truth_of_every_slot_is_the_newton_solution_of_the_days_loads() {
+    // No walk, no load step, a negligible noise floor and the DERs at zero:
+    // the AC truth's state of slot k is then |V(day loads of slot k)| − V_op.
+    let s = scenario(
+        "case33bw_ac",
+        &format!("{DAY}load_step = 0.0\nnoise_floor_std_pu = 1e-12\n"),
+        &[("walk_step = 0.02", "walk_step = 0.0")],
+    );
+    let info = s.feeder.as_ref().expect("feeder");
+    let day = info.day.as_ref().expect("a day");
+    let plant = Plant::of(&s).expect("plant");
+    let ac = plant.ac.as_ref().expect("the AC truth");
+    let f = &info.feeder;
+    let nb = f.n_buses();
+    let unit = info.spec.voltage_unit_pu;
+    let m = info.spec.der_buses.len();
+    let mut pl = ac.plant();
+    let mut x = vec![0.0; nb - 1];
+    ac.start(&mut pl, &mut x).expect("starts");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let (mut p, mut q) = (vec![0.0; nb], vec![0.0; nb]);
+    let mut worst = 0.0f64;
+    let mut pv_slots = 0;
+    for k in 0..day.slots {
+        day.net_loads(f, k, &mut p, &mut q);
+        if k == 0 {
+            let v = newton(f, &p, &q);
+            for i in 1..nb {
+                worst = worst.max((plant.v_op[i - 1] + unit * x[i - 1] - v[i]).abs());
+            }
+        }
+        ac.advance(&mut pl, &mut rng, k, &vec![0.0; m], &vec![0.0; m], &mut x)
+            .expect("solves");
+        let v = newton(f, &p, &q);
+        for i in 1..nb {
+            worst = worst.max((plant.v_op[i - 1] + unit * x[i - 1] - v[i]).abs());
+        }
+        pv_slots += usize::from((0..nb).any(|i| day.pv_pu(k, i) > 0.0));
+        // The case's own sweep agrees too (same solver the truth uses, on
+        // the day's loads directly).
+        let mut pf = AcPowerFlow::new(f);
+        assert!(pf.solve(&p, &q).converged);
+    }
+    assert!(pv_slots > 40, "the day has PV ({pv_slots} slots)");
+    assert!(worst < 1e-8, "AC truth vs Newton: {worst:.3e} p.u.");
+}
+
+// ---------------------------------------------------------------------------
+// The model follows the day
+// ---------------------------------------------------------------------------
+
+#[test]
+fn the_per_slot_offset_is_the_lindistflow_voltage_of_the_profile() {
+    let s = scenario("case33bw_ac", DAY, &[]);
+    let info = s.feeder.as_ref().expect("feeder");
+    let day = info.day.as_ref().expect("a day");
+    let plant = Plant::of(&s).expect("plant");
+    let pd = plant.day.as_ref().expect("the plant's day");
+    let f = &info.feeder;
+    let unit = info.spec.voltage_unit_pu;
+    let base = f.lindistflow_profile(1.0).expect("profile").v_first_order;
+    assert_eq!(pd.offsets.len(), day.slots + 1);
+    let mut largest = 0.0f64;
+    for (idx, o) in pd.offsets.iter().enumerate() {
+        // State k comes out of slot k − 1 (the start out of slot 0).
+        let k = idx.saturating_sub(1);
+        let mut g = f.clone();
+        let (mut p, mut q) = (vec![0.0; f.n_buses()], vec![0.0; f.n_buses()]);
+        day.net_loads(f, k, &mut p, &mut q);
+        g.p_load_pu = p;
+        g.q_load_pu = q;
+        let v = g.lindistflow_profile(1.0).expect("profile").v_first_order;
+        for i in 0..o.len() {
+            let want = v[i + 1] - base[i + 1];
+            assert!(
+                (o[i] * unit - want).abs() <= 1e-12,
+                "slot {k}, state {i}: {} vs {want}",
+                o[i] * unit
+            );
+            largest = largest.max(want.abs());
+        }
+    }
+    assert!(largest > 0.01, "the day moves the voltage ({largest} p.u.)");
+}
+
+#[test]
+fn the_feedforward_is_the_least_squares_optimum_of_the_known_drift() {
+    // Deterministic x_{k+1} = A x_k + B u_k + c_k from x_0: the closed form
+    // u_k = −L_k x_k − g_k must give the cost of the stacked least-squares
+    // problem min Σ x_{k}ᵀ D x_k + u_kᵀ E u_k over all inputs at once.
+    let (n, m, horizon) = (3, 2, 6);
+    let mut model = common::random_model(11, n, 2, horizon);
+    model.b = DMatrix::from_fn(n, m, |i, j| 0.3 * (i as f64 + 1.0) - 0.2 * j as f64);
+    model.e = DMatrix::identity(m, m) * 0.7;
+    let offsets: Vec<Vec<f64>> = (0..=horizon)
+        .map(|k| (0..n).map(|i| ((k * 7 + i * 3) as f64).sin()).collect())
+        .collect();
+    let fl = lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, horizon).expect("lqr");
+    let terms = DayTerms::new(&model, &fl, &offsets);
+    let x0 = DVector::from_fn(n, |i, _| 0.5 - i as f64);
+    let c = |k: usize| DVector::from_column_slice(&terms.drift[k * n..(k + 1) * n]);
+    let cost_of = |us: &[DVector<f64>]| -> f64 {
+        let mut x = x0.clone();
+        let mut j = 0.0;
+        for (k, u) in us.iter().enumerate() {
+            j += (u.transpose() * &model.e * u)[(0, 0)];
+            x = &model.a * &x + &model.b * u + c(k);
+            j += (x.transpose() * &model.d * &x)[(0, 0)];
+        }
+        j
+    };
+    // The closed loop with the feedforward.
+    let mut x = x0.clone();
+    let mut us = Vec::new();
+    for k in 0..horizon {
+        let g = DVector::from_column_slice(&terms.feedforward[k * m..(k + 1) * m]);
+        let u = -(&fl.l[k] * &x) - g;
+        x = &model.a * &x + &model.b * &u + c(k);
+        us.push(u);
+    }
+    let closed = cost_of(&us);
+    // Brute force: J is quadratic in the stacked inputs U, J = UᵀHU + 2fᵀU + r;
+    // read H and f off J by finite differences (exact for a quadratic).
+    let dim = m * horizon;
+    let unstack = |v: &DVector<f64>| -> Vec<DVector<f64>> {
+        (0..horizon)
+            .map(|k| DVector::from_column_slice(&v.as_slice()[k * m..(k + 1) * m]))
+            .collect()
+    };
+    let j0 = cost_of(&unstack(&DVector::zeros(dim)));
+    let e = |i: usize| DVector::from_fn(dim, |r, _| if r == i { 1.0 } else { 0.0 });
+    let mut h = DMatrix::zeros(dim, dim);
+    let mut f = DVector::zeros(dim);
+    for i in 0..dim {
+        let jp = cost_of(&unstack(&e(i)));
+        let jm = cost_of(&unstack(&(-e(i))));
+        h[(i, i)] = (jp + jm - 2.0 * j0) / 2.0;
+        f[i] = (jp - jm) / 4.0;
+    }
+    for i in 0..dim {
+        for k in 0..dim {
+            if i != k {
+                let jik = cost_of(&unstack(&(e(i) + e(k))));
+                let ji = cost_of(&unstack(&e(i)));
+                let jk = cost_of(&unstack(&e(k)));
+                h[(i, k)] = (jik - ji - jk + j0) / 2.0;
+            }
+        }
+    }
+    let best = -h.clone().lu().solve(&f).expect("H is positive definite");
+    let optimum = cost_of(&unstack(&best));
+    assert!(
+        (closed - optimum).abs() <= 1e-8 * optimum.abs().max(1.0),
+        "closed form {closed} vs least squares {optimum}"
+    );
+    let stacked: Vec<f64> = us.iter().flat_map(|u| u.iter().copied()).collect();
+    for (a, b) in stacked.iter().zip(best.iter()) {
+        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Inverter headroom
+// ---------------------------------------------------------------------------
+
+#[test]
+fn inverter_headroom_is_never_exceeded_and_counted_exactly() {
+    // Inverters of 0.9 MVA behind 0.85 MW of PV each: at noon almost no
+    // reactive power is left, at night all of it.
+    let s = scenario(
+        "case33bw_ac",
+        "profile = \"data/day/day-aug11.csv\"\ns_rating_mva = 0.9\npv_mw = 0.85\n",
+        &[],
+    );
+    let info = s.feeder.as_ref().expect("feeder");
+    let day = info.day.as_ref().expect("a day");
+    let plant = Plant::of(&s).expect("plant");
+    let limits = plant.limits.clone().expect("limits");
+    let ac = plant.ac.as_ref().expect("ac");
+    let problem = s.problem().expect("problem");
+    let fl = s.lqr().expect("lqr");
+    let opts = SchedulerOptions {
+        window: s.window,
+        ..Default::default()
+    };
+    let planned = experiment::plan(&problem, "greedy", &opts).expect("plans");
+    let terms = plant
+        .day
+        .as_ref()
+        .expect("day")
+        .terms(&problem.model, &fl)
+        .expect("not flat");
+    let cl = ClosedLoop::new(
+        &problem,
+        &fl,
+        &FilterPlan::new(&problem, &planned.schedule.slots),
+    )
+    .with_day(&terms, plant.utility().expect("utility"));
+    let step_pu = info.spec.der_step_mvar / info.feeder.base_mva;
+    let m = info.spec.der_buses.len();
+    // The PV column read straight from the file, and the headroom from its
+    // definition, per slot and DER, in DER steps.
+    let text = std::fs::read_to_string(dir().join("data/day/day-aug11.csv")).unwrap();
+    let pv: Vec<f64> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .map(|row| row.split(',').nth(2).unwrap().trim().parse().unwrap())
+        .collect();
+    let room = |k: usize, j: usize| -> f64 {
+        let s_pu = 0.9 / info.feeder.base_mva;
+        let p = (0.85 / info.feeder.base_mva * pv[k]).min(s_pu);
+        let _ = j;
+        (s_pu * s_pu - p * p).max(0.0).sqrt() / step_pu
+    };
+    let rooms: Vec<Vec<f64>> = (0..day.slots)
+        .map(|k| (0..m).map(|j| room(k, j)).collect())
+        .collect();
+    let full = 0.9 / info.feeder.base_mva / step_pu;
+    assert!(
+        rooms.iter().flatten().any(|r| *r < 0.7 * full),
+        "the PV never narrows the headroom by 30 %"
+    );
+    let (mut ws, mut pa) = (cl.workspace(), ac.plant());
+    let mut total = 0u64;
+    for run in 0..12 {
+        let (ep, out) = cl.episode_on(ac, &limits, &mut pa, &mut ws, 5, run);
+        assert!(out.failure.is_none(), "run {run}");
+        // Recount from the trajectory: the command the LQR wanted (from the
+        // estimate, gain and feedforward), the set-point it would have made,
+        // and whether that was beyond the slot's headroom.
+        let mut c = vec![0.0; m];
+        let mut clipped = 0u32;
+        for (k, u) in ep.control.iter().enumerate() {
+            let xh = DVector::from_column_slice(&ep.estimate[k]);
+            let wanted = -(&fl.l[k] * &xh)
+                - DVector::from_column_slice(&terms.feedforward[k * m..(k + 1) * m]);
+            for j in 0..m {
+                let r = rooms[k][j];
+                let carried = limits.rho * c[j];
+                let want = carried + wanted[j];
+                if want.abs() > r {
+                    clipped += 1;
+                }
+                c[j] = carried + u[j];
+                assert!(
+                    c[j].abs() <= r * (1.0 + 1e-12) + 1e-12,
+                    "run {run}, slot {k}, DER {j}: {} steps, headroom {r}",
+                    c[j]
+                );
+            }
+        }
+        assert_eq!(clipped, out.saturated, "run {run}");
+        total += u64::from(out.saturated);
+    }
+    assert!(
+        total > 0,
+        "the headroom never binds: the test proves nothing"
+    );
+    assert!(narrow > 0, "no slot narrows the headroom below one step");
+}
+
+// ---------------------------------------------------------------------------
+// A flat day is no day
+// ---------------------------------------------------------------------------
+
+#[test]
+fn a_flat_day_changes_no_number() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    std::fs::create_dir_all(tmp.path().join("data/matpower")).unwrap();
+    std::fs::copy(
+        dir().join("data/matpower/case33bw.m"),
+        tmp.path().join("data/matpower/case33bw.m"),
+    )
+    .unwrap();
+    let flat: String = std::iter::once("load,pv\n".to_string())
+        .chain((0..96).map(|_| "1,0\n".to_string()))
+        .collect();
+    std::fs::write(tmp.path().join("flat.csv"), flat).unwrap();
+    let runs = 20;
+    let json_of = |s: &Scenario| -> serde_json::Value {
+        let plant = Plant::of(s).expect("plant");
+        let problem = s.problem().expect("problem");
+        let fl = s.lqr().expect("lqr");
+        let opts = SchedulerOptions {
+            window: s.window,
+            ..Default::default()
+        };
+        let cfg = SimConfig {
+            runs,
+            seed: 3,
+            keep_example: false,
+            keep_bands: false,
+        };
+        let names: Vec<String> = ["round-robin", "greedy"].map(String::from).to_vec();
+        let (_, tc) = experiment::compare_on(
+            &plant,
+            &problem,
+            &fl,
+            &names,
+            "round-robin",
+            &opts,
+            &cfg,
+            |_| {},
+        )
+        .expect("compares");
+        gridpoll::output::report::truth::truth_json(&tc.expect("a plant"), false)
+    };
+    let today = json_of(&scenario_in("case33bw_ac", "", &[], tmp.path()));
+    let mut flat = json_of(&scenario_in(
+        "case33bw_ac",
+        "profile = \"flat.csv\"\n",
+        &[],
+        tmp.path(),
+    ));
+    // The day adds its counts and nothing else.
+    let mut counted = 0;
+    for row in flat["schedulers"].as_array_mut().expect("rows") {
+        let day = row
+            .as_object_mut()
+            .expect("object")
+            .remove("day")
+            .expect("a day's counts");
+        let truth = &day["truth"];
+        assert!(truth["v_min_pu"].as_f64().unwrap() <= truth["v_max_pu"].as_f64().unwrap());
+        counted += 1;
+    }
+    assert_eq!(counted, 2);
+    // Inverters of 1 MVA with no PV have the fixed limits of 1 MVAr.
+    assert_eq!(
+        serde_json::to_string(&today).unwrap(),
+        serde_json::to_string(&flat).unwrap()
+    );
+}
