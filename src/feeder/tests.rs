@@ -500,7 +500,7 @@ fn model_is_coupled_and_mildly_unstable() {
         v = w.normalize();
     }
     assert!(
-        (rho - (opts.a_self + opts.a_coupling)).abs() < 1e-6,
+        (rho - (DEFAULT_A_SELF + DEFAULT_A_COUPLING)).abs() < 1e-6,
         "rho {rho}"
     );
     assert!((m.spectral_radius() - rho).abs() < 1e-6);
