@@ -2,8 +2,8 @@
 //! reproduction study of the seed paper.
 
 use super::common::{
-    check_schedulers, emit, interrupted_search, json_text, load, options, planned_name, problem_of,
-    spinner, Failure, PlanArgs, SearchProgress,
+    emit, install_interrupt, interrupted_search, json_text, load, with_progress, Failure, PlanArgs,
+    Setup,
 };
 use crate::output::report::Timing;
 use clap::Args;
@@ -31,22 +31,17 @@ pub(super) fn study(a: StudyArgs) -> Result<(), Failure> {
         plan,
         json,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let names = schedulers
-        .unwrap_or_else(crate::study::scaling::default_schedulers)
-        .iter()
-        .map(|n| planned_name(n, &plan))
-        .collect::<Result<Vec<_>, _>>()?;
-    check_schedulers(&names, "--schedulers", &opts)?;
-    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-    let bar = spinner(false, "study");
-    let study = {
-        let _progress = SearchProgress::attach(&bar, false);
-        crate::study::scaling::run(&problem, &names, &opts)
-    };
-    bar.finish_and_clear();
+    let setup = Setup::new(&scenario, &plan)?;
+    let names = setup.schedulers(
+        &schedulers.unwrap_or_else(crate::study::scaling::default_schedulers),
+        "--schedulers",
+        &plan,
+    )?;
+    install_interrupt()?;
+    let study = with_progress("study", false, plan.progress, None, || {
+        crate::study::scaling::run(&setup.problem, &names, &setup.opts)
+    });
+    let Setup { s, problem, .. } = setup;
     let timing = Timing(!plan.no_timing);
     if json {
         let rows: Vec<serde_json::Value> = study
@@ -110,6 +105,16 @@ pub(super) struct ReproduceArgs {
 pub(super) fn reproduce(a: ReproduceArgs) -> Result<(), Failure> {
     let ReproduceArgs { scenario, json } = a;
     let s = load(&scenario)?;
+    // The study replays the paper's own setting: events change the sensors
+    // a slot can choose from, which the paper's plans never face.
+    if !s.timeline.descriptions.is_empty() {
+        return Err(Failure::input(format!(
+            "{}: events: reproduce runs the paper scenario without events \
+             ({} here); use scenarios/paper.toml",
+            s.file,
+            s.timeline.descriptions.len()
+        )));
+    }
     if s.model.n_sensors() != 3 || s.model.horizon != 40 {
         return Err(Failure::input(format!(
             "{}: sensors: the reproduction study needs the paper's 3 sensors and K = 40",
@@ -123,6 +128,6 @@ pub(super) fn reproduce(a: ReproduceArgs) -> Result<(), Failure> {
             &serde_json::to_value(&rows).expect("rows serialise"),
         ))
     } else {
-        emit(&crate::study::reproduce::markdown(&rows))
+        emit(&(crate::study::reproduce::markdown(&rows) + crate::study::reproduce::legend()))
     }
 }

@@ -127,7 +127,8 @@ pub use network::{min_voltage, Feeder, LinearProfile, Sensitivities};
 pub use options::{FeederOptions, ScenarioCounts};
 pub use profile::{Day, Profile, PvSite, Series, MAX_PROFILE_ROWS};
 pub use write::{
-    ieee33_scenario, imported_scenario_toml, published_min_voltage, scenario_toml, summary_json,
+    compact_scenario_toml, ieee33_scenario, imported_scenario_toml, published_min_voltage,
+    scenario_toml, summary_json, CompactPlant,
 };
 
 /// Everything that can go wrong between the data files and the scenario text.
