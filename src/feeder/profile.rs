@@ -247,7 +247,7 @@ pub struct Day {
 
 impl Day {
     /// Rows `start .. start + slots` of `profile` on `feeder`, with PV at `pv`
-    /// and the DERs at `der_buses` rated `s_rating_mva` (`None`: not an
+    /// and the DERs `ders` as (bus, inverter rating in MVA; `None`: not an
     /// inverter with a rating). PV active output beyond a rating at the
     /// same bus is curtailed: an inverter cannot deliver more than `S`.
     /// `Err` names what is wrong (a short profile, an unknown bus).
@@ -258,8 +258,7 @@ impl Day {
         slots: usize,
         slot_hours: f64,
         pv: &[PvSite],
-        der_buses: &[usize],
-        s_rating_mva: &[Option<f64>],
+        ders: &[(usize, Option<f64>)],
     ) -> Result<Day> {
         let opt = |m: String| FeederError::Options(m);
         if profile.slots < start.saturating_add(slots) {
@@ -292,13 +291,13 @@ impl Day {
             }
         }
         let nb = feeder.n_buses();
-        let mut der_bus = Vec::with_capacity(der_buses.len());
-        for &b in der_buses {
+        let mut der_bus = Vec::with_capacity(ders.len());
+        for &(b, _) in ders {
             der_bus.push(index(b, "DER")?);
         }
-        let rating_pu: Vec<Option<f64>> = s_rating_mva
+        let rating_pu: Vec<Option<f64>> = ders
             .iter()
-            .map(|s| s.map(|s| s / feeder.base_mva))
+            .map(|(_, s)| s.map(|s| s / feeder.base_mva))
             .collect();
         let mut load = vec![1.0; slots * nb];
         let mut out = vec![0.0; slots * nb];

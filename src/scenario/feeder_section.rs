@@ -381,12 +381,15 @@ fn day(
         .map(|(&bus, &mw)| PvSite { bus, mw })
         .collect();
     // Only a DER without a generator's own limits is a rated inverter.
-    let s_rating: Vec<Option<f64>> = (0..ders.len())
-        .map(|j| {
-            rating
+    let rated: Vec<(usize, Option<f64>)> = ders
+        .iter()
+        .enumerate()
+        .map(|(j, &bus)| {
+            let s = rating
                 .as_ref()
                 .filter(|_| info.der_q_limit_source[j] == "option")
-                .map(|r| r[j])
+                .map(|r| r[j]);
+            (bus, s)
         })
         .collect();
     let day = Day::new(
@@ -396,8 +399,7 @@ fn day(
         horizon,
         minutes / 60.0,
         &sites,
-        ders,
-        &s_rating,
+        &rated,
     )
     .map_err(|e| match e {
         crate::feeder::FeederError::Options(m) => err("feeder.profile", m),
