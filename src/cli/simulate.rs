@@ -116,8 +116,12 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
             m.mean,
             cfg.runs,
             cfg.seed,
-            result.expected_cost.map_or(
-                "not defined under packet loss (Monte Carlo only)".into(),
+            result.expected_cost.map_or_else(
+                || if result.mc.utility.is_some() {
+                    "not computed over a day (Monte Carlo only)".into()
+                } else {
+                    "not defined under packet loss (Monte Carlo only)".into()
+                },
                 |c| format!("{c:.4}")
             ),
             result.planned.trace_cost,

@@ -248,6 +248,22 @@ pub fn stopped_text(p: &Planned) -> Option<String> {
     }
 }
 
+/// Why a simulation has no exact `E[J]`: the table cell and the footnote.
+pub fn not_exact(sim: &crate::sim::experiment::Simulated) -> (&'static str, &'static str) {
+    if sim.mc.utility.is_some() {
+        (
+            "n/a (day)",
+            "E[J] exact and exact gain are not computed over a day (the means move with the \
+             profile): Monte Carlo only",
+        )
+    } else {
+        (
+            "n/a (loss)",
+            "E[J] exact and exact gain are not defined under packet loss: Monte Carlo only",
+        )
+    }
+}
+
 /// The comparison as an aligned text table. With a plant comparison
 /// (`truth`, feeder scenarios) the Monte Carlo columns are labelled with the
 /// truth they ran on, the linear one (the plant's table follows).
@@ -308,7 +324,7 @@ pub fn compare_table(
             ci_text(m, r.sim.mc.costs.len(), |x| format!("{x:.2}")),
             r.sim
                 .expected_cost
-                .map_or("n/a (loss)".into(), |c| format!("{c:.2}")),
+                .map_or_else(|| not_exact(&r.sim).0.into(), |c| format!("{c:.2}")),
             format!("{:+.2} %", g.mean),
             ci_text(g, r.sim.mc.costs.len(), |x| format!("{x:+.2}")),
             r.exact_gain_vs_baseline
@@ -326,10 +342,9 @@ pub fn compare_table(
         table.push(line);
     }
     let mut out = align(&table);
-    let exact = if rows.iter().any(|r| r.sim.expected_cost.is_some()) {
-        "E[J] exact and exact gain by moment propagation (no sampling)"
-    } else {
-        "E[J] exact and exact gain are not defined under packet loss: Monte Carlo only"
+    let exact = match rows.iter().find(|r| r.sim.expected_cost.is_none()) {
+        None => "E[J] exact and exact gain by moment propagation (no sampling)",
+        Some(r) => not_exact(&r.sim).1,
     };
     let plant = if truth.is_some() {
         "; mean J on the linear truth with the DER limits"

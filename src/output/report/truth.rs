@@ -236,29 +236,35 @@ pub fn truth_table(tc: &TruthCompare) -> String {
         }
     }
     if tc.rows.iter().any(|r| r.truth_utility.is_some()) {
-        out.push_str(&format!(
-            "day: (bus, slot) outside 0.95–1.05 p.u., extreme voltages, reactive energy per run — linear | {truth}\n"
-        ));
+        let mut table = vec![vec!["scheduler".to_string()]];
+        for t in ["linear", truth] {
+            table[0].extend([
+                format!("outside A {t}"),
+                format!("V min {t}"),
+                format!("V max {t}"),
+                format!("MVArh/run {t}"),
+            ]);
+        }
         for r in &tc.rows {
             let (Some(lin), Some(tru)) = (&r.linear_utility, &r.truth_utility) else {
                 continue;
             };
-            let cell = |u: &UtilityCounts, runs: usize| {
-                format!(
-                    "{:.2} % [{:.4}, {:.4}] {:.3} MVArh",
-                    100.0 * u.outside as f64 / u.pairs.max(1) as f64,
-                    u.v_min,
-                    u.v_max,
-                    u.reactive_mvarh / runs.max(1) as f64
-                )
-            };
-            out.push_str(&format!(
-                "  {}: {} | {}\n",
-                r.scheduler,
-                cell(lin, r.runs),
-                cell(tru, r.runs - r.failures.len())
-            ));
+            let mut line = vec![r.scheduler.clone()];
+            for (u, runs) in [(lin, r.runs), (tru, r.runs - r.failures.len())] {
+                line.extend([
+                    format!("{:.2} %", 100.0 * u.outside as f64 / u.pairs.max(1) as f64),
+                    format!("{:.4}", u.v_min),
+                    format!("{:.4}", u.v_max),
+                    format!("{:.3}", u.reactive_mvarh / runs.max(1) as f64),
+                ]);
+            }
+            table.push(line);
         }
+        out.push_str(
+            "over the day, what utilities count: (bus, slot) pairs outside ANSI C84.1 Range A \
+             (0.95–1.05 p.u.), extreme bus voltages (p.u.), DER reactive energy\n",
+        );
+        out.push_str(&super::align_columns(&table, &[0]));
     }
     let names = |order: &[usize]| -> String {
         order
