@@ -104,10 +104,14 @@ fn bad_profiles_are_refused_in_one_line_naming_the_field() {
     write("bus.csv", &format!("load_999\n{}", rows(&|_| "1".into())));
     write("pvbus.csv", &format!("pv_7\n{}", rows(&|_| "0.5".into())));
     write(
+        "pvonly.csv",
+        &format!("load,pv\n{}", rows(&|_| "1,0.5".into())),
+    );
+    write(
         "both.csv",
         &format!("load,load_5\n{}", rows(&|_| "1,1".into())),
     );
-    let cases: [(&str, &str, &[&str]); 9] = [
+    let cases: [(&str, &str, &[&str]); 10] = [
         (
             "profile = \"short.csv\"\n",
             "feeder.profile",
@@ -130,6 +134,11 @@ fn bad_profiles_are_refused_in_one_line_naming_the_field() {
             &["pv_7", "no PV site"],
         ),
         ("profile = \"both.csv\"\n", "feeder.profile", &["not both"]),
+        (
+            "profile = \"pvonly.csv\"\n",
+            "feeder.profile",
+            &["pvonly.csv", "no PV is placed", "pv_buses"],
+        ),
         (
             "profile = \"missing.csv\"\n",
             "feeder.profile",
@@ -164,25 +173,54 @@ fn bad_profiles_are_refused_in_one_line_naming_the_field() {
 #[test]
 fn a_bad_profile_exits_with_code_2_and_no_output() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let scen = tmp.path().join("day.toml");
-    let text = text_of("case33bw_ac", "profile = \"nan.csv\"\n", &[]).replace(
-        "data/matpower/case33bw.m",
-        &dir().join("data/matpower/case33bw.m").display().to_string(),
-    );
-    std::fs::write(&scen, text).unwrap();
-    std::fs::write(tmp.path().join("nan.csv"), "load\nnan\n").unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
-        .args(["compare", scen.to_str().unwrap(), "--runs", "2"])
-        .output()
-        .expect("runs");
-    assert_eq!(out.status.code(), Some(2));
-    assert!(out.stdout.is_empty());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    assert!(
-        err.contains("feeder.profile") && err.contains("nan.csv:2"),
-        "{err}"
-    );
+    let case = dir().join("data/matpower/case33bw.m").display().to_string();
+    let day: String = (0..96).map(|_| "1,0.5\n").collect();
+    // (profile text, extra [feeder] keys, what the one line must say)
+    let cases: [(String, &str, &[&str]); 4] = [
+        (
+            "load,pv\n1,0\n".into(),
+            "",
+            &["p.csv", "1 slots", "horizon of 96"],
+        ),
+        (
+            format!("load,pv\n1,0\nnan,0\n{day}"),
+            "",
+            &["p.csv:3", "column load", "finite"],
+        ),
+        (
+            format!("load,pv\n{day}1,-0.5\n"),
+            "pv_buses = [18]\npv_mw = 1.0\n",
+            &["p.csv:98", "column pv", "negative"],
+        ),
+        (
+            format!("load,pv_40\n{day}"),
+            "pv_buses = [18]\npv_mw = 1.0\n",
+            &["p.csv", "pv_40", "no PV site"],
+        ),
+    ];
+    for (profile, extra, needles) in cases {
+        let scen = tmp.path().join("day.toml");
+        let text = text_of("case33bw_ac", &format!("profile = \"p.csv\"\n{extra}"), &[])
+            .replace("data/matpower/case33bw.m", &case);
+        std::fs::write(&scen, text).unwrap();
+        std::fs::write(tmp.path().join("p.csv"), profile).unwrap();
+        for cmd in [&["compare", "--runs", "2"][..], &["check"][..]] {
+            let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+                .arg(cmd[0])
+                .arg(&scen)
+                .args(&cmd[1..])
+                .output()
+                .expect("runs");
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{cmd:?} {needles:?}: {err}");
+            assert!(out.stdout.is_empty(), "{cmd:?}: no partial output");
+            assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+            assert!(err.contains("day.toml: feeder."), "{err}");
+            for n in needles {
+                assert!(err.contains(n), "{err} lacks {n:?}");
+            }
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------

@@ -38,6 +38,15 @@ impl Series {
         }
     }
 
+    /// Whether any series has a positive value in row `k`.
+    fn positive_at(&self, k: usize) -> bool {
+        match self {
+            Series::Absent => false,
+            Series::All(v) => v[k] > 0.0,
+            Series::PerBus(cols) => cols.iter().any(|c| c.1[k] > 0.0),
+        }
+    }
+
     fn buses(&self) -> Vec<usize> {
         match self {
             Series::PerBus(cols) => cols.iter().map(|c| c.0).collect(),
@@ -289,6 +298,13 @@ impl Day {
                     profile.file
                 )));
             }
+        }
+        if pv.is_empty() && (start..start + slots).any(|k| profile.pv.positive_at(k)) {
+            return Err(opt(format!(
+                "{}: its PV column has output but no PV is placed (give pv_buses and pv_mw, or \
+                 s_rating_mva for PV at the DERs)",
+                profile.file
+            )));
         }
         let nb = feeder.n_buses();
         let mut der_bus = Vec::with_capacity(ders.len());
