@@ -471,12 +471,7 @@ fn inverter_headroom_is_never_exceeded_and_counted_exactly() {
         ..Default::default()
     };
     let planned = experiment::plan(&problem, "greedy", &opts).expect("plans");
-    let terms = plant
-        .day
-        .as_ref()
-        .expect("day")
-        .terms(&problem.model, &fl)
-        .expect("not flat");
+    let terms = plant.day.as_ref().expect("day").terms(&problem.model, &fl);
     let cl = ClosedLoop::new(
         &problem,
         &fl,
@@ -593,28 +588,50 @@ fn a_flat_day_changes_no_number() {
         gridpoll::output::report::truth::truth_json(&tc.expect("a plant"), false)
     };
     let today = json_of(&scenario_in("case33bw_ac", "", &[], tmp.path()));
-    let mut flat = json_of(&scenario_in(
+    let flat = json_of(&scenario_in(
         "case33bw_ac",
         "profile = \"flat.csv\"\n",
         &[],
         tmp.path(),
     ));
-    // The day adds its counts and nothing else.
-    let mut counted = 0;
-    for row in flat["schedulers"].as_array_mut().expect("rows") {
-        let day = row
-            .as_object_mut()
-            .expect("object")
-            .remove("day")
-            .expect("a day's counts");
-        let truth = &day["truth"];
-        assert!(truth["v_min_pu"].as_f64().unwrap() <= truth["v_max_pu"].as_f64().unwrap());
-        counted += 1;
-    }
-    assert_eq!(counted, 2);
-    // Inverters of 1 MVA with no PV have the fixed limits of 1 MVAr.
+    // A flat day is the case's operating point: no drift, no counts, no
+    // other limits; the comparison is today's to the byte.
     assert_eq!(
         serde_json::to_string(&today).unwrap(),
         serde_json::to_string(&flat).unwrap()
     );
+    // And so is everything the binary prints about it (one file name, as
+    // `check` names it).
+    let scen = tmp.path().join("s.toml");
+    let outputs = |extra: &str| -> Vec<Vec<u8>> {
+        std::fs::write(&scen, text_of("case33bw_ac", extra, &[])).unwrap();
+        [
+            &["compare", "--runs", "20", "--format", "json", "--no-timing"][..],
+            &["compare", "--runs", "20", "--no-timing"][..],
+            &["compare", "--runs", "20", "--format", "csv", "--no-timing"][..],
+            &["check", "--json"][..],
+            &["check"][..],
+        ]
+        .iter()
+        .map(|args| {
+            let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+                .arg(args[0])
+                .arg(&scen)
+                .args(&args[1..])
+                .output()
+                .expect("runs");
+            assert!(
+                out.status.success(),
+                "{args:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            out.stdout
+        })
+        .collect()
+    };
+    let (today, flat) = (outputs(""), outputs("profile = \"flat.csv\"\n"));
+    assert_eq!(today.len(), flat.len());
+    for (i, (a, b)) in today.iter().zip(&flat).enumerate() {
+        assert!(a == b, "command {i}: a flat day changes the output");
+    }
 }

@@ -354,13 +354,7 @@ pub fn monte_carlo_on(
         let utility = plant
             .utility()
             .expect("a plant with a day reads its states");
-        cl = match day.terms(&problem.model, lqr) {
-            Some(terms) => cl.with_day(&terms, utility),
-            None => ClosedLoop {
-                utility: Some(utility),
-                ..cl
-            },
-        };
+        cl = cl.with_day(&day.terms(&problem.model, lqr), utility);
     }
     let unlimited;
     let limits = match &plant.limits {

@@ -127,9 +127,9 @@ pub fn simulate_on(
     };
     let mc_seconds = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    // Over a (non-flat) day the means move: moment propagation of the
-    // zero-mean loop does not describe it.
-    let moving = plant.day.as_ref().is_some_and(|d| !d.flat);
+    // Over a day the means move: moment propagation of the zero-mean loop
+    // does not describe it.
+    let moving = plant.day.is_some();
     let expected_cost = (!problem.has_loss() && !moving)
         .then(|| expected::expected_cost(problem, lqr, slots, expected::Prior::Fixed));
     let expected_seconds = t.elapsed().as_secs_f64();

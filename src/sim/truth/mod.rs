@@ -172,23 +172,19 @@ pub struct Plant {
 pub struct PlantDay {
     /// `o_k` per state `Δx_k`, `k = 0..K`, state units: the LinDistFlow
     /// offset of the slot that produced it (slot 0 for the start too).
-    /// All zero on a flat day.
     pub offsets: Vec<Vec<f64>>,
-    /// Every multiplier 1 and no PV: nothing moves, only the counts are kept.
-    pub flat: bool,
     /// MVArh of one DER step held for one slot.
     pub step_mvarh: f64,
 }
 
 impl PlantDay {
-    /// The day's known terms for `model` and its LQR (`None` on a flat day,
-    /// whose loop is today's exactly).
+    /// The day's known terms for `model` and its LQR.
     pub fn terms(
         &self,
         model: &crate::model::Model,
         lqr: &crate::model::lqr::FiniteLqr,
-    ) -> Option<crate::sim::day::DayTerms> {
-        (!self.flat).then(|| crate::sim::day::DayTerms::new(model, lqr, &self.offsets))
+    ) -> crate::sim::day::DayTerms {
+        crate::sim::day::DayTerms::new(model, lqr, &self.offsets)
     }
 }
 
@@ -230,11 +226,14 @@ impl Plant {
             crate::feeder::Dynamics::Stylised { .. } => 1.0,
         };
         let step = spec.der_step_mvar;
+        // A flat day (every multiplier 1, no PV) is the case's operating
+        // point: the loop is today's, to the byte.
+        let moving = info.day.as_ref().filter(|d| !d.is_flat());
         let limits = DerLimits {
             rho,
             lo: info.der_q_limits_mvar.iter().map(|l| l.0 / step).collect(),
             hi: info.der_q_limits_mvar.iter().map(|l| l.1 / step).collect(),
-            headroom: info.day.as_ref().map_or_else(Vec::new, |d| {
+            headroom: moving.map_or_else(Vec::new, |d| {
                 let per_step = step / info.feeder.base_mva;
                 (0..d.slots)
                     .flat_map(|k| {
@@ -245,13 +244,13 @@ impl Plant {
             }),
         };
         let ac = match AcTruth::new(&info.feeder, spec, s.timeline.load_steps.clone()) {
-            Ok(ac) => match &info.day {
-                Some(d) if !d.is_flat() => match ac.with_day(&info.feeder, d) {
+            Ok(ac) => match moving {
+                Some(d) => match ac.with_day(&info.feeder, d) {
                     Ok(ac) => Some(ac),
                     Err(e) if s.truth == TruthKind::Ac => return Err(located(e)),
                     Err(_) => None,
                 },
-                _ => Some(ac),
+                None => Some(ac),
             },
             Err(e) if s.truth == TruthKind::Ac => return Err(located(e)),
             // The linear truth needs the AC operating point only to draw bus
@@ -266,7 +265,7 @@ impl Plant {
                 .map(|p| p.v_magnitude[1..].to_vec())
                 .map_err(|e| located(e.to_string()))?,
         };
-        let day = info.day.as_ref().map(|d| {
+        let day = moving.map(|d| {
             let sens = info.feeder.sensitivities();
             let unit = spec.voltage_unit_pu;
             let of_slot = |k: usize| -> Vec<f64> {
@@ -280,7 +279,6 @@ impl Plant {
             offsets.extend((0..d.slots).map(of_slot));
             PlantDay {
                 offsets,
-                flat: d.is_flat(),
                 step_mvarh: spec.der_step_mvar * d.slot_hours,
             }
         });
