@@ -446,6 +446,69 @@ fn the_feedforward_is_the_least_squares_optimum_of_the_known_drift() {
     }
 }
 
+#[test]
+fn the_day_moves_the_means_only_the_estimation_error_is_todays() {
+    // Linear truth, no limits, same draws: with the drift in the plant and
+    // in the filter's prediction, the estimation error x − x̂ obeys the
+    // recursion without the day, so it is the same run for run; and the
+    // state's change from the day, x(day) − x(no day), is the deterministic
+    // response to the known input, the same in every run, equal to
+    // m_{k+1} = A m_k − B (L_k m_k + g_k) + c_k from m_0 = o_0.
+    let s = scenario("case33bw_ac", DAY, &[]);
+    let plant = Plant::of(&s).expect("plant");
+    let problem = s.problem().expect("problem");
+    let fl = s.lqr().expect("lqr");
+    let opts = SchedulerOptions {
+        window: s.window,
+        ..Default::default()
+    };
+    let planned = experiment::plan(&problem, "greedy", &opts).expect("plans");
+    let plan = FilterPlan::new(&problem, &planned.schedule.slots);
+    let today = ClosedLoop::new(&problem, &fl, &plan);
+    let terms = plant
+        .day
+        .as_ref()
+        .expect("a day")
+        .terms(&problem.model, &fl);
+    let day = today
+        .clone()
+        .with_day(&terms, plant.utility().expect("utility"));
+    let (n, m) = (problem.model.n(), problem.model.m());
+    let horizon = fl.l.len();
+    let mut mean = vec![DVector::from_column_slice(&terms.o0)];
+    for k in 0..horizon {
+        let mk = &mean[k];
+        let g = DVector::from_column_slice(&terms.feedforward[k * m..(k + 1) * m]);
+        let c = DVector::from_column_slice(&terms.drift[k * n..(k + 1) * n]);
+        let u = -(&fl.l[k] * mk) - g;
+        mean.push(&problem.model.a * mk + &problem.model.b * u + c);
+    }
+    let (mut w0, mut w1) = (today.workspace(), day.workspace());
+    let (mut worst_err, mut worst_mean, mut largest) = (0.0f64, 0.0f64, 0.0f64);
+    for run in 0..8 {
+        let (a, b) = (today.episode(&mut w0, 9, run), day.episode(&mut w1, 9, run));
+        for k in 0..=horizon {
+            for i in 0..n {
+                let e0 = a.state[k][i] - a.estimate[k][i];
+                let e1 = b.state[k][i] - b.estimate[k][i];
+                worst_err = worst_err.max((e0 - e1).abs());
+                let moved = b.state[k][i] - a.state[k][i];
+                worst_mean = worst_mean.max((moved - mean[k][i]).abs());
+                largest = largest.max(mean[k][i].abs());
+            }
+        }
+    }
+    assert!(largest > 1.0, "the day moves the state ({largest} units)");
+    assert!(
+        worst_err < 1e-9,
+        "estimation error differs by {worst_err:.3e}"
+    );
+    assert!(
+        worst_mean < 1e-9 * largest,
+        "mean response off by {worst_mean:.3e}"
+    );
+}
+
 // ---------------------------------------------------------------------------
 // Inverter headroom
 // ---------------------------------------------------------------------------
