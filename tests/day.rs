@@ -487,14 +487,14 @@ fn the_day_moves_the_means_only_the_estimation_error_is_todays() {
     let (mut worst_err, mut worst_mean, mut largest) = (0.0f64, 0.0f64, 0.0f64);
     for run in 0..8 {
         let (a, b) = (today.episode(&mut w0, 9, run), day.episode(&mut w1, 9, run));
-        for k in 0..=horizon {
-            for i in 0..n {
+        for (k, mk) in mean.iter().enumerate() {
+            for (i, mki) in mk.iter().enumerate() {
                 let e0 = a.state[k][i] - a.estimate[k][i];
                 let e1 = b.state[k][i] - b.estimate[k][i];
                 worst_err = worst_err.max((e0 - e1).abs());
                 let moved = b.state[k][i] - a.state[k][i];
-                worst_mean = worst_mean.max((moved - mean[k][i]).abs());
-                largest = largest.max(mean[k][i].abs());
+                worst_mean = worst_mean.max((moved - mki).abs());
+                largest = largest.max(mki.abs());
             }
         }
     }
