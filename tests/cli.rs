@@ -143,7 +143,7 @@ fn compare_table_and_csv() {
     ]);
     let c = stdout(&o);
     let lines: Vec<&str> = c.lines().collect();
-    assert_eq!(lines.len(), 4, "{c}");
+    assert_eq!(lines.len(), 6, "{c}");
     let cols = lines[0].split(',').count();
     assert!(lines.iter().all(|l| l.split(',').count() == cols));
 }

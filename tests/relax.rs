@@ -517,13 +517,19 @@ fn every_relaxed_schedule_reports_the_documented_info() {
             ] {
                 assert!(s.info.contains_key(key), "{name}: no {key}");
             }
-            // Each solver's status for a finished solve.
-            let status = match s.info["relaxation_solver"].as_str() {
-                Some("clarabel") => "Solved",
-                Some("first-order") => "Converged",
+            // Each solver's status for a finished solve (the first-order
+            // method may also stop once its bound is close enough against
+            // greedy's certified gap, when greedy is a start).
+            let statuses: &[&str] = match s.info["relaxation_solver"].as_str() {
+                Some("clarabel") => &["Solved"],
+                Some("first-order") if s.info.contains_key("greedy_cost") => {
+                    &["Converged", "IncumbentGap"]
+                }
+                Some("first-order") => &["Converged"],
                 other => panic!("{name}: relaxation_solver {other:?}"),
             };
-            assert_eq!(s.info["solver_status"], status, "{name}");
+            let st = s.info["solver_status"].as_str().unwrap_or("");
+            assert!(statuses.contains(&st), "{name}: status {st}");
             let w = s.info["relaxed_weights"].as_array().expect("array");
             assert_eq!(w.len(), 3, "sensor rows");
             assert!(w.iter().all(|r| r.as_array().map(|r| r.len()) == Some(5)));

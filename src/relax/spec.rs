@@ -56,6 +56,24 @@ pub struct RelaxSpec {
     /// default, smaller problem). Same optimum; lets tests reach the
     /// variable path with a known answer.
     pub keep_fixed_as_variables: bool,
+    /// How the first-order method evaluates the recursion (the same `F`
+    /// and `∇F` either way, up to rounding).
+    pub update: Update,
+}
+
+/// How the first-order method updates the covariances
+/// ([`super::solvers::low_rank`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Update {
+    /// The low-rank update when `A` is diagonal and there are at most
+    /// `n / 2` rows, the dense one otherwise.
+    #[default]
+    Auto,
+    /// Dense `n × n` information matrices, any `A`.
+    Dense,
+    /// Woodbury, `O(n² R)` per slot; needs a diagonal `A` (an error
+    /// otherwise).
+    LowRank,
 }
 
 impl RelaxSpec {
@@ -84,6 +102,7 @@ impl RelaxSpec {
             p_start,
             weights,
             keep_fixed_as_variables: false,
+            update: Update::Auto,
         }
     }
 
@@ -144,6 +163,10 @@ pub enum Solver {
 /// check the first-order method against.
 pub const AUTO_FIRST_ORDER_ABOVE: usize = 0;
 
+/// The share of an incumbent's certified gap below which the first-order
+/// method stops ([`SolveSettings::fo_incumbent`]).
+pub const FO_INCUMBENT_SHARE: f64 = 0.02;
+
 /// Solver settings for the relaxation.
 #[derive(Clone, Debug)]
 pub struct SolveSettings {
@@ -160,6 +183,14 @@ pub struct SolveSettings {
     /// First-order method: iteration limit (the bound stays valid when it
     /// is hit, only looser).
     pub fo_max_iter: u32,
+    /// First-order method: the cost of a known schedule (greedy's, for the
+    /// relaxed scheduler). The run also stops, with status `IncumbentGap`,
+    /// once `F_best − LB ≤ FO_INCUMBENT_SHARE · (incumbent − LB)`: the
+    /// bound can then rise by at most that share of the certified gap of
+    /// the incumbent, so more iterations cannot change the certificate
+    /// materially. When the incumbent is about optimal and the relaxation
+    /// tight, this never holds before `fo_rel_gap` does.
+    pub fo_incumbent: Option<f64>,
     /// Clarabel's chordal decomposition of the PSD cones: `None` disables
     /// it, `Some(method)` merges cliques by `"clique_graph"` (Clarabel's
     /// default), `"parent_child"` or `"none"`.
@@ -247,6 +278,7 @@ impl Default for SolveSettings {
             verbose: false,
             fo_rel_gap: 1e-6,
             fo_max_iter: 20_000,
+            fo_incumbent: None,
             chordal: Some("clique_graph"),
             kkt: KktSolver::Faer,
             refinement: Refinement::Fallback,

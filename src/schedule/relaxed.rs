@@ -33,7 +33,10 @@
 //! `bound_slack` (dual objective − LB), `rounded_cost` (before polish),
 //! `relaxation_solver` (`clarabel` / `first-order`), `relaxation_gap`
 //! (relative, `(relaxed_objective − LB)/relaxed_objective`), and the polish /
-//! receding / candidate details of the method used.
+//! receding / candidate details of the method used. A polished variant also
+//! polishes greedy's schedule (candidate `greedy`, `greedy_cost` its cost
+//! before polish) and keeps the cheaper, so it is never worse than greedy;
+//! `polish_winner` is `relaxation` or `greedy`.
 
 use super::{Schedule, ScheduleError, Scheduler, SchedulerOptions};
 use crate::model::problem::{Problem, Selection};
@@ -173,28 +176,62 @@ impl Relaxed {
         }
     }
 
-    /// The first-order relaxation keeps one `n × n` Gram matrix `HᵢᵀRᵢ⁻¹Hᵢ`
-    /// per slot and sensor and three `n × n` matrices per slot of work
-    /// (`relax::first_order`): `8·K·(N + 3)·n²` bytes, refused over
-    /// [`super::MEMORY_LIMIT`] with the numbers (at n = 532,
-    /// N = 50, K = 96 that is 12 GB). The lqg objective solves two such
-    /// relaxations in turn, so the same figure holds.
+    /// Memory of the relaxation, refused over [`super::MEMORY_LIMIT`] with
+    /// the numbers of the path that runs. The SDP and the dense first-order
+    /// path keep one `n × n` Gram matrix `HᵢᵀRᵢ⁻¹Hᵢ` per slot and sensor and
+    /// three `n × n` matrices per slot of work: `8·K·(N + 3)·n²` bytes (at
+    /// n = 532, N = 50, K = 96 that is 12 GB). The low-rank path
+    /// (`relax::solvers::low_rank`) keeps `P_k`, `Q_k` and `W_k` per slot
+    /// and the stacked rows with their gains, `8·K·(3n² + 3nR)` bytes for
+    /// `R` rows (0.67 GB there). The lqg objective solves two such relaxations in
+    /// turn, so the same figure holds.
     pub fn refusal(&self, problem: &Problem) -> Option<String> {
         let n = problem.n() as u64;
         let k = problem.horizon() as u64;
         let sensors = problem.n_sensors() as u64;
-        let bytes = 8u64
-            .saturating_mul(k)
-            .saturating_mul(sensors + 3)
-            .saturating_mul(n.saturating_mul(n));
+        let nn = n.saturating_mul(n);
+        let low = self.solver_for(problem) == Solver::FirstOrder
+            && solvers::first_order::low_rank_applies(problem);
+        let (bytes, what) = if low {
+            let rows: u64 = (0..problem.n_sensors())
+                .map(|i| problem.rows_at(0).dim(i) as u64)
+                .sum();
+            let bytes = 8u64.saturating_mul(k).saturating_mul(
+                nn.saturating_mul(3)
+                    .saturating_add(n.saturating_mul(rows).saturating_mul(3)),
+            );
+            (
+                bytes,
+                format!(
+                    "K = {k} slots × (3 matrices of n = {n} states squared + 3 × n × R = {rows} rows)"
+                ),
+            )
+        } else {
+            let bytes = 8u64
+                .saturating_mul(k)
+                .saturating_mul(sensors + 3)
+                .saturating_mul(nn);
+            (
+                bytes,
+                format!(
+                    "K = {k} slots × (N = {sensors} sensors + 3) matrices of n = {n} states squared"
+                ),
+            )
+        };
         (bytes > super::MEMORY_LIMIT).then(|| {
             format!(
-                "{}: the relaxation needs about {} bytes (K = {k} slots × (N = {sensors} sensors                  + 3) matrices of n = {n} states squared), over the {} GiB limit; use                  --scheduler greedy, a shorter horizon or fewer meters",
+                "{}: the relaxation needs about {} bytes ({what}), over the {} GiB limit; use \
+                 --scheduler greedy, a shorter horizon or fewer meters",
                 self.label,
                 crate::util::text::fmt_count(bytes),
                 super::MEMORY_LIMIT >> 30
             )
         })
+    }
+
+    /// The method that solves the relaxation for `problem`.
+    fn solver_for(&self, problem: &Problem) -> Solver {
+        self.settings().solver_for(problem)
     }
 
     /// `info.rounding`: e.g. `sigma-delta+polish`.
@@ -206,6 +243,9 @@ impl Relaxed {
         }
     }
 }
+
+/// Name of the greedy start among the polished candidates.
+pub const GREEDY_SEED: &str = "greedy";
 
 /// Share of `--time-limit` given to the relaxation solve (see
 /// [`Relaxed::settings`]).
@@ -273,8 +313,21 @@ impl Scheduler for Relaxed {
             settings.time_limit = settings.time_limit.map(|l| 0.5 * l);
             return self.schedule_lqg(problem, &settings);
         }
+        // Greedy's schedule (milliseconds next to the solve) seeds the
+        // polish and tells the first-order method when its bound is good
+        // enough for the certificate (`SolveSettings::fo_incumbent`).
+        let greedy = self.greedy_seed(problem);
+        if let Some(g) = &greedy {
+            settings.fo_incumbent = Some(problem.cost_of(g));
+        }
         let relax = solvers::solve(problem, &RelaxSpec::whole(problem), &settings)?;
-        self.round_and_certify(problem, &relax, &settings)
+        self.round_and_certify_with(
+            problem,
+            &[("", &relax)],
+            (problem, &relax),
+            &settings,
+            greedy,
+        )
     }
 }
 
@@ -300,6 +353,7 @@ impl Relaxed {
             &[("filter prior", &guide), ("true error", &bound)],
             (&bounding, &bound),
             settings,
+            self.greedy_seed(problem),
         )?;
         s.info.insert(
             "bound_problem".into(),
@@ -319,20 +373,31 @@ impl Relaxed {
         relax: &Relaxation,
         settings: &SolveSettings,
     ) -> Result<Schedule, ScheduleError> {
-        self.round_and_certify_with(problem, &[("", relax)], (problem, relax), settings)
+        let greedy = self.greedy_seed(problem);
+        self.round_and_certify_with(problem, &[("", relax)], (problem, relax), settings, greedy)
+    }
+
+    /// Greedy's schedule when the polish runs (it is then one of the starts;
+    /// `None` also when greedy refuses the problem as too large).
+    fn greedy_seed(&self, problem: &Problem) -> Option<Vec<Selection>> {
+        if !self.polish {
+            return None;
+        }
+        super::greedy::Greedy.schedule(problem).ok().map(|g| g.slots)
     }
 
     /// [`Relaxed::round_and_certify`] with candidates rounded from each of
     /// `guides` (named; a name prefixes its candidates when there are
     /// several) and the bound certified by `bound`'s relaxation of its
     /// problem, which must bound `problem`'s objective from below for every
-    /// schedule.
+    /// schedule; `greedy` is polished as one more start.
     fn round_and_certify_with(
         &self,
         problem: &Problem,
         guides: &[(&str, &Relaxation)],
         bound: (&Problem, &Relaxation),
         settings: &SolveSettings,
+        greedy: Option<Vec<Selection>>,
     ) -> Result<Schedule, ScheduleError> {
         for (_, relax) in guides {
             check_weights(relax)?;
@@ -350,7 +415,7 @@ impl Relaxed {
                 cands.push((name, slots));
             }
         }
-        self.finish(problem, cands, bound, info)
+        self.finish(problem, cands, greedy, bound, info)
     }
 
     /// The rounding's candidate sequences from one relaxation; `best`
@@ -393,10 +458,23 @@ impl Relaxed {
         &self,
         problem: &Problem,
         cands: Vec<(String, Vec<Selection>)>,
+        greedy: Option<Vec<Selection>>,
         bound: (&Problem, &Relaxation),
         mut info: Map<String, Value>,
     ) -> Result<Schedule, ScheduleError> {
         let (bound_problem, relax) = bound;
+        // Greedy's schedule is the last start (so a tie keeps the
+        // relaxation's): the result is then never worse than the heuristic it
+        // is compared with, and `polish_winner` says which start won. It is
+        // polished only when the relaxation's starts all end above its cost
+        // (otherwise they already beat it, and a polish of `K²` moves per
+        // pass is saved). Greedy's own refusal (a plan too large) skips it.
+        let relaxed_count = cands.len();
+        let greedy = greedy.map(|g| {
+            let c = problem.cost_of(&g);
+            info.insert("greedy_cost".into(), json!(c));
+            (g, c)
+        });
         // Each candidate is polished when asked (a multi-start local search
         // for `best`: the starts end in different local optima), and the
         // cheapest result is kept; ties keep the earlier candidate.
@@ -410,7 +488,22 @@ impl Relaxed {
         let mut results = Vec::with_capacity(cands.len());
         let mut rounded_costs = Map::new();
         let mut polished_costs = Map::new();
-        for (name, rounded) in cands {
+        let mut greedy = greedy;
+        let mut cands = cands.into_iter();
+        loop {
+            let (name, rounded) = match cands.next() {
+                Some(c) => c,
+                None => match greedy.take() {
+                    Some((g, gc))
+                        if results
+                            .iter()
+                            .all(|r: &(String, f64, Vec<Selection>, f64, _)| r.3 > gc) =>
+                    {
+                        (GREEDY_SEED.to_string(), g)
+                    }
+                    _ => break,
+                },
+            };
             let rounded_cost = problem.cost_of(&rounded);
             rounded_costs.insert(name.clone(), json!(rounded_cost));
             let (slots, cost, p) = if self.polish {
@@ -428,6 +521,14 @@ impl Relaxed {
             .min_by(|&a, &b| results[a].3.total_cmp(&results[b].3).then(a.cmp(&b)))
             .expect("at least one candidate");
         let (chosen, rounded_cost, slots, cost, p) = results.swap_remove(best);
+        if self.polish {
+            let winner = if best < relaxed_count {
+                "relaxation"
+            } else {
+                "greedy"
+            };
+            info.insert("polish_winner".into(), json!(winner));
+        }
         if self.rounding == Rounding::Best {
             info.insert("rounding_candidates".into(), Value::Object(rounded_costs));
             if self.polish {

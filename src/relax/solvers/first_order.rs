@@ -95,8 +95,9 @@
 //! clipped). Any non-finite value or failed Cholesky factorisation is an
 //! error ([`RelaxError::FirstOrder`]): no bound is reported then.
 
+use super::low_rank::{self, LowRank, LrSlot, LrWork, Owner};
 use crate::model::problem::Problem;
-use crate::relax::spec::{self, RelaxSpec, Relaxation, Sizes, SolveSettings, Weight};
+use crate::relax::spec::{self, RelaxSpec, Relaxation, Sizes, SolveSettings, Update, Weight};
 use crate::relax::svec;
 use crate::relax::{certify::Certificate, RelaxError};
 use nalgebra::DMatrix;
@@ -112,10 +113,10 @@ pub(in crate::relax) struct Slot {
     pub(in crate::relax) free: Vec<(usize, f64, f64)>,
     /// What the free weights must sum to.
     pub(in crate::relax) rem: f64,
-    /// `Σ_{fixed} v G_i`.
+    /// `Σ_{fixed} v G_i` (dense path; empty on the low-rank one).
     s_fixed: DMatrix<f64>,
     /// `W_k = V_k V_kᵀ`.
-    w: DMatrix<f64>,
+    pub(in crate::relax) w: DMatrix<f64>,
     /// Offset of the slot's free weights in the variable vector.
     pub(in crate::relax) off: usize,
 }
@@ -131,15 +132,24 @@ pub struct WeightProblem {
     /// `J = (A P_start Aᵀ + Q)⁻¹`, the information before the first slot's
     /// reports.
     prior_info: DMatrix<f64>,
+    /// `G_{i,k}` (dense path; empty on the low-rank one).
     gram: Vec<Vec<DMatrix<f64>>>,
     pub(in crate::relax) slots: Vec<Slot>,
     vars: usize,
+    /// The stacked rows when the low-rank update runs
+    /// ([`super::low_rank`]).
+    low_rank: Option<LowRank>,
 }
 
 impl WeightProblem {
     /// Number of free weights (variables).
     pub(in crate::relax) fn vars(&self) -> usize {
         self.vars
+    }
+
+    /// Whether the low-rank (Woodbury) update runs.
+    pub fn is_low_rank(&self) -> bool {
+        self.low_rank.is_some()
     }
 }
 
@@ -162,6 +172,10 @@ struct Work {
     /// `Z_1 = P_1 Λ_1 P_1` of the last gradient: `−∂F/∂J` for the prior
     /// information `J` of the first slot (see [`TailCut`]).
     z_first: DMatrix<f64>,
+    /// Whether `z_first` is wanted (the low-rank path forms it only then).
+    want_cut: bool,
+    /// The low-rank path's buffers (the dense ones above are empty then).
+    lr: Option<LrWork>,
 }
 
 /// `m⁻¹` for symmetric positive definite `m`, symmetrised.
@@ -218,24 +232,43 @@ impl WeightProblem {
                 iterations: 0,
             }
         })?;
-        let gram = spec::slot_grams(problem, spec.first_slot, relaxed)?;
+        let low = match spec.update {
+            Update::Auto => low_rank::use_low_rank(problem),
+            Update::Dense => false,
+            Update::LowRank if low_rank::is_diagonal(&a) => true,
+            Update::LowRank => {
+                return Err(RelaxError::Spec(
+                    "the low-rank update needs a diagonal A".into(),
+                ))
+            }
+        };
+        let gram = if low {
+            Vec::new()
+        } else {
+            spec::slot_grams(problem, spec.first_slot, relaxed)?
+        };
         let s = problem.slots_per_step as f64;
+        let d: Vec<f64> = (0..n).map(|r| a[(r, r)]).collect();
+        let mut lr_slots = Vec::new();
         let mut slots = Vec::with_capacity(relaxed);
         let mut vars = 0;
         for (j, (row, v)) in weights.iter().zip(&factors).take(relaxed).enumerate() {
             let mut free = Vec::new();
             let mut fixed = 0.0;
-            let mut s_fixed = DMatrix::zeros(n, n);
+            let mut s_fixed = DMatrix::zeros(if low { 0 } else { n }, if low { 0 } else { n });
             for (i, w) in row.iter().enumerate() {
                 match *w {
                     Weight::Free { lo, hi } => free.push((i, lo, hi)),
                     Weight::Fixed(val) => {
                         fixed += val;
-                        if val != 0.0 {
+                        if val != 0.0 && !low {
                             s_fixed += &gram[j][i] * val;
                         }
                     }
                 }
+            }
+            if low {
+                lr_slots.push(stacked_rows(problem, spec.first_slot + j, row)?);
             }
             let off = vars;
             vars += free.len();
@@ -257,6 +290,11 @@ impl WeightProblem {
                 gram,
                 slots,
                 vars,
+                low_rank: low.then(|| LowRank {
+                    d,
+                    prior,
+                    slots: lr_slots,
+                }),
             },
             weights,
         ))
@@ -264,7 +302,11 @@ impl WeightProblem {
 
     fn work(&self) -> Work {
         let z = DMatrix::zeros(self.n, self.n);
-        let k = self.slots.len();
+        let k = if self.low_rank.is_some() {
+            0
+        } else {
+            self.slots.len()
+        };
         Work {
             p: vec![z.clone(); k],
             minv_a: vec![z.clone(); k],
@@ -275,11 +317,16 @@ impl WeightProblem {
             lam: z.clone(),
             prior_info: self.prior_info.clone(),
             z_first: z,
+            want_cut: false,
+            lr: self.low_rank.as_ref().map(LowRank::work),
         }
     }
 
     /// `F(x)`, leaving `P_k`, `M_k⁻¹A`, `J_k` in `w`.
     fn forward(&self, x: &[f64], w: &mut Work) -> Result<f64, String> {
+        if let (Some(lr), Some(lw)) = (&self.low_rank, w.lr.as_mut()) {
+            return lr.forward(&self.q, &self.slots, x, lw);
+        }
         let mut total = 0.0;
         for (j, slot) in self.slots.iter().enumerate() {
             let minv = if j == 0 {
@@ -316,6 +363,13 @@ impl WeightProblem {
     /// `F(x)` and `∇F(x)` into `grad`.
     fn value_grad(&self, x: &[f64], w: &mut Work, grad: &mut [f64]) -> Result<f64, String> {
         let f = self.forward(x, w)?;
+        if let (Some(lr), Some(lw)) = (&self.low_rank, w.lr.as_mut()) {
+            lr.backward(&self.slots, grad, lw);
+            if grad.iter().any(|g| !g.is_finite()) {
+                return Err("the gradient is not finite".into());
+            }
+            return Ok(f);
+        }
         let k = self.slots.len();
         if k == 0 {
             w.z_first.fill(0.0);
@@ -453,9 +507,25 @@ pub fn solve_traced(
     settings: &SolveSettings,
     trace: Option<&mut Trace>,
 ) -> Result<Relaxation, RelaxError> {
+    solve_from(problem, spec, settings, None, trace)
+}
+
+/// [`solve_traced`] from the feasible point nearest `warm[i][j]` (sensor
+/// `i`, slot `first_slot + j`; see [`WeightProblem::start_near`]) instead of
+/// uniform weights. The bound is valid from any start.
+pub fn solve_from(
+    problem: &Problem,
+    spec: &RelaxSpec,
+    settings: &SolveSettings,
+    warm: Option<&[Vec<f64>]>,
+    trace: Option<&mut Trace>,
+) -> Result<Relaxation, RelaxError> {
     let start = Instant::now();
     let (wp, weights) = WeightProblem::new(problem, spec)?;
-    let x = wp.start();
+    let x = match warm {
+        Some(w) => wp.start_near(w),
+        None => wp.start(),
+    };
     let run = wp.run(x, settings, Stop::never(), trace, start, None)?;
     let out_w = wp.expanded_weights(problem, &weights, &run.best_x);
     let relaxed = wp.slots.len();
@@ -564,8 +634,16 @@ impl WeightProblem {
         let wp = self;
         let m = wp.vars;
         let mut w = wp.work();
+        let fail0 = |what: String| RelaxError::FirstOrder {
+            what,
+            iterations: 0,
+        };
         if let Some(j) = prior_info {
             w.prior_info.copy_from(j);
+            w.want_cut = true;
+            if let Some(lw) = w.lr.as_mut() {
+                lw.m1 = spd_inverse(j, "the prior information", 0).map_err(fail0)?;
+            }
         }
         let fail = |what: String, it: u32| RelaxError::FirstOrder {
             what,
@@ -602,10 +680,15 @@ impl WeightProblem {
                 *lb_best = lb;
                 lb_raw = f + lin;
                 lb_margin = margin;
-                let zj = dot(&w.z_first, &w.prior_info);
+                // The low-rank path forms Z_1 (2 n³) only here, where a cut
+                // is kept, not at every gradient.
+                match (&wp.low_rank, &w.lr) {
+                    (Some(lr), Some(lw)) if w.want_cut => lr.z_first(lw, &mut cut.z),
+                    _ => cut.z.copy_from(&w.z_first),
+                }
+                let zj = dot(&cut.z, &w.prior_info);
                 cut.constant = f + lin + zj;
                 cut.abs = f.abs() + abs + zj.abs();
-                cut.z.copy_from(&w.z_first);
                 lin_at.f = f;
                 lin_at.x.clear();
                 lin_at.x.extend_from_slice(x);
@@ -639,9 +722,18 @@ impl WeightProblem {
         let mut it = 0u32;
         let gap_ok =
             |best_f: f64, lb: f64| best_f - lb <= settings.fo_rel_gap * best_f.abs().max(1e-300);
+        let incumbent_ok = |best_f: f64, lb: f64| {
+            settings
+                .fo_incumbent
+                .is_some_and(|c| best_f - lb <= spec::FO_INCUMBENT_SHARE * (c - lb))
+        };
         loop {
             if m == 0 || gap_ok(best_f, lb_best) {
                 status = "Converged";
+                break;
+            }
+            if incumbent_ok(best_f, lb_best) {
+                status = "IncumbentGap";
                 break;
             }
             if lb_best > stop.bound_above {
@@ -802,6 +894,12 @@ impl WeightProblem {
     }
 }
 
+/// Whether [`Update::Auto`] takes the low-rank path for `problem`
+/// ([`super::low_rank`]).
+pub fn low_rank_applies(problem: &Problem) -> bool {
+    low_rank::use_low_rank(problem)
+}
+
 /// `A P Aᵀ + Q`, symmetrised exactly as every relaxed slot forms it.
 pub(in crate::relax) fn prior_of(
     a: &DMatrix<f64>,
@@ -820,7 +918,18 @@ pub fn objective_and_gradient(
     problem: &Problem,
     pi: &[Vec<f64>],
 ) -> Result<(f64, Vec<Vec<f64>>), RelaxError> {
-    let spec = RelaxSpec::whole(problem);
+    objective_and_gradient_with(problem, pi, Update::Auto)
+}
+
+/// [`objective_and_gradient`] on the chosen path (to test one against the
+/// other).
+pub fn objective_and_gradient_with(
+    problem: &Problem,
+    pi: &[Vec<f64>],
+    update: Update,
+) -> Result<(f64, Vec<Vec<f64>>), RelaxError> {
+    let mut spec = RelaxSpec::whole(problem);
+    spec.update = update;
     let (wp, _) = WeightProblem::new(problem, &spec)?;
     let mut x = vec![0.0; wp.vars];
     for (k, slot) in wp.slots.iter().enumerate() {
@@ -867,4 +976,37 @@ pub fn bound_at(problem: &Problem, pi: &[Vec<f64>]) -> Result<f64, RelaxError> {
         })?;
     let (lin, abs) = wp.linear_min(&g, &x);
     Ok(f + lin - FO_REL_MARGIN * (f.abs() + abs))
+}
+
+/// The rows of slot `k` for the low-rank path: every row of a free or
+/// fixed-positive sensor, scaled by `√q` (delivery), as columns.
+fn stacked_rows(problem: &Problem, k: usize, row: &[Weight]) -> Result<LrSlot, RelaxError> {
+    let n = problem.n();
+    let mut cols: Vec<f64> = Vec::new();
+    let mut owner = Vec::new();
+    let mut t = 0;
+    for (i, w) in row.iter().enumerate() {
+        let o = match *w {
+            Weight::Free { .. } => {
+                t += 1;
+                Owner::Free(t - 1)
+            }
+            Weight::Fixed(v) if v > 0.0 => Owner::Fixed(v),
+            Weight::Fixed(_) => continue,
+        };
+        let sq = problem.delivery(k, i).sqrt();
+        for h in problem.rows_at(k).of(i) {
+            if h.iter().any(|v| !v.is_finite()) {
+                return Err(RelaxError::BadData(
+                    "a sensor's whitened rows H R^(-1/2) are not finite".into(),
+                ));
+            }
+            cols.extend(h.iter().map(|v| sq * v));
+            owner.push(o);
+        }
+    }
+    Ok(LrSlot {
+        h: DMatrix::from_column_slice(n, owner.len(), &cols),
+        owner,
+    })
 }

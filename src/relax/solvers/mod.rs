@@ -7,6 +7,7 @@
 //! the same [`Relaxation`] with a certified bound.
 
 pub mod first_order;
+pub mod low_rank;
 pub mod sdp;
 
 use super::spec::{RelaxSpec, Relaxation, SolveSettings, Solver};
@@ -22,6 +23,21 @@ pub fn solve(
 ) -> Result<Relaxation, RelaxError> {
     match settings.solver_for(problem) {
         Solver::FirstOrder => first_order::solve(problem, spec, settings),
+        Solver::Auto | Solver::Clarabel => sdp::solve(problem, spec, settings),
+    }
+}
+
+/// [`solve`], the first-order method starting near the weights `warm`
+/// (`warm[i][j]`: sensor `i`, slot `first_slot + j`); Clarabel's
+/// interior-point method has no use for a start and ignores it.
+pub fn solve_from(
+    problem: &Problem,
+    spec: &RelaxSpec,
+    settings: &SolveSettings,
+    warm: Option<&[Vec<f64>]>,
+) -> Result<Relaxation, RelaxError> {
+    match settings.solver_for(problem) {
+        Solver::FirstOrder => first_order::solve_from(problem, spec, settings, warm, None),
         Solver::Auto | Solver::Clarabel => sdp::solve(problem, spec, settings),
     }
 }

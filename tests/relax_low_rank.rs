@@ -1,0 +1,276 @@
+//! The low-rank (Woodbury) update of the first-order relaxation
+//! (`relax::solvers::low_rank`) against the dense path, a second
+//! formulation of the same recursion: value, gradient, solved bound and
+//! weights to 1e-9; and its bound against brute force on small random
+//! radial feeders with every objective.
+
+mod common;
+
+use gridpoll::model::problem::{Problem, Selection};
+use gridpoll::model::{Model, Objective, Sensor};
+use gridpoll::relax::solvers::first_order::{self, objective_and_gradient_with};
+use gridpoll::relax::spec::{RelaxSpec, SolveSettings, Solver, Update};
+use gridpoll::schedule::{from_name, SchedulerOptions};
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A random load-walk model of a radial feeder with `n` load buses: a random
+/// tree (bus `b`'s parent is below `b`), branch resistances `r_e`, the
+/// LinDistFlow sensitivity `X_ij = Σ_{e on both paths to the root} r_e`,
+/// `A = ρI`, `Q = σ² X Xᵀ + floor·I`, and `meters` voltage meters at random
+/// distinct buses (one row each, `H = e_bᵀ`).
+fn radial_model(seed: u64, n: usize, meters: usize, k: usize) -> Model {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let parent: Vec<Option<usize>> = (0..n)
+        .map(|b| (b > 0).then(|| rng.random_range(0..b)))
+        .collect();
+    let r: Vec<f64> = (0..n).map(|_| 0.2 + rng.random::<f64>()).collect();
+    let path = |mut b: usize| {
+        let mut on = vec![false; n];
+        loop {
+            on[b] = true;
+            match parent[b] {
+                Some(p) => b = p,
+                None => break,
+            }
+        }
+        on
+    };
+    let paths: Vec<Vec<bool>> = (0..n).map(path).collect();
+    let x = DMatrix::from_fn(n, n, |i, j| {
+        (0..n)
+            .filter(|&e| paths[i][e] && paths[j][e])
+            .map(|e| r[e])
+            .sum::<f64>()
+    });
+    let rho = 0.97 + 0.06 * rng.random::<f64>();
+    let sigma = 0.1 + 0.3 * rng.random::<f64>();
+    let q = &x * x.transpose() * (sigma * sigma) + DMatrix::identity(n, n) * 0.01;
+    let p0 = &x * x.transpose() * 0.5 + DMatrix::identity(n, n) * 0.1;
+    let mut buses: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        buses.swap(i, rng.random_range(0..=i));
+    }
+    let sensors = buses[..meters]
+        .iter()
+        .enumerate()
+        .map(|(i, &b)| {
+            let h = DMatrix::from_fn(1, n, |_, c| if c == b { 1.0 } else { 0.0 });
+            let std = 0.05 + 0.5 * rng.random::<f64>();
+            Sensor::new(
+                format!("S{}", i + 1),
+                h,
+                DMatrix::from_element(1, 1, std * std),
+            )
+            .expect("positive noise")
+        })
+        .collect();
+    Model {
+        a: DMatrix::identity(n, n) * rho,
+        b: DMatrix::identity(n, n),
+        q,
+        d: DMatrix::identity(n, n),
+        e: DMatrix::identity(n, n),
+        sensors,
+        x0: DVector::from_element(n, 1.0),
+        x0_hat: DVector::zeros(n),
+        p0,
+        horizon: k,
+    }
+}
+
+fn radial_problem(seed: u64, n: usize, meters: usize, k: usize, objective: Objective) -> Problem {
+    Problem::new(
+        radial_model(seed, n, meters, k),
+        objective,
+        1,
+        (0..meters).collect(),
+        None,
+    )
+    .expect("valid problem")
+}
+
+/// Random weights in `Π` (one sensor per slot, all available): a random
+/// point of each slot's simplex.
+fn random_weights(problem: &Problem, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (k, m) = (problem.horizon(), problem.n_sensors());
+    let mut pi = vec![vec![0.0; k]; m];
+    for slot in 0..k {
+        let raw: Vec<f64> = (0..m).map(|_| rng.random::<f64>() + 0.01).collect();
+        let tot: f64 = raw.iter().sum();
+        for i in 0..m {
+            pi[i][slot] = raw[i] / tot;
+        }
+    }
+    pi
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
+}
+
+fn enumerated_optimum(problem: &Problem) -> f64 {
+    fn rec(p: &Problem, k: usize, cur: &mut Vec<Selection>, best: &mut f64) {
+        if k == p.horizon() {
+            *best = best.min(p.cost_of(cur));
+            return;
+        }
+        for c in p.choices(k) {
+            cur.push(c.clone());
+            rec(p, k + 1, cur, best);
+            cur.pop();
+        }
+    }
+    let mut best = f64::INFINITY;
+    rec(problem, 0, &mut Vec::new(), &mut best);
+    best
+}
+
+fn objectives(seed: u64, n: usize, k: usize) -> Vec<(&'static str, Objective)> {
+    let w = common::random_psd_of_rank(seed, n, n.div_ceil(2));
+    let per: Vec<DMatrix<f64>> = (0..k)
+        .map(|j| common::random_psd_of_rank(seed * 31 + j as u64, n, n))
+        .collect();
+    vec![
+        ("trace", Objective::Trace),
+        ("weighted", Objective::Weighted(w)),
+        ("per-slot", Objective::PerSlot(per.clone())),
+        ("lqg", Objective::Lqg(per)),
+    ]
+}
+
+#[test]
+fn low_rank_and_dense_give_the_same_value_and_gradient() {
+    let mut checked = 0;
+    for seed in 0..8u64 {
+        let n = 2 + (seed % 5) as usize;
+        let meters = 1 + (seed % 3) as usize;
+        for (name, obj) in objectives(seed, n, 6) {
+            if name == "lqg" {
+                continue; // no relaxation of its own (the bounding problem is per-slot)
+            }
+            let problem = radial_problem(100 + seed, n, meters, 6, obj);
+            let pi = random_weights(&problem, seed);
+            let (fd, gd) = objective_and_gradient_with(&problem, &pi, Update::Dense).unwrap();
+            let (fl, gl) = objective_and_gradient_with(&problem, &pi, Update::LowRank).unwrap();
+            assert!(rel(fd, fl) < 1e-11, "{name} seed {seed}: F {fd} vs {fl}");
+            let scale = gd.iter().flatten().fold(0.0f64, |m, g| m.max(g.abs()));
+            for (rd, rl) in gd.iter().zip(&gl) {
+                for (a, b) in rd.iter().zip(rl) {
+                    assert!(
+                        (a - b).abs() <= 1e-10 * scale,
+                        "{name} seed {seed}: grad {a} vs {b}"
+                    );
+                }
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 24);
+}
+
+#[test]
+fn low_rank_and_dense_solve_to_the_same_bound_and_weights() {
+    for seed in 0..6u64 {
+        let n = 3 + (seed % 4) as usize;
+        let meters = 2 + (seed % 2) as usize;
+        let problem = radial_problem(200 + seed, n, meters, 8, Objective::Trace);
+        let settings = SolveSettings {
+            solver: Solver::FirstOrder,
+            fo_rel_gap: 1e-9,
+            ..SolveSettings::default()
+        };
+        let solve = |update| {
+            let mut spec = RelaxSpec::whole(&problem);
+            spec.update = update;
+            first_order::solve(&problem, &spec, &settings).expect("solves")
+        };
+        let (d, l) = (solve(Update::Dense), solve(Update::LowRank));
+        assert!(
+            rel(d.dual_objective, l.dual_objective) < 1e-9,
+            "seed {seed}: bound {} vs {}",
+            d.dual_objective,
+            l.dual_objective
+        );
+        assert!(rel(d.primal_objective, l.primal_objective) < 1e-9);
+        for (rd, rl) in d.weights.iter().zip(&l.weights) {
+            for (a, b) in rd.iter().zip(rl) {
+                assert!((a - b).abs() < 1e-9, "seed {seed}: weight {a} vs {b}");
+            }
+        }
+    }
+}
+
+#[test]
+fn auto_takes_the_low_rank_path_only_for_a_diagonal_a_and_few_rows() {
+    let few = radial_problem(1, 6, 3, 4, Objective::Trace);
+    assert!(first_order::low_rank_applies(&few));
+    let many = radial_problem(1, 6, 4, 4, Objective::Trace);
+    assert!(!first_order::low_rank_applies(&many));
+    let mut model = radial_model(1, 6, 3, 4);
+    model.a[(0, 1)] = 0.01;
+    let dense_a = Problem::new(model, Objective::Trace, 1, (0..3).collect(), None).unwrap();
+    assert!(!first_order::low_rank_applies(&dense_a));
+    let mut spec = RelaxSpec::whole(&dense_a);
+    spec.update = Update::LowRank;
+    let settings = SolveSettings::default();
+    let err = first_order::solve(&dense_a, &spec, &settings).unwrap_err();
+    assert!(err.to_string().contains("diagonal A"), "{err}");
+}
+
+#[test]
+fn the_low_rank_bound_is_below_the_brute_force_optimum_for_every_objective() {
+    let mut checked = 0;
+    for seed in 0..5u64 {
+        let n = 4 + (seed % 3) as usize; // 4..6 buses
+        let meters = 2 + (seed % 2) as usize; // 2 or 3 meters: 2R <= n
+        let k = 5;
+        for (name, obj) in objectives(seed, n, k) {
+            let problem = radial_problem(300 + seed, n, meters, k, obj);
+            assert!(first_order::low_rank_applies(&problem));
+            let opt = enumerated_optimum(&problem);
+            let s = from_name("relaxed-fo", &SchedulerOptions::default())
+                .and_then(|s| s.schedule(&problem))
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            let lb = s.lower_bound.expect("a bound");
+            assert!(
+                lb <= opt * (1.0 + 1e-12),
+                "{name} seed {seed}: bound {lb} above the optimum {opt}"
+            );
+            // And not vacuous: the relaxation is within a factor of the optimum.
+            assert!(lb > 0.3 * opt, "{name} seed {seed}: bound {lb}, optimum {opt}");
+            let cost = problem.cost_of(&s.slots);
+            assert!(cost >= opt * (1.0 - 1e-12));
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 20);
+}
+
+#[test]
+fn the_polished_relaxed_schedule_is_never_worse_than_greedy() {
+    for seed in 0..6u64 {
+        let problem = if seed % 2 == 0 {
+            radial_problem(400 + seed, 6, 3, 8, Objective::Trace)
+        } else {
+            common::random_problem_scaled(400 + seed, 4, 3, 8)
+        };
+        let opts = SchedulerOptions::default();
+        let greedy = from_name("greedy", &opts)
+            .and_then(|s| s.schedule(&problem))
+            .unwrap();
+        let gcost = problem.cost_of(&greedy.slots);
+        for name in ["relaxed", "relaxed-argmax-polish", "relaxed-sdp"] {
+            let s = from_name(name, &opts)
+                .and_then(|s| s.schedule(&problem))
+                .unwrap();
+            let cost = problem.cost_of(&s.slots);
+            assert!(cost <= gcost, "{name} seed {seed}: {cost} > greedy {gcost}");
+            let winner = s.info["polish_winner"].as_str().unwrap();
+            assert!(winner == "relaxation" || winner == "greedy");
+            assert_eq!(s.info["greedy_cost"].as_f64().unwrap(), gcost);
+        }
+    }
+}
