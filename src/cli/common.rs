@@ -32,6 +32,11 @@ pub(super) struct PlanArgs {
     /// Report `seconds` as null, so output is byte-identical across runs.
     #[arg(long)]
     pub(super) no_timing: bool,
+    /// Print the branch and bound's last progress line (incumbent, bound,
+    /// gap, nodes) on stderr when it ends, also without a terminal (batch
+    /// logs); on a terminal the line is drawn while it runs anyway.
+    #[arg(long)]
+    pub(super) progress: bool,
 }
 
 #[derive(Args, Debug)]
@@ -148,6 +153,130 @@ impl From<ScheduleError> for Failure {
     }
 }
 
+/// The opening every planning command shares: the scenario loaded, its
+/// problem (with `--objective`) and the scheduler options (`--window`,
+/// `--time-limit`, `--gap-tol`), checked in that order, so the first bad
+/// input a user sees is always the same one whatever the command.
+pub(super) struct Setup {
+    pub(super) s: Scenario,
+    pub(super) problem: crate::model::problem::Problem,
+    pub(super) opts: SchedulerOptions,
+}
+
+impl Setup {
+    pub(super) fn new(path: &std::path::Path, plan: &PlanArgs) -> Result<Setup, Failure> {
+        let mut s = load(path)?;
+        let problem = problem_of(&mut s, plan)?;
+        let opts = options(&s, plan)?;
+        Ok(Setup { s, problem, opts })
+    }
+
+    /// The scheduler names as they run (`--gap-tol` applied), each built
+    /// once so that a bad name is bad input naming `flag`, and `--window`
+    /// refused when none of them reads it.
+    pub(super) fn schedulers(
+        &self,
+        names: &[String],
+        flag: &str,
+        plan: &PlanArgs,
+    ) -> Result<Vec<String>, Failure> {
+        let names = names
+            .iter()
+            .map(|n| planned_name(n, plan))
+            .collect::<Result<Vec<_>, _>>()?;
+        check_schedulers(&names, flag, &self.opts)?;
+        if let Some(w) = plan.window {
+            if !names.iter().any(|n| reads_window(n)) {
+                return Err(Failure::input(format!(
+                    "gridpoll: --window {w} sets the window of `sliding` only, which {flag} \
+                     does not name ({}); name sliding (or sliding-d{w}) there",
+                    crate::util::text::one_line(&names.join(", "))
+                )));
+            }
+        }
+        Ok(names)
+    }
+
+    /// Refuses, before any planning, schedulers the simulation would refuse
+    /// after it: under packet loss with `loss_planning = "realised"` every
+    /// strategy re-plans from the realised covariance, which the tree
+    /// searches and the relaxation cannot, and the re-planning loop has no
+    /// DER limits.
+    pub(super) fn check_simulatable(&self, names: &[String]) -> Result<(), Failure> {
+        use crate::model::events::LossPlanning;
+        let p = &self.problem;
+        if !(p.has_loss() && p.loss_planning() == LossPlanning::Realised) {
+            return Ok(());
+        }
+        if plant_of(&self.s)?.limits.is_some() {
+            return Err(Failure::input(format!(
+                "gridpoll: {}: schedule.loss_planning: \"realised\" is not simulated with the \
+                 DER limits of [feeder] (the re-planning loop runs without limits); use \
+                 loss_planning = \"expected\"",
+                self.s.file
+            )));
+        }
+        for n in names {
+            let planner = crate::schedule::from_name(n, &self.opts)?;
+            if planner.online() == crate::schedule::Online::Unsupported {
+                return Err(Failure::input(format!(
+                    "gridpoll: {}: schedule.loss_planning: {} cannot plan on the realised \
+                     covariance (it would re-solve the whole tail at every slot of every run); \
+                     use loss_planning = \"expected\" or a receding-horizon strategy (greedy, \
+                     sliding-dN)",
+                    self.s.file,
+                    crate::util::text::one_line(n)
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Whether scheduler `name` takes its window from `--window` (or the
+/// scenario's `schedule.window`): `sliding` does, `sliding-dN` names its own.
+pub(super) fn reads_window(name: &str) -> bool {
+    name.trim().eq_ignore_ascii_case("sliding")
+}
+
+/// Ctrl-C from here on stops the work cleanly (the output has what was done).
+pub(super) fn install_interrupt() -> Result<(), Failure> {
+    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))
+}
+
+/// `work` under a spinner showing `msg`, with every branch and bound's
+/// progress on it (and, with a checkpoint, its certificate on disk).
+pub(super) fn with_progress<T>(
+    msg: &str,
+    quiet: bool,
+    final_line: bool,
+    checkpoint: Option<Checkpoint>,
+    work: impl FnOnce() -> T,
+) -> T {
+    let bar = spinner(quiet, msg);
+    let out = {
+        let _progress = SearchProgress::attach(&bar, quiet, final_line, checkpoint);
+        work()
+    };
+    bar.finish_and_clear();
+    out
+}
+
+/// One schedule planned under [`with_progress`].
+pub(super) fn plan_with_progress(
+    setup: &Setup,
+    scheduler: &str,
+    quiet: bool,
+    final_line: bool,
+    checkpoint: Option<Checkpoint>,
+) -> Result<crate::sim::experiment::Planned, Failure> {
+    let msg = format!("planning {scheduler}");
+    with_progress(&msg, quiet, final_line, checkpoint, || {
+        crate::sim::experiment::plan(&setup.problem, scheduler, &setup.opts)
+    })
+    .map_err(Failure::from)
+}
+
 pub(super) fn load(path: &std::path::Path) -> Result<Scenario, Failure> {
     Scenario::load(path).map_err(|e| Failure::input(e.to_string()))
 }
@@ -229,41 +358,49 @@ pub(super) fn planned_name(name: &str, plan: &PlanArgs) -> Result<String, Failur
     Ok(crate::schedule::with_gap_tol(name, gap_tol(plan)?))
 }
 
-/// While it lives, every branch and bound reports its progress: on a
-/// terminal in `bar`'s line (incumbent, bound, gap, nodes/s), redrawn after
-/// each level; without one (a batch log) one line on stderr when a pass
-/// starts; nothing with `quiet`.
-pub(super) struct SearchProgress;
+/// While it lives, every branch and bound reports its progress in `bar`'s
+/// line (incumbent, bound, gap, nodes/s), which indicatif draws on a
+/// terminal only; with `final_line` the last report is also printed on
+/// stderr when the search ends (a batch log gets the final state, not a
+/// stale one) and, off a terminal, one line when each pass starts; nothing
+/// with `quiet`.
+pub(super) struct SearchProgress {
+    last: Option<std::sync::Arc<std::sync::Mutex<Option<String>>>>,
+}
 
 impl SearchProgress {
-    pub(super) fn attach(bar: &ProgressBar, quiet: bool) -> SearchProgress {
-        SearchProgress::attach_with(bar, quiet, None)
-    }
-
-    /// [`SearchProgress::attach`], and with a checkpoint the certificate so
-    /// far rewritten (atomically) whenever the incumbent or the bound moves.
-    pub(super) fn attach_with(
+    /// Reports on `bar`, and with a checkpoint rewrites the certificate so
+    /// far (atomically) whenever the incumbent or the bound moves.
+    pub(super) fn attach(
         bar: &ProgressBar,
         quiet: bool,
+        final_line: bool,
         checkpoint: Option<Checkpoint>,
     ) -> SearchProgress {
-        use std::io::IsTerminal;
         if quiet && checkpoint.is_none() {
-            return SearchProgress;
+            return SearchProgress { last: None };
         }
         let bar = bar.clone();
-        let terminal = std::io::stderr().is_terminal();
-        let last_pass = std::sync::atomic::AtomicU32::new(0);
+        let last = (final_line && !quiet).then(|| std::sync::Arc::new(std::sync::Mutex::new(None)));
+        let keep = last.clone();
         let written = std::sync::Mutex::new((f64::NAN, f64::NAN));
+        // A batch log asked for with --progress also gets one line when each
+        // pass starts (a line that is never stale: it says which pass began).
+        let pass_lines =
+            final_line && !quiet && !std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let last_pass = std::sync::atomic::AtomicU32::new(0);
         crate::schedule::optimal::progress::set_global_observer(Some(std::sync::Arc::new(
             move |p: &crate::schedule::optimal::progress::Progress| {
                 if !quiet {
-                    if terminal {
-                        bar.set_message(p.line());
-                    } else if last_pass.swap(p.pass, std::sync::atomic::Ordering::Relaxed) != p.pass
-                    {
-                        eprintln!("{}", p.line());
-                    }
+                    bar.set_message(p.line());
+                }
+                if pass_lines
+                    && last_pass.swap(p.pass, std::sync::atomic::Ordering::Relaxed) != p.pass
+                {
+                    eprintln!("{}", p.line());
+                }
+                if let Some(k) = &keep {
+                    *k.lock().unwrap_or_else(|e| e.into_inner()) = Some(p.line());
                 }
                 if let Some(ck) = &checkpoint {
                     let mut w = written.lock().unwrap_or_else(|e| e.into_inner());
@@ -276,7 +413,7 @@ impl SearchProgress {
                 }
             },
         )));
-        SearchProgress
+        SearchProgress { last }
     }
 }
 
@@ -285,7 +422,8 @@ impl SearchProgress {
 /// temporary name and renamed whenever either bound moves, so a search killed
 /// outright (`kill -9`, a batch time limit) still leaves its certificate; at
 /// the end the schedule itself (`"final": true`, `sequence`). The open
-/// nodes are not saved: a killed search restarts from its root.
+/// nodes go to `FILE.nodes` (`cli::resume`), from which `--resume FILE`
+/// continues a killed search.
 #[derive(Clone)]
 pub(super) struct Checkpoint {
     pub(super) path: PathBuf,
@@ -339,6 +477,11 @@ impl Checkpoint {
 impl Drop for SearchProgress {
     fn drop(&mut self) {
         crate::schedule::optimal::progress::set_global_observer(None);
+        if let Some(last) = &self.last {
+            if let Some(line) = last.lock().unwrap_or_else(|e| e.into_inner()).take() {
+                eprintln!("{line}");
+            }
+        }
     }
 }
 
@@ -385,11 +528,7 @@ pub(super) fn emit(text: &str) -> Result<(), Failure> {
         .map_err(|e| Failure::other(format!("gridpoll: cannot write output: {e}")))
 }
 
-pub(super) fn json_text(v: &serde_json::Value) -> String {
-    let mut s = serde_json::to_string_pretty(v).expect("JSON values always serialise");
-    s.push('\n');
-    s
-}
+pub(super) use crate::output::atomic::json_text;
 
 /// A spinner on stderr, drawn only on a terminal and never with `--quiet`.
 pub(super) fn spinner(quiet: bool, msg: &str) -> ProgressBar {

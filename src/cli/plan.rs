@@ -3,11 +3,10 @@
 
 use super::common;
 use super::common::{
-    check_schedulers, emit, interrupted_search, json_text, load, log_search, options, planned_name,
-    problem_of, record_err, spinner, Failure, PlanArgs, RecordArgs, SearchProgress,
+    emit, install_interrupt, interrupted_search, json_text, load, log_search, plan_with_progress,
+    record_err, Failure, PlanArgs, RecordArgs, Setup,
 };
 use crate::output::report::{self, Timing};
-use crate::sim::experiment;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -37,7 +36,10 @@ pub(super) fn check(a: CheckArgs) -> Result<(), Failure> {
 pub(super) struct ScheduleArgs {
     /// Scenario file (TOML).
     pub(super) scenario: PathBuf,
-    /// Strategy: round-robin, greedy, sliding, sliding-dN, brute-force.
+    /// Strategy: round-robin, greedy, sliding (window --window), sliding-dN,
+    /// brute-force, relaxed (also relaxed-argmax, -sigma-delta, -random,
+    /// -receding, -best, -polish, relaxed-sdp…, relaxed-fo…), optimal,
+    /// optimal-gP.
     #[arg(long)]
     pub(super) scheduler: String,
     #[command(flatten)]
@@ -48,6 +50,11 @@ pub(super) struct ScheduleArgs {
     /// FILE while it runs, and the schedule when it ends (optimal).
     #[arg(long, value_name = "FILE.json")]
     pub(super) checkpoint: Option<PathBuf>,
+    /// Continue the optimal search saved by `--checkpoint FILE` (its open
+    /// nodes are in FILE.nodes), checkpointing into FILE unless
+    /// --checkpoint names another file.
+    #[arg(long, value_name = "FILE.json")]
+    pub(super) resume: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub(super) json: bool,
@@ -61,34 +68,52 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
         plan,
         rec,
         checkpoint,
+        resume,
         json,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let scheduler = planned_name(&scheduler, &plan)?;
-    check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
-    let checkpoint = match checkpoint {
+    let setup = Setup::new(&scenario, &plan)?;
+    let scheduler = setup
+        .schedulers(std::slice::from_ref(&scheduler), "--scheduler", &plan)?
+        .remove(0);
+    let saved = match &resume {
+        Some(p) => Some(super::resume::read(p, &setup.problem, &scheduler)?),
+        None => None,
+    };
+    let checkpoint = match checkpoint.or_else(|| resume.clone()) {
         Some(path) => {
-            crate::output::atomic::check(&path, rec.force, &[scenario.as_path()], "--checkpoint")
+            let force = rec.force || resume.as_ref() == Some(&path);
+            crate::output::atomic::check(&path, force, &[scenario.as_path()], "--checkpoint")
                 .map_err(Failure::input)?;
             Some(common::Checkpoint {
                 path,
-                scenario: s.file.clone(),
+                scenario: setup.s.file.clone(),
                 scheduler: scheduler.clone(),
             })
         }
         None => None,
     };
-    let mut recorder = rec.open(&s, s.seed)?;
-    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-    let bar = spinner(false, &format!("planning {scheduler}"));
+    let mut recorder = rec.open(&setup.s, setup.s.seed)?;
+    if let Some(r) = recorder.as_mut() {
+        let names = std::slice::from_ref(&scheduler);
+        let layout = crate::output::views::layout_of(
+            &setup.s,
+            &setup.problem,
+            names,
+            None,
+            &setup.opts,
+            false,
+        );
+        r.declare_layout(&layout).map_err(record_err)?;
+    }
+    install_interrupt()?;
     let planned = {
-        let _progress = SearchProgress::attach_with(&bar, false, checkpoint.clone());
-        experiment::plan(&problem, &scheduler, &opts)
+        let _session = super::resume::SessionGuard::attach(
+            checkpoint.as_ref().map(|c| c.path.as_path()),
+            saved,
+        );
+        plan_with_progress(&setup, &scheduler, false, plan.progress, checkpoint.clone())?
     };
-    bar.finish_and_clear();
-    let planned = planned?;
+    let Setup { s, problem, .. } = setup;
     if let Some(ck) = &checkpoint {
         ck.write_final(report::schedule_json(
             &problem,
@@ -147,6 +172,9 @@ pub(super) fn schedule(a: ScheduleArgs) -> Result<(), Failure> {
                 .as_str()
                 .map_or(String::new(), |w| format!(", stopped by {w}"));
             text.push_str(&format!("  proven optimal: {v}{why}\n"));
+        }
+        if let Some(why) = report::stopped_text(&planned) {
+            text.push_str(&format!("  {why}\n"));
         }
         if timing.0 {
             text.push_str(&format!("  planned in {:.4} s\n", planned.seconds));

@@ -2,14 +2,12 @@
 //! several side by side with paired gains, as text, JSON, CSV, figures or a recording.
 
 use super::common::{
-    check_schedulers, emit, interrupted_failure, json_text, load, log_search, options,
-    planned_name, plant_of, problem_of, record_err, sim_config, spinner, Failure, Format, PlanArgs,
-    RecordArgs, SearchProgress, SimArgs,
+    emit, install_interrupt, interrupted_failure, json_text, log_search, plan_with_progress,
+    plant_of, record_err, sim_config, spinner, Failure, Format, PlanArgs, RecordArgs,
+    SearchProgress, Setup, SimArgs,
 };
 use super::feeder;
 use crate::output::report::{self, Timing};
-use crate::scenario::Scenario;
-use crate::schedule::SchedulerOptions;
 use crate::sim::closed_loop::SimConfig;
 use crate::sim::experiment;
 use clap::Args;
@@ -19,7 +17,10 @@ use std::path::PathBuf;
 pub(super) struct RunArgs {
     /// Scenario file (TOML).
     pub(super) scenario: PathBuf,
-    /// Strategy: round-robin, greedy, sliding, sliding-dN, brute-force.
+    /// Strategy: round-robin, greedy, sliding (window --window), sliding-dN,
+    /// brute-force, relaxed (also relaxed-argmax, -sigma-delta, -random,
+    /// -receding, -best, -polish, relaxed-sdp…, relaxed-fo…), optimal,
+    /// optimal-gP.
     #[arg(long)]
     pub(super) scheduler: String,
     #[command(flatten)]
@@ -43,12 +44,13 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
         rec,
         json,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let mut cfg = sim_config(&s, &sim)?;
-    let scheduler = planned_name(&scheduler, &plan)?;
-    check_schedulers(std::slice::from_ref(&scheduler), "--scheduler", &opts)?;
+    let setup = Setup::new(&scenario, &plan)?;
+    let mut cfg = sim_config(&setup.s, &sim)?;
+    let scheduler = setup
+        .schedulers(std::slice::from_ref(&scheduler), "--scheduler", &plan)?
+        .remove(0);
+    let s = &setup.s;
+    setup.check_simulatable(std::slice::from_ref(&scheduler))?;
     if s.truth == crate::scenario::TruthKind::Ac {
         return Err(Failure::input(format!(
             "gridpoll: {}: simulation.truth: \"ac\" is simulated by compare (each \
@@ -58,21 +60,22 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
         )));
     }
     // DER limits of a feeder scenario apply to the linear truth too.
-    let plant = plant_of(&s)?;
-    let mut recorder = rec.open(&s, cfg.seed)?;
+    let plant = plant_of(s)?;
+    let mut recorder = rec.open(s, cfg.seed)?;
+    if let Some(r) = recorder.as_mut() {
+        let names = std::slice::from_ref(&scheduler);
+        let layout =
+            crate::output::views::layout_of(s, &setup.problem, names, None, &setup.opts, true);
+        r.declare_layout(&layout).map_err(record_err)?;
+    }
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
     let lqr = s
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
-    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-    let bar = spinner(sim.quiet, &format!("planning {scheduler}"));
-    let planned = {
-        let _progress = SearchProgress::attach(&bar, sim.quiet);
-        experiment::plan(&problem, &scheduler, &opts)
-    };
-    bar.finish_and_clear();
-    let planned = planned?;
+    install_interrupt()?;
+    let planned = plan_with_progress(&setup, &scheduler, sim.quiet, plan.progress, None)?;
+    let Setup { s, problem, .. } = setup;
     let bar = spinner(sim.quiet, &format!("simulating {} runs", cfg.runs));
     let result = experiment::simulate_on(&plant, &problem, &lqr, planned, &cfg);
     bar.finish_and_clear();
@@ -99,13 +102,18 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
         ))))
     } else {
         let m = result.mc.mean;
+        let ci = if runs < 2 {
+            "95% CI n/a (1 run)".to_string()
+        } else {
+            format!("95% CI [{:.4}, {:.4}]", m.lo, m.hi)
+        };
+        let stopped =
+            report::stopped_text(&result.planned).map_or(String::new(), |w| format!("  {w}\n"));
         emit(&format!(
-            "{} on {}: mean J = {:.4}  95% CI [{:.4}, {:.4}]  ({} runs, seed {})\n  exact E[J] = {}\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n",
+            "{} on {}: mean J = {:.4}  {ci}  ({} runs, seed {})\n  exact E[J] = {}\n  Σ trace(P_k) = {:.6}\n  sequence: {}\n{stopped}",
             result.planned.schedule.scheduler,
             s.name,
             m.mean,
-            m.lo,
-            m.hi,
             cfg.runs,
             cfg.seed,
             result.expected_cost.map_or(
@@ -151,25 +159,38 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
         rec,
         format,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let mut cfg = sim_config(&s, &sim)?;
-    if let Some(v) = &schedulers {
-        check_schedulers(v, "--schedulers", &opts)?;
-    }
-    let recorder = rec.open(&s, cfg.seed)?;
+    let setup = Setup::new(&scenario, &plan)?;
+    let mut cfg = sim_config(&setup.s, &sim)?;
+    let flag = if schedulers.is_some() {
+        "--schedulers"
+    } else {
+        "the scenario's schedule.compare"
+    };
+    let schedulers = setup.schedulers(
+        &schedulers.unwrap_or_else(|| setup.s.compare.clone()),
+        flag,
+        &plan,
+    )?;
+    setup.check_simulatable(&schedulers)?;
+    let mut recorder = rec.open(&setup.s, cfg.seed)?;
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
-    crate::util::interrupt::install().map_err(|m| Failure::other(format!("gridpoll: {m}")))?;
-    let schedulers = schedulers
-        .map(|v| {
-            v.iter()
-                .map(|n| planned_name(n, &plan))
-                .collect::<Result<Vec<_>, _>>()
-        })
-        .transpose()?;
-    let (rows, truth) = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
+    install_interrupt()?;
+    if let Some(r) = recorder.as_mut() {
+        let s = &setup.s;
+        let base = Some(s.baseline.as_str());
+        let layout = crate::output::views::layout_of(
+            s,
+            &setup.problem,
+            &schedulers,
+            base,
+            &setup.opts,
+            true,
+        );
+        r.declare_layout(&layout).map_err(record_err)?;
+    }
+    let (rows, truth) = compare_rows(&setup, &schedulers, &cfg, sim.quiet, plan.progress)?;
+    let Setup { s, problem, .. } = setup;
     let interrupted =
         rows.iter().any(|r| r.sim.mc.interrupted) || crate::util::interrupt::interrupted();
     // After Ctrl-C every row holds the same first runs (paired).
@@ -196,7 +217,9 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
     }
     let timing = Timing(!plan.no_timing);
     let mut text = match format {
-        Format::Table => report::compare_table(&problem, &rows, runs, cfg.seed, timing),
+        Format::Table => {
+            report::compare_table(&problem, &rows, runs, cfg.seed, timing, truth.as_ref())
+        }
         Format::Json => {
             let rows_json = report::compare_json(&problem, &rows, runs, cfg.seed, timing);
             json_text(&match &truth {
@@ -208,7 +231,7 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
                 None => rows_json,
             })
         }
-        Format::Csv => report::compare_csv(&problem, &rows, runs, cfg.seed, timing),
+        Format::Csv => report::compare_csv(&problem, &rows, runs, cfg.seed, timing, truth.as_ref()),
     };
     if let (Some(tc), Format::Table) = (&truth, &format) {
         text.push('\n');
@@ -250,13 +273,19 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
         plan,
         sim,
     } = a;
-    let mut s = load(&scenario)?;
-    let problem = problem_of(&mut s, &plan)?;
-    let opts = options(&s, &plan)?;
-    let mut cfg = sim_config(&s, &sim)?;
-    if let Some(v) = &schedulers {
-        check_schedulers(v, "--schedulers", &opts)?;
-    }
+    let setup = Setup::new(&scenario, &plan)?;
+    let mut cfg = sim_config(&setup.s, &sim)?;
+    let flag = if schedulers.is_some() {
+        "--schedulers"
+    } else {
+        "the scenario's schedule.compare"
+    };
+    let schedulers = setup.schedulers(
+        &schedulers.unwrap_or_else(|| setup.s.compare.clone()),
+        flag,
+        &plan,
+    )?;
+    setup.check_simulatable(&schedulers)?;
     cfg.keep_example = true;
     cfg.keep_bands = true;
     // The figures every report writes, checked before the long part;
@@ -268,8 +297,8 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
                 .map_err(Failure::input)?;
         }
     }
-    let (rows, _) = compare_rows(&s, &problem, schedulers, &opts, &cfg, sim.quiet)?;
-    let set = crate::output::views::figures_of(&s, &problem, &rows, &cfg);
+    let (rows, _) = compare_rows(&setup, &schedulers, &cfg, sim.quiet, plan.progress)?;
+    let set = crate::output::views::figures_of(&setup.s, &setup.problem, &rows, &cfg);
     let files =
         crate::output::plot::write_figures_with(&set, &out, force).map_err(|e| match e {
             crate::output::plot::PlotError::Exists { .. } => {
@@ -289,17 +318,15 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
     )
 }
 
-/// Plans and simulates the named strategies (default: the scenario's
-/// `schedule.compare`) with a progress spinner; shared by compare and report.
+/// Plans and simulates the named strategies with a progress spinner; shared by compare and report.
 /// For feeder scenarios the runs are on the scenario's plant (DER limits,
 /// and `truth = "ac"`), and the plant comparison comes back beside the rows.
 fn compare_rows(
-    s: &Scenario,
-    problem: &crate::model::problem::Problem,
-    schedulers: Option<Vec<String>>,
-    opts: &SchedulerOptions,
+    setup: &Setup,
+    names: &[String],
     cfg: &SimConfig,
     quiet: bool,
+    final_line: bool,
 ) -> Result<
     (
         Vec<experiment::CompareRow>,
@@ -307,18 +334,18 @@ fn compare_rows(
     ),
     Failure,
 > {
+    let Setup { s, problem, opts } = setup;
     let lqr = s
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
     let plant = plant_of(s)?;
-    let names = schedulers.unwrap_or_else(|| s.compare.clone());
     let bar = spinner(quiet, "comparing");
-    let _progress = SearchProgress::attach(&bar, quiet);
+    let _progress = SearchProgress::attach(&bar, quiet, final_line, None);
     let out = experiment::compare_on(
         &plant,
         problem,
         &lqr,
-        &names,
+        names,
         &s.baseline,
         opts,
         cfg,
