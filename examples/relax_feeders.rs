@@ -43,11 +43,7 @@ fn main() {
         plot(&out, &args[1..]);
         return;
     }
-    let mut names = vec![
-        "greedy".to_string(),
-        "sliding-d2".into(),
-        "relaxed".into(),
-    ];
+    let mut names = vec!["greedy".to_string(), "sliding-d2".into(), "relaxed".into()];
     let mut time_limit = None;
     let mut cases = Vec::new();
     let mut it = args.into_iter();
@@ -171,7 +167,10 @@ fn plot(out: &str, files: &[String]) {
     let root = BitMapBackend::new(out, (900, 600)).into_drawing_area();
     root.fill(&WHITE).expect("draw");
     let mut chart = ChartBuilder::on(&root)
-        .caption("Seconds against state dimension n (log-log)", ("sans-serif", 22))
+        .caption(
+            "Seconds against state dimension n (log-log)",
+            ("sans-serif", 22),
+        )
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)

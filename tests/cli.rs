@@ -102,7 +102,8 @@ fn run_and_compare_json_have_the_documented_keys() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rows = v.as_array().unwrap();
-    assert_eq!(rows.len(), 3);
+    // The scenario's compare set: three heuristics, relaxed-sdp, optimal.
+    assert_eq!(rows.len(), 5);
     for r in rows {
         for key in [
             "scheduler",
@@ -449,6 +450,7 @@ fn report_writes_the_paper_figures_as_png() {
         "fig6_transition",
         "allocation",
         "selection",
+        "relaxed_weights",
     ] {
         let bytes = std::fs::read(out.join(format!("{f}.png")))
             .unwrap_or_else(|_| panic!("{f}.png written"));
@@ -459,7 +461,7 @@ fn report_writes_the_paper_figures_as_png() {
         );
     }
     let listed = stdout(&o);
-    assert_eq!(listed.lines().count(), 6, "{listed}");
+    assert_eq!(listed.lines().count(), 7, "{listed}");
 
     // A second report into the same directory is refused before any work
     // and leaves the figures alone; --force overwrites them.

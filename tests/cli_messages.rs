@@ -80,12 +80,14 @@ fn every_refusal_is_one_clean_line() {
     let same = dir.path().join("same.out");
     let same = same.to_str().expect("utf-8");
     let cases: Vec<Vec<&str>> = vec![
-        // Planners too large for the problem, each with its numbers.
+        // Planners too large for the problem, each with its numbers (the
+        // first-order relaxation runs case533 on its low-rank path; the
+        // interior-point one needs the dense matrices).
         vec![
             "schedule",
             "scenarios/case533mt_lo.toml",
             "--scheduler",
-            "relaxed",
+            "relaxed-sdp",
         ],
         vec![
             "schedule",

@@ -146,7 +146,9 @@ fn low_rank_and_dense_give_the_same_value_and_gradient() {
     let mut checked = 0;
     for seed in 0..8u64 {
         let n = 2 + (seed % 5) as usize;
-        let meters = 1 + (seed % 3) as usize;
+        // Up to three meters, more rows than n / 2 included: the forced
+        // low-rank path must agree where Auto would not take it too.
+        let meters = (1 + (seed % 3) as usize).min(n);
         for (name, obj) in objectives(seed, n, 6) {
             if name == "lqg" {
                 continue; // no relaxation of its own (the bounding problem is per-slot)
@@ -177,29 +179,53 @@ fn low_rank_and_dense_solve_to_the_same_bound_and_weights() {
         let n = 3 + (seed % 4) as usize;
         let meters = 2 + (seed % 2) as usize;
         let problem = radial_problem(200 + seed, n, meters, 8, Objective::Trace);
-        let settings = SolveSettings {
-            solver: Solver::FirstOrder,
-            fo_rel_gap: 1e-9,
-            ..SolveSettings::default()
-        };
-        let solve = |update| {
+        let solve = |update, settings: &SolveSettings| {
             let mut spec = RelaxSpec::whole(&problem);
             spec.update = update;
-            first_order::solve(&problem, &spec, &settings).expect("solves")
+            first_order::solve(&problem, &spec, settings).expect("solves")
         };
-        let (d, l) = (solve(Update::Dense), solve(Update::LowRank));
+        // Solved to a gap of 5e-8 each (the bound's own floating-point
+        // margin is 1e-8), the two bounds lie within 5e-8 of the same
+        // optimum, so within 1e-7 of each other.
+        let converged = SolveSettings {
+            solver: Solver::FirstOrder,
+            fo_rel_gap: 5e-8,
+            ..SolveSettings::default()
+        };
+        let (d, l) = (
+            solve(Update::Dense, &converged),
+            solve(Update::LowRank, &converged),
+        );
+        assert_eq!(
+            (d.status.as_str(), l.status.as_str()),
+            ("Converged", "Converged")
+        );
         assert!(
-            rel(d.dual_objective, l.dual_objective) < 1e-9,
+            rel(d.dual_objective, l.dual_objective) < 1e-7,
             "seed {seed}: bound {} vs {}",
             d.dual_objective,
             l.dual_objective
         );
-        assert!(rel(d.primal_objective, l.primal_objective) < 1e-9);
+        assert!(rel(d.primal_objective, l.primal_objective) < 1e-7);
+        // The minimiser need not be unique, so the weights are compared
+        // along the same iterates: a fixed number of iterations of the same
+        // method on values that differ by rounding only (20 agree to 1e-12
+        // here; past about 40, a restart or backtracking test decided on two
+        // values equal up to rounding can go either way and the paths part).
+        let fixed = SolveSettings {
+            solver: Solver::FirstOrder,
+            fo_rel_gap: 0.0,
+            fo_max_iter: 20,
+            ..SolveSettings::default()
+        };
+        let (d, l) = (solve(Update::Dense, &fixed), solve(Update::LowRank, &fixed));
+        assert_eq!(d.iterations, l.iterations, "seed {seed}");
         for (rd, rl) in d.weights.iter().zip(&l.weights) {
             for (a, b) in rd.iter().zip(rl) {
                 assert!((a - b).abs() < 1e-9, "seed {seed}: weight {a} vs {b}");
             }
         }
+        assert!(rel(d.dual_objective, l.dual_objective) < 1e-9);
     }
 }
 
@@ -225,7 +251,7 @@ fn the_low_rank_bound_is_below_the_brute_force_optimum_for_every_objective() {
     let mut checked = 0;
     for seed in 0..5u64 {
         let n = 4 + (seed % 3) as usize; // 4..6 buses
-        let meters = 2 + (seed % 2) as usize; // 2 or 3 meters: 2R <= n
+        let meters = (2 + (seed % 2) as usize).min(n / 2); // 2R <= n: Auto's low-rank path
         let k = 5;
         for (name, obj) in objectives(seed, n, k) {
             let problem = radial_problem(300 + seed, n, meters, k, obj);
@@ -240,7 +266,10 @@ fn the_low_rank_bound_is_below_the_brute_force_optimum_for_every_objective() {
                 "{name} seed {seed}: bound {lb} above the optimum {opt}"
             );
             // And not vacuous: the relaxation is within a factor of the optimum.
-            assert!(lb > 0.3 * opt, "{name} seed {seed}: bound {lb}, optimum {opt}");
+            assert!(
+                lb > 0.3 * opt,
+                "{name} seed {seed}: bound {lb}, optimum {opt}"
+            );
             let cost = problem.cost_of(&s.slots);
             assert!(cost >= opt * (1.0 - 1e-12));
             checked += 1;

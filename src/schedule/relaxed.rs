@@ -247,6 +247,15 @@ impl Relaxed {
 /// Name of the greedy start among the polished candidates.
 pub const GREEDY_SEED: &str = "greedy";
 
+/// States above which the relaxed scheduler's first-order solve may stop on
+/// greedy's certified gap (a feeder: each iteration then costs `K` steps of
+/// `O(n² R)`), rather than run to `fo_rel_gap`.
+pub const INCUMBENT_STOP_ABOVE: usize = 12;
+
+/// Share of the time the solve leaves of `--time-limit` that the random
+/// rounding may take (see [`Relaxed::candidates`]).
+pub const RANDOM_SHARE: f64 = 0.25;
+
 /// Share of `--time-limit` given to the relaxation solve (see
 /// [`Relaxed::settings`]).
 pub const SOLVE_SHARE: f64 = 0.6;
@@ -314,10 +323,15 @@ impl Scheduler for Relaxed {
             return self.schedule_lqg(problem, &settings);
         }
         // Greedy's schedule (milliseconds next to the solve) seeds the
-        // polish and tells the first-order method when its bound is good
-        // enough for the certificate (`SolveSettings::fo_incumbent`).
+        // polish and, on a feeder, tells the first-order method when its
+        // bound is good enough for the certificate
+        // (`SolveSettings::fo_incumbent`); small systems solve to the
+        // tolerance, so there the two solvers still agree to it.
         let greedy = self.greedy_seed(problem);
-        if let Some(g) = &greedy {
+        if let Some(g) = greedy
+            .as_ref()
+            .filter(|_| problem.n() > INCUMBENT_STOP_ABOVE)
+        {
             settings.fo_incumbent = Some(problem.cost_of(g));
         }
         let relax = solvers::solve(problem, &RelaxSpec::whole(problem), &settings)?;
@@ -383,7 +397,10 @@ impl Relaxed {
         if !self.polish {
             return None;
         }
-        super::greedy::Greedy.schedule(problem).ok().map(|g| g.slots)
+        super::greedy::Greedy
+            .schedule(problem)
+            .ok()
+            .map(|g| g.slots)
     }
 
     /// [`Relaxed::round_and_certify`] with candidates rounded from each of
@@ -405,6 +422,7 @@ impl Relaxed {
         check_weights(bound.1)?;
         let mut info = Map::new();
         let mut cands: Vec<(String, Vec<Selection>)> = Vec::new();
+        let rounding_started = std::time::Instant::now();
         for (gname, relax) in guides {
             for (name, slots) in self.candidates(problem, relax, settings, &mut info)? {
                 let name = if guides.len() > 1 {
@@ -415,7 +433,8 @@ impl Relaxed {
                 cands.push((name, slots));
             }
         }
-        self.finish(problem, cands, greedy, bound, info)
+        let rounding_seconds = rounding_started.elapsed().as_secs_f64();
+        self.finish(problem, cands, greedy, bound, rounding_seconds, info)
     }
 
     /// The rounding's candidate sequences from one relaxation; `best`
@@ -427,12 +446,19 @@ impl Relaxed {
         settings: &SolveSettings,
         info: &mut Map<String, Value>,
     ) -> Result<Vec<(&'static str, Vec<Selection>)>, ScheduleError> {
+        // With a time limit the random samples get a quarter of what the
+        // solve left (at n = 532 a sample costs about K covariance steps of
+        // a millisecond or more each); the polish gets what remains.
+        let deadline = self.time_limit.map(|l| {
+            let left = (l - relax.seconds).max(0.0);
+            std::time::Instant::now() + std::time::Duration::from_secs_f64(RANDOM_SHARE * left)
+        });
         Ok(match self.rounding {
             Rounding::Argmax => vec![("argmax", argmax::round(problem, relax))],
             Rounding::SigmaDelta => vec![("sigma-delta", sigma_delta::round(problem, relax))],
             Rounding::Random => vec![(
                 "random",
-                randomised::round(problem, relax, self.samples, self.seed),
+                randomised::round_until(problem, relax, self.samples, self.seed, deadline),
             )],
             Rounding::Receding => {
                 let r = receding::round(problem, relax, settings)?;
@@ -447,7 +473,7 @@ impl Relaxed {
                 ("sigma-delta", sigma_delta::round(problem, relax)),
                 (
                     "random",
-                    randomised::round(problem, relax, self.samples, self.seed),
+                    randomised::round_until(problem, relax, self.samples, self.seed, deadline),
                 ),
             ],
         })
@@ -460,6 +486,7 @@ impl Relaxed {
         cands: Vec<(String, Vec<Selection>)>,
         greedy: Option<Vec<Selection>>,
         bound: (&Problem, &Relaxation),
+        rounding_seconds: f64,
         mut info: Map<String, Value>,
     ) -> Result<Schedule, ScheduleError> {
         let (bound_problem, relax) = bound;
@@ -478,11 +505,13 @@ impl Relaxed {
         // Each candidate is polished when asked (a multi-start local search
         // for `best`: the starts end in different local optima), and the
         // cheapest result is kept; ties keep the earlier candidate.
-        // With a time limit the polish gets what the solve left of it,
-        // shared among the candidates (the solve reports its own seconds).
-        let count = cands.len().max(1) as f64;
+        // With a time limit the polish gets what the solve and the rounding
+        // left of it, shared among the candidates (the solve reports its own
+        // seconds).
+        let count = (cands.len() + usize::from(greedy.is_some())).max(1) as f64;
         let share = self.time_limit.map(|l| {
-            std::time::Duration::from_secs_f64(((l - relax.seconds).max(0.0) / count).max(0.0))
+            let left = (l - relax.seconds - rounding_seconds).max(0.0);
+            std::time::Duration::from_secs_f64(left / count)
         });
         let mut polish_stopped = false;
         let mut results = Vec::with_capacity(cands.len());

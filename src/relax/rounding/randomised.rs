@@ -66,42 +66,98 @@ pub fn sample_slot(problem: &Problem, slot: usize, w: &[f64], u: f64) -> Selecti
 /// Best of `samples` sampled schedules for slots `first_slot..K` by exact
 /// cost from the relaxation's starting covariance.
 pub fn round(problem: &Problem, relax: &Relaxation, samples: usize, seed: u64) -> Vec<Selection> {
+    round_until(problem, relax, samples, seed, None)
+}
+
+/// [`round`], drawing no further sample once `deadline` has passed (at
+/// least one is drawn). A sample's evaluation stops as soon as its partial
+/// cost reaches the best so far (slot costs are nonnegative, and only a
+/// strictly cheaper sample replaces the best), so without a deadline the
+/// result is [`round`]'s bit for bit, at a fraction of the covariance steps
+/// on a feeder, where a step costs `O(n²)` per row and most samples lose.
+pub fn round_until(
+    problem: &Problem,
+    relax: &Relaxation,
+    samples: usize,
+    seed: u64,
+    deadline: Option<std::time::Instant>,
+) -> Vec<Selection> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let weights: Vec<Vec<f64>> = (relax.first_slot..problem.horizon())
         .map(|k| relax.slot_weights(k))
         .collect();
     let mut best: Option<(f64, Vec<Selection>)> = None;
+    let mut tail = Tail::new(problem, relax);
     for _ in 0..samples.max(1) {
+        if best.is_some() && deadline.is_some_and(|d| std::time::Instant::now() >= d) {
+            break;
+        }
         let cand: Vec<Selection> = weights
             .iter()
             .enumerate()
             .map(|(j, w)| sample_slot(problem, relax.first_slot + j, w, rng.random::<f64>()))
             .collect();
-        let cost = tail_cost(problem, relax, &cand);
+        let limit = best.as_ref().map(|(b, _)| *b);
         // Strictly less: the first of equal samples is kept.
-        if best.as_ref().is_none_or(|(b, _)| cost < *b) {
+        if let Some(cost) = tail.cost_below(problem, relax, &cand, limit) {
             best = Some((cost, cand));
         }
     }
     best.expect("at least one sample").1
 }
 
-/// Exact cost of `tail` run from the relaxation's starting covariance (from
-/// the problem's own planning state for a whole-horizon relaxation, so the
-/// lqg objective's `[P, P̃]` is judged exactly too).
-fn tail_cost(problem: &Problem, relax: &Relaxation, tail: &[Selection]) -> f64 {
-    let n = problem.n();
-    let mut ws = crate::model::kalman::CovWorkspace::new(n);
-    let mut p = if relax.first_slot == 0 {
-        problem.initial_state()
-    } else {
-        relax.start_covariance().as_slice().to_vec()
-    };
-    let mut next = vec![0.0; p.len()];
-    let mut total = 0.0;
-    for (j, sel) in tail.iter().enumerate() {
-        total += problem.step(&mut ws, relax.first_slot + j, &p, sel, &mut next);
-        std::mem::swap(&mut p, &mut next);
+/// Buffers for exact costs of tails run from the relaxation's starting
+/// covariance (from the problem's own planning state for a whole-horizon
+/// relaxation, so the lqg objective's `[P, P̃]` is judged exactly too).
+struct Tail {
+    ws: crate::model::kalman::CovWorkspace,
+    start: Vec<f64>,
+    p: Vec<f64>,
+    next: Vec<f64>,
+}
+
+impl Tail {
+    fn new(problem: &Problem, relax: &Relaxation) -> Tail {
+        let start = if relax.first_slot == 0 {
+            problem.initial_state()
+        } else {
+            relax.start_covariance().as_slice().to_vec()
+        };
+        Tail {
+            ws: crate::model::kalman::CovWorkspace::new(problem.n()),
+            p: start.clone(),
+            next: start.clone(),
+            start,
+        }
     }
-    total
+
+    /// The cost of `tail` if it is strictly below `limit` (always without
+    /// one), `None` once its partial sum reaches `limit`.
+    fn cost_below(
+        &mut self,
+        problem: &Problem,
+        relax: &Relaxation,
+        tail: &[Selection],
+        limit: Option<f64>,
+    ) -> Option<f64> {
+        self.p.copy_from_slice(&self.start);
+        let mut total = 0.0;
+        for (j, sel) in tail.iter().enumerate() {
+            total += problem.step(
+                &mut self.ws,
+                relax.first_slot + j,
+                &self.p,
+                sel,
+                &mut self.next,
+            );
+            std::mem::swap(&mut self.p, &mut self.next);
+            if limit.is_some_and(|l| total >= l) {
+                return None;
+            }
+        }
+        match limit {
+            Some(l) if total.partial_cmp(&l) != Some(std::cmp::Ordering::Less) => None,
+            _ => Some(total),
+        }
+    }
 }

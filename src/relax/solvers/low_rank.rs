@@ -215,12 +215,7 @@ impl LowRank {
     /// The adjoint pass after [`LowRank::forward`]: `∂F/∂π` into `grad`
     /// (free weight `t` of slot `k` at `slots[k].off + t`), leaving `Λ_1` in
     /// `work` for [`LowRank::z_first`].
-    pub(in crate::relax) fn backward(
-        &self,
-        slots: &[Slot],
-        grad: &mut [f64],
-        work: &mut LrWork,
-    ) {
+    pub(in crate::relax) fn backward(&self, slots: &[Slot], grad: &mut [f64], work: &mut LrWork) {
         let k = self.slots.len();
         if k == 0 {
             return;
