@@ -100,8 +100,8 @@ fn random_weights(problem: &Problem, seed: u64) -> Vec<Vec<f64>> {
     for slot in 0..k {
         let raw: Vec<f64> = (0..m).map(|_| rng.random::<f64>() + 0.01).collect();
         let tot: f64 = raw.iter().sum();
-        for i in 0..m {
-            pi[i][slot] = raw[i] / tot;
+        for (row, r) in pi.iter_mut().zip(&raw) {
+            row[slot] = r / tot;
         }
     }
     pi

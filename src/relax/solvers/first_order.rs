@@ -290,7 +290,7 @@ impl WeightProblem {
                 gram,
                 slots,
                 vars,
-                low_rank: low.then(|| LowRank {
+                low_rank: low.then_some(LowRank {
                     d,
                     prior,
                     slots: lr_slots,
