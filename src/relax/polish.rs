@@ -39,6 +39,9 @@ pub struct Polished {
     pub swaps: usize,
     /// The deadline of [`polish_until`] ended it before a pass found nothing.
     pub stopped: bool,
+    /// The step budget of [`polish_until`] ended it before a pass found
+    /// nothing.
+    pub out_of_steps: bool,
     /// Covariance steps evaluated.
     pub steps: u64,
 }
@@ -121,22 +124,25 @@ fn admissible(problem: &Problem, slot: usize, sel: &[usize]) -> bool {
 
 /// Local search from `slots` (which must be admissible).
 pub fn polish(problem: &Problem, slots: Vec<Selection>, max_passes: usize) -> Polished {
-    polish_until(problem, slots, max_passes, None)
+    polish_until(problem, slots, max_passes, None, None)
 }
 
 /// [`polish`], stopped at `deadline` (checked before each move; the schedule
 /// is then the best found so far, `Polished::stopped` says so). On a feeder
 /// of a hundred states a pass of swaps costs `K²` partial re-evaluations, so
 /// a scheduler with a time limit passes one. Only a deadline makes the
-/// result depend on the clock.
+/// result depend on the clock; `max_steps` (covariance steps, checked
+/// before each move like the deadline) bounds the work deterministically.
 pub fn polish_until(
     problem: &Problem,
     slots: Vec<Selection>,
     max_passes: usize,
     deadline: Option<std::time::Instant>,
+    max_steps: Option<u64>,
 ) -> Polished {
     let past = || deadline.is_some_and(|d| std::time::Instant::now() >= d);
     let mut stopped = false;
+    let mut out_of_steps = false;
     let horizon = problem.horizon();
     let mut slots = slots;
     let mut trail = Trail::new(problem);
@@ -151,6 +157,10 @@ pub fn polish_until(
             for cand in problem.choices(k) {
                 if past() {
                     stopped = true;
+                    break 'scan;
+                }
+                if max_steps.is_some_and(|m| trail.steps >= m) {
+                    out_of_steps = true;
                     break 'scan;
                 }
                 if *cand == slots[k] {
@@ -168,6 +178,10 @@ pub fn polish_until(
             for l in k + 1..horizon {
                 if past() {
                     stopped = true;
+                    break 'scan;
+                }
+                if max_steps.is_some_and(|m| trail.steps >= m) {
+                    out_of_steps = true;
                     break 'scan;
                 }
                 if slots[k] == slots[l]
@@ -201,12 +215,13 @@ pub fn polish_until(
                 }
             }
         }
-        if !improved || stopped {
+        if !improved || stopped || out_of_steps {
             break;
         }
     }
     Polished {
         stopped,
+        out_of_steps,
         cost: trail.total(),
         slots,
         start_cost,

@@ -165,7 +165,7 @@ pub const AUTO_FIRST_ORDER_ABOVE: usize = 0;
 
 /// The share of an incumbent's certified gap below which the first-order
 /// method stops ([`SolveSettings::fo_incumbent`]).
-pub const FO_INCUMBENT_SHARE: f64 = 0.02;
+pub const FO_INCUMBENT_SHARE: f64 = 0.005;
 
 /// Solver settings for the relaxation.
 #[derive(Clone, Debug)]

@@ -31,6 +31,8 @@
 //! `solver_iterations`, `solve_seconds`, `relaxed_objective` (Clarabel's
 //! primal objective), `dual_objective` (the certificate's `−bᵀz̃`),
 //! `bound_slack` (dual objective − LB), `rounded_cost` (before polish),
+//! `polish_stopped_by_time` / `polish_stopped_by_budget` (the time limit or
+//! the step budget [`POLISH_FLOPS`] ended a polish),
 //! `relaxation_solver` (`clarabel` / `first-order`), `relaxation_gap`
 //! (relative, `(relaxed_objective − LB)/relaxed_objective`), and the polish /
 //! receding / candidate details of the method used. A polished variant also
@@ -246,6 +248,24 @@ impl Relaxed {
 
 /// Name of the greedy start among the polished candidates.
 pub const GREEDY_SEED: &str = "greedy";
+
+/// Floating-point operations one polished start may spend
+/// ([`polish_steps`]).
+pub const POLISH_FLOPS: f64 = 1e10;
+
+/// The covariance steps of one polished start: [`POLISH_FLOPS`] at the
+/// sliding window's step cost. A pass costs about `K² / 2 + K N` partial
+/// re-evaluations of up to `K` steps, so this leaves the paper's polish to
+/// converge (passes of 10³ steps against a budget of 10⁸) and ieee33's
+/// (its four passes took 8·10⁴ steps of a budget of 10⁵), and cuts a large
+/// feeder's to a fraction of one pass (case141: 5·10⁴ steps of a pass of
+/// 3·10⁵, a few seconds), where a polish run to the end took more than five
+/// minutes for a few hundredths of a percent.
+/// Counted, not timed, so the result stays reproducible.
+fn polish_steps(problem: &Problem) -> Option<u64> {
+    let flops = problem.step_flops(&super::sliding_window::STEP_COST);
+    Some((POLISH_FLOPS / flops.max(1.0)).ceil() as u64)
+}
 
 /// States above which the relaxed scheduler's first-order solve may stop on
 /// greedy's certified gap (a feeder: each iteration then costs `K` steps of
@@ -514,6 +534,8 @@ impl Relaxed {
             std::time::Duration::from_secs_f64(left / count)
         });
         let mut polish_stopped = false;
+        let mut polish_out_of_steps = false;
+        let max_steps = polish_steps(problem);
         let mut results = Vec::with_capacity(cands.len());
         let mut rounded_costs = Map::new();
         let mut polished_costs = Map::new();
@@ -537,8 +559,9 @@ impl Relaxed {
             rounded_costs.insert(name.clone(), json!(rounded_cost));
             let (slots, cost, p) = if self.polish {
                 let deadline = share.map(|d| std::time::Instant::now() + d);
-                let p = polish::polish_until(problem, rounded, POLISH_PASSES, deadline);
+                let p = polish::polish_until(problem, rounded, POLISH_PASSES, deadline, max_steps);
                 polish_stopped |= p.stopped;
+                polish_out_of_steps |= p.out_of_steps;
                 polished_costs.insert(name.clone(), json!(p.cost));
                 (p.slots.clone(), p.cost, Some(p))
             } else {
@@ -571,6 +594,10 @@ impl Relaxed {
             info.insert("polish_swaps".into(), json!(p.swaps));
             info.insert("polish_steps".into(), json!(p.steps));
             info.insert("polish_stopped_by_time".into(), json!(polish_stopped));
+            info.insert(
+                "polish_stopped_by_budget".into(),
+                json!(polish_out_of_steps),
+            );
         }
         let cert = relax.certified_bound(bound_problem, &slots)?;
         // The bound is below the optimum, hence below this schedule's cost;

@@ -61,7 +61,9 @@ const MAX_FLOPS: f64 = 1e13;
 
 /// The sliding window's calibration of the step cost: the prediction `3n³`
 /// with a dense `A`, `2n²` with a diagonal one, and `8n²` per measured row.
-const STEP_COST: StepCost = StepCost {
+/// The relaxed scheduler's polish takes the same covariance steps and
+/// budgets them with it.
+pub(crate) const STEP_COST: StepCost = StepCost {
     dense_predict: 3.0,
     diagonal_predict: Some(2.0),
     per_row: 8.0,
