@@ -25,6 +25,8 @@ fn der_limits_clip_the_set_point_and_return_the_applied_input() {
         rho: 0.5,
         lo: vec![-1.0, -2.0, -0.5],
         hi: vec![1.0, 2.0, 0.5],
+        // No day: the fixed limits hold in every slot.
+        headroom: Vec::new(),
     };
     let mut c = vec![0.8, -1.0, 0.2];
     let mut u = vec![0.7, 0.1, -2.0];
