@@ -96,30 +96,17 @@
 //! error ([`RelaxError::FirstOrder`]): no bound is reported then.
 
 use super::low_rank::{self, LowRank, LrSlot, LrWork, Owner};
+use super::slot::Slot;
 use crate::model::problem::Problem;
 use crate::relax::spec::{self, RelaxSpec, Relaxation, Sizes, SolveSettings, Update, Weight};
 use crate::relax::svec;
+use crate::relax::svec::dot;
 use crate::relax::{certify::Certificate, RelaxError};
 use nalgebra::DMatrix;
 use std::time::Instant;
 
 /// Relative safety margin subtracted from every Frank–Wolfe bound.
 pub const FO_REL_MARGIN: f64 = 1e-8;
-
-/// One relaxed slot.
-#[derive(Clone, Debug)]
-pub(in crate::relax) struct Slot {
-    /// `(sensor, lo, hi)` of each free weight, in sensor order.
-    pub(in crate::relax) free: Vec<(usize, f64, f64)>,
-    /// What the free weights must sum to.
-    pub(in crate::relax) rem: f64,
-    /// `Σ_{fixed} v G_i` (dense path; empty on the low-rank one).
-    s_fixed: DMatrix<f64>,
-    /// `W_k = V_k V_kᵀ`.
-    pub(in crate::relax) w: DMatrix<f64>,
-    /// Offset of the slot's free weights in the variable vector.
-    pub(in crate::relax) off: usize,
-}
 
 /// The relaxation on the weights.
 #[derive(Clone, Debug)]
@@ -193,11 +180,6 @@ pub(in crate::relax) fn spd_inverse(
         .ok_or_else(|| format!("{what} of slot {} is not positive definite", slot + 1))?
         .inverse();
     Ok(svec::symmetrised(&inv))
-}
-
-/// `⟨a, b⟩ = trace(aᵀ b)`.
-pub(in crate::relax) fn dot(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
-    a.iter().zip(b.iter()).map(|(x, y)| x * y).sum()
 }
 
 impl WeightProblem {
@@ -931,20 +913,7 @@ pub fn objective_and_gradient_with(
     let mut spec = RelaxSpec::whole(problem);
     spec.update = update;
     let (wp, _) = WeightProblem::new(problem, &spec)?;
-    let mut x = vec![0.0; wp.vars];
-    for (k, slot) in wp.slots.iter().enumerate() {
-        for (t, &(i, _, _)) in slot.free.iter().enumerate() {
-            x[slot.off + t] = pi[i][k];
-        }
-    }
-    let mut w = wp.work();
-    let mut g = vec![0.0; wp.vars];
-    let f = wp
-        .value_grad(&x, &mut w, &mut g)
-        .map_err(|what| RelaxError::FirstOrder {
-            what,
-            iterations: 0,
-        })?;
+    let (_, f, g) = wp.value_grad_at(pi)?;
     let mut grad = vec![vec![0.0; problem.horizon()]; problem.n_sensors()];
     for (k, slot) in wp.slots.iter().enumerate() {
         for (t, &(i, _, _)) in slot.free.iter().enumerate() {
@@ -958,24 +927,32 @@ pub fn objective_and_gradient_with(
 /// must lie in `Π`, up to rounding), margin included: a bound below every
 /// schedule's cost for any such `π`, used by the tests at arbitrary points.
 pub fn bound_at(problem: &Problem, pi: &[Vec<f64>]) -> Result<f64, RelaxError> {
-    let spec = RelaxSpec::whole(problem);
-    let (wp, _) = WeightProblem::new(problem, &spec)?;
-    let mut x = vec![0.0; wp.vars];
-    for (k, slot) in wp.slots.iter().enumerate() {
-        for (t, &(i, _, _)) in slot.free.iter().enumerate() {
-            x[slot.off + t] = pi[i][k];
-        }
-    }
-    let mut w = wp.work();
-    let mut g = vec![0.0; wp.vars];
-    let f = wp
-        .value_grad(&x, &mut w, &mut g)
-        .map_err(|what| RelaxError::FirstOrder {
-            what,
-            iterations: 0,
-        })?;
+    let (wp, _) = WeightProblem::new(problem, &RelaxSpec::whole(problem))?;
+    let (x, f, g) = wp.value_grad_at(pi)?;
     let (lin, abs) = wp.linear_min(&g, &x);
     Ok(f + lin - FO_REL_MARGIN * (f.abs() + abs))
+}
+
+impl WeightProblem {
+    /// The free weights of whole-horizon weights `pi[i][k]`, with `F` and
+    /// `∇F` there (for the tests' evaluations at arbitrary points).
+    fn value_grad_at(&self, pi: &[Vec<f64>]) -> Result<(Vec<f64>, f64, Vec<f64>), RelaxError> {
+        let mut x = vec![0.0; self.vars];
+        for (k, slot) in self.slots.iter().enumerate() {
+            for (t, &(i, _, _)) in slot.free.iter().enumerate() {
+                x[slot.off + t] = pi[i][k];
+            }
+        }
+        let mut w = self.work();
+        let mut g = vec![0.0; self.vars];
+        let f = self
+            .value_grad(&x, &mut w, &mut g)
+            .map_err(|what| RelaxError::FirstOrder {
+                what,
+                iterations: 0,
+            })?;
+        Ok((x, f, g))
+    }
 }
 
 /// The rows of slot `k` for the low-rank path: every row of a free or
