@@ -4,7 +4,6 @@
 use nalgebra::{Cholesky, DMatrix, DVector, SymmetricEigen};
 
 use super::network::Feeder;
-use super::options::FeederOptions;
 use super::{FeederError, Result};
 
 // ---------------------------------------------------------------------------
@@ -178,12 +177,6 @@ pub struct ModelSpec {
     pub deviation_weight: f64,
     /// `E = der_cost · I`.
     pub der_cost: f64,
-}
-
-/// Builds the gridpoll model from the feeder under `opts` (see
-/// [`FeederOptions`] and the module documentation for each choice).
-pub fn build_model(feeder: &Feeder, opts: &FeederOptions) -> Result<LinearModel> {
-    build_feeder_model(feeder, &opts.resolve(feeder)?)
 }
 
 /// Builds the gridpoll model of `feeder` under `spec`: state = `Δ|V|` at the

@@ -13,11 +13,6 @@ use super::network::Feeder;
 use super::options::FeederOptions;
 use super::{read_case, FeederError, Result};
 
-/// Default number of DERs of an imported feeder (sites by
-/// [`super::default_der_buses`]).
-pub const DEFAULT_DER_COUNT: usize = 6;
-/// Default relative per-slot step of every bus load in the load walk.
-pub const DEFAULT_WALK_STEP: f64 = 0.02;
 /// Default reactive capability of a DER not on a generator bus, MVAr each
 /// way (`[feeder] q_max_mvar` overrides it): a 1 MVA inverter, the size of
 /// the largest loads it sits at on case33bw and case69 and above the 0.5–0.75
@@ -26,9 +21,6 @@ pub const DEFAULT_WALK_STEP: f64 = 0.02;
 /// (slot, DER) commands (`papers/ac-truth.md`). See
 /// [`FeederInfo::der_q_limits_mvar`].
 pub const DEFAULT_Q_MAX_MVAR: f64 = 1.0;
-/// Default noise of a meter named without its own (an AMI-grade meter,
-/// 0.5 % of nominal).
-pub const DEFAULT_METER_STD_PU: f64 = 0.005;
 
 /// An imported feeder and its model.
 #[derive(Debug, Clone)]

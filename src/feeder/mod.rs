@@ -114,17 +114,17 @@ mod write;
 pub use acpf::{AcPowerFlow, PfReport, PfSettings};
 pub use csv::{parse_buses, parse_lines, BranchRecord, BusRecord};
 pub use dynamics::{
-    build_feeder_model, build_model, default_der_buses, resolve_meters, Dynamics, LinearModel,
-    MeterClass, MeterSet, ModelSpec, Sensor, SensorSpec, DEFAULT_A_COUPLING, DEFAULT_A_SELF,
+    build_feeder_model, default_der_buses, resolve_meters, Dynamics, LinearModel, MeterClass,
+    MeterSet, ModelSpec, Sensor, SensorSpec, DEFAULT_A_COUPLING, DEFAULT_A_SELF,
     DEFAULT_LOAD_FLUCTUATION,
 };
-pub use imported::{
-    import_case, import_file, FeederInfo, Imported, DEFAULT_DER_COUNT, DEFAULT_METER_STD_PU,
-    DEFAULT_Q_MAX_MVAR, DEFAULT_WALK_STEP,
-};
+pub use imported::{import_case, import_file, FeederInfo, Imported, DEFAULT_Q_MAX_MVAR};
 pub use matpower::{feeder_from_case, parse_case, Case, CaseError, ImportNotes};
 pub use network::{min_voltage, Feeder, LinearProfile, Sensitivities};
-pub use options::{FeederOptions, ScenarioCounts};
+pub use options::{
+    build_model, FeederOptions, ScenarioCounts, DEFAULT_DER_COUNT, DEFAULT_METER_STD_PU,
+    DEFAULT_WALK_STEP,
+};
 pub use profile::{Day, Profile, PvSite, Series, MAX_PROFILE_ROWS};
 pub use write::{
     compact_scenario_toml, ieee33_scenario, imported_scenario_toml, published_min_voltage,

@@ -10,11 +10,26 @@
 //! [`ScenarioCounts`].
 
 use super::dynamics::{
-    default_der_buses, resolve_meters, Dynamics, MeterClass, MeterSet, ModelSpec,
+    build_feeder_model, default_der_buses, resolve_meters, Dynamics, LinearModel, MeterClass,
+    MeterSet, ModelSpec,
 };
-use super::imported::{DEFAULT_DER_COUNT, DEFAULT_METER_STD_PU, DEFAULT_WALK_STEP};
 use super::network::Feeder;
 use super::Result;
+
+/// Default number of DERs of an imported feeder (sites by
+/// [`super::default_der_buses`]).
+pub const DEFAULT_DER_COUNT: usize = 6;
+/// Default relative per-slot step of every bus load in the load walk.
+pub const DEFAULT_WALK_STEP: f64 = 0.02;
+/// Default noise of a meter named without its own (an AMI-grade meter,
+/// 0.5 % of nominal).
+pub const DEFAULT_METER_STD_PU: f64 = 0.005;
+
+/// Builds the gridpoll model from the feeder under `opts` (see
+/// [`FeederOptions`] and `super::dynamics` for each choice).
+pub fn build_model(feeder: &Feeder, opts: &FeederOptions) -> Result<LinearModel> {
+    build_feeder_model(feeder, &opts.resolve(feeder)?)
+}
 
 /// Every modelling choice of a feeder model. The two constructors hold the
 /// defaults of the two data sources; a scenario's `[feeder]` section starts

@@ -6,9 +6,10 @@ use std::path::Path;
 
 use nalgebra::DMatrix;
 
-use super::dynamics::{build_model, Dynamics, LinearModel, MeterSet};
+use super::dynamics::{Dynamics, LinearModel, MeterSet};
 use super::imported::Imported;
 use super::network::{min_voltage, Feeder};
+use super::options::build_model;
 use super::options::{FeederOptions, ScenarioCounts};
 use super::Result;
 

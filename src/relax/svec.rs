@@ -89,6 +89,11 @@ pub fn eig_range(m: &DMatrix<f64>) -> Option<(f64, f64)> {
     Some((lo, hi))
 }
 
+/// `⟨a, b⟩ = trace(aᵀ b)`, the Frobenius inner product.
+pub(crate) fn dot(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    a.iter().zip(b.iter()).map(|(x, y)| x * y).sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

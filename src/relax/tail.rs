@@ -70,7 +70,7 @@ pub struct TailCut {
 impl TailCut {
     /// The bound at prior information `j` (from [`TailRelaxation::information`]).
     pub fn at(&self, j: &DMatrix<f64>) -> f64 {
-        let zj = first_order::dot(&self.data.z, j);
+        let zj = crate::relax::svec::dot(&self.data.z, j);
         self.data.constant - zj - FO_REL_MARGIN * (self.data.abs + zj.abs())
     }
 

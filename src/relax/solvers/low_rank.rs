@@ -45,7 +45,7 @@
 //! relative margin (`FO_REL_MARGIN = 1e-8`) is orders of magnitude above the
 //! differences measured between the two paths.
 
-use super::first_order::Slot;
+use super::slot::Slot;
 use crate::model::problem::Problem;
 use nalgebra::DMatrix;
 
@@ -204,7 +204,7 @@ impl LowRank {
                 work.g[j] = DMatrix::zeros(n, 0);
             }
             symmetrise_in_place(p);
-            total += super::first_order::dot(&slots[j].w, p);
+            total += crate::relax::svec::dot(&slots[j].w, p);
         }
         if !total.is_finite() {
             return Err("the relaxed objective is not finite".into());

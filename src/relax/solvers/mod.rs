@@ -9,6 +9,7 @@
 pub mod first_order;
 pub mod low_rank;
 pub mod sdp;
+mod slot;
 
 use super::spec::{RelaxSpec, Relaxation, SolveSettings, Solver};
 use super::RelaxError;
