@@ -162,7 +162,7 @@ fn plot(out: &str, files: &[String]) {
     let mut series: Vec<String> = pts.iter().map(|p| p.0.clone()).collect();
     series.sort();
     series.dedup();
-    let (xmin, xmax) = (16.0, 1024.0);
+    let (xmin, xmax) = (20.0, 800.0);
     let ymax = pts.iter().map(|p| p.2).fold(1.0, f64::max) * 2.0;
     let root = BitMapBackend::new(out, (900, 600)).into_drawing_area();
     root.fill(&WHITE).expect("draw");
@@ -178,8 +178,10 @@ fn plot(out: &str, files: &[String]) {
         .expect("chart");
     chart
         .configure_mesh()
-        .x_desc("n (buses)")
+        .x_desc("n (states)")
         .y_desc("seconds")
+        .x_labels(6)
+        .x_label_formatter(&|v| format!("{v:.0}"))
         .draw()
         .expect("mesh");
     for (i, s) in series.iter().enumerate() {
