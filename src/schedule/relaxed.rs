@@ -249,19 +249,19 @@ impl Relaxed {
 /// Name of the greedy start among the polished candidates.
 pub const GREEDY_SEED: &str = "greedy";
 
-/// Floating-point operations one polished start may spend
+/// Floating-point operations the polish of all starts may spend together
 /// ([`polish_steps`]).
-pub const POLISH_FLOPS: f64 = 1e10;
+pub const POLISH_FLOPS: f64 = 2e10;
 
-/// The covariance steps of one polished start: [`POLISH_FLOPS`] at the
-/// sliding window's step cost. A pass costs about `K² / 2 + K N` partial
-/// re-evaluations of up to `K` steps, so this leaves the paper's polish to
-/// converge (passes of 10³ steps against a budget of 10⁸) and ieee33's
-/// (its four passes took 8·10⁴ steps of a budget of 10⁵), and cuts a large
-/// feeder's to a fraction of one pass (case141: 5·10⁴ steps of a pass of
-/// 3·10⁵, a few seconds), where a polish run to the end took more than five
-/// minutes for a few hundredths of a percent.
-/// Counted, not timed, so the result stays reproducible.
+/// The covariance steps the polished starts share: [`POLISH_FLOPS`] at the
+/// sliding window's step cost, spent cheapest rounded start first. A pass
+/// costs about `K² / 2 + K N` partial re-evaluations of up to `K` steps, so
+/// this leaves the paper's polish to converge (passes of 10³ steps against a
+/// budget of 2·10⁸) and ieee33's best start (four passes, 8·10⁴ of 2·10⁵
+/// steps), and cuts a large feeder's to a fraction of a pass (case141: 10⁵
+/// steps against 3·10⁵ a pass), where a polish run to the end took more than
+/// five minutes for a few hundredths of a percent. Counted, not timed, so the
+/// result stays reproducible.
 fn polish_steps(problem: &Problem) -> Option<u64> {
     let flops = problem.step_flops(&super::sliding_window::STEP_COST);
     Some((POLISH_FLOPS / flops.max(1.0)).ceil() as u64)
@@ -535,39 +535,58 @@ impl Relaxed {
         });
         let mut polish_stopped = false;
         let mut polish_out_of_steps = false;
-        let max_steps = polish_steps(problem);
-        let mut results = Vec::with_capacity(cands.len());
+        // One step budget for all starts, spent cheapest rounded start first:
+        // where it binds (a feeder), the most promising start gets the
+        // passes; where it does not (the paper, ieee33), every start is
+        // polished to its local optimum as before. The results keep the
+        // candidates' order, so ties go the same way whatever the budget.
+        let mut steps_left = polish_steps(problem);
+        let mut polish_one = |rounded: Vec<Selection>| {
+            let deadline = share.map(|d| std::time::Instant::now() + d);
+            let p = polish::polish_until(problem, rounded, POLISH_PASSES, deadline, steps_left);
+            steps_left = steps_left.map(|left| left.saturating_sub(p.steps));
+            polish_stopped |= p.stopped;
+            polish_out_of_steps |= p.out_of_steps;
+            p
+        };
+        let rounded: Vec<f64> = cands.iter().map(|(_, r)| problem.cost_of(r)).collect();
+        let mut order: Vec<usize> = (0..cands.len()).collect();
+        order.sort_by(|&a, &b| rounded[a].total_cmp(&rounded[b]).then(a.cmp(&b)));
+        let mut polished: Vec<Option<polish::Polished>> = vec![None; cands.len()];
+        if self.polish {
+            for &i in &order {
+                polished[i] = Some(polish_one(cands[i].1.clone()));
+            }
+        }
+        type Result5 = (String, f64, Vec<Selection>, f64, Option<polish::Polished>);
+        let mut results: Vec<Result5> = Vec::with_capacity(cands.len() + 1);
+        for ((name, slots), (rounded_cost, p)) in
+            cands.into_iter().zip(rounded.into_iter().zip(polished))
+        {
+            match p {
+                Some(p) => results.push((name, rounded_cost, p.slots.clone(), p.cost, Some(p))),
+                None => results.push((name, rounded_cost, slots, rounded_cost, None)),
+            }
+        }
+        if let Some((g, gc)) = greedy.filter(|(_, gc)| results.iter().all(|r| r.3 > *gc)) {
+            match self.polish.then(|| polish_one(g.clone())) {
+                Some(p) => results.push((
+                    GREEDY_SEED.to_string(),
+                    gc,
+                    p.slots.clone(),
+                    p.cost,
+                    Some(p),
+                )),
+                None => results.push((GREEDY_SEED.to_string(), gc, g, gc, None)),
+            }
+        }
         let mut rounded_costs = Map::new();
         let mut polished_costs = Map::new();
-        let mut greedy = greedy;
-        let mut cands = cands.into_iter();
-        loop {
-            let (name, rounded) = match cands.next() {
-                Some(c) => c,
-                None => match greedy.take() {
-                    Some((g, gc))
-                        if results
-                            .iter()
-                            .all(|r: &(String, f64, Vec<Selection>, f64, _)| r.3 > gc) =>
-                    {
-                        (GREEDY_SEED.to_string(), g)
-                    }
-                    _ => break,
-                },
-            };
-            let rounded_cost = problem.cost_of(&rounded);
+        for (name, rounded_cost, _, cost, p) in &results {
             rounded_costs.insert(name.clone(), json!(rounded_cost));
-            let (slots, cost, p) = if self.polish {
-                let deadline = share.map(|d| std::time::Instant::now() + d);
-                let p = polish::polish_until(problem, rounded, POLISH_PASSES, deadline, max_steps);
-                polish_stopped |= p.stopped;
-                polish_out_of_steps |= p.out_of_steps;
-                polished_costs.insert(name.clone(), json!(p.cost));
-                (p.slots.clone(), p.cost, Some(p))
-            } else {
-                (rounded, rounded_cost, None)
-            };
-            results.push((name, rounded_cost, slots, cost, p));
+            if p.is_some() {
+                polished_costs.insert(name.clone(), json!(cost));
+            }
         }
         let best = (0..results.len())
             .min_by(|&a, &b| results[a].3.total_cmp(&results[b].3).then(a.cmp(&b)))
