@@ -74,25 +74,6 @@ fn random_weights(problem: &Problem, seed: u64) -> Vec<Vec<f64>> {
     pi
 }
 
-/// All schedules' minimum, by enumeration here (not the brute-force
-/// scheduler, so the reference shares no code with the schedulers).
-fn enumerated_optimum(problem: &Problem) -> f64 {
-    fn rec(p: &Problem, k: usize, cur: &mut Vec<Selection>, best: &mut f64) {
-        if k == p.horizon() {
-            *best = best.min(p.cost_of(cur));
-            return;
-        }
-        for c in p.choices(k) {
-            cur.push(c.clone());
-            rec(p, k + 1, cur, best);
-            cur.pop();
-        }
-    }
-    let mut best = f64::INFINITY;
-    rec(problem, 0, &mut Vec::new(), &mut best);
-    best
-}
-
 #[test]
 fn adjoint_gradient_matches_central_finite_differences() {
     for seed in 0..6u64 {
@@ -200,7 +181,7 @@ fn first_order_bound_is_below_the_enumerated_optimum_and_every_scheduler() {
         let sensors = 2 + (seed % 2) as usize;
         let k = 2 + (seed % 4) as usize;
         let problem = common::random_problem(4300 + seed, n, sensors, k);
-        let opt = enumerated_optimum(&problem);
+        let opt = common::enumerated_optimum(&problem);
         let s = run(&problem, "relaxed-fo");
         assert_eq!(s.info["relaxation_solver"], "first-order");
         let lb = s.lower_bound.expect("bound");
@@ -231,7 +212,7 @@ fn a_stopped_iterate_and_arbitrary_weights_still_give_valid_bounds() {
     for seed in 0..8u64 {
         let n = 2 + (seed % 2) as usize;
         let problem = common::random_problem(4400 + seed, n, 3, 5);
-        let opt = enumerated_optimum(&problem);
+        let opt = common::enumerated_optimum(&problem);
         let spec = RelaxSpec::whole(&problem);
         let rr: Vec<Selection> = (0..5).map(|k| problem.choices(k)[0].clone()).collect();
         let mut last = f64::NEG_INFINITY;
@@ -301,7 +282,7 @@ fn first_order_weights_respect_outages_and_sum_to_s() {
             }
             assert!((sum - s as f64).abs() < 1e-9, "slot {slot}: sum {sum}");
         }
-        let opt = enumerated_optimum(&problem);
+        let opt = common::enumerated_optimum(&problem);
         for name in ["relaxed-fo", "relaxed-fo-receding"] {
             let sch = run(&problem, name);
             for (slot, sel) in sch.slots.iter().enumerate() {
@@ -334,7 +315,7 @@ fn per_slot_weights_with_a_zero_tail_are_handled_like_the_sdp() {
             a.primal_objective,
             b.primal_objective
         );
-        let opt = enumerated_optimum(&p);
+        let opt = common::enumerated_optimum(&p);
         assert!(run(&p, "relaxed-fo").lower_bound.unwrap() <= opt);
     }
 }

@@ -6,7 +6,7 @@
 
 mod common;
 
-use gridpoll::model::problem::{Problem, Selection};
+use gridpoll::model::problem::Problem;
 use gridpoll::model::{Model, Objective, Sensor};
 use gridpoll::relax::solvers::first_order::{self, objective_and_gradient_with};
 use gridpoll::relax::spec::{RelaxSpec, SolveSettings, Solver, Update};
@@ -109,23 +109,6 @@ fn random_weights(problem: &Problem, seed: u64) -> Vec<Vec<f64>> {
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
-}
-
-fn enumerated_optimum(problem: &Problem) -> f64 {
-    fn rec(p: &Problem, k: usize, cur: &mut Vec<Selection>, best: &mut f64) {
-        if k == p.horizon() {
-            *best = best.min(p.cost_of(cur));
-            return;
-        }
-        for c in p.choices(k) {
-            cur.push(c.clone());
-            rec(p, k + 1, cur, best);
-            cur.pop();
-        }
-    }
-    let mut best = f64::INFINITY;
-    rec(problem, 0, &mut Vec::new(), &mut best);
-    best
 }
 
 fn objectives(seed: u64, n: usize, k: usize) -> Vec<(&'static str, Objective)> {
@@ -256,7 +239,7 @@ fn the_low_rank_bound_is_below_the_brute_force_optimum_for_every_objective() {
         for (name, obj) in objectives(seed, n, k) {
             let problem = radial_problem(300 + seed, n, meters, k, obj);
             assert!(first_order::low_rank_applies(&problem));
-            let opt = enumerated_optimum(&problem);
+            let opt = common::enumerated_optimum(&problem);
             let s = from_name("relaxed-fo", &SchedulerOptions::default())
                 .and_then(|s| s.schedule(&problem))
                 .unwrap_or_else(|e| panic!("{name}: {e}"));

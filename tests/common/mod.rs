@@ -2,7 +2,7 @@
 //! seeded RNG and the paper scenario.
 #![allow(dead_code)]
 
-use gridpoll::model::problem::Problem;
+use gridpoll::model::problem::{Problem, Selection};
 use gridpoll::model::{Model, Objective, Sensor};
 use gridpoll::scenario::Scenario;
 use nalgebra::{DMatrix, DVector};
@@ -152,4 +152,23 @@ pub fn random_diagonal_problem(seed: u64, n: usize, k: usize) -> Problem {
         horizon: k,
     };
     Problem::new(model, Objective::Trace, 1, (0..n).collect(), None).expect("one sensor per slot")
+}
+
+/// All schedules' minimum, by enumeration here (not the brute-force
+/// scheduler, so the reference shares no code with the schedulers).
+pub fn enumerated_optimum(problem: &Problem) -> f64 {
+    fn rec(p: &Problem, k: usize, cur: &mut Vec<Selection>, best: &mut f64) {
+        if k == p.horizon() {
+            *best = best.min(p.cost_of(cur));
+            return;
+        }
+        for c in p.choices(k) {
+            cur.push(c.clone());
+            rec(p, k + 1, cur, best);
+            cur.pop();
+        }
+    }
+    let mut best = f64::INFINITY;
+    rec(problem, 0, &mut Vec::new(), &mut best);
+    best
 }
