@@ -63,7 +63,7 @@
 //! ```
 //!
 //! (`P_{k−1} B_kᵀ = C_{k−1} P_k` with `C = P Aᵀ M⁻¹` the smoother gain, so
-//! this is the brief's `−P Λ P` recursion written on the other side.) One
+//! this is the smoother's `−P Λ P` recursion written on the other side.) One
 //! evaluation costs about ten `n × n` products per slot, `O(K n³)`; checked
 //! against finite differences in the tests.
 //!

@@ -37,7 +37,7 @@
 //! after Woodbury, `(A X⁻¹Aᵀ + Q)⁻¹ = Q⁻¹ − Q⁻¹A(X + AᵀQ⁻¹A)⁻¹AᵀQ⁻¹`, and a
 //! Schur complement. The first slot uses the constant prior information
 //! `(A P_start Aᵀ + Q)⁻¹` instead of `X_0 = P_0⁻¹`, so `P_0` may be singular.
-//! With `V = I` the epigraph is the brief's `[[T, I], [I, X]]`; factoring `W`
+//! With `V = I` the epigraph is the Schur complement form `[[T, I], [I, X]]`; factoring `W`
 //! keeps `T_k` bounded when `W_k` is singular (the LQG weights are) and is
 //! the same optimum, `trace(W X⁻¹)`, when `W ≻ 0`. Slots after the last one
 //! with `W_k ≠ 0` cannot change the objective and are left out.
