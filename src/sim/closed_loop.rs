@@ -86,10 +86,11 @@ pub fn band_runs(runs: usize, horizon: usize, n: usize) -> usize {
 /// of the reporting sensors with their Kalman gains, in processing order.
 #[derive(Clone, Debug)]
 pub struct FilterPlan {
-    /// Per slot: `(sensor, row within sensor, gain k)`.
+    /// Per slot: `(sensor, row within sensor, gain k)`. The covariances
+    /// themselves are not kept: the episodes need only the gains, and at
+    /// n = 532 the `K` matrices are 217 MB a schedule (the recording's views
+    /// read the planner's own, `Planned::covariances`).
     pub updates: Vec<Vec<(usize, usize, Vec<f64>)>>,
-    /// `P_1..P_K`.
-    pub covariances: Vec<Vec<f64>>,
 }
 
 impl FilterPlan {
@@ -100,7 +101,6 @@ impl FilterPlan {
         let mut p = problem.p0().as_slice().to_vec();
         let mut next = vec![0.0; n * n];
         let mut updates = Vec::with_capacity(slots.len());
-        let mut covariances = Vec::with_capacity(slots.len());
         for (k, sel) in slots.iter().enumerate() {
             ws.predict(&problem.model.a, problem.q_at(k), &p, &mut next);
             let mut slot = Vec::new();
@@ -112,13 +112,9 @@ impl FilterPlan {
                 }
             }
             std::mem::swap(&mut p, &mut next);
-            covariances.push(p.clone());
             updates.push(slot);
         }
-        FilterPlan {
-            updates,
-            covariances,
-        }
+        FilterPlan { updates }
     }
 }
 
