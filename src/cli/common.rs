@@ -197,6 +197,23 @@ impl Setup {
         Ok(names)
     }
 
+    /// The schedulers a simulating command compares: `--schedulers` when
+    /// given, else the scenario's `schedule.compare`, resolved as
+    /// [`Setup::schedulers`] does and checked by [`Setup::check_simulatable`].
+    pub(super) fn compared(
+        &self,
+        given: Option<Vec<String>>,
+        plan: &PlanArgs,
+    ) -> Result<Vec<String>, Failure> {
+        let (names, flag) = match given {
+            Some(names) => (names, "--schedulers"),
+            None => (self.s.compare.clone(), "the scenario's schedule.compare"),
+        };
+        let names = self.schedulers(&names, flag, plan)?;
+        self.check_simulatable(&names)?;
+        Ok(names)
+    }
+
     /// Refuses, before any planning, schedulers the simulation would refuse
     /// after it: under packet loss with `loss_planning = "realised"` every
     /// strategy re-plans from the realised covariance, which the tree

@@ -165,17 +165,7 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
     } = a;
     let setup = Setup::new(&scenario, &plan)?;
     let mut cfg = sim_config(&setup.s, &sim)?;
-    let flag = if schedulers.is_some() {
-        "--schedulers"
-    } else {
-        "the scenario's schedule.compare"
-    };
-    let schedulers = setup.schedulers(
-        &schedulers.unwrap_or_else(|| setup.s.compare.clone()),
-        flag,
-        &plan,
-    )?;
-    setup.check_simulatable(&schedulers)?;
+    let schedulers = setup.compared(schedulers, &plan)?;
     let mut recorder = rec.open(&setup.s, cfg.seed)?;
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
@@ -279,17 +269,7 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
     } = a;
     let setup = Setup::new(&scenario, &plan)?;
     let mut cfg = sim_config(&setup.s, &sim)?;
-    let flag = if schedulers.is_some() {
-        "--schedulers"
-    } else {
-        "the scenario's schedule.compare"
-    };
-    let schedulers = setup.schedulers(
-        &schedulers.unwrap_or_else(|| setup.s.compare.clone()),
-        flag,
-        &plan,
-    )?;
-    setup.check_simulatable(&schedulers)?;
+    let schedulers = setup.compared(schedulers, &plan)?;
     cfg.keep_example = true;
     cfg.keep_bands = true;
     // The figures every report writes, checked before the long part;
