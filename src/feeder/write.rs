@@ -238,10 +238,7 @@ pub fn scenario_toml(
             compare: &["round-robin", "greedy", "sliding"],
             nominal_pct: true,
             order_comment: true,
-            window: counts.window,
-            slots_per_step: counts.slots_per_step,
-            runs: counts.runs,
-            seed: counts.seed,
+            counts,
         },
     );
     Ok(o)
@@ -255,10 +252,21 @@ struct Tail<'a> {
     nominal_pct: bool,
     /// A comment above `round_robin_order`.
     order_comment: bool,
-    window: usize,
-    slots_per_step: usize,
-    runs: usize,
-    seed: u64,
+    /// Window, slots per step, runs and seed.
+    counts: &'a ScenarioCounts,
+}
+
+impl<'a> Tail<'a> {
+    /// The tail of an imported (MATPOWER) feeder's scenario, expanded or
+    /// compact.
+    fn imported(counts: &'a ScenarioCounts) -> Tail<'a> {
+        Tail {
+            compare: &["round-robin", "greedy"],
+            nominal_pct: false,
+            order_comment: false,
+            counts,
+        }
+    }
 }
 
 /// The `[[sensors]]`, `[schedule]` and `[simulation]` sections every
@@ -307,14 +315,14 @@ fn write_settings(w: &mut String, sensors: usize, t: &Tail, truth: Option<&str>)
         let _ = writeln!(w, "# Poll the sensors in the order listed above.");
     }
     let _ = writeln!(w, "round_robin_order = [{}]", order.join(", "));
-    let _ = writeln!(w, "window = {}", t.window);
-    let _ = writeln!(w, "slots_per_step = {}", t.slots_per_step);
+    let _ = writeln!(w, "window = {}", t.counts.window);
+    let _ = writeln!(w, "slots_per_step = {}", t.counts.slots_per_step);
     let _ = writeln!(w, "compare = [{}]", compare.join(", "));
     let _ = writeln!(w, "baseline = \"round-robin\"");
     let _ = writeln!(w);
     let _ = writeln!(w, "[simulation]");
-    let _ = writeln!(w, "runs = {}", t.runs);
-    let _ = writeln!(w, "seed = {}", t.seed);
+    let _ = writeln!(w, "runs = {}", t.counts.runs);
+    let _ = writeln!(w, "seed = {}", t.counts.seed);
     if let Some(truth) = truth {
         let _ = writeln!(w, "truth = {}", toml_string(truth));
     }
@@ -439,15 +447,7 @@ pub fn compact_scenario_toml(
     write_settings(
         w,
         spec.sensors.len(),
-        &Tail {
-            compare: &["round-robin", "greedy"],
-            nominal_pct: false,
-            order_comment: false,
-            window: counts.window,
-            slots_per_step: counts.slots_per_step,
-            runs: counts.runs,
-            seed: counts.seed,
-        },
+        &Tail::imported(counts),
         plant.truth.filter(|t| *t != "linear"),
     );
     Ok(o)
@@ -682,19 +682,7 @@ pub fn imported_scenario_toml(
             c.name, c.std_pu
         );
     }
-    write_tail(
-        w,
-        model,
-        &Tail {
-            compare: &["round-robin", "greedy"],
-            nominal_pct: false,
-            order_comment: false,
-            window: counts.window,
-            slots_per_step: counts.slots_per_step,
-            runs: counts.runs,
-            seed: counts.seed,
-        },
-    );
+    write_tail(w, model, &Tail::imported(counts));
     Ok(o)
 }
 
