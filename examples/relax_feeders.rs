@@ -85,7 +85,7 @@ fn main() {
             .problem()
             .unwrap_or_else(|e| panic!("{scenario}: no problem at K = {k}: {e}"));
         let (n, ns) = (p.n() as f64, p.n_sensors() as f64);
-        let rows: usize = (0..p.n_sensors()).map(|i| p.rows_at(0).dim(i)).sum();
+        let rows = p.measurement_rows();
         let r = rows as f64;
         let flops = if low_rank_applies(&p) {
             k as f64 * 18.0 * n * n * r

@@ -107,7 +107,7 @@ impl CovWorkspace {
     /// for bit (tested), without their `n³` work.
     pub fn predict(&mut self, a: &DMatrix<f64>, q: &DMatrix<f64>, p: &[f64], out: &mut [f64]) {
         let n = self.n;
-        if self.structured && n > FIXED_MAX && is_diagonal(a.as_slice(), n) {
+        if self.structured && n > FIXED_MAX && crate::util::linalg::is_diagonal(a) {
             return predict_diagonal(n, a.as_slice(), q.as_slice(), p, out);
         }
         if self.dim() != 0 {
@@ -209,15 +209,6 @@ fn aat_plus_q<const N: usize>(n: usize, ap: &[f64], av: &[f64], qv: &[f64], out:
             out[r * n + c] = v;
         }
     }
-}
-
-/// Whether the column-major `n × n` matrix `a` is zero off its diagonal
-/// (stops at the first nonzero, so a dense `A` costs a few reads).
-fn is_diagonal(a: &[f64], n: usize) -> bool {
-    a[..n * n]
-        .chunks_exact(n)
-        .enumerate()
-        .all(|(c, col)| col.iter().enumerate().all(|(r, v)| r == c || *v == 0.0))
 }
 
 /// [`CovWorkspace::predict`] for a diagonal `A`: the upper triangle of

@@ -517,13 +517,8 @@ impl Problem {
     /// ([`StepCost`]).
     pub fn step_flops(&self, c: &StepCost) -> f64 {
         let n = self.n() as f64;
-        let a = &self.model.a;
         let predict = match c.diagonal_predict {
-            Some(k)
-                if (0..a.nrows()).all(|r| (0..a.ncols()).all(|j| r == j || a[(r, j)] == 0.0)) =>
-            {
-                k * n * n
-            }
+            Some(k) if crate::util::linalg::is_diagonal(&self.model.a) => k * n * n,
             _ => c.dense_predict * n * n * n,
         };
         let rows = (0..self.n_sensors())
@@ -536,6 +531,12 @@ impl Problem {
             1.0
         };
         pair * (predict + c.per_row * n * n * rows * self.slots_per_step as f64) + c.overhead
+    }
+
+    /// Measurement rows of all sensors together (at the first slot; a
+    /// sensor's row count does not change over the horizon).
+    pub fn measurement_rows(&self) -> usize {
+        (0..self.n_sensors()).map(|i| self.rows_at(0).dim(i)).sum()
     }
 
     /// Number of sensors `N`.

@@ -42,7 +42,7 @@ impl Greedy {
     pub fn refusal(problem: &Problem) -> Option<String> {
         let n = problem.n() as f64;
         let k = problem.horizon() as f64;
-        let dense_a = !is_diagonal(&problem.model.a);
+        let dense_a = !crate::util::linalg::is_diagonal(&problem.model.a);
         let predict = if dense_a {
             3.0 * n * n * n
         } else {
@@ -82,15 +82,6 @@ impl Greedy {
             )
         })
     }
-}
-
-/// Whether `a` has no nonzero entry off its diagonal.
-fn is_diagonal(a: &nalgebra::DMatrix<f64>) -> bool {
-    let n = a.nrows();
-    a.as_slice()
-        .chunks_exact(n.max(1))
-        .enumerate()
-        .all(|(c, col)| col.iter().enumerate().all(|(r, v)| r == c || *v == 0.0))
 }
 
 impl Scheduler for Greedy {

@@ -217,7 +217,7 @@ impl WeightProblem {
         let low = match spec.update {
             Update::Auto => low_rank::use_low_rank(problem),
             Update::Dense => false,
-            Update::LowRank if low_rank::is_diagonal(&a) => true,
+            Update::LowRank if crate::util::linalg::is_diagonal(&a) => true,
             Update::LowRank => {
                 return Err(RelaxError::Spec(
                     "the low-rank update needs a diagonal A".into(),

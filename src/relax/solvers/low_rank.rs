@@ -47,23 +47,14 @@
 
 use super::slot::Slot;
 use crate::model::problem::Problem;
+use crate::util::linalg::is_diagonal;
 use nalgebra::DMatrix;
 
 /// Whether the low-rank path runs for `problem`'s relaxation: `A` diagonal
 /// and at most `n / 2` measurement rows in all (beyond that the dense path
 /// takes fewer flops).
 pub(in crate::relax) fn use_low_rank(problem: &Problem) -> bool {
-    let n = problem.n();
-    let rows: usize = (0..problem.n_sensors())
-        .map(|i| problem.rows_at(0).dim(i))
-        .sum();
-    is_diagonal(&problem.model.a) && 2 * rows <= n
-}
-
-/// Whether `a` is exactly zero off its diagonal.
-pub(in crate::relax) fn is_diagonal(a: &DMatrix<f64>) -> bool {
-    let n = a.nrows();
-    (0..n).all(|c| (0..n).all(|r| r == c || a[(r, c)] == 0.0))
+    is_diagonal(&problem.model.a) && 2 * problem.measurement_rows() <= problem.n()
 }
 
 /// Where one stacked row's weight comes from.
