@@ -195,9 +195,7 @@ impl Relaxed {
         let low = self.solver_for(problem) == Solver::FirstOrder
             && solvers::first_order::low_rank_applies(problem);
         let (bytes, what) = if low {
-            let rows: u64 = (0..problem.n_sensors())
-                .map(|i| problem.rows_at(0).dim(i) as u64)
-                .sum();
+            let rows = problem.measurement_rows() as u64;
             let bytes = 8u64.saturating_mul(k).saturating_mul(
                 nn.saturating_mul(3)
                     .saturating_add(n.saturating_mul(rows).saturating_mul(3)),
@@ -348,11 +346,11 @@ impl Scheduler for Relaxed {
         // (`SolveSettings::fo_incumbent`); small systems solve to the
         // tolerance, so there the two solvers still agree to it.
         let greedy = self.greedy_seed(problem);
-        if let Some(g) = greedy
+        if let Some((_, cost)) = greedy
             .as_ref()
             .filter(|_| problem.n() > INCUMBENT_STOP_ABOVE)
         {
-            settings.fo_incumbent = Some(problem.cost_of(g));
+            settings.fo_incumbent = Some(*cost);
         }
         let relax = solvers::solve(problem, &RelaxSpec::whole(problem), &settings)?;
         self.round_and_certify_with(
@@ -411,16 +409,16 @@ impl Relaxed {
         self.round_and_certify_with(problem, &[("", relax)], (problem, relax), settings, greedy)
     }
 
-    /// Greedy's schedule when the polish runs (it is then one of the starts;
-    /// `None` also when greedy refuses the problem as too large).
-    fn greedy_seed(&self, problem: &Problem) -> Option<Vec<Selection>> {
+    /// Greedy's schedule and its cost when the polish runs (it is then one
+    /// of the starts; `None` also when greedy refuses the problem as too
+    /// large).
+    fn greedy_seed(&self, problem: &Problem) -> Option<(Vec<Selection>, f64)> {
         if !self.polish {
             return None;
         }
-        super::greedy::Greedy
-            .schedule(problem)
-            .ok()
-            .map(|g| g.slots)
+        let g = super::greedy::Greedy.schedule(problem).ok()?.slots;
+        let cost = problem.cost_of(&g);
+        Some((g, cost))
     }
 
     /// [`Relaxed::round_and_certify`] with candidates rounded from each of
@@ -434,7 +432,7 @@ impl Relaxed {
         guides: &[(&str, &Relaxation)],
         bound: (&Problem, &Relaxation),
         settings: &SolveSettings,
-        greedy: Option<Vec<Selection>>,
+        greedy: Option<(Vec<Selection>, f64)>,
     ) -> Result<Schedule, ScheduleError> {
         for (_, relax) in guides {
             check_weights(relax)?;
@@ -503,8 +501,8 @@ impl Relaxed {
     fn finish(
         &self,
         problem: &Problem,
-        cands: Vec<(String, Vec<Selection>)>,
-        greedy: Option<Vec<Selection>>,
+        mut cands: Vec<(String, Vec<Selection>)>,
+        greedy: Option<(Vec<Selection>, f64)>,
         bound: (&Problem, &Relaxation),
         rounding_seconds: f64,
         mut info: Map<String, Value>,
@@ -517,11 +515,9 @@ impl Relaxed {
         // (otherwise they already beat it, and a polish of `K²` moves per
         // pass is saved). Greedy's own refusal (a plan too large) skips it.
         let relaxed_count = cands.len();
-        let greedy = greedy.map(|g| {
-            let c = problem.cost_of(&g);
+        if let Some((_, c)) = &greedy {
             info.insert("greedy_cost".into(), json!(c));
-            (g, c)
-        });
+        }
         // Each candidate is polished when asked (a multi-start local search
         // for `best`: the starts end in different local optima), and the
         // cheapest result is kept; ties keep the earlier candidate.
@@ -555,30 +551,31 @@ impl Relaxed {
         let mut polished: Vec<Option<polish::Polished>> = vec![None; cands.len()];
         if self.polish {
             for &i in &order {
-                polished[i] = Some(polish_one(cands[i].1.clone()));
+                polished[i] = Some(polish_one(std::mem::take(&mut cands[i].1)));
             }
         }
-        type Result5 = (String, f64, Vec<Selection>, f64, Option<polish::Polished>);
-        let mut results: Vec<Result5> = Vec::with_capacity(cands.len() + 1);
-        for ((name, slots), (rounded_cost, p)) in
-            cands.into_iter().zip(rounded.into_iter().zip(polished))
-        {
-            match p {
-                Some(p) => results.push((name, rounded_cost, p.slots.clone(), p.cost, Some(p))),
-                None => results.push((name, rounded_cost, slots, rounded_cost, None)),
-            }
-        }
+        // (name, rounded cost, schedule, cost, polish) of a start, its
+        // schedule the polished one when it was polished.
+        type Settled = (String, f64, Vec<Selection>, f64, Option<polish::Polished>);
+        let settled = |name: String,
+                       start: Vec<Selection>,
+                       rounded_cost: f64,
+                       p: Option<polish::Polished>| match p {
+            Some(p) => (name, rounded_cost, p.slots.clone(), p.cost, Some(p)),
+            None => (name, rounded_cost, start, rounded_cost, None),
+        };
+        let mut results: Vec<Settled> = cands
+            .into_iter()
+            .zip(rounded.into_iter().zip(polished))
+            .map(|((name, start), (rounded_cost, p))| settled(name, start, rounded_cost, p))
+            .collect();
         if let Some((g, gc)) = greedy.filter(|(_, gc)| results.iter().all(|r| r.3 > *gc)) {
-            match self.polish.then(|| polish_one(g.clone())) {
-                Some(p) => results.push((
-                    GREEDY_SEED.to_string(),
-                    gc,
-                    p.slots.clone(),
-                    p.cost,
-                    Some(p),
-                )),
-                None => results.push((GREEDY_SEED.to_string(), gc, g, gc, None)),
-            }
+            let (start, p) = if self.polish {
+                (Vec::new(), Some(polish_one(g)))
+            } else {
+                (g, None)
+            };
+            results.push(settled(GREEDY_SEED.to_string(), start, gc, p));
         }
         let mut rounded_costs = Map::new();
         let mut polished_costs = Map::new();
