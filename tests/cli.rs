@@ -690,12 +690,7 @@ fn ctrl_c_stops_the_search_and_reports_incumbent_and_bound() {
         stdout.read_to_string(&mut s).expect("stdout readable");
         s
     });
-    let pid = child.id();
-    signals::wait_until("the search's first progress line", || {
-        signals::blocked_on_stderr(pid)
-    });
-    signals::interrupt(&child);
-    let rest = stalled.release();
+    let rest = stalled.interrupt_at_first_line(&child, "the search's first progress line");
     let status = child.wait().expect("reaped");
     let out = out.join().expect("reader thread");
     assert_eq!(status.code(), Some(130), "{rest}");

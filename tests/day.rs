@@ -22,6 +22,19 @@ fn dir() -> PathBuf {
     common::root().join("scenarios")
 }
 
+/// A scratch scenario directory holding case33bw's case file where a
+/// scenario there finds it (relative to the scenario's directory).
+fn case33bw_dir() -> tempfile::TempDir {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    std::fs::create_dir_all(tmp.path().join("data/matpower")).unwrap();
+    std::fs::copy(
+        dir().join("data/matpower/case33bw.m"),
+        tmp.path().join("data/matpower/case33bw.m"),
+    )
+    .unwrap();
+    tmp
+}
+
 /// The PV-heavy day on case33bw: the shipped day, PV at the six DER
 /// inverters of 1 MVA each (3.7 MW peak load, so 6 MW of PV at noon).
 const DAY: &str = "profile = \"data/day/day-aug11.csv\"\ns_rating_mva = 1.0\n";
@@ -60,14 +73,7 @@ fn parse_err(name: &str, extra: &str, dir: &Path) -> String {
 
 #[test]
 fn bad_profiles_are_refused_in_one_line_naming_the_field() {
-    let tmp = tempfile::tempdir().expect("tempdir");
-    // The scenario's case file is found relative to the scenario's directory.
-    std::fs::create_dir_all(tmp.path().join("data/matpower")).unwrap();
-    std::fs::copy(
-        dir().join("data/matpower/case33bw.m"),
-        tmp.path().join("data/matpower/case33bw.m"),
-    )
-    .unwrap();
+    let tmp = case33bw_dir();
     let write = |name: &str, text: &str| std::fs::write(tmp.path().join(name), text).unwrap();
     let rows = |f: &dyn Fn(usize) -> String| -> String {
         (0..96).map(|k| f(k) + "\n").collect::<String>()
@@ -610,13 +616,7 @@ fn inverter_headroom_is_never_exceeded_and_counted_exactly() {
 
 #[test]
 fn a_flat_day_changes_no_number() {
-    let tmp = tempfile::tempdir().expect("tempdir");
-    std::fs::create_dir_all(tmp.path().join("data/matpower")).unwrap();
-    std::fs::copy(
-        dir().join("data/matpower/case33bw.m"),
-        tmp.path().join("data/matpower/case33bw.m"),
-    )
-    .unwrap();
+    let tmp = case33bw_dir();
     let flat: String = std::iter::once("load,pv\n".to_string())
         .chain((0..96).map(|_| "1,0\n".to_string()))
         .collect();

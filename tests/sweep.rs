@@ -403,12 +403,7 @@ fn ctrl_c_stops_the_sweep_and_keeps_the_completed_points() {
         .stderr(writer)
         .spawn()
         .expect("binary starts");
-    let pid = child.id();
-    signals::wait_until("the first progress line", || {
-        signals::blocked_on_stderr(pid)
-    });
-    signals::interrupt(&child);
-    let rest = stalled.release();
+    let rest = stalled.interrupt_at_first_line(&child, "the first progress line");
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130), "{rest}");
     assert!(rest.contains("point 1/400 done"), "{rest}");

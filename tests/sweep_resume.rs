@@ -573,12 +573,7 @@ fn ctrl_c_keeps_the_journal_and_resume_replaces_the_partial_outputs() {
         .stderr(writer)
         .spawn()
         .expect("binary starts");
-    let pid = child.id();
-    signals::wait_until("the first progress line", || {
-        signals::blocked_on_stderr(pid)
-    });
-    signals::interrupt(&child);
-    let e = stalled.release();
+    let e = stalled.interrupt_at_first_line(&child, "the first progress line");
     let status = child.wait().expect("reaped");
     assert_eq!(status.code(), Some(130), "{e}");
     assert!(

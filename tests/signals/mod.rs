@@ -164,4 +164,14 @@ impl Stalled {
         assert!(all.len() >= self.filler && all[..self.filler].iter().all(|&b| b == b'#'));
         String::from_utf8_lossy(&all[self.filler..]).into_owned()
     }
+
+    /// Waits until `child` is blocked writing its first line into this full
+    /// pipe (`what` names the line for the safety net), sends it Ctrl-C
+    /// there, and returns what it wrote with the filler stripped.
+    pub fn interrupt_at_first_line(self, child: &Child, what: &str) -> String {
+        let pid = child.id();
+        wait_until(what, || blocked_on_stderr(pid));
+        interrupt(child);
+        self.release()
+    }
 }
