@@ -698,3 +698,50 @@ fn a_flat_day_changes_no_number() {
         assert!(a == b, "command {i}: a flat day changes the output");
     }
 }
+
+/// `compare --format csv` over a day carries the JSON's utility counts, one
+/// column per count and truth, with the same numbers; without a day the CSV
+/// has no such column.
+#[test]
+fn the_csv_carries_the_days_utility_counts_as_the_json_does() {
+    let run = |scenario: &str, format: &str| -> String {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+            .args(["compare", scenario, "--runs", "4", "--quiet", "--no-timing"])
+            .args(["--format", format])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("the binary runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).expect("UTF-8")
+    };
+    let json: serde_json::Value =
+        serde_json::from_str(&run("scenarios/case33bw_day.toml", "json")).expect("JSON");
+    let csv = run("scenarios/case33bw_day.toml", "csv");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let rows = json["truth"]["schedulers"].as_array().expect("rows");
+    let mut checked = 0;
+    for (line, row) in lines.zip(rows) {
+        let cells: Vec<&str> = line.split(',').collect();
+        assert_eq!(cells.len(), header.len(), "{line}");
+        assert_eq!(cells[0], row["scheduler"].as_str().unwrap());
+        for side in ["linear", "truth"] {
+            let counts = row["day"][side].as_object().expect("day counts");
+            assert_eq!(counts.len(), 5);
+            for (key, want) in counts {
+                let col = format!("day_{side}_{key}");
+                let at = header.iter().position(|h| *h == col).expect(&col);
+                let got: f64 = cells[at].parse().expect("a number");
+                assert_eq!(got, want.as_f64().unwrap(), "{col}");
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, rows.len() * 10);
+    let flat = run("scenarios/case33bw.toml", "csv");
+    assert!(!flat.lines().next().unwrap().contains("day_"));
+}

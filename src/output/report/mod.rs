@@ -403,6 +403,15 @@ pub fn compare_csv(
              truth_linear_saturated_fraction,truth_saturated_fraction,truth_converged_runs",
         );
     }
+    // Over a day, what utilities count on each truth (the JSON's `day`).
+    let day = truth.filter(|tc| tc.rows.iter().any(|t| t.truth_utility.is_some()));
+    if day.is_some() {
+        for side in ["linear", "truth"] {
+            for k in truth::UTILITY_KEYS {
+                out.push_str(&format!(",day_{side}_{k}"));
+            }
+        }
+    }
     out.push('\n');
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
     for (i, r) in rows.iter().enumerate() {
@@ -473,6 +482,25 @@ pub fn compare_csv(
                     (t.runs - t.failures.len()).to_string(),
                 ]),
                 None => f.extend(std::iter::repeat_n(String::new(), 14)),
+            }
+        }
+        if let Some(tc) = day {
+            let row = tc.rows.get(i);
+            let solved = row.map_or(0, |t| t.runs - t.failures.len());
+            for (u, n) in [
+                (
+                    row.and_then(|t| t.linear_utility.as_ref()),
+                    row.map_or(0, |t| t.runs),
+                ),
+                (row.and_then(|t| t.truth_utility.as_ref()), solved),
+            ] {
+                match u {
+                    Some(u) => f.extend(truth::utility_values(u, n).map(|v| format!("{v}"))),
+                    None => f.extend(std::iter::repeat_n(
+                        String::new(),
+                        truth::UTILITY_KEYS.len(),
+                    )),
+                }
             }
         }
         out.push_str(&f.join(","));

@@ -43,15 +43,42 @@ fn ci(e: &Estimate) -> Value {
     json!([e.lo, e.hi])
 }
 
+/// The names of [`utility_values`], as JSON keys and CSV columns.
+pub(super) const UTILITY_KEYS: [&str; 5] = [
+    "outside_range_a",
+    "outside_range_a_fraction",
+    "v_min_pu",
+    "v_max_pu",
+    "reactive_mvarh_per_run",
+];
+
+/// What utilities count on one truth over `runs` solved runs, in the order
+/// of [`UTILITY_KEYS`].
+pub(super) fn utility_values(u: &UtilityCounts, runs: usize) -> [f64; 5] {
+    [
+        u.outside as f64,
+        u.outside as f64 / u.pairs.max(1) as f64,
+        u.v_min,
+        u.v_max,
+        u.reactive_mvarh / runs.max(1) as f64,
+    ]
+}
+
 /// The utility counts of one truth, `runs` solved runs.
 fn utility_json(u: &UtilityCounts, runs: usize) -> Value {
-    json!({
-        "outside_range_a": u.outside,
-        "outside_range_a_fraction": u.outside as f64 / u.pairs.max(1) as f64,
-        "v_min_pu": u.v_min,
-        "v_max_pu": u.v_max,
-        "reactive_mvarh_per_run": u.reactive_mvarh / runs.max(1) as f64,
-    })
+    let mut o = serde_json::Map::new();
+    for (k, v) in UTILITY_KEYS.iter().zip(utility_values(u, runs)) {
+        // The count is an integer in the JSON, as before.
+        o.insert(
+            k.to_string(),
+            if *k == "outside_range_a" {
+                json!(u.outside)
+            } else {
+                json!(v)
+            },
+        );
+    }
+    Value::Object(o)
 }
 
 /// The comparison under the plant as a JSON object (keys in the module
