@@ -103,6 +103,7 @@ fn episode(sequence: &[Vec<usize>], covs: &[Vec<f64>], seed: u64) -> EpisodeTrac
         estimate,
         control,
         cumulative_cost,
+        setpoint: Vec::new(),
     }
 }
 

@@ -208,6 +208,7 @@ fn trace(name: &str) -> SchedulerTrace<'static> {
             control: vec![vec![0.5]; K],
             cumulative_cost: (1..=K).map(|k| k as f64).collect(),
             state: state.clone(),
+            setpoint: Vec::new(),
         }),
         bands: Some(MonteCarloBands {
             runs: 3,

@@ -11,7 +11,7 @@ use std::path::Path;
 
 use gridpoll::output::record::{
     deviation_color, tree_layout, FeederLayout, FeederSeries, RecordError, Recorder, RecordingMeta,
-    Sink,
+    Sink, VoltageBand,
 };
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
@@ -27,6 +27,7 @@ fn layout() -> FeederLayout {
         der_buses: vec![3, 5],
         meter_buses: vec![3, 5, 6],
         state_unit: "0.01 p.u.".into(),
+        band: None,
     }
 }
 
@@ -70,7 +71,11 @@ struct Decoded {
     labels: BTreeMap<String, Vec<(i64, Vec<String>)>>,
     /// entity → (step, number of positions).
     positions: BTreeMap<String, Vec<(i64, usize)>>,
+    /// entity → (step, scalar values).
+    scalars: BTreeMap<String, Vec<(i64, Vec<f64>)>>,
     blueprint_bytes: Vec<u8>,
+    /// The tab names in the order the viewer shows them.
+    tabs: Vec<String>,
 }
 
 fn decode(path: &Path) -> Decoded {
@@ -79,6 +84,12 @@ fn decode(path: &Path) -> Decoded {
     let color_id = rerun::Points2D::descriptor_colors().component;
     let label_id = rerun::Points2D::descriptor_labels().component;
     let pos_id = rerun::Points2D::descriptor_positions().component;
+    let scalar_id = rerun::Scalars::descriptor_scalars().component;
+    use rerun::external::re_sdk_types::blueprint::archetypes::ContainerBlueprint;
+    let name_id = ContainerBlueprint::descriptor_display_name().component;
+    let contents_id = ContainerBlueprint::descriptor_contents().component;
+    let mut names: BTreeMap<String, String> = BTreeMap::new();
+    let mut contents: BTreeMap<String, Vec<String>> = BTreeMap::new();
     let mut out = Decoded::default();
     for msg in DecoderApp::decode_lazy(BufReader::new(file)) {
         let LogMsg::ArrowMsg(store, arrow) = msg.expect("the file decodes") else {
@@ -86,6 +97,21 @@ fn decode(path: &Path) -> Decoded {
         };
         let chunk = Chunk::from_arrow_msg(&arrow).expect("a valid chunk");
         if store.kind() == rerun::StoreKind::Blueprint {
+            let path = chunk.entity_path().to_string();
+            let path = path.trim_start_matches('/');
+            for n in chunk.iter_slices::<String>(name_id) {
+                if let Some(n) = n.first() {
+                    names.insert(path.to_owned(), n.to_string());
+                }
+            }
+            for c in chunk.iter_slices::<String>(contents_id) {
+                contents.insert(
+                    path.to_owned(),
+                    c.iter()
+                        .map(|p| p.trim_start_matches('/').to_owned())
+                        .collect(),
+                );
+            }
             // The container and view names and the views' entity paths are
             // strings in the blueprint's columns; arrow's Debug prints them.
             for array in chunk.components().list_arrays() {
@@ -118,6 +144,12 @@ fn decode(path: &Path) -> Decoded {
                 .or_default()
                 .push((*t, vals.iter().map(ToString::to_string).collect()));
         }
+        for (t, vals) in times.iter().zip(chunk.iter_slices::<f64>(scalar_id)) {
+            out.scalars
+                .entry(entity.clone())
+                .or_default()
+                .push((*t, vals.to_vec()));
+        }
         if chunk.components().get_array(pos_id).is_some() {
             for (t, n) in times.iter().zip(chunk.iter_component_offsets(pos_id)) {
                 out.positions
@@ -126,6 +158,14 @@ fn decode(path: &Path) -> Decoded {
                     .push((*t, n.len));
             }
         }
+    }
+    // The tabs container is the one holding the Scenario tab.
+    let named = |p: &String| names.get(p).cloned().unwrap_or_default();
+    if let Some(children) = contents
+        .values()
+        .find(|c| c.iter().any(|p| named(p) == "Scenario"))
+    {
+        out.tabs = children.iter().map(named).collect();
     }
     out
 }
@@ -181,12 +221,14 @@ fn feeder_tab_decodes_to_what_was_logged() {
             sequence: &seq_a,
             state: &s_a,
             estimate: &e_a,
+            setpoint: &[],
         },
         FeederSeries {
             name: "greedy",
             sequence: &seq_b,
             state: &s_b,
             estimate: &e_b,
+            setpoint: &[],
         },
     ];
     let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).expect("open");
@@ -288,6 +330,7 @@ fn bad_layouts_and_series_are_refused() {
         sequence: &seq,
         state: &s,
         estimate: &e,
+        setpoint: &[],
     };
     let cases: Vec<(FeederLayout, &str)> = vec![
         (
@@ -437,4 +480,207 @@ fn compare_records_the_feeder_tab_for_feeder_scenarios_only() {
         .chain(plain.positions.keys())
         .all(|e| !e.starts_with("feeder/")));
     assert!(!String::from_utf8_lossy(&plain.blueprint_bytes).contains("Feeder"));
+}
+
+/// With the bus voltages known ([`VoltageBand`]) the tab draws, per slot of
+/// each run, the extreme bus voltages, the buses outside the band and the
+/// reactive energy so far: here recomputed from the logged trajectories by
+/// hand, on voltages placed on both sides of the band.
+#[test]
+fn the_band_curves_are_the_voltages_and_set_points_that_were_logged() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("band.rrd");
+    let band = VoltageBand {
+        v_op_pu: vec![1.0, 0.99, 0.98, 0.97, 0.96, 0.955],
+        unit_pu: 0.02,
+        range_pu: (0.95, 1.05),
+        step_mvarh: Some(0.25),
+    };
+    let l = FeederLayout {
+        band: Some(band.clone()),
+        ..layout()
+    };
+    let (s_a, e_a) = trajectory(0.0);
+    let (s_b, e_b) = trajectory(1.5);
+    let seq: Vec<Vec<usize>> = (0..K).map(|k| vec![k % 3]).collect();
+    let set_a: Vec<Vec<f64>> = (1..=K).map(|k| vec![k as f64, -0.5]).collect();
+    let set_b: Vec<Vec<f64>> = (1..=K).map(|k| vec![-(k as f64) * 0.3, 2.0]).collect();
+    let series = [
+        FeederSeries {
+            name: "round-robin",
+            sequence: &seq,
+            state: &s_a,
+            estimate: &e_a,
+            setpoint: &set_a,
+        },
+        FeederSeries {
+            name: "greedy",
+            sequence: &seq,
+            state: &s_b,
+            estimate: &e_b,
+            setpoint: &set_b,
+        },
+    ];
+    let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).expect("open");
+    rec.log_feeder(&l, &series).expect("log feeder");
+    rec.finish().expect("finish");
+    let d = decode(&path);
+    let mut outside_seen = 0;
+    for (s, states, set) in [("round-robin", &s_a, &set_a), ("greedy", &s_b, &set_b)] {
+        let extremes = &d.scalars[&format!("feeder/{s}/extremes")];
+        let outside = &d.scalars[&format!("feeder/{s}/outside")];
+        let reactive = &d.scalars[&format!("feeder/{s}/reactive")];
+        assert_eq!(extremes.len(), K, "{s}: slots 1..K");
+        let mut energy = 0.0;
+        for k in 1..=K {
+            let v: Vec<f64> = states[k]
+                .iter()
+                .zip(&band.v_op_pu)
+                .map(|(x, v0)| v0 + 0.02 * x)
+                .collect();
+            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let out = v.iter().filter(|&&x| !(0.95..=1.05).contains(&x)).count();
+            outside_seen += out;
+            let (step, e) = &extremes[k - 1];
+            assert_eq!(*step, k as i64);
+            assert!(
+                (e[0] - lo).abs() < 1e-12 && (e[1] - hi).abs() < 1e-12,
+                "{s} k={k}"
+            );
+            assert_eq!(outside[k - 1].1, vec![out as f64], "{s} k={k}");
+            energy += set[k - 1].iter().map(|c| c.abs()).sum::<f64>() * 0.25;
+            assert!((reactive[k - 1].1[0] - energy).abs() < 1e-12, "{s} k={k}");
+        }
+    }
+    assert!(
+        outside_seen > 0,
+        "the test's voltages leave the band somewhere"
+    );
+    assert_eq!(d.scalars["feeder/range_a"][0].1, vec![0.95, 1.05]);
+    let bp = String::from_utf8_lossy(&d.blueprint_bytes);
+    assert!(bp.contains("/feeder/greedy/outside") && bp.contains("/feeder/round-robin/reactive"));
+
+    // Without a slot length there is no energy, and a band of the wrong size
+    // or set-points of the wrong length are refused.
+    let no_day = FeederLayout {
+        band: Some(VoltageBand {
+            step_mvarh: None,
+            ..band.clone()
+        }),
+        ..layout()
+    };
+    let path = dir.path().join("no-day.rrd");
+    let mut rec = Recorder::open(Sink::File(path.clone()), false, &meta()).expect("open");
+    rec.log_feeder(&no_day, &series).expect("log feeder");
+    rec.finish().expect("finish");
+    let d = decode(&path);
+    assert!(d.scalars.contains_key("feeder/greedy/outside"));
+    assert!(!d.scalars.keys().any(|e| e.ends_with("/reactive")));
+    let short_band = FeederLayout {
+        band: Some(VoltageBand {
+            v_op_pu: vec![1.0; 5],
+            ..band.clone()
+        }),
+        ..layout()
+    };
+    let mut rec =
+        Recorder::open(Sink::File(dir.path().join("x.rrd")), false, &meta()).expect("open");
+    let err = rec
+        .log_feeder(&short_band, &series)
+        .expect_err("5 voltages for 6 states");
+    assert!(
+        err.to_string().contains("5 operating-point voltages"),
+        "{err}"
+    );
+    let mut rec =
+        Recorder::open(Sink::File(dir.path().join("y.rrd")), false, &meta()).expect("open");
+    let bad = FeederSeries {
+        setpoint: &set_a[..2],
+        ..series[0]
+    };
+    let err = rec
+        .log_feeder(&l, &[bad])
+        .expect_err("2 set-points for 5 slots");
+    assert!(err.to_string().contains("2 set-points"), "{err}");
+}
+
+/// Over a day, the Feeder tab's curves of run 1 add up to what `compare`'s
+/// JSON counts over its runs when there is one run: the recorder reads the
+/// episode it was given, the closed loop counts inside its slots, so this
+/// ties the two paths together (on the AC truth of case33bw's day).
+#[test]
+fn a_day_recording_counts_what_the_comparison_counts() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let rrd = dir.path().join("day.rrd");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "compare",
+            "scenarios/case33bw_day.toml",
+            "--runs",
+            "1",
+            "--quiet",
+            "--no-timing",
+            "--format",
+            "json",
+            "--open-tab",
+            "feeder",
+            "--record",
+        ])
+        .arg(&rrd)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(json["truth"]["truth"], "ac");
+    let d = decode(&rrd);
+    let rows = json["truth"]["schedulers"].as_array().expect("rows");
+    assert_eq!(rows.len(), 3);
+    for row in rows {
+        let name = row["scheduler"].as_str().expect("a name");
+        let day = &row["day"]["truth"];
+        let outside: f64 = d.scalars[&format!("feeder/{name}/outside")]
+            .iter()
+            .map(|(_, v)| v[0])
+            .sum();
+        assert_eq!(outside, day["outside_range_a"].as_f64().unwrap(), "{name}");
+        let ext = &d.scalars[&format!("feeder/{name}/extremes")];
+        assert_eq!(ext.len(), 96, "{name}");
+        let lo = ext.iter().map(|(_, v)| v[0]).fold(f64::INFINITY, f64::min);
+        let hi = ext
+            .iter()
+            .map(|(_, v)| v[1])
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(
+            (lo - day["v_min_pu"].as_f64().unwrap()).abs() < 1e-12,
+            "{name}"
+        );
+        assert!(
+            (hi - day["v_max_pu"].as_f64().unwrap()).abs() < 1e-12,
+            "{name}"
+        );
+        let energy = d.scalars[&format!("feeder/{name}/reactive")]
+            .last()
+            .expect("slots")
+            .1[0];
+        let want = day["reactive_mvarh_per_run"].as_f64().unwrap();
+        assert!(
+            (energy - want).abs() <= 1e-9 * want.max(1.0),
+            "{name}: {energy} vs {want}"
+        );
+    }
+    // The tab asked for comes first, where the viewer opens; the others
+    // keep their order.
+    assert_eq!(
+        d.tabs,
+        [
+            "Feeder",
+            "Compare",
+            "Estimation",
+            "Monte Carlo",
+            "Details",
+            "Scenario"
+        ],
+    );
 }

@@ -47,6 +47,10 @@ pub(super) struct RecordArgs {
     /// Stream to a running Rerun viewer instead (default address 127.0.0.1:9876).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "", conflicts_with = "record")]
     pub(super) connect: Option<String>,
+    /// The tab the viewer opens the recording on (compare, estimation,
+    /// monte-carlo, details, search, feeder, scenario; default: compare).
+    #[arg(long, value_name = "TAB")]
+    pub(super) open_tab: Option<String>,
     /// Overwrite an existing recording (and, for `schedule`, checkpoint).
     #[arg(long)]
     pub(super) force: bool,
@@ -85,14 +89,43 @@ impl RecordArgs {
         } else {
             "--connect"
         };
-        Recorder::open(sink, self.force, &meta)
-            .map(Some)
-            .map_err(|e| Failure::input(format!("gridpoll: {flag}: {e}")))
+        if let Some(t) = &self.open_tab {
+            const TABS: [&str; 8] = [
+                "compare",
+                "estimation",
+                "monte-carlo",
+                "details",
+                "search",
+                "feeder",
+                "scenario",
+                "sweep",
+            ];
+            let key = |s: &str| s.to_lowercase().replace([' ', '_'], "-");
+            if !TABS.contains(&key(t).as_str()) {
+                return Err(Failure::input(format!(
+                    "gridpoll: --open-tab {}: not a tab (one of {})",
+                    crate::util::text::one_line(t),
+                    TABS.join(", ")
+                )));
+            }
+        }
+        let mut r = Recorder::open(sink, self.force, &meta)
+            .map_err(|e| Failure::input(format!("gridpoll: {flag}: {e}")))?;
+        if let Some(t) = &self.open_tab {
+            r.open_on_tab(t);
+        }
+        Ok(Some(r))
     }
 }
 
 pub(super) fn record_err(e: crate::output::record::RecordError) -> Failure {
-    Failure::other(format!("gridpoll: {e}"))
+    match e {
+        // The user's flag, checked when the layout is sent (before any run).
+        crate::output::record::RecordError::NoSuchTab { .. } => {
+            Failure::input(format!("gridpoll: {e}"))
+        }
+        e => Failure::other(format!("gridpoll: {e}")),
+    }
 }
 
 #[derive(Args, Debug)]

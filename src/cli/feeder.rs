@@ -7,10 +7,11 @@ use crate::feeder::{
     Dynamics, FeederError, FeederOptions, MeterClass, MeterSet, ScenarioCounts,
     DEFAULT_METER_STD_PU,
 };
-use crate::output::record::{FeederSeries, Recorder, SchedulerTrace};
+use crate::output::record::{FeederSeries, Recorder, RecordingLayout, SchedulerTrace};
 use crate::scenario::Scenario;
 use crate::scenario::TruthKind;
 use crate::sim::experiment::TruthCompare;
+use crate::sim::truth::Plant;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -515,6 +516,7 @@ fn case_path_from(case: &std::path::Path, out: Option<&std::path::Path>) -> Stri
 pub(super) fn record_feeder(
     r: &mut Recorder,
     s: &Scenario,
+    plant: &Plant,
     traces: &[SchedulerTrace],
     truth: Option<&TruthCompare>,
 ) -> Result<(), Failure> {
@@ -526,14 +528,14 @@ pub(super) fn record_feeder(
         .iter()
         .enumerate()
         .filter_map(|(i, t)| {
-            let (state, estimate) = match ac {
+            let (state, estimate, setpoint) = match ac {
                 Some(tc) => {
                     let e = tc.rows.get(i)?.example.as_ref()?;
-                    (&e.state, &e.estimate)
+                    (&e.state, &e.estimate, &e.setpoint)
                 }
                 None => {
                     let e = t.example.as_ref()?;
-                    (&e.state, &e.estimate)
+                    (&e.state, &e.estimate, &e.setpoint)
                 }
             };
             Some(FeederSeries {
@@ -541,12 +543,22 @@ pub(super) fn record_feeder(
                 sequence: &t.sequence,
                 state,
                 estimate,
+                setpoint,
             })
         })
         .collect();
     if series.is_empty() {
         return Ok(());
     }
-    r.log_feeder(&info.recording_layout(), &series)
-        .map_err(record_err)
+    let mut layout = info.recording_layout();
+    layout.band = plant.voltage_band();
+    r.log_feeder(&layout, &series).map_err(record_err)
+}
+
+/// Adds the plant's bus voltages to a declared layout's feeder, as
+/// [`record_feeder`] will log them, so the tab is laid out before the runs.
+pub(super) fn band_onto(layout: &mut RecordingLayout, plant: &Plant) {
+    if let Some(f) = layout.feeder.as_mut() {
+        f.band = plant.voltage_band();
+    }
 }

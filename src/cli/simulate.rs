@@ -64,8 +64,9 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
     let mut recorder = rec.open(s, cfg.seed)?;
     if let Some(r) = recorder.as_mut() {
         let names = std::slice::from_ref(&scheduler);
-        let layout =
+        let mut layout =
             crate::output::views::layout_of(s, &setup.problem, names, None, &setup.opts, true);
+        feeder::band_onto(&mut layout, &plant);
         r.declare_layout(&layout).map_err(record_err)?;
     }
     cfg.keep_example = recorder.is_some();
@@ -83,7 +84,7 @@ pub(super) fn run(a: RunArgs) -> Result<(), Failure> {
     if let Some(mut r) = recorder.take() {
         let trace = crate::output::views::trace_of(&problem, &result.planned, Some(&result.mc));
         r.log_scheduler(&trace).map_err(record_err)?;
-        feeder::record_feeder(&mut r, &s, std::slice::from_ref(&trace), None)?;
+        feeder::record_feeder(&mut r, &s, &plant, std::slice::from_ref(&trace), None)?;
         if let Some(rt) = crate::output::views::relax_trace_of(&result.planned) {
             r.log_relaxation(&rt).map_err(record_err)?;
         }
@@ -170,10 +171,11 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
     cfg.keep_example = recorder.is_some();
     cfg.keep_bands = recorder.is_some();
     install_interrupt()?;
+    let plant = plant_of(&setup.s)?;
     if let Some(r) = recorder.as_mut() {
         let s = &setup.s;
         let base = Some(s.baseline.as_str());
-        let layout = crate::output::views::layout_of(
+        let mut layout = crate::output::views::layout_of(
             s,
             &setup.problem,
             &schedulers,
@@ -181,9 +183,10 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
             &setup.opts,
             true,
         );
+        feeder::band_onto(&mut layout, &plant);
         r.declare_layout(&layout).map_err(record_err)?;
     }
-    let (rows, truth) = compare_rows(&setup, &schedulers, &cfg, sim.quiet, plan.progress)?;
+    let (rows, truth) = compare_rows(&setup, &plant, &schedulers, &cfg, sim.quiet, plan.progress)?;
     let Setup { s, problem, .. } = setup;
     let interrupted =
         rows.iter().any(|r| r.sim.mc.interrupted) || crate::util::interrupt::interrupted();
@@ -200,7 +203,7 @@ pub(super) fn compare(a: CompareArgs) -> Result<(), Failure> {
             r.log_scheduler(t).map_err(record_err)?;
             log_search(&mut r, &row.sim.planned.schedule)?;
         }
-        feeder::record_feeder(&mut r, &s, &traces, truth.as_ref())?;
+        feeder::record_feeder(&mut r, &s, &plant, &traces, truth.as_ref())?;
         if let Some(rt) = rows
             .iter()
             .find_map(|row| crate::output::views::relax_trace_of(&row.sim.planned))
@@ -281,7 +284,8 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
                 .map_err(Failure::input)?;
         }
     }
-    let (rows, _) = compare_rows(&setup, &schedulers, &cfg, sim.quiet, plan.progress)?;
+    let plant = plant_of(&setup.s)?;
+    let (rows, _) = compare_rows(&setup, &plant, &schedulers, &cfg, sim.quiet, plan.progress)?;
     let set = crate::output::views::figures_of(&setup.s, &setup.problem, &rows, &cfg);
     let files =
         crate::output::plot::write_figures_with(&set, &out, force).map_err(|e| match e {
@@ -307,6 +311,7 @@ pub(super) fn report(a: ReportArgs) -> Result<(), Failure> {
 /// and `truth = "ac"`), and the plant comparison comes back beside the rows.
 fn compare_rows(
     setup: &Setup,
+    plant: &crate::sim::truth::Plant,
     names: &[String],
     cfg: &SimConfig,
     quiet: bool,
@@ -322,11 +327,10 @@ fn compare_rows(
     let lqr = s
         .lqr()
         .map_err(|e| Failure::other(format!("gridpoll: LQR: {e}")))?;
-    let plant = plant_of(s)?;
     let bar = spinner(quiet, "comparing");
     let _progress = SearchProgress::attach(&bar, quiet, final_line, None);
     let out = experiment::compare_on(
-        &plant,
+        plant,
         problem,
         &lqr,
         names,

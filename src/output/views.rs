@@ -79,6 +79,7 @@ pub fn trace_of<'a>(
         estimate: e.estimate.clone(),
         control: e.control.clone(),
         cumulative_cost: e.cumulative_cost.clone(),
+        setpoint: e.setpoint.clone(),
     });
     let bands = sim.and_then(|m| {
         m.bands.as_ref().map(|b| MonteCarloBands {

@@ -127,6 +127,9 @@ pub struct Episode {
     pub estimate: Vec<Vec<f64>>,
     /// `u_k`, `k = 0..K−1`.
     pub control: Vec<Vec<f64>>,
+    /// The DER set-points `c_k` after slot `k`, `k = 1..K`, in DER steps
+    /// (all zero on a run without DER limits, which has no set-points).
+    pub setpoint: Vec<Vec<f64>>,
     /// Running cost after slot `k`, `k = 1..K`.
     pub cumulative_cost: Vec<f64>,
 }
@@ -830,6 +833,7 @@ impl ClosedLoop {
                     ep.state.push(ws.x.clone());
                     ep.estimate.push(ws.xh.clone());
                     ep.control.push(ws.u.clone());
+                    ep.setpoint.push(ws.c.clone());
                     ep.cumulative_cost.push(cost);
                 }
             }
@@ -1111,6 +1115,7 @@ fn lossy_episode(
             e.state.push(x.clone());
             e.estimate.push(xh.clone());
             e.control.push(u.clone());
+            e.setpoint.push(c.clone());
             e.cumulative_cost.push(cost);
         }
     }

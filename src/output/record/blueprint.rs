@@ -10,18 +10,14 @@ use super::*;
 mod search;
 
 impl Recorder {
-    pub(super) fn blueprint(&self, plan: &layout::Plan) -> (Blueprint, Props) {
+    /// The blueprint of `plan`, its view properties and the names of its tabs
+    /// in the order shown.
+    pub(super) fn blueprint(&self, plan: &layout::Plan) -> (Blueprint, Props, Vec<String>) {
         let scheds = &plan.scheds;
         let n_sensors = self.sensor_names.len();
         let mut props = Props::new();
         let legend_top_right = PlotLegend::new().with_corner(Corner2D::RightTop);
-        let series = |title: String, contents: Vec<String>, props: &mut Props| {
-            with_props(
-                TimeSeriesView::new(title).with_contents(contents),
-                props,
-                &[("PlotLegend", &legend_top_right)],
-            )
-        };
+        let series = time_series;
         let sensor_axis = ScalarAxis::new()
             .with_range(rerun::components::Range1D::new(0.5, n_sensors as f64 + 0.5));
         let allocation_contents = |n: &str| -> Vec<String> {
@@ -330,7 +326,7 @@ impl Recorder {
         ])
         .with_name("Scenario");
 
-        let mut tabs: Vec<ContainerLike> = Vec::new();
+        let mut tabs: Vec<(&str, ContainerLike)> = Vec::new();
         if let Some(lines) = &plan.sweep {
             let mut v: Vec<ContainerLike> = vec![series(
                 "sweep · mean cost J (95 % CI) and exact E[J] per point".into(),
@@ -342,24 +338,34 @@ impl Recorder {
                 vec!["/sweep/parameter".into()],
                 &mut props,
             ));
-            tabs.push(
+            tabs.push((
+                "Sweep",
                 Vertical::new(v)
                     .with_row_shares([3.0, 1.0])
                     .with_name("Sweep")
                     .into(),
-            );
+            ));
         }
         if !scheds.is_empty() || plan.sweep.is_none() {
-            tabs.push(compare.into());
+            tabs.push(("Compare", compare.into()));
         }
         if n_state > 0 {
-            tabs.push(Horizontal::new(est_cols).with_name("Estimation").into());
+            tabs.push((
+                "Estimation",
+                Horizontal::new(est_cols).with_name("Estimation").into(),
+            ));
         }
         if !mc_cols.is_empty() {
-            tabs.push(Horizontal::new(mc_cols).with_name("Monte Carlo").into());
+            tabs.push((
+                "Monte Carlo",
+                Horizontal::new(mc_cols).with_name("Monte Carlo").into(),
+            ));
         }
         if !detail_cols.is_empty() {
-            tabs.push(Horizontal::new(detail_cols).with_name("Details").into());
+            tabs.push((
+                "Details",
+                Horizontal::new(detail_cols).with_name("Details").into(),
+            ));
         }
         // The branch and bound's incumbent and bound against time (logged
         // by `log_search` for every `optimal…` scheduler of a recording).
@@ -386,14 +392,28 @@ impl Recorder {
             })
             .collect();
         if !searches.is_empty() {
-            tabs.push(Horizontal::new(searches).with_name("Search").into());
+            tabs.push((
+                "Search",
+                Horizontal::new(searches).with_name("Search").into(),
+            ));
         }
         if let Some(f) = &plan.feeder {
-            tabs.push(feeder_tab(f, &mut props));
+            tabs.push(("Feeder", feeder_tab(f, &mut props)));
         }
-        tabs.push(scenario.into());
+        tabs.push(("Scenario", scenario.into()));
+        let names: Vec<String> = tabs.iter().map(|(n, _)| n.to_string()).collect();
+        // The viewer opens on the first tab (the SDK names the active tab by
+        // an id it does not expose), so the tab asked for moves first.
+        if let Some(i) = self
+            .open_tab
+            .as_deref()
+            .and_then(|want| names.iter().position(|n| same_tab(n, want)))
+        {
+            let t = tabs.remove(i);
+            tabs.insert(0, t);
+        }
 
-        let bp = Blueprint::new(Tabs::new(tabs))
+        let bp = Blueprint::new(Tabs::new(tabs.into_iter().map(|(_, t)| t)))
             .with_auto_layout(false)
             .with_auto_views(false)
             .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
@@ -408,7 +428,7 @@ impl Recorder {
                     .with_play_state(PlayState::Following)
                     .with_state(PanelState::Collapsed),
             );
-        (bp, props)
+        (bp, props, names)
     }
 
     /// Sends the layout. The SDK's `Blueprint` cannot carry view properties (legend
@@ -416,7 +436,15 @@ impl Recorder {
     /// the properties are added to the same blueprint store, and everything is
     /// forwarded to the recording with the activation last.
     pub(super) fn send_blueprint(&self, plan: &layout::Plan) -> Result<(), RecordError> {
-        let (bp, props) = self.blueprint(plan);
+        let (bp, props, names) = self.blueprint(plan);
+        if let Some(want) = self.open_tab.as_deref() {
+            if !names.iter().any(|n| same_tab(n, want)) {
+                return Err(RecordError::NoSuchTab {
+                    want: want.to_owned(),
+                    tabs: names,
+                });
+            }
+        }
         let (scratch, storage) = RecordingStreamBuilder::new(APP_ID)
             .enabled(true)
             .send_properties(false)
@@ -516,8 +544,41 @@ fn feeder_tab(f: &super::feeder::FeederTab, props: &mut Props) -> ContainerLike 
             .into()
         })
         .collect();
+    let network: ContainerLike = if f.band {
+        // One view per count with every scheduler overlaid: the day's
+        // differences between schedules read off one axis.
+        let per = |what: &str| -> Vec<String> {
+            f.names
+                .iter()
+                .map(|n| format!("/feeder/{n}/{what}"))
+                .collect()
+        };
+        let mut extremes = per("extremes");
+        extremes.push("/feeder/range_a".into());
+        let mut counts = vec![
+            time_series(
+                "lowest and highest bus voltage (p.u.) against Range A, run 1".into(),
+                extremes,
+                props,
+            ),
+            time_series("buses outside Range A, run 1".into(), per("outside"), props),
+        ];
+        if f.energy {
+            counts.push(time_series(
+                "reactive energy used so far (MVArh), run 1".into(),
+                per("reactive"),
+                props,
+            ));
+        }
+        let n_rows = rows.len() as f32;
+        Vertical::new([Vertical::new(rows).into(), Horizontal::new(counts).into()])
+            .with_row_shares([n_rows, 0.9])
+            .into()
+    } else {
+        Vertical::new(rows).into()
+    };
     Horizontal::new([
-        Vertical::new(rows).into(),
+        network,
         TextDocumentView::new("feeder · legend")
             .with_contents(["/feeder/legend"])
             .into(),
@@ -525,6 +586,29 @@ fn feeder_tab(f: &super::feeder::FeederTab, props: &mut Props) -> ContainerLike 
     .with_column_shares([5.0, 1.0])
     .with_name("Feeder")
     .into()
+}
+
+/// Whether `want` names tab `name`: case, spaces and hyphens do not count
+/// (`monte-carlo` is "Monte Carlo").
+pub(super) fn same_tab(name: &str, want: &str) -> bool {
+    let key = |s: &str| -> String {
+        s.chars()
+            .filter(|c| !matches!(c, ' ' | '-' | '_'))
+            .flat_map(char::to_lowercase)
+            .collect()
+    };
+    key(name) == key(want)
+}
+
+/// A time-series view of `contents` with its legend top right (where it
+/// covers the least: the first slots are the interesting ones).
+fn time_series(title: String, contents: Vec<String>, props: &mut Props) -> ContainerLike {
+    let legend_top_right = PlotLegend::new().with_corner(Corner2D::RightTop);
+    with_props(
+        TimeSeriesView::new(title).with_contents(contents),
+        props,
+        &[("PlotLegend", &legend_top_right)],
+    )
 }
 
 /// View properties to add to the blueprint: (blueprint entity path, components).

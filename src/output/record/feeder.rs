@@ -23,6 +23,7 @@
 //! | `feeder/<s>/estimate` | Points2D | 0..K | every bus, coloured by the Kalman estimate |
 //! | `feeder/<s>/polled` | Points2D | 1..K | a bright ring on the meters reporting in slot k, labelled |
 
+use super::feeder_band::VoltageBand;
 use super::{invalid, RecordError, Recorder, TIMELINE};
 
 /// A feeder as the recorder draws it. Buses are indexed `0..bus_names.len()`.
@@ -42,6 +43,10 @@ pub struct FeederLayout {
     pub meter_buses: Vec<usize>,
     /// What one state unit is, for the legend (e.g. "0.01 p.u.").
     pub state_unit: String,
+    /// The bus voltages in p.u. and the band they are counted against: the
+    /// tab then draws the extremes, the buses outside and the reactive
+    /// energy per slot ([`super::feeder_band`]); `None`: the network only.
+    pub band: Option<VoltageBand>,
 }
 
 /// One scheduler's run on the feeder (the trajectories of its example episode).
@@ -55,6 +60,9 @@ pub struct FeederSeries<'a> {
     pub state: &'a [Vec<f64>],
     /// Kalman estimate, k = 0..K.
     pub estimate: &'a [Vec<f64>],
+    /// DER set-points in DER steps after slot k, k = 1..K (empty: none
+    /// known, and the tab draws no reactive energy).
+    pub setpoint: &'a [Vec<f64>],
 }
 
 /// Distance between rows, in units of the bus spacing along a row: room for
@@ -290,6 +298,9 @@ pub(super) struct FeederTab {
     pub(super) names: Vec<String>,
     /// Largest x (depth) and y (row) of the layout, for the views' bounds.
     pub(super) extent: [f32; 2],
+    /// Whether the band's curves are drawn, and with them the reactive energy.
+    pub(super) band: bool,
+    pub(super) energy: bool,
 }
 
 impl FeederTab {
@@ -300,6 +311,8 @@ impl FeederTab {
         Ok(FeederTab {
             names: names.to_vec(),
             extent: extent(&pos),
+            band: layout.band.is_some(),
+            energy: layout.band.as_ref().is_some_and(|b| b.step_mvarh.is_some()),
         })
     }
 }
@@ -332,6 +345,12 @@ fn check_layout(layout: &FeederLayout, n_state: Option<usize>) -> Result<(), Rec
         if let Some(i) = layout.state_of_bus.iter().flatten().find(|&&i| i >= n) {
             return bad(format!("state index {i} but the state has {n} entries"));
         }
+        if let Some(b) = layout.band.as_ref().filter(|b| b.v_op_pu.len() != n) {
+            return bad(format!(
+                "{} operating-point voltages but the state has {n} entries",
+                b.v_op_pu.len()
+            ));
+        }
     }
     Ok(())
 }
@@ -358,6 +377,16 @@ impl Recorder {
                         s.sequence.len(),
                         s.state.len(),
                         s.estimate.len()
+                    ),
+                ));
+            }
+            if !s.setpoint.is_empty() && s.setpoint.len() != s.sequence.len() {
+                return Err(invalid(
+                    s.name,
+                    format!(
+                        "feeder series: {} slots but {} set-points (need K or none)",
+                        s.sequence.len(),
+                        s.setpoint.len()
                     ),
                 ));
             }
@@ -521,7 +550,7 @@ impl Recorder {
             )
             .map_err(err)?;
         }
-        let legend = format!(
+        let mut legend = format!(
             "# Feeder\n\nEach dot is a bus, drawn as a one-line diagram: the longest feeder \
              runs left to right from the substation, laterals branch downwards.\n\n\
              * colour: voltage deviation at the time cursor — **blue** below nominal, \
@@ -538,10 +567,29 @@ impl Recorder {
                 &layout.state_unit
             }
         );
+        if let Some(b) = &layout.band {
+            legend.push_str(&format!(
+                "\n## Below the network, per slot (same run)\n\n\
+                 * the lowest and the highest bus voltage (p.u.) against the band \
+                 {lo}–{hi} p.u. (ANSI C84.1 Range A, grey)\n\
+                 * how many buses lie outside the band\n\
+                 * the reactive energy the DERs used so far, Σ |Q|·Δt in MVArh (over a \
+                 day only)\n\n\
+                 The comparison's table and JSON count the same over all runs.\n",
+                lo = b.range_pu.0,
+                hi = b.range_pu.1
+            ));
+        }
         self.text_static("feeder/legend", &legend, true)?;
+        let energy = match &layout.band {
+            Some(b) => self.log_feeder_band(b, series)?,
+            None => false,
+        };
         self.feeder = Some(FeederTab {
             names: series.iter().map(|s| s.name.to_owned()).collect(),
             extent: extent(&pos),
+            band: layout.band.is_some(),
+            energy,
         });
         Ok(())
     }

@@ -1,10 +1,12 @@
 //! A feeder scenario's network as the recording draws it: the mapping from
 //! [`FeederInfo`] (bus numbers, tree, DER and meter buses) to the recorder's
 //! plain [`FeederLayout`] (bus indices), kept here so that the recorder
-//! depends on no feeder type.
+//! depends on no feeder type; and the plant's reading of the states as bus
+//! voltages ([`VoltageBand`]).
 
-use super::FeederLayout;
+use super::{FeederLayout, VoltageBand};
 use crate::feeder::FeederInfo;
+use crate::sim::truth::Plant;
 
 impl FeederInfo {
     /// The layout of the recording's Feeder tab. Bus index 0 is the slack
@@ -25,6 +27,21 @@ impl FeederInfo {
             der_buses: self.der_buses().iter().map(|&b| index(b)).collect(),
             meter_buses: self.meter_buses().into_iter().map(index).collect(),
             state_unit: format!("{} p.u.", self.spec.voltage_unit_pu),
+            band: None,
         }
+    }
+}
+
+impl Plant {
+    /// How the Feeder tab reads this plant's states as bus voltages and
+    /// counts them against ANSI C84.1 Range A, as the utility counts do;
+    /// the reactive energy needs a day's slot length. `None` without a feeder.
+    pub fn voltage_band(&self) -> Option<VoltageBand> {
+        (!self.v_op.is_empty()).then(|| VoltageBand {
+            v_op_pu: self.v_op.clone(),
+            unit_pu: self.voltage_unit_pu,
+            range_pu: crate::sim::day::RANGE_A,
+            step_mvarh: self.day.as_ref().map(|d| d.step_mvarh),
+        })
     }
 }

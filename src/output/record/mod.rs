@@ -110,6 +110,7 @@ use rerun::{RecordingStream, RecordingStreamBuilder};
 
 mod blueprint;
 mod feeder;
+mod feeder_band;
 mod feeder_layout;
 mod finish;
 mod layout;
@@ -125,6 +126,7 @@ use palette::*;
 use validate::*;
 
 pub use feeder::{branch_strips, deviation_color, tree_layout, FeederLayout, FeederSeries};
+pub use feeder_band::VoltageBand;
 pub use layout::{RecordingLayout, FEEDER_SCALE, WORST_BUSES};
 
 /// The timeline every temporal value is logged on: slot k.
@@ -209,6 +211,9 @@ pub struct EpisodeTrace {
     pub control: Vec<Vec<f64>>,
     /// k = 1..K.
     pub cumulative_cost: Vec<f64>,
+    /// DER set-points after slot k, k = 1..K (for the Feeder tab's reactive
+    /// energy; may be empty).
+    pub setpoint: Vec<Vec<f64>>,
 }
 
 /// Percentile bands over Monte Carlo runs.
@@ -275,6 +280,8 @@ pub enum RecordError {
         #[source]
         source: std::io::Error,
     },
+    #[error("--open-tab {want}: this recording has no such tab; it has {}", tabs.join(", "))]
+    NoSuchTab { want: String, tabs: Vec<String> },
     #[error("cannot record scheduler {scheduler:?}: {reason} (this is a bug in the caller, please report it)")]
     InvalidInput { scheduler: String, reason: String },
     #[error(
@@ -342,4 +349,6 @@ pub struct Recorder {
     sweep: Option<Vec<String>>,
     /// Scheduler entity names of the Feeder tab, when a feeder was logged.
     feeder: Option<feeder::FeederTab>,
+    /// The tab the viewer opens on ([`Recorder::open_on_tab`]); `None`: Compare.
+    open_tab: Option<String>,
 }

@@ -59,7 +59,16 @@ impl Recorder {
             relax: None,
             sweep: None,
             feeder: None,
+            open_tab: None,
         })
+    }
+
+    /// Makes the viewer open the recording on `tab` (a tab's name, case,
+    /// spaces and hyphens aside: `feeder`, `monte-carlo`) instead of
+    /// Compare: the tab moves first. A name the recording has no tab for is
+    /// refused when the layout is sent.
+    pub fn open_on_tab(&mut self, tab: &str) {
+        self.open_tab = Some(tab.to_owned());
     }
 
     pub(super) fn rec(&self) -> &RecordingStream {
