@@ -187,7 +187,7 @@ impl Recorder {
                             &mut props,
                         ),
                         heatmap(
-                            format!("{n} · variance P_k(i,i): rows bus, columns slot k; dark low → yellow high"),
+                            format!("{n} · variance P_k(i,i): rows bus, columns slot k; dark low → yellow at the 95th percentile and above"),
                             format!("/{n}/heatmap/variance"),
                             rerun::components::Colormap::Viridis,
                             &mut props,

@@ -85,7 +85,18 @@ impl Recorder {
                 .map_err(|e| self.err(e))?;
         }
         if feeder_scale {
-            self.heatmap(&format!("{s}/heatmap/variance"), &var, n, None)?;
+            // The first slots' variances (the prior's) are orders above the
+            // rest: a range to their maximum leaves every later slot one dark
+            // colour, so the colours stop at the 95th percentile.
+            let mut all: Vec<f64> = var
+                .iter()
+                .flatten()
+                .copied()
+                .filter(|v| v.is_finite())
+                .collect();
+            all.sort_by(f64::total_cmp);
+            let range = all.first().map(|&lo| (lo, all[(all.len() - 1) * 95 / 100]));
+            self.heatmap(&format!("{s}/heatmap/variance"), &var, n, range)?;
         }
 
         // Selection: lane (StateChange), scatter per sensor, text log, allocation.
@@ -146,7 +157,12 @@ impl Recorder {
             }
             if feeder_scale {
                 let scale = peak.iter().fold(0.0f64, |m, v| m.max(*v));
-                self.heatmap(&format!("{s}/heatmap/voltage"), &ep.state, n, Some(scale))?;
+                self.heatmap(
+                    &format!("{s}/heatmap/voltage"),
+                    &ep.state,
+                    n,
+                    Some((-scale, scale)),
+                )?;
             }
             if m > 0 {
                 self.family(
@@ -464,13 +480,14 @@ pub(super) fn worst(score: &[f64], count: usize) -> Vec<bool> {
 
 impl Recorder {
     /// A (bus, slot) heat map of `rows[k][i]`, i < n, static: rows of the tensor are the
-    /// states, columns the slots. `scale` makes the colour range symmetric (±scale).
+    /// states, columns the slots, coloured over `range` (`lo`, `hi`) when given (values
+    /// beyond it take the end colours), else over the data.
     fn heatmap(
         &self,
         path: &str,
         rows: &[Vec<f64>],
         n: usize,
-        scale: Option<f64>,
+        range: Option<(f64, f64)>,
     ) -> Result<(), RecordError> {
         let k = rows.len();
         let data: Vec<f32> = (0..n * k).map(|r| rows[r % k][r / k] as f32).collect();
@@ -480,8 +497,8 @@ impl Recorder {
         )
         .with_dim_names(["bus", "slot"]);
         let mut t = rerun::Tensor::new(tensor);
-        if let Some(s) = scale.filter(|s| *s > 0.0) {
-            t = t.with_value_range(rerun::components::ValueRange::new(-s, s));
+        if let Some((lo, hi)) = range.filter(|(lo, hi)| hi > lo) {
+            t = t.with_value_range(rerun::components::ValueRange::new(lo, hi));
         }
         self.rec().log_static(path, &t).map_err(|e| self.err(e))
     }
