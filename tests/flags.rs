@@ -81,6 +81,11 @@ fn bad_value(cmd: &str, flag: &str) -> Option<(Vec<&'static str>, String, String
         (_, "--seed") => plain("x"),
         (_, "--record") => plain("/proc/gridpoll-x.rrd"),
         (_, "--connect") => plain("bad:addr:x"),
+        (_, "--open-tab") => Some((
+            vec!["--record", "/tmp/gridpoll-open-tab-never.rrd"],
+            "foo".into(),
+            flag.into(),
+        )),
         (_, "--format") => plain("yaml"),
         (_, "--scheduler") => plain("sliding-d0"),
         (_, "--schedulers") => plain("greedy,sliding-d0"),

@@ -64,6 +64,30 @@ impl RecordArgs {
         seed: u64,
     ) -> Result<Option<crate::output::record::Recorder>, Failure> {
         use crate::output::record::{Recorder, RecordingMeta, Sink};
+        if let Some(t) = &self.open_tab {
+            const TABS: [&str; 7] = [
+                "compare",
+                "estimation",
+                "monte-carlo",
+                "details",
+                "search",
+                "feeder",
+                "scenario",
+            ];
+            let key = |s: &str| s.to_lowercase().replace([' ', '_'], "-");
+            if self.record.is_none() && self.connect.is_none() {
+                return Err(Failure::input(
+                    "gridpoll: --open-tab: says which tab a recording opens on; give --record FILE.rrd or --connect too",
+                ));
+            }
+            if !TABS.contains(&key(t).as_str()) {
+                return Err(Failure::input(format!(
+                    "gridpoll: --open-tab {}: not a tab (one of {})",
+                    crate::util::text::one_line(t),
+                    TABS.join(", ")
+                )));
+            }
+        }
         let sink = match (&self.record, &self.connect) {
             (Some(p), _) => Sink::File(p.clone()),
             (None, Some(a)) => Sink::Connect((!a.is_empty()).then(|| a.clone())),
@@ -89,26 +113,6 @@ impl RecordArgs {
         } else {
             "--connect"
         };
-        if let Some(t) = &self.open_tab {
-            const TABS: [&str; 8] = [
-                "compare",
-                "estimation",
-                "monte-carlo",
-                "details",
-                "search",
-                "feeder",
-                "scenario",
-                "sweep",
-            ];
-            let key = |s: &str| s.to_lowercase().replace([' ', '_'], "-");
-            if !TABS.contains(&key(t).as_str()) {
-                return Err(Failure::input(format!(
-                    "gridpoll: --open-tab {}: not a tab (one of {})",
-                    crate::util::text::one_line(t),
-                    TABS.join(", ")
-                )));
-            }
-        }
         let mut r = Recorder::open(sink, self.force, &meta)
             .map_err(|e| Failure::input(format!("gridpoll: {flag}: {e}")))?;
         if let Some(t) = &self.open_tab {
