@@ -525,3 +525,147 @@ fn fixed_size_covariance_kernels_equal_the_run_time_ones_bit_for_bit() {
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
 }
+
+/// The run-time dimension kernels as they were written first, one entry at
+/// a time: `A P Aᵀ + Q` summed entry by entry after nalgebra's `A P`, the
+/// diagonal prediction, and the Joseph row update in three passes with
+/// `P h` as one `sum` per entry and a separate symmetrisation.
+mod entrywise {
+    use nalgebra::{DMatrix, DMatrixView};
+
+    pub fn predict(a: &DMatrix<f64>, q: &DMatrix<f64>, p: &[f64]) -> Vec<f64> {
+        let n = a.nrows();
+        let (av, qv) = (a.as_slice(), q.as_slice());
+        let mut out = vec![0.0; n * n];
+        if gridpoll::util::linalg::is_diagonal(a) {
+            for c in 0..n {
+                for r in 0..=c {
+                    let v = qv[c * n + r] + (av[r * n + r] * p[c * n + r]) * av[c * n + c];
+                    out[c * n + r] = v;
+                    out[r * n + c] = v;
+                }
+            }
+            return out;
+        }
+        let mut ap = DMatrix::zeros(n, n);
+        ap.gemm(1.0, a, &DMatrixView::from_slice(p, n, n), 0.0);
+        let ap = ap.as_slice();
+        for c in 0..n {
+            for r in 0..=c {
+                let mut v = qv[c * n + r];
+                for k in 0..n {
+                    v += ap[k * n + r] * av[k * n + c];
+                }
+                out[c * n + r] = v;
+                out[r * n + c] = v;
+            }
+        }
+        out
+    }
+
+    fn mat_vec(n: usize, p: &[f64], h: &[f64]) -> Vec<f64> {
+        (0..n)
+            .map(|i| (0..n).map(|j| p[j * n + i] * h[j]).sum())
+            .collect()
+    }
+
+    pub fn symmetrise(p: &mut [f64], n: usize) {
+        for c in 0..n {
+            for r in (c + 1)..n {
+                let v = 0.5 * (p[c * n + r] + p[r * n + c]);
+                p[c * n + r] = v;
+                p[r * n + c] = v;
+            }
+        }
+    }
+
+    /// Returns the gain.
+    pub fn update_row(n: usize, h: &[f64], p: &mut [f64]) -> Vec<f64> {
+        let ph = mat_vec(n, p, h);
+        let s: f64 = (0..n).map(|i| h[i] * ph[i]).sum::<f64>() + 1.0;
+        let inv_s = 1.0 / s;
+        for c in 0..n {
+            for r in 0..n {
+                p[c * n + r] -= ph[r] * inv_s * ph[c];
+            }
+        }
+        let g = mat_vec(n, p, h);
+        for c in 0..n {
+            let kc = ph[c] * inv_s;
+            for r in 0..n {
+                let kr = ph[r] * inv_s;
+                p[c * n + r] += -g[r] * kc + kr * kc;
+            }
+        }
+        symmetrise(p, n);
+        ph.iter().map(|x| x * inv_s).collect()
+    }
+}
+
+#[test]
+fn covariance_kernels_equal_their_entrywise_formulas_bit_for_bit() {
+    // The kernels sum column-wise, finish the update and its symmetrisation
+    // in one pass, and read one column of P for a row with one nonzero
+    // entry; each covariance must still be the entry-by-entry formulas',
+    // bit for bit (a zero may differ in sign where a row's zeros are
+    // skipped, so zeros are compared as zeros), for dense and diagonal A,
+    // dense and one-entry rows, over horizons of steps.
+    let same = |x: &[f64], y: &[f64]| -> bool {
+        x.iter()
+            .zip(y)
+            .all(|(a, b)| (a + 0.0).to_bits() == (b + 0.0).to_bits())
+    };
+    for n in [6usize, 9, 32, 41] {
+        for diagonal in [false, true] {
+            let mut model = random_model(700 + n as u64, n, 3, 12);
+            model.a *= 1.0 / (n as f64).sqrt();
+            if diagonal {
+                model.a = DMatrix::from_diagonal(&model.a.diagonal());
+            }
+            let one_hot: Vec<f64> = (0..n).map(|j| if j == n / 3 { 1.7 } else { 0.0 }).collect();
+            let dense: Vec<f64> = (0..n).map(|j| ((j * 7 % 5) as f64 - 2.0) / 3.0).collect();
+            let mut ws = CovWorkspace::new(n);
+            let mut p = model.p0.as_slice().to_vec();
+            let mut fast = vec![0.0; n * n];
+            let mut gain = vec![0.0; n];
+            for k in 0..12 {
+                let what = format!("n = {n}, diagonal A {diagonal}, slot {k}");
+                ws.predict(&model.a, &model.q, &p, &mut fast);
+                let mut slow = entrywise::predict(&model.a, &model.q, &p);
+                assert!(same(&fast, &slow), "predict, {what}");
+                for h in [&one_hot, &dense] {
+                    ws.update_row(h, &mut fast, Some(&mut gain));
+                    let k_slow = entrywise::update_row(n, h, &mut slow);
+                    assert!(same(&fast, &slow), "update, {what}");
+                    assert!(same(&gain, &k_slow), "gain, {what}");
+                }
+                let mut a = fast.clone();
+                a[1] += 1e-3;
+                let mut b = a.clone();
+                gridpoll::model::kalman::symmetrise(&mut a, n);
+                entrywise::symmetrise(&mut b, n);
+                assert!(same(&a, &b), "symmetrise, {what}");
+                p.copy_from_slice(&fast);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_diagonal_matrix_is_told_by_its_entries_off_the_diagonal() {
+    use gridpoll::util::linalg::is_diagonal;
+    let mut a = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, -2.0, 0.0]));
+    assert!(is_diagonal(&a));
+    a[(2, 0)] = -0.0;
+    assert!(is_diagonal(&a), "a negative zero is a zero");
+    for v in [f64::MIN_POSITIVE / 4.0, -1e-300, f64::NAN, f64::INFINITY] {
+        let mut b = a.clone();
+        b[(0, 2)] = v;
+        assert!(!is_diagonal(&b), "{v} off the diagonal");
+        let mut b = a.clone();
+        b[(1, 0)] = v;
+        assert!(!is_diagonal(&b), "{v} below the diagonal");
+    }
+    assert!(is_diagonal(&DMatrix::<f64>::zeros(0, 0)));
+    assert!(is_diagonal(&DMatrix::from_element(1, 1, 5.0)));
+}

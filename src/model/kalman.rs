@@ -185,25 +185,43 @@ impl CovWorkspace {
 
 /// `out = (A P) Aᵀ + Q` from `ap = A P`, only the upper triangle, mirrored:
 /// the result is symmetric by construction and this halves the work.
+///
+/// Each entry is `q_rc + Σ_k (AP)_rk A_ck` summed in increasing `k`. For a
+/// run-time `n` the sum runs for a whole column at once, `k` outermost, as
+/// `axpy`s over the contiguous columns of `A P`: the same additions in the
+/// same order, so the same bits, but independent across `r` — a dot
+/// product per entry is one chain of dependent additions, which made this
+/// kernel more than half of a dense-`A` polish at n = 32.
 #[inline(always)]
 fn aat_plus_q<const N: usize>(n: usize, ap: &[f64], av: &[f64], qv: &[f64], out: &mut [f64]) {
     let n = if N == 0 { n } else { N };
     let (ap, av, qv, out) = (&ap[..n * n], &av[..n * n], &qv[..n * n], &mut out[..n * n]);
+    if N == 0 {
+        for c in 0..n {
+            let col = &mut out[c * n..c * n + c + 1];
+            col.copy_from_slice(&qv[c * n..c * n + c + 1]);
+            // Columns by `chunks_exact` rather than `k * n + r`: gridpoll is
+            // built with overflow checks, and a checked index product in
+            // this innermost loop made the kernel 1.8× slower at n = 32.
+            for (apk, avk) in ap.chunks_exact(n).zip(av.chunks_exact(n)) {
+                let a_ck = avk[c];
+                for (v, &x) in col.iter_mut().zip(&apk[..=c]) {
+                    *v += x * a_ck;
+                }
+            }
+            // The lower triangle of the columns before `c` is written only
+            // here, so mirroring column `c` now overwrites nothing computed.
+            let (done, rest) = out.split_at_mut(c * n);
+            mirror(n, done, &rest[..=c]);
+        }
+        return;
+    }
     for c in 0..n {
         for r in 0..=c {
             let mut v = qv[c * n + r];
-            if N == 0 {
-                // Columns by `chunks_exact` rather than `k * n + r`: gridpoll is
-                // built with overflow checks, and a checked index product in
-                // this innermost loop made the kernel 1.8× slower at n = 32.
-                for (apk, avk) in ap.chunks_exact(n).zip(av.chunks_exact(n)) {
-                    v += apk[r] * avk[c];
-                }
-            } else {
-                // Fully unrolled for a compile-time n: constant indices.
-                for k in 0..N {
-                    v += ap[k * N + r] * av[k * N + c];
-                }
+            // Fully unrolled for a compile-time n: constant indices.
+            for k in 0..N {
+                v += ap[k * N + r] * av[k * N + c];
             }
             out[c * n + r] = v;
             out[r * n + c] = v;
@@ -212,26 +230,53 @@ fn aat_plus_q<const N: usize>(n: usize, ap: &[f64], av: &[f64], qv: &[f64], out:
 }
 
 /// [`CovWorkspace::predict`] for a diagonal `A`: the upper triangle of
-/// `q + (a_r p_rc) a_c`, mirrored, as [`aat_plus_q`] leaves it.
+/// `q + (a_r p_rc) a_c`, mirrored, as [`aat_plus_q`] leaves it. Columns and
+/// the diagonal of `A` are walked by iterators (no checked index products,
+/// see [`aat_plus_q`]).
 fn predict_diagonal(n: usize, a: &[f64], q: &[f64], p: &[f64], out: &mut [f64]) {
-    let (q, p, out) = (&q[..n * n], &p[..n * n], &mut out[..n * n]);
-    for c in 0..n {
-        let ac = a[c * n + c];
-        for r in 0..=c {
-            let v = q[c * n + r] + (a[r * n + r] * p[c * n + r]) * ac;
-            out[c * n + r] = v;
-            out[r * n + c] = v;
+    let (a, q, p, out) = (&a[..n * n], &q[..n * n], &p[..n * n], &mut out[..n * n]);
+    let cols = q.chunks_exact(n).zip(p.chunks_exact(n));
+    for (c, ((qc, pc), ac)) in cols.zip(a.iter().step_by(n + 1)).enumerate() {
+        let (done, rest) = out.split_at_mut(c * n);
+        let oc = &mut rest[..=c];
+        let diagonal = a.iter().step_by(n + 1);
+        for (((o, &qv), &pv), &ar) in oc.iter_mut().zip(qc).zip(pc).zip(diagonal) {
+            *o = qv + (ar * pv) * ac;
         }
+        mirror(n, done, oc);
+    }
+}
+
+/// Writes `col` (rows `0..=c` of column `c`) into row `c` of the columns
+/// `0..c` held in `done`: the lower triangle of a symmetric result.
+#[inline(always)]
+fn mirror(n: usize, done: &mut [f64], col: &[f64]) {
+    let c = col.len() - 1;
+    for (dst, &v) in done.chunks_exact_mut(n).zip(col) {
+        dst[c] = v;
     }
 }
 
 /// `out[i] = Σ_j p[j·n + i] h[j]` (`P h` for column-major `P`), summed over
-/// `j` in increasing order; columns by `chunks_exact` so the loop carries no
-/// checked index arithmetic (see [`aat_plus_q`]).
+/// `j` in increasing order, as `axpy`s over the columns of `P` (independent
+/// across `i`, see [`aat_plus_q`]). The first term is assigned, not added
+/// to zero: `f64`'s `Sum` starts from `−0.0`, and `−0.0 + t = t` for every
+/// `t`, so this is `(0..n).map(…).sum()` bit for bit, signed zeros included.
 #[inline(always)]
 fn mat_vec(n: usize, p: &[f64], h: &[f64], out: &mut [f64]) {
-    for (i, o) in out[..n].iter_mut().enumerate() {
-        *o = p.chunks_exact(n).zip(h).map(|(col, hj)| col[i] * hj).sum();
+    let out = &mut out[..n];
+    let mut cols = p.chunks_exact(n).zip(h);
+    if let Some((col, &h0)) = cols.next() {
+        for (o, &x) in out.iter_mut().zip(col) {
+            *o = x * h0;
+        }
+    } else {
+        out.fill(-0.0);
+    }
+    for (col, &hj) in cols {
+        for (o, &x) in out.iter_mut().zip(col) {
+            *o += x * hj;
+        }
     }
 }
 
@@ -310,6 +355,19 @@ fn update_row_impl<const N: usize>(
 /// same order as [`update_row_impl`], with the columns walked by
 /// `chunks_exact` (no checked index products in the inner loops, see
 /// [`aat_plus_q`]).
+///
+/// Two things save passes over `P` (at n = 68 a covariance is larger than
+/// the first-level cache, and each pass is paid in full) without changing a
+/// bit of what is computed:
+///
+/// * the last rank-one term and the symmetrisation are one pass
+///   ([`rank_one_symmetrised`]), each entry finished where it is averaged;
+/// * a row with one nonzero entry `h_j` (a feeder's meter of one bus) needs
+///   only column `j` of `P` and of `T` for `P h` and `T h`: the other terms of
+///   those sums are zeros (of a finite `P`), and adding a zero leaves a
+///   nonzero sum as it is. The `T` pass then folds into the last one as
+///   well. (A sum of zeros could only differ in its sign, which no later
+///   product, sum or cost sees.)
 #[inline(always)]
 fn update_row_dyn(
     n: usize,
@@ -320,29 +378,91 @@ fn update_row_dyn(
     gain: Option<&mut [f64]>,
 ) {
     let (ph, g, h, p) = (&mut ph[..n], &mut g[..n], &h[..n], &mut p[..n * n]);
+    let single = if n > FIXED_MAX {
+        single_nonzero(h)
+    } else {
+        None
+    };
     // ph = P h (P symmetric, so also hᵀ P as a row).
-    mat_vec(n, p, h, ph);
+    match single {
+        Some(j) => scaled_column(n, p, j, h[j], ph),
+        None => mat_vec(n, p, h, ph),
+    }
     let s: f64 = h.iter().zip(ph.iter()).map(|(a, b)| a * b).sum::<f64>() + 1.0;
     let inv_s = 1.0 / s;
-    // T = (I − k hᵀ) P = P − k (P h)ᵀ, with k = ph / s.
-    for (col, &phc) in p.chunks_exact_mut(n).zip(ph.iter()) {
-        for (x, &phr) in col.iter_mut().zip(ph.iter()) {
-            *x -= phr * inv_s * phc;
+    // T = (I − k hᵀ) P = P − k (P h)ᵀ, with k = ph / s; g = T h; then
+    // P⁺ = T − g kᵀ + k kᵀ  (= T (I − k hᵀ)ᵀ + k r kᵀ, r = 1).
+    match single {
+        Some(j) => {
+            let (pj, phj) = (&p[j * n..(j + 1) * n], ph[j]);
+            for ((gr, &x), &phr) in g.iter_mut().zip(pj).zip(ph.iter()) {
+                *gr = (x - phr * inv_s * phj) * h[j];
+            }
+            rank_one_symmetrised(n, p, ph, g, inv_s, true);
+        }
+        None => {
+            for (col, &phc) in p.chunks_exact_mut(n).zip(ph.iter()) {
+                for (x, &phr) in col.iter_mut().zip(ph.iter()) {
+                    *x -= phr * inv_s * phc;
+                }
+            }
+            mat_vec(n, p, h, g);
+            rank_one_symmetrised(n, p, ph, g, inv_s, false);
         }
     }
-    // g = T h, then P⁺ = T − g kᵀ + k kᵀ  (= T (I − k hᵀ)ᵀ + k r kᵀ, r = 1).
-    mat_vec(n, p, h, g);
-    for (col, &phc) in p.chunks_exact_mut(n).zip(ph.iter()) {
-        let kc = phc * inv_s;
-        for ((x, &gr), &phr) in col.iter_mut().zip(g.iter()).zip(ph.iter()) {
-            let kr = phr * inv_s;
-            *x += -gr * kc + kr * kc;
-        }
-    }
-    symmetrise(p, n);
     if let Some(k) = gain {
         for (ki, phi) in k.iter_mut().zip(ph.iter()) {
             *ki = phi * inv_s;
+        }
+    }
+}
+
+/// The index of the only entry of `h` that is not `±0.0`, if there is
+/// exactly one.
+#[inline(always)]
+fn single_nonzero(h: &[f64]) -> Option<usize> {
+    let mut found = None;
+    for (j, v) in h.iter().enumerate() {
+        if v.to_bits() << 1 != 0 {
+            if found.is_some() {
+                return None;
+            }
+            found = Some(j);
+        }
+    }
+    found
+}
+
+/// `out = P[:, j] · hj`: [`mat_vec`] for a row whose only nonzero is `hj`.
+#[inline(always)]
+fn scaled_column(n: usize, p: &[f64], j: usize, hj: f64, out: &mut [f64]) {
+    for (o, &x) in out[..n].iter_mut().zip(&p[j * n..(j + 1) * n]) {
+        *o = x * hj;
+    }
+}
+
+/// `P ← sym(T − g kᵀ + k kᵀ)`, `k = ph · inv_s`, `sym(X) = (X + Xᵀ)/2`, in one
+/// pass: each pair `(r, c)`, `(c, r)` is finished and averaged together, with
+/// the same operations as the loop `X_rc += −g_r k_c + k_r k_c` followed by
+/// [`symmetrise`]. `T` is `P` as it is, or, when `pending`, `P − k phᵀ`
+/// formed here entry by entry as the `T` pass of [`update_row_dyn`] forms it.
+#[inline(always)]
+fn rank_one_symmetrised(n: usize, p: &mut [f64], ph: &[f64], g: &[f64], inv_s: f64, pending: bool) {
+    // Entry (r, c) from its `x`, `ph_r`, `ph_c` and `g_r`.
+    let entry = |x: f64, phr: f64, phc: f64, gr: f64| {
+        let t = if pending { x - phr * inv_s * phc } else { x };
+        let (kc, kr) = (phc * inv_s, phr * inv_s);
+        t + (-gr * kc + kr * kc)
+    };
+    for (c, (&phc, &gc)) in ph.iter().zip(g).enumerate() {
+        let (head, later) = p[..n * n].split_at_mut((c + 1) * n);
+        let (upper, below) = head[c * n..].split_at_mut(c + 1);
+        upper[c] = entry(upper[c], phc, phc, gc);
+        let rows = ph[c + 1..].iter().zip(&g[c + 1..]);
+        for ((x, other), (&phr, &gr)) in below.iter_mut().zip(later.chunks_exact_mut(n)).zip(rows) {
+            let v = 0.5 * (entry(*x, phr, phc, gr) + entry(other[c], phc, phr, gc));
+            *x = v;
+            other[c] = v;
         }
     }
 }
@@ -409,14 +529,18 @@ fn update_row_with_gain_dyn(
     symmetrise(p, n);
 }
 
-/// Replaces `P` by `(P + Pᵀ)/2` so rounding never breaks symmetry.
+/// Replaces `P` by `(P + Pᵀ)/2` so rounding never breaks symmetry. Each
+/// pair `(r, c)`, `r > c`, is averaged once, column `c` against row `c` of
+/// the columns after it, walked by iterators (see [`aat_plus_q`]).
 #[inline]
 pub fn symmetrise(p: &mut [f64], n: usize) {
     for c in 0..n {
-        for r in (c + 1)..n {
-            let v = 0.5 * (p[c * n + r] + p[r * n + c]);
-            p[c * n + r] = v;
-            p[r * n + c] = v;
+        let (head, later) = p[..n * n].split_at_mut((c + 1) * n);
+        let below = &mut head[c * n + c + 1..];
+        for (x, col) in below.iter_mut().zip(later.chunks_exact_mut(n)) {
+            let v = 0.5 * (*x + col[c]);
+            *x = v;
+            col[c] = v;
         }
     }
 }
