@@ -553,3 +553,134 @@ fn paper_relaxed_schedule_is_no_worse_than_sliding_d5_and_the_bound_is_below_bot
     assert!(lb < cr && lb < cs, "bound {lb} vs {cr}, {cs}");
     assert_admissible(&p, &relaxed.slots, "relaxed");
 }
+
+/// A random problem with a symmetric, coupled `A` (`n = 7`, 3 sensors): what
+/// the polish judges in `A`'s eigenbasis.
+fn symmetric_problem(seed: u64, objective: Objective, k: usize) -> Problem {
+    use gridpoll::model::events::{NoiseRegime, Timeline};
+    let n = 7;
+    let mut model = common::random_model(seed, n, 3, k);
+    model.a = (&model.a + model.a.transpose()) * (0.5 / (n as f64).sqrt());
+    // A noise change halfway, so the rotated regimes are read too.
+    let sensors = model
+        .sensors
+        .iter()
+        .map(|s| gridpoll::model::Sensor::new(s.name.clone(), s.h.clone(), &s.r * 3.0).expect("PD"))
+        .collect();
+    let timeline = Timeline {
+        regimes: vec![NoiseRegime {
+            from: k / 2,
+            q: &model.q * 2.0,
+            sensors,
+        }],
+        ..Timeline::default()
+    };
+    Problem::with_timeline(model, objective, 1, vec![0, 1, 2], &timeline).expect("valid problem")
+}
+
+#[test]
+fn the_eigenbasis_problem_costs_every_schedule_as_the_problem_does() {
+    let k = 10;
+    let weight = |seed: u64| common::random_psd_of_rank(seed, 7, 7);
+    for seed in 0..3u64 {
+        let objectives = [
+            Objective::Trace,
+            Objective::Weighted(weight(seed)),
+            Objective::PerSlot((0..k as u64).map(|j| weight(seed * 100 + j)).collect()),
+            Objective::Lqg((0..k as u64).map(|j| weight(seed * 200 + j)).collect()),
+        ];
+        for objective in objectives {
+            let label = objective.label();
+            let p = symmetric_problem(2500 + seed, objective, k);
+            let rotated = p.in_eigenbasis().expect("symmetric, coupled, n > 5");
+            assert!(gridpoll::util::linalg::is_diagonal(&rotated.model.a));
+            // A tail from a node's state rotates its start state too.
+            let state = p.evaluate(&random_schedule(&p, seed)[..3]).0;
+            let mut node = p.initial_state();
+            node[..49].copy_from_slice(&state[2]);
+            let tail = p.tail_from_state(3, &node, 6);
+            let rotated_tail = tail.in_eigenbasis().expect("the tail's A is the root's");
+            for (q, r) in [(&p, &rotated), (&tail, &rotated_tail)] {
+                for s in 0..20 {
+                    let slots = random_schedule(q, 10 * seed + s);
+                    let (own, there) = (q.cost_of(&slots), r.cost_of(&slots));
+                    assert!(
+                        (own - there).abs() <= 1e-12 * own.abs(),
+                        "{label}, seed {seed}: {own} against {there} in the eigenbasis"
+                    );
+                }
+            }
+        }
+    }
+    // Where the eigenbasis does not apply or pay: no rotation.
+    let mut p = symmetric_problem(2510, Objective::Trace, k);
+    p.model.a[(0, 1)] += 1e-3;
+    assert!(p.in_eigenbasis().is_none(), "A not symmetric");
+    p.model.a = DMatrix::identity(7, 7) * 0.98;
+    assert!(p.in_eigenbasis().is_none(), "A diagonal");
+    let mut small = common::random_problem(2511, 5, 3, k);
+    small.model.a = &small.model.a + small.model.a.transpose();
+    assert!(
+        small.in_eigenbasis().is_none(),
+        "n = 5: the fixed-size kernels"
+    );
+}
+
+/// The polish's move order (module docs of `relax::polish`) written plainly:
+/// every move's cost recomputed from scratch in the problem's own
+/// coordinates, taken when it is below the incumbent by more than `1e-12`.
+fn plain_polish(problem: &Problem, mut slots: Vec<Selection>, max_passes: usize) -> Vec<Selection> {
+    let better = |alt: &[Selection], cost: f64| problem.cost_of(alt) < cost - 1e-12 * cost.abs();
+    let admissible = |k: usize, sel: &Selection| sel.iter().all(|&i| problem.is_available(k, i));
+    for _ in 0..max_passes {
+        let mut improved = false;
+        for k in 0..problem.horizon() {
+            for cand in problem.choices(k) {
+                let mut alt = slots.clone();
+                alt[k] = cand.clone();
+                if *cand != slots[k] && better(&alt, problem.cost_of(&slots)) {
+                    slots = alt;
+                    improved = true;
+                }
+            }
+            for l in k + 1..problem.horizon() {
+                if slots[k] == slots[l] || !admissible(k, &slots[l]) || !admissible(l, &slots[k]) {
+                    continue;
+                }
+                let mut alt = slots.clone();
+                alt.swap(k, l);
+                if better(&alt, problem.cost_of(&slots)) {
+                    slots = alt;
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    slots
+}
+
+#[test]
+fn the_polish_judged_in_the_eigenbasis_takes_the_moves_of_the_plain_search() {
+    let mut moves = 0;
+    for seed in 0..4u64 {
+        for objective in [
+            Objective::Trace,
+            Objective::Weighted(common::random_psd_of_rank(seed, 7, 3)),
+        ] {
+            let p = symmetric_problem(2600 + seed, objective, 12);
+            assert!(p.in_eigenbasis().is_some());
+            let start = random_schedule(&p, 40 + seed);
+            let out = polish(&p, start.clone(), 100);
+            let plain = plain_polish(&p, start.clone(), 100);
+            assert_eq!(out.slots, plain, "seed {seed}");
+            // The costs are reported in the problem's coordinates.
+            assert_eq!(out.cost.to_bits(), p.cost_of(&out.slots).to_bits());
+            assert_eq!(out.start_cost.to_bits(), p.cost_of(&start).to_bits());
+            moves += out.replaces + out.swaps;
+        }
+    }
+    assert!(moves > 10, "the starts were improved ({moves} moves)");
+}

@@ -37,7 +37,7 @@ pub struct CovWorkspace {
 
 /// Largest `n` with compile-time dimension kernels. Up to 5 nalgebra's
 /// `gemm` multiplies column by column, which the fixed-size `A P` mirrors.
-const FIXED_MAX: usize = 5;
+pub(crate) const FIXED_MAX: usize = 5;
 
 /// Calls `$f::<N>($args)` with `N = $n` when `$n ≤ FIXED_MAX`, else `$f::<0>`.
 macro_rules! by_dim {
@@ -566,6 +566,26 @@ impl SensorRows {
             start.push(rows.len() / n.max(1));
         }
         SensorRows { n, rows, start }
+    }
+
+    /// The same rows in the coordinates `z = Vᵀx` (`V` orthogonal, `n × n`):
+    /// each row `h` becomes `hᵀ V`, so that `hᵀ x = (hᵀ V) z`.
+    pub fn rotated(&self, v: &DMatrix<f64>) -> SensorRows {
+        let n = self.n;
+        if n == 0 {
+            return self.clone();
+        }
+        let mut rows = vec![0.0; self.rows.len()];
+        for (out, h) in rows.chunks_exact_mut(n).zip(self.rows.chunks_exact(n)) {
+            for (o, vc) in out.iter_mut().zip(v.as_slice().chunks_exact(n)) {
+                *o = h.iter().zip(vc).map(|(a, b)| a * b).sum();
+            }
+        }
+        SensorRows {
+            n,
+            rows,
+            start: self.start.clone(),
+        }
     }
 
     /// The whitened rows of sensor `i`, each of length `n`.

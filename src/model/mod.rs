@@ -132,6 +132,12 @@ impl SlotWeights {
         }
     }
 
+    /// The weights `f(W_k)` of this window's slots, in a table of their own
+    /// (shared with no other window).
+    pub fn mapped(&self, f: impl Fn(&DMatrix<f64>) -> DMatrix<f64>) -> SlotWeights {
+        SlotWeights::new(self.weights().iter().map(f).collect(), self.true_error)
+    }
+
     /// Whether `other` reads the same table (no copy was made between them).
     pub fn shares_table_with(&self, other: &SlotWeights) -> bool {
         Arc::ptr_eq(&self.table, &other.table)
@@ -139,6 +145,20 @@ impl SlotWeights {
 }
 
 impl Objective {
+    /// The objective in the coordinates `z = Vᵀx` (`V` orthogonal): every
+    /// weight `W` becomes `Vᵀ W V`, so that `trace(W P) = trace(VᵀWV · VᵀPV)`.
+    /// `Trace` is its own rotation.
+    pub fn rotated(&self, v: &DMatrix<f64>) -> Objective {
+        let r = |w: &DMatrix<f64>| congruence(v, w);
+        match self {
+            Objective::Trace => Objective::Trace,
+            Objective::Weighted(w) => Objective::Weighted(r(w)),
+            Objective::PerSlot(ws) => Objective::PerSlot(ws.iter().map(r).collect()),
+            Objective::Lqg(ws) => Objective::Lqg(ws.iter().map(r).collect()),
+            Objective::Shared(w) => Objective::Shared(w.mapped(r)),
+        }
+    }
+
     /// Short name used in reports.
     pub fn label(&self) -> &'static str {
         match self {
@@ -241,6 +261,45 @@ impl Model {
     pub fn n_sensors(&self) -> usize {
         self.sensors.len()
     }
+}
+
+impl Model {
+    /// The same system in the coordinates `z = Vᵀx` (`V` orthogonal,
+    /// `n × n`): `A → VᵀAV`, `B → VᵀB`, `Q, D, P_0 → Vᵀ(·)V`, `H_i → H_i V`
+    /// (so `R_i` and the whitening are unchanged), `Δx_0, Δx̂_0 → Vᵀ(·)`.
+    /// Every covariance of the filter is then `VᵀPV`, and every cost
+    /// `trace(W P)` is the rotated objective's ([`Objective::rotated`]).
+    pub fn rotated(&self, v: &DMatrix<f64>) -> Model {
+        let vt = v.transpose();
+        let sensors = self
+            .sensors
+            .iter()
+            .map(|s| Sensor {
+                h: &s.h * v,
+                h_white: &s.h_white * v,
+                ..s.clone()
+            })
+            .collect();
+        Model {
+            a: &vt * &self.a * v,
+            b: &vt * &self.b,
+            q: congruence(v, &self.q),
+            d: congruence(v, &self.d),
+            e: self.e.clone(),
+            sensors,
+            x0: &vt * &self.x0,
+            x0_hat: &vt * &self.x0_hat,
+            p0: congruence(v, &self.p0),
+            horizon: self.horizon,
+        }
+    }
+}
+
+/// `Vᵀ M V` for a symmetric `M`, made exactly symmetric (`(X + Xᵀ)/2`), as
+/// the covariances and weights it rotates are.
+pub(crate) fn congruence(v: &DMatrix<f64>, m: &DMatrix<f64>) -> DMatrix<f64> {
+    let x = v.transpose() * m * v;
+    (&x + x.transpose()) * 0.5
 }
 
 /// Sensor number as users see it (`S1` is sensor 0 inside the code). The one

@@ -16,7 +16,7 @@
 
 use crate::model::events::{LoadStep, LossPlanning, Timeline};
 use crate::model::kalman::{CovWorkspace, SensorRows};
-use crate::model::{Model, Objective, SlotWeights};
+use crate::model::{congruence, Model, Objective, SlotWeights};
 use nalgebra::DMatrix;
 use std::ops::{Deref, DerefMut};
 use std::sync::Arc;
@@ -112,7 +112,7 @@ pub struct Problem {
 }
 
 /// The per-slot data of a root problem, indexed by root slot.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 struct Tables {
     /// Per slot `k = 1..K` (index `k−1`), which sensors may be scheduled.
     available: Vec<Vec<bool>>,
@@ -492,6 +492,64 @@ impl Problem {
     /// [`Problem::tail`] (transitively), of this problem's slot 0.
     pub fn first_slot(&self) -> usize {
         self.offset
+    }
+
+    /// The same problem in the coordinates `z = Vᵀx` of the eigenvectors `V`
+    /// of a symmetric `A`, where `A` is diagonal — its eigenvalues, the
+    /// rounding of `VᵀAV` off the diagonal dropped — so a covariance step
+    /// predicts in `O(n²)` instead of the dense `O(n³)`
+    /// ([`CovWorkspace::predict`]). The rotated covariances are `VᵀP_kV`, so
+    /// every schedule's cost is the same (`trace(W P) = trace(VᵀWV · VᵀPV)`)
+    /// up to rounding, about `1e-15` relative; a search may judge its moves
+    /// here, and should report costs in the problem's own coordinates.
+    ///
+    /// `None` where it would not pay or does not apply: `A` already diagonal,
+    /// not exactly symmetric, or `n` small enough for the fixed-size kernels.
+    pub fn in_eigenbasis(&self) -> Option<Problem> {
+        let a = &self.model.a;
+        let n = self.n();
+        if n <= crate::model::kalman::FIXED_MAX
+            || crate::util::linalg::is_diagonal(a)
+            || *a != a.transpose()
+        {
+            return None;
+        }
+        let eig = a.clone().symmetric_eigen();
+        let v = &eig.eigenvectors;
+        let mut model = self.model.rotated(v);
+        model.a = DMatrix::from_diagonal(&eig.eigenvalues);
+        let tables = if self.tables.regimes.is_empty() {
+            Arc::clone(&self.tables)
+        } else {
+            let mut t = (*self.tables).clone();
+            for (q, rows) in &mut t.regimes {
+                *q = congruence(v, q);
+                *rows = rows.rotated(v);
+            }
+            Arc::new(t)
+        };
+        // A planning state is `P` or `[P, P̃]`: each block rotates alike.
+        let state = |s: &Vec<f64>| -> Vec<f64> {
+            s.chunks_exact(n * n)
+                .flat_map(|m| {
+                    let m = DMatrix::from_column_slice(n, n, m);
+                    congruence(v, &m).as_slice().to_vec()
+                })
+                .collect()
+        };
+        Some(Problem {
+            model: model.into(),
+            rows: self.rows.rotated(v).into(),
+            objective: self.objective.rotated(v),
+            slots_per_step: self.slots_per_step,
+            round_robin_order: self.round_robin_order.clone(),
+            tables,
+            offset: self.offset,
+            horizon: self.horizon,
+            p0: self.p0.as_ref().map(|p| congruence(v, p)),
+            start: self.start.as_ref().map(state),
+            is_tail: self.is_tail,
+        })
     }
 
     /// Whether `self` and `other` hold the same model, sensor rows, per-slot

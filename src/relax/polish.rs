@@ -16,6 +16,15 @@
 //! exceeds the incumbent (slot costs are nonnegative for `W_k ⪰ 0`). It
 //! works on the planning state of any objective (`[P, P̃]` for lqg).
 //!
+//! With a symmetric, non-diagonal `A` (ieee33's stylised feeder) the moves
+//! are judged in `A`'s eigenbasis ([`Problem::in_eigenbasis`]), where a step
+//! predicts in `O(n²)` rather than `O(n³)`: at n = 32 the dense prediction
+//! was about three quarters of a step. The costs there agree with the
+//! problem's own to about `1e-15` relative, far below the `1e-12` a move
+//! must gain, so the same moves are taken unless a move's gain falls within
+//! that rounding of the threshold; the costs reported are recomputed in the
+//! problem's coordinates.
+//!
 //! It needs no relaxation and polishes any schedule; it lives here because
 //! the relaxed schedulers are its users.
 
@@ -42,7 +51,8 @@ pub struct Polished {
     /// The step budget of [`polish_until`] ended it before a pass found
     /// nothing.
     pub out_of_steps: bool,
-    /// Covariance steps evaluated.
+    /// Covariance steps the search evaluated (in the eigenbasis, when it
+    /// ran there: the two costs recomputed for the report are not counted).
     pub steps: u64,
 }
 
@@ -145,9 +155,14 @@ pub fn polish_until(
     let mut out_of_steps = false;
     let horizon = problem.horizon();
     let mut slots = slots;
-    let mut trail = Trail::new(problem);
-    trail.refresh(problem, &slots, 0);
-    let start_cost = trail.total();
+    let rotated = problem.in_eigenbasis();
+    let judge = rotated.as_ref().unwrap_or(problem);
+    let mut trail = Trail::new(judge);
+    trail.refresh(judge, &slots, 0);
+    let start_cost = match rotated {
+        Some(_) => problem.cost_of(&slots),
+        None => trail.total(),
+    };
     let (mut passes, mut replaces, mut swaps) = (0, 0, 0);
     let threshold = |cost: f64| cost - 1e-12 * cost.abs();
     while passes < max_passes {
@@ -167,10 +182,10 @@ pub fn polish_until(
                     continue;
                 }
                 let limit = threshold(trail.total());
-                let found = trail.evaluate(problem, &slots, k, |j| (j == k).then_some(cand), limit);
+                let found = trail.evaluate(judge, &slots, k, |j| (j == k).then_some(cand), limit);
                 if found.is_some() {
                     slots[k] = cand.clone();
-                    trail.refresh(problem, &slots, k);
+                    trail.refresh(judge, &slots, k);
                     replaces += 1;
                     improved = true;
                 }
@@ -193,7 +208,7 @@ pub fn polish_until(
                 let limit = threshold(trail.total());
                 let (sk, sl) = (slots[k].clone(), slots[l].clone());
                 let found = trail.evaluate(
-                    problem,
+                    judge,
                     &slots,
                     k,
                     |j| {
@@ -209,7 +224,7 @@ pub fn polish_until(
                 );
                 if found.is_some() {
                     slots.swap(k, l);
-                    trail.refresh(problem, &slots, k);
+                    trail.refresh(judge, &slots, k);
                     swaps += 1;
                     improved = true;
                 }
@@ -219,10 +234,14 @@ pub fn polish_until(
             break;
         }
     }
+    let cost = match rotated {
+        Some(_) => problem.cost_of(&slots),
+        None => trail.total(),
+    };
     Polished {
         stopped,
         out_of_steps,
-        cost: trail.total(),
+        cost,
         slots,
         start_cost,
         passes,
