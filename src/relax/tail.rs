@@ -76,7 +76,14 @@ impl TailCut {
 
     /// [`TailCut::at`] for `j` stored column-major in a slice.
     pub fn at_slice(&self, j: &[f64]) -> f64 {
-        let zj: f64 = self.data.z.iter().zip(j).map(|(a, b)| a * b).sum();
+        let zj: f64 = self
+            .data
+            .z
+            .as_slice()
+            .iter()
+            .zip(j)
+            .map(|(a, b)| a * b)
+            .sum();
         self.data.constant - zj - FO_REL_MARGIN * (self.data.abs + zj.abs())
     }
 
@@ -311,57 +318,114 @@ impl TailRelaxation {
 
 /// `m ← m⁻¹` for a symmetric positive definite `m` (column-major `n × n`),
 /// by the Cholesky factor `L` (`m = L Lᵀ`, then `m⁻¹ = L⁻ᵀ L⁻¹`), in place
-/// and without allocating for `n ≤ 16`; `false` if a pivot is not positive.
+/// and without allocating; `false` if a pivot is not positive.
+///
+/// Every sum runs in increasing index order from the same start as the
+/// entry-by-entry formulas (kept in the tests as the reference, which this
+/// matches bit for bit), but the factor and the triangular inverse run as
+/// `axpy`s down contiguous columns and the product as four independent dot
+/// products at a time: a search inverts a prediction at every node it cuts
+/// with a tail relaxation, and one chain of dependent additions per entry
+/// made this a tenth of ieee33's branch and bound.
 fn spd_inverse_in_place(m: &mut [f64], n: usize) -> bool {
-    // Lower factor in the lower triangle (column-major: (r, c) at c*n + r).
+    let m = &mut m[..n * n];
+    // Lower factor in the lower triangle (column-major: (r, c) at c*n + r):
+    // L_cc = √(m_cc − Σ_k L_ck²), L_rc = (m_rc − Σ_k L_rk L_ck) / L_cc, k < c.
     for c in 0..n {
-        let mut d = m[c * n + c];
-        for k in 0..c {
-            d -= m[k * n + c] * m[k * n + c];
+        let (done, rest) = m.split_at_mut(c * n);
+        let (upper, below) = rest[..n].split_at_mut(c + 1);
+        let mut d = upper[c];
+        for prev in done.chunks_exact(n) {
+            d -= prev[c] * prev[c];
         }
         if d <= 0.0 || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
-        m[c * n + c] = d;
-        for r in c + 1..n {
-            let mut v = m[c * n + r];
-            for k in 0..c {
-                v -= m[k * n + r] * m[k * n + c];
+        upper[c] = d;
+        for prev in done.chunks_exact(n) {
+            let l_ck = prev[c];
+            for (v, &l_rk) in below.iter_mut().zip(&prev[c + 1..]) {
+                *v -= l_rk * l_ck;
             }
-            m[c * n + r] = v / d;
+        }
+        for v in below.iter_mut() {
+            *v /= d;
         }
     }
-    // L⁻¹ in place (lower triangle), column by column.
+    // X = L⁻¹ in place (lower triangle), column by column, by forward
+    // substitution: X_cc = 1 / L_cc, X_rc = (0 − Σ_{c ≤ k < r} L_rk X_kc) / L_rr.
+    // Row r's sum is complete when k reaches r, so X_rc is finished there
+    // and its terms go down the rows below it.
     for c in 0..n {
-        m[c * n + c] = 1.0 / m[c * n + c];
-        for r in c + 1..n {
-            let mut v = 0.0;
-            for k in c..r {
-                v -= m[k * n + r] * m[c * n + k];
+        let (head, later) = m.split_at_mut((c + 1) * n);
+        let col = &mut head[c * n..];
+        let x_cc = 1.0 / col[c];
+        col[c] = x_cc;
+        for v in col[c + 1..].iter_mut() {
+            *v = 0.0 - *v * x_cc;
+        }
+        for (k, l_k) in later.chunks_exact(n).enumerate() {
+            let k = k + c + 1;
+            let (finished, pending) = col.split_at_mut(k + 1);
+            let x_kc = finished[k] / l_k[k];
+            finished[k] = x_kc;
+            for (v, &l_rk) in pending.iter_mut().zip(&l_k[k + 1..]) {
+                *v -= l_rk * x_kc;
             }
-            m[c * n + r] = v / m[r * n + r];
         }
     }
-    // m⁻¹ = L⁻ᵀ L⁻¹: entry (r, c), r ≥ c, is Σ_{k ≥ r} L⁻¹[k, r] L⁻¹[k, c].
-    for c in 0..n {
-        for r in c..n {
-            let mut v = 0.0;
-            for k in r..n {
-                v += m[r * n + k] * m[c * n + k];
+    // m⁻¹ = Xᵀ X: entry (r, c), r ≥ c, is Σ_{k ≥ r} X_kr X_kc, into the upper
+    // triangle (row c, column r), which no later r reads (they read rows
+    // ≥ r of each column); the diagonal, which column r's own products
+    // read, is written last. Mirrored below.
+    for r in 0..n {
+        let (head, rest) = m.split_at_mut(r * n);
+        let (upper, lower) = rest[..n].split_at_mut(r);
+        let x_r = &*lower;
+        let mut dst = upper.chunks_exact_mut(4);
+        let mut cols = head.chunks_exact(4 * n);
+        for (d4, c4) in (&mut dst).zip(&mut cols) {
+            let (c0, c123) = c4.split_at(n);
+            let (c1, c23) = c123.split_at(n);
+            let (c2, c3) = c23.split_at(n);
+            let mut v = [0.0f64; 4];
+            let tails = c0[r..]
+                .iter()
+                .zip(&c1[r..])
+                .zip(c2[r..].iter().zip(&c3[r..]));
+            for (&x, ((&y0, &y1), (&y2, &y3))) in x_r.iter().zip(tails) {
+                v[0] += x * y0;
+                v[1] += x * y1;
+                v[2] += x * y2;
+                v[3] += x * y3;
             }
-            // Into the upper triangle (row c, column r), which is never read
-            // here; the one lower entry it shares, the diagonal, is read by
-            // no later (r, c) pair. Mirrored below.
-            m[r * n + c] = v;
+            d4.copy_from_slice(&v);
         }
+        let rest_cols = cols.remainder().chunks_exact(n);
+        for (d, col) in dst.into_remainder().iter_mut().zip(rest_cols) {
+            *d = dot_from_zero(x_r, &col[r..]);
+        }
+        let diagonal = dot_from_zero(x_r, x_r);
+        lower[0] = diagonal;
     }
     for c in 0..n {
-        for r in c + 1..n {
-            m[c * n + r] = m[r * n + c];
+        let (head, later) = m.split_at_mut((c + 1) * n);
+        for (x, col) in head[c * n + c + 1..].iter_mut().zip(later.chunks_exact(n)) {
+            *x = col[c];
         }
     }
     true
+}
+
+/// `0.0 + Σ_k a_k b_k` in increasing `k`.
+#[inline(always)]
+fn dot_from_zero(a: &[f64], b: &[f64]) -> f64 {
+    let mut v = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        v += x * y;
+    }
+    v
 }
 
 #[cfg(test)]
@@ -381,5 +445,72 @@ mod tests {
         }
         let mut bad = vec![1.0, 2.0, 2.0, 1.0];
         assert!(!spd_inverse_in_place(&mut bad, 2));
+    }
+
+    /// The inverse as first written, one entry at a time: the reference
+    /// [`spd_inverse_in_place`] is checked against bit for bit.
+    fn entrywise_inverse(m: &mut [f64], n: usize) -> bool {
+        // Lower factor in the lower triangle (column-major: (r, c) at c*n + r).
+        for c in 0..n {
+            let mut d = m[c * n + c];
+            for k in 0..c {
+                d -= m[k * n + c] * m[k * n + c];
+            }
+            if d <= 0.0 || !d.is_finite() {
+                return false;
+            }
+            let d = d.sqrt();
+            m[c * n + c] = d;
+            for r in c + 1..n {
+                let mut v = m[c * n + r];
+                for k in 0..c {
+                    v -= m[k * n + r] * m[k * n + c];
+                }
+                m[c * n + r] = v / d;
+            }
+        }
+        // L⁻¹ in place (lower triangle), column by column.
+        for c in 0..n {
+            m[c * n + c] = 1.0 / m[c * n + c];
+            for r in c + 1..n {
+                let mut v = 0.0;
+                for k in c..r {
+                    v -= m[k * n + r] * m[c * n + k];
+                }
+                m[c * n + r] = v / m[r * n + r];
+            }
+        }
+        // m⁻¹ = L⁻ᵀ L⁻¹: entry (r, c), r ≥ c, is Σ_{k ≥ r} L⁻¹[k, r] L⁻¹[k, c].
+        for c in 0..n {
+            for r in c..n {
+                let mut v = 0.0;
+                for k in r..n {
+                    v += m[r * n + k] * m[c * n + k];
+                }
+                // Into the upper triangle (row c, column r), which is never read
+                // here; the one lower entry it shares, the diagonal, is read by
+                // no later (r, c) pair. Mirrored below.
+                m[r * n + c] = v;
+            }
+        }
+        for c in 0..n {
+            for r in c + 1..n {
+                m[c * n + r] = m[r * n + c];
+            }
+        }
+        true
+    }
+
+    #[test]
+    fn the_in_place_inverse_is_the_entrywise_one_bit_for_bit() {
+        for n in (1..=12).chain([17, 32, 41]) {
+            let b = DMatrix::from_fn(n, n, |r, c| (((r * 7 + c * 3 + n) % 11) as f64 - 5.0) / 3.0);
+            let m = &b * b.transpose() + DMatrix::identity(n, n) * 0.3;
+            let (mut fast, mut slow) = (m.as_slice().to_vec(), m.as_slice().to_vec());
+            assert!(spd_inverse_in_place(&mut fast, n));
+            assert!(entrywise_inverse(&mut slow, n));
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&fast), bits(&slow), "n = {n}");
+        }
     }
 }
