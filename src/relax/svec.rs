@@ -91,7 +91,14 @@ pub fn eig_range(m: &DMatrix<f64>) -> Option<(f64, f64)> {
 
 /// `⟨a, b⟩ = trace(aᵀ b)`, the Frobenius inner product.
 pub(crate) fn dot(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
-    a.iter().zip(b.iter()).map(|(x, y)| x * y).sum()
+    // Over the storage, which is the matrices' column-major order: nalgebra's
+    // stride-aware iterators made this the costliest loop of a low-rank
+    // slot at n = 140.
+    a.as_slice()
+        .iter()
+        .zip(b.as_slice())
+        .map(|(x, y)| x * y)
+        .sum()
 }
 
 #[cfg(test)]

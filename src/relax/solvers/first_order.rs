@@ -171,7 +171,7 @@ pub(in crate::relax) fn spd_inverse(
     what: &str,
     slot: usize,
 ) -> Result<DMatrix<f64>, String> {
-    if m.iter().any(|v| !v.is_finite()) {
+    if m.as_slice().iter().any(|v| !v.is_finite()) {
         return Err(format!("{what} of slot {} is not finite", slot + 1));
     }
     let inv = m
@@ -328,7 +328,11 @@ impl WeightProblem {
             for (t, &(i, _, _)) in slot.free.iter().enumerate() {
                 let v = x[slot.off + t];
                 if v != 0.0 {
-                    for (d, g) in info.iter_mut().zip(self.gram[j][i].iter()) {
+                    for (d, g) in info
+                        .as_mut_slice()
+                        .iter_mut()
+                        .zip(self.gram[j][i].as_slice())
+                    {
                         *d += v * g;
                     }
                 }

@@ -46,6 +46,7 @@
 //! differences measured between the two paths.
 
 use super::slot::Slot;
+use crate::model::kalman::symmetrise;
 use crate::model::problem::Problem;
 use crate::util::linalg::is_diagonal;
 use nalgebra::DMatrix;
@@ -132,15 +133,19 @@ impl LowRank {
             if j == 0 {
                 work.m.copy_from(&work.m1);
             } else {
-                let p = &work.p[j - 1];
-                let qj = &q[j];
-                for c in 0..n {
-                    for r in 0..n {
-                        work.m[(r, c)] = self.d[r] * p[(r, c)] * self.d[c] + qj[(r, c)];
+                // M = D P D + Q by columns (no checked index products: at
+                // n = 140 this and the other O(n²) loops of a slot cost
+                // more than its O(n² R) products when indexed by (r, c)).
+                let p = work.p[j - 1].as_slice().chunks_exact(n);
+                let qj = q[j].as_slice().chunks_exact(n);
+                let m = work.m.as_mut_slice().chunks_exact_mut(n);
+                for ((mc, (pc, qc)), &dc) in m.zip(p.zip(qj)).zip(&self.d) {
+                    for (((x, &pv), &qv), &dr) in mc.iter_mut().zip(pc).zip(qc).zip(&self.d) {
+                        *x = dr * pv * dc + qv;
                     }
                 }
             }
-            if work.m.iter().any(|v| !v.is_finite()) {
+            if work.m.as_slice().iter().any(|v| !v.is_finite()) {
                 return Err(format!(
                     "the prediction A P Aᵀ + Q of slot {} is not finite",
                     j + 1
@@ -222,10 +227,11 @@ impl LowRank {
             let ym = &work.lam * &xm;
             for (c, o) in slot.owner.iter().enumerate() {
                 if let Owner::Free(t) = *o {
-                    let d: f64 = xm
-                        .column(c)
+                    let (xc, yc) = (xm.column(c), ym.column(c));
+                    let d: f64 = xc
+                        .as_slice()
                         .iter()
-                        .zip(ym.column(c).iter())
+                        .zip(yc.as_slice())
                         .map(|(a, b)| a * b)
                         .sum();
                     grad[slots[j].off + t] -= d;
@@ -247,14 +253,24 @@ impl LowRank {
                 work.lam.gemm(-1.0, hw, &zt, 1.0);
                 work.lam.gemm(-1.0, &z, &hwt, 1.0);
             }
+            // Λ ← sym(Λ) scaled by d_r d_c, plus sym(W_{j−1}): each pair
+            // (r, c), (c, r) once, column c against row c of the columns
+            // after it.
             let n = self.d.len();
-            let wprev = &slots[j - 1].w;
-            for c in 0..n {
-                for r in c..n {
-                    let v = 0.5 * (work.lam[(r, c)] + work.lam[(c, r)]) * self.d[r] * self.d[c]
-                        + 0.5 * (wprev[(r, c)] + wprev[(c, r)]);
-                    work.lam[(r, c)] = v;
-                    work.lam[(c, r)] = v;
+            let wprev = slots[j - 1].w.as_slice();
+            let lam = work.lam.as_mut_slice();
+            for (c, &dc) in self.d.iter().enumerate() {
+                let (head, later) = lam.split_at_mut((c + 1) * n);
+                let (upper, below) = head[c * n..].split_at_mut(c + 1);
+                let (w_col, w_later) = (&wprev[c * n..(c + 1) * n], &wprev[(c + 1) * n..]);
+                let x = upper[c];
+                upper[c] = 0.5 * (x + x) * dc * dc + 0.5 * (w_col[c] + w_col[c]);
+                let rows = self.d[c + 1..].iter().zip(&w_col[c + 1..]);
+                let cols = later.chunks_exact_mut(n).zip(w_later.chunks_exact(n));
+                for ((x, (&dr, &w_rc)), (other, w_other)) in below.iter_mut().zip(rows).zip(cols) {
+                    let v = 0.5 * (*x + other[c]) * dr * dc + 0.5 * (w_rc + w_other[c]);
+                    *x = v;
+                    other[c] = v;
                 }
             }
         }
@@ -274,14 +290,9 @@ impl LowRank {
     }
 }
 
-/// `m ← (m + mᵀ)/2`.
+/// `m ← (m + mᵀ)/2` (the covariance kernels' [`symmetrise`], the same
+/// operation on the same entries).
 fn symmetrise_in_place(m: &mut DMatrix<f64>) {
     let n = m.nrows();
-    for c in 0..n {
-        for r in c + 1..n {
-            let v = 0.5 * (m[(r, c)] + m[(c, r)]);
-            m[(r, c)] = v;
-            m[(c, r)] = v;
-        }
-    }
+    symmetrise(m.as_mut_slice(), n);
 }
