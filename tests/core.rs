@@ -13,6 +13,8 @@ use gridpoll::schedule::{self, Scheduler, SchedulerOptions};
 use gridpoll::sim::closed_loop::SimConfig;
 use gridpoll::sim::experiment;
 use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 fn opts(window: usize) -> SchedulerOptions {
     SchedulerOptions {
@@ -524,4 +526,52 @@ fn fixed_size_covariance_kernels_equal_the_run_time_ones_bit_for_bit() {
 
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// `Problem::step` is `predict_state` then `update_state`, bit for bit, for
+/// every choice (the search predicts a node once for all its children).
+#[test]
+fn a_step_is_its_prediction_then_its_update() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut sc = paper();
+    sc.model.horizon = 6;
+    sc.objective = gridpoll::scenario::ObjectiveSpec::Lqg;
+    let lqg = sc.problem().expect("the paper with the lqg objective");
+    let two = Problem::new(
+        random_model(5, 3, 4, 6),
+        Objective::Trace,
+        2,
+        (0..4).collect(),
+        None,
+    )
+    .expect("two sensors a slot");
+    for (i, p) in [
+        random_problem(1, 3, 3, 6),
+        random_problem(2, 5, 4, 6),
+        two,
+        lqg,
+    ]
+    .iter()
+    .enumerate()
+    {
+        let mut ws = CovWorkspace::new(p.n());
+        let mut state = p.initial_state();
+        let len = state.len();
+        let (mut a, mut b, mut prior) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
+        for k in 0..p.horizon() {
+            p.predict_state(&mut ws, k, &state, &mut prior);
+            for sel in p.choices(k) {
+                let c1 = p.step(&mut ws, k, &state, sel, &mut a);
+                let c2 = p.update_state(&mut ws, k, &prior, sel, &mut b);
+                assert_eq!(c1.to_bits(), c2.to_bits(), "problem {i} slot {k}");
+                assert!(
+                    a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "problem {i} slot {k}: the same covariance bits"
+                );
+            }
+            let c = p.choices(k);
+            let sel = &c[rng.random::<u32>() as usize % c.len()];
+            p.step(&mut ws, k, &state.clone(), sel, &mut state);
+        }
+    }
 }

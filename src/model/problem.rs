@@ -587,6 +587,10 @@ impl Problem {
     /// One slot: `P_k = update(A P_{k−1} Aᵀ + Q)` with every sensor of `sel`,
     /// written into `out` (and `P̃_k` with the same gains when the state
     /// carries it); returns the objective's slot cost `trace(W_k P_k)`.
+    ///
+    /// The same numbers as [`Problem::predict_state`] followed by
+    /// [`Problem::update_state`], which a search uses to predict a parent once
+    /// for all its children.
     pub fn step(
         &self,
         ws: &mut CovWorkspace,
@@ -595,21 +599,69 @@ impl Problem {
         sel: &[usize],
         out: &mut [f64],
     ) -> f64 {
+        self.predict_state(ws, slot, p_prev, out);
+        self.update_in_place(ws, slot, sel, out)
+    }
+
+    /// The prediction half of [`Problem::step`]: `A P Aᵀ + Q` of the state's
+    /// covariance (and of `P̃` when the state carries it) into `out`. It does
+    /// not depend on the selection, so the children of one node share it.
+    pub fn predict_state(
+        &self,
+        ws: &mut CovWorkspace,
+        slot: usize,
+        p_prev: &[f64],
+        out: &mut [f64],
+    ) {
         let nn = self.n() * self.n();
-        let (q, rows) = (self.q_at(slot), self.rows_at(slot));
+        let q = self.q_at(slot);
+        if self.objective.needs_true_error() {
+            let (p, pt) = out.split_at_mut(nn);
+            ws.predict(&self.model.a, q, &p_prev[..nn], p);
+            ws.predict(&self.model.a, q, &p_prev[nn..2 * nn], pt);
+        } else {
+            ws.predict(&self.model.a, q, p_prev, out);
+        }
+    }
+
+    /// The update half of [`Problem::step`]: the state after slot `slot`
+    /// with selection `sel`, from the predicted state `prior` of
+    /// [`Problem::predict_state`], into `out`; returns the slot cost. Bit
+    /// for bit what `step` gives from the state `prior` was predicted from.
+    pub fn update_state(
+        &self,
+        ws: &mut CovWorkspace,
+        slot: usize,
+        prior: &[f64],
+        sel: &[usize],
+        out: &mut [f64],
+    ) -> f64 {
+        let len = self.state_len();
+        out[..len].copy_from_slice(&prior[..len]);
+        self.update_in_place(ws, slot, sel, out)
+    }
+
+    /// The measurement updates of `sel` at slot `slot` on a predicted state
+    /// in `out`, and the slot cost.
+    fn update_in_place(
+        &self,
+        ws: &mut CovWorkspace,
+        slot: usize,
+        sel: &[usize],
+        out: &mut [f64],
+    ) -> f64 {
+        let nn = self.n() * self.n();
+        let rows = self.rows_at(slot);
         if self.objective.needs_true_error() {
             // Validation keeps packet loss away from this objective: P̃ under
             // random arrivals is not a function of the schedule alone.
             let (p, pt) = out.split_at_mut(nn);
-            ws.predict(&self.model.a, q, &p_prev[..nn], p);
-            ws.predict(&self.model.a, q, &p_prev[nn..2 * nn], pt);
             for &i in sel {
                 for row in rows.of(i) {
                     ws.update_row_pair(row, p, pt);
                 }
             }
         } else {
-            ws.predict(&self.model.a, q, p_prev, out);
             for &i in sel {
                 let arrive = self.delivery(slot, i);
                 for row in rows.of(i) {

@@ -101,6 +101,7 @@ pub fn depth_table(problem: &Problem, all: &[Vec<usize>], window: usize) -> Vec<
     let mut g = vec![0.0; horizon + 1];
     let mut mins = vec![f64::INFINITY; window.max(1)];
     let mut covs = vec![0.0; (window + 1) * nn];
+    let mut priors = vec![0.0; window.max(1) * nn];
     let mut cum = vec![0.0; window + 1];
     let mut path = vec![0usize; window];
     for t in (0..horizon).rev() {
@@ -112,6 +113,7 @@ pub fn depth_table(problem: &Problem, all: &[Vec<usize>], window: usize) -> Vec<
             &env[t * nn..(t + 1) * nn],
             d,
             &mut covs,
+            &mut priors,
             &mut cum,
             &mut path,
             &mut mins,
@@ -126,7 +128,8 @@ pub fn depth_table(problem: &Problem, all: &[Vec<usize>], window: usize) -> Vec<
 }
 
 /// `mins[m−1]` = minimum over every `m`-slot sequence starting at slot `t`
-/// from covariance `p` of its cost, for `m = 1..=d` (one depth-first pass).
+/// from covariance `p` of its cost, for `m = 1..=d` (one depth-first pass;
+/// `priors` holds each depth's prediction, shared by its choices).
 #[allow(clippy::too_many_arguments)]
 fn window_minima(
     problem: &Problem,
@@ -135,6 +138,7 @@ fn window_minima(
     p: &[f64],
     d: usize,
     covs: &mut [f64],
+    priors: &mut [f64],
     cum: &mut [f64],
     path: &mut [usize],
     mins: &mut [f64],
@@ -164,7 +168,12 @@ fn window_minima(
         }
         let sel = &problem.choices(t + depth)[path[depth]];
         let (head, tail) = covs.split_at_mut((depth + 1) * nn);
-        let c = problem.step(ws, t + depth, &head[depth * nn..], sel, &mut tail[..nn]);
+        let prior = &mut priors[depth * nn..(depth + 1) * nn];
+        if path[depth] == 0 {
+            // The first choice at this depth since its covariance was written.
+            problem.predict_state(ws, t + depth, &head[depth * nn..], prior);
+        }
+        let c = problem.update_state(ws, t + depth, prior, sel, &mut tail[..nn]);
         cum[depth + 1] = cum[depth] + c;
         if cum[depth + 1] < mins[depth] {
             mins[depth] = cum[depth + 1];
@@ -198,6 +207,7 @@ pub struct EnvelopeScratch {
     x: Vec<f64>,
     next: Vec<f64>,
     tmp: Vec<f64>,
+    prior: Vec<f64>,
 }
 
 impl EnvelopeScratch {
@@ -207,6 +217,7 @@ impl EnvelopeScratch {
             x: vec![0.0; n * n],
             next: vec![0.0; n * n],
             tmp: vec![0.0; n * n],
+            prior: vec![0.0; n * n],
         }
     }
 }
@@ -235,8 +246,9 @@ pub fn envelope_bounds(
     for j in depth..horizon {
         if per_slot {
             let mut m = f64::INFINITY;
+            problem.predict_state(ws, j, &scratch.x, &mut scratch.prior);
             for sel in problem.choices(j) {
-                let c = problem.step(ws, j, &scratch.x, sel, &mut scratch.tmp);
+                let c = problem.update_state(ws, j, &scratch.prior, sel, &mut scratch.tmp);
                 m = m.min(c);
             }
             slot_sum += m;
@@ -259,6 +271,7 @@ pub fn envelope_bounds(
 /// Scratch for [`lookahead_bound`].
 pub struct LookaheadScratch {
     covs: Vec<f64>,
+    priors: Vec<f64>,
     cum: Vec<f64>,
     path: Vec<usize>,
     run_max: Vec<f64>,
@@ -269,6 +282,7 @@ impl LookaheadScratch {
     pub fn new(n: usize, d: usize) -> Self {
         LookaheadScratch {
             covs: vec![0.0; (d + 1) * n * n],
+            priors: vec![0.0; d.max(1) * n * n],
             cum: vec![0.0; d + 1],
             path: vec![0; d.max(1)],
             run_max: vec![0.0; d + 1],
@@ -305,6 +319,7 @@ pub fn lookahead_bound(
     let g = |j: usize| table.map_or(0.0, |g| g[j]);
     let LookaheadScratch {
         covs,
+        priors,
         cum,
         path,
         run_max,
@@ -330,7 +345,12 @@ pub fn lookahead_bound(
         }
         let sel = &problem.choices(slot)[path[level]];
         let (head, tail) = covs.split_at_mut((level + 1) * nn);
-        let c = problem.step(ws, slot, &head[level * nn..], sel, &mut tail[..nn]);
+        let prior = &mut priors[level * nn..(level + 1) * nn];
+        if path[level] == 0 {
+            // The first choice at this level since its covariance was written.
+            problem.predict_state(ws, slot, &head[level * nn..], prior);
+        }
+        let c = problem.update_state(ws, slot, prior, sel, &mut tail[..nn]);
         cum[level + 1] = cum[level] + c;
         // Every completion through this prefix costs at least the prefix
         // plus the table at its depth, so the branch's bound is the largest

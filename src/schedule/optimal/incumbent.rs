@@ -98,12 +98,14 @@ pub(super) fn greedy_completion(
     let mut cur = p.to_vec();
     let mut cand = vec![0.0; nn];
     let mut best_p = vec![0.0; nn];
+    let mut prior = vec![0.0; nn];
     let mut total = cost;
     let mut out = Vec::new();
     for k in depth..problem.horizon() {
         let mut best: Option<(f64, usize)> = None;
+        problem.predict_state(ws, k, &cur, &mut prior);
         for (c, sel) in problem.choices(k).iter().enumerate() {
-            let v = problem.step(ws, k, &cur, sel, &mut cand);
+            let v = problem.update_state(ws, k, &prior, sel, &mut cand);
             if best.is_none_or(|(b, _)| v < b) {
                 best = Some((v, c));
                 best_p.copy_from_slice(&cand);

@@ -116,6 +116,7 @@ impl<'a> Search<'a> {
         let mut ws = CovWorkspace::new(self.n);
         let mut env_scratch = EnvelopeScratch::new(self.n);
         let mut child = vec![0.0; sl];
+        let mut prior = vec![0.0; sl];
         let mut info = vec![0.0; self.n * self.n];
         let mut out = Level::new(level.stride, level.info_len);
         let mut st = Stats::default();
@@ -129,10 +130,11 @@ impl<'a> Search<'a> {
                 continue;
             }
             st.expanded += 1;
-            let parent = level.state(x);
+            // One prediction for all the children (the same bits as a step each).
+            p.predict_state(&mut ws, t, level.state(x), &mut prior);
             for (c, sel) in choices.iter().enumerate() {
                 st.generated += 1;
-                let cost = level.cost[x] + p.step(&mut ws, t, parent, sel, &mut child);
+                let cost = level.cost[x] + p.update_state(&mut ws, t, &prior, sel, &mut child);
                 let mut lb = level.lb[x];
                 if r.prefix {
                     lb = lb.max(cost);
