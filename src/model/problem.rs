@@ -396,6 +396,54 @@ impl Problem {
         }
     }
 
+    /// The same problem with some slots' selections fixed: at slot index `k`
+    /// with `fixed[k] = Some(sel)` only `sel`'s sensors are available, so
+    /// `sel` is that slot's one admissible choice (`sel` must have
+    /// `slots_per_step` sensors). What a large-neighbourhood search
+    /// re-optimises the free slots of; a schedule costs the same bits here as
+    /// in `self` (the same steps with the same selections).
+    pub fn with_fixed_slots(&self, fixed: &[Option<Selection>]) -> Problem {
+        let t = &self.tables;
+        let mut available = t.available.clone();
+        for (k, sel) in fixed.iter().enumerate().take(self.horizon) {
+            if let Some(sel) = sel {
+                debug_assert_eq!(sel.len(), self.slots_per_step, "a whole selection");
+                for (i, a) in available[self.root_slot(k)].iter_mut().enumerate() {
+                    *a = sel.contains(&i);
+                }
+            }
+        }
+        let n_sensors = self.n_sensors();
+        let mut patterns: Vec<&Vec<bool>> = Vec::new();
+        let mut choice_sets = Vec::new();
+        let mut slot_pattern = Vec::with_capacity(available.len());
+        for avail in &available {
+            let idx = match patterns.iter().position(|p| *p == avail) {
+                Some(i) => i,
+                None => {
+                    patterns.push(avail);
+                    let ids: Vec<usize> = (0..n_sensors).filter(|&i| avail[i]).collect();
+                    choice_sets.push(combinations(&ids, self.slots_per_step));
+                    patterns.len() - 1
+                }
+            };
+            slot_pattern.push(idx);
+        }
+        let tables = Tables {
+            available,
+            choice_sets,
+            slot_pattern,
+            regimes: t.regimes.clone(),
+            regime_of: t.regime_of.clone(),
+            loss: t.loss.clone(),
+            loss_planning: t.loss_planning,
+            load_steps: t.load_steps.clone(),
+        };
+        let mut p = self.clone();
+        p.tables = Arc::new(tables);
+        p
+    }
+
     /// [`Problem::tail`] from a whole planning state (`P`, or `[P, P̃]` for
     /// the lqg objective), so the tail's [`Problem::initial_state`] is that
     /// state: what a search solves from one of its nodes.

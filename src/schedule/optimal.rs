@@ -35,8 +35,11 @@
 //! **Incumbent.** Seeded by greedy, sliding windows with small `d` and the
 //! root relaxation rounded two ways, each polished by the exact-cost local
 //! search; improved after each level by a greedy dive from the most
-//! promising node (polished when it comes within 0.1 % of the incumbent) and
-//! by rounding every solved node's tail relaxation.
+//! promising node (polished when it comes within 0.1 % of the incumbent), by
+//! rounding every solved node's tail relaxation and, on trees too large for
+//! the exact pass, by a large-neighbourhood search between passes (windows
+//! of the incumbent re-optimised exactly with the rest fixed, module
+//! `neighbourhood`).
 //!
 //! **Anytime.** The search runs in passes (module `search`): the exact one first,
 //! under a node budget, then — on trees too large for it — passes that prove
@@ -54,6 +57,7 @@ pub mod convex_dominance;
 pub mod dominance;
 mod incumbent;
 mod level;
+mod neighbourhood;
 pub mod progress;
 pub mod resume;
 mod search;
@@ -111,6 +115,10 @@ pub struct Rules {
     pub dives: bool,
     /// Polish a dive that comes within 0.1 % of the incumbent.
     pub polish_dives: bool,
+    /// When the exact pass is too large, re-optimise windows of the
+    /// incumbent with the rest fixed (large-neighbourhood search), each by a
+    /// nested search under a node budget.
+    pub neighbourhood: bool,
 }
 
 impl Default for Rules {
@@ -133,6 +141,7 @@ impl Default for Rules {
             seed_relaxed: true,
             dives: true,
             polish_dives: true,
+            neighbourhood: true,
         }
     }
 }
@@ -156,6 +165,7 @@ impl Rules {
             seed_relaxed: false,
             dives: false,
             polish_dives: false,
+            neighbourhood: false,
         }
     }
 }
@@ -357,6 +367,15 @@ impl Scheduler for Optimal {
         info.insert("incumbent_updates".into(), st.incumbent_updates.into());
         info.insert("dives".into(), st.dives.into());
         info.insert("polishes".into(), st.polishes.into());
+        info.insert(
+            "neighbourhood_windows".into(),
+            st.neighbourhood_windows.into(),
+        );
+        info.insert("neighbourhood_nodes".into(), st.neighbourhood_nodes.into());
+        info.insert(
+            "neighbourhood_improvements".into(),
+            st.neighbourhood_improvements.into(),
+        );
         info.insert("monotone_objective".into(), out.monotone.into());
         info.insert(
             "passes".into(),

@@ -52,6 +52,8 @@ use std::time::Instant;
 mod expand;
 mod tighten;
 
+use super::neighbourhood;
+
 use tighten::seed_from_relaxation;
 
 /// Parents per parallel task. Fixed, so that the children — and so every
@@ -96,6 +98,9 @@ pub(super) struct Stats {
     pub cuts: u64,
     pub dives: u64,
     pub polishes: u64,
+    pub neighbourhood_windows: u64,
+    pub neighbourhood_nodes: u64,
+    pub neighbourhood_improvements: u64,
     /// Nodes kept at each depth in the last pass.
     pub level_sizes: Vec<u64>,
 }
@@ -141,6 +146,9 @@ impl Stats {
             self.cuts,
             self.dives,
             self.polishes,
+            self.neighbourhood_windows,
+            self.neighbourhood_nodes,
+            self.neighbourhood_improvements,
         ]
     }
 
@@ -170,6 +178,9 @@ impl Stats {
         self.cuts = at(20);
         self.dives = at(21);
         self.polishes = at(22);
+        self.neighbourhood_windows = at(23);
+        self.neighbourhood_nodes = at(24);
+        self.neighbourhood_improvements = at(25);
     }
 
     fn add(&mut self, o: &Stats) {
@@ -277,6 +288,10 @@ struct Search<'a> {
     pass_direct: bool,
     /// Thresholds of the passes run and whether each completed.
     passes_done: Vec<(f64, bool)>,
+    /// The large-neighbourhood search's next window (counted from the
+    /// first) and the windows tried since it last improved the incumbent.
+    lns_next: usize,
+    lns_idle: usize,
 }
 
 /// The branch and bound's calibration of the step cost: prediction `2n³`
@@ -417,6 +432,27 @@ impl<'a> Search<'a> {
 
 /// Runs the whole search.
 pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
+    run_with(opt, problem, rules, None)
+}
+
+/// A search nested in another (a window of the large-neighbourhood search):
+/// it starts from the schedule `start` (choice indices, cost), and neither
+/// saves its state nor reports to the process-wide observer.
+pub(super) fn run_nested(
+    opt: &Optimal,
+    problem: &Problem,
+    rules: Rules,
+    start: (&[usize], f64),
+) -> Outcome {
+    run_with(opt, problem, rules, Some(start))
+}
+
+fn run_with(
+    opt: &Optimal,
+    problem: &Problem,
+    rules: Rules,
+    nested: Option<(&[usize], f64)>,
+) -> Outcome {
     let start = Instant::now();
     let horizon = problem.horizon();
     let n = problem.n();
@@ -426,7 +462,10 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
     // Every rule needs W_k ⪰ 0 (slot costs ≥ 0, monotone in the bounding
     // state); dominance also needs the cost to be a function of P alone,
     // which the lqg objective is only with a consistent prior.
-    let session = opt.session.clone().or_else(resume::global_session);
+    let session = match nested {
+        Some(_) => opt.session.clone(),
+        None => opt.session.clone().or_else(resume::global_session),
+    };
     let (sink, saved) = match session {
         Some(s) => (s.save, s.resume),
         None => (None, None),
@@ -480,7 +519,10 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         t_pass: f64::INFINITY,
         polished: Default::default(),
         exceeded: Vec::new(),
-        global_observer: super::progress::global_observer(),
+        global_observer: match nested {
+            Some(_) => None,
+            None => super::progress::global_observer(),
+        },
         fingerprint: if sink.is_some() || saved.is_some() {
             resume::fingerprint(problem)
         } else {
@@ -493,7 +535,12 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         pass_generated0: 0,
         pass_direct: false,
         passes_done: Vec::new(),
+        lns_next: 0,
+        lns_idle: 0,
     };
+    if let Some((path, cost)) = nested {
+        s.offer(path, cost, "neighbourhood start");
+    }
     if rules.seed_incumbent {
         // A scheduler that refuses the problem seeds nothing; the search
         // does not need it.
@@ -610,14 +657,19 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
         let expanded = s.stats.expanded - expanded_before;
         s.passes_done
             .push((s.t_pass, matches!(end, PassEnd::Complete)));
-        let gap = (s.inc.cost - s.lb).max(0.0);
         next_t = match end {
             PassEnd::Stopped => break,
-            // The exact pass is too large: start low, an eighth of the gap.
-            PassEnd::OverBudget => s.lb + 0.125 * gap,
+            // The exact pass is too large: improve the incumbent around it,
+            // then start low, an eighth of the gap.
+            PassEnd::OverBudget => {
+                s.neighbourhood();
+                let gap = (s.inc.cost - s.lb).max(0.0);
+                s.lb + 0.125 * gap
+            }
             // A tree too wide for memory at this threshold: a quarter of the
             // way from the bound to it.
             PassEnd::OverMemory => {
+                s.neighbourhood();
                 let t = s.t_pass.min(s.inc.cost);
                 s.lb + 0.25 * (t - s.lb).max(0.0)
             }
@@ -633,6 +685,7 @@ pub(super) fn run(opt: &Optimal, problem: &Problem, rules: Rules) -> Outcome {
                 let t = s.t_pass;
                 s.raise_bound(t);
                 s.record(horizon);
+                s.neighbourhood();
                 if s.exceeded.is_empty() {
                     // Nothing the threshold cut could beat the incumbent:
                     // the exact pass comes next.
@@ -1062,6 +1115,49 @@ impl<'a> Search<'a> {
         v.finished = true;
         v.passes = self.passes_done.clone();
         self.emit(v);
+    }
+
+    /// The large-neighbourhood search ([`neighbourhood`]) between passes:
+    /// the next windows of the incumbent, in turn, while the nested searches
+    /// have expanded at most as many nodes as the main one (plus one
+    /// window's budget), so they take about half the work at most; it ends
+    /// once a whole round of windows has improved nothing.
+    fn neighbourhood(&mut self) {
+        let horizon = self.p.horizon();
+        let w = neighbourhood::window_len(self.p);
+        if !self.rules.neighbourhood || w == 0 || self.inc.path.len() != horizon {
+            return;
+        }
+        let wins = neighbourhood::windows(horizon, w);
+        while self.lns_idle < wins.len()
+            && self.stats.neighbourhood_nodes <= self.stats.expanded + neighbourhood::WINDOW_NODES
+        {
+            if self.past_time() || self.interrupted() {
+                return;
+            }
+            let win = wins[self.lns_next % wins.len()];
+            self.lns_next += 1;
+            self.stats.neighbourhood_windows += 1;
+            let (path, cost) = (self.inc.path.clone(), self.inc.cost);
+            let found = neighbourhood::reoptimise(
+                self.opt,
+                self.p,
+                &self.rules,
+                (&path, cost),
+                win,
+                self.remaining(),
+                &mut self.stats.neighbourhood_nodes,
+            );
+            match found {
+                Some((path, cost)) => {
+                    self.stats.neighbourhood_improvements += 1;
+                    self.offer(&path, cost, "neighbourhood");
+                    self.record(0);
+                    self.lns_idle = 0;
+                }
+                None => self.lns_idle += 1,
+            }
+        }
     }
 
     /// Records the bound of a pass stopped with `level` open (and, for
