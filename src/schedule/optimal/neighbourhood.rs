@@ -20,8 +20,10 @@ use crate::model::problem::{Problem, Selection};
 /// Leaves a window's tree may have (`C^w ≤ 2^30`: 10 slots of 8 choices).
 const WINDOW_LEAVES: f64 = (1u64 << 30) as f64;
 
-/// Expansions one window's nested search may take.
-pub(super) const WINDOW_NODES: u64 = 20_000;
+/// Expansions one window's nested search may take: as many as the main
+/// search has expanded, within these bounds (so the first windows, tried
+/// while the main search's passes are short, are short too).
+pub(super) const WINDOW_NODES: (u64, u64) = (2_000, 20_000);
 
 /// Slots of a window: the most whose tree has at most [`WINDOW_LEAVES`]
 /// leaves, at least 2; `0` when a window would be the whole horizon (the
@@ -61,8 +63,8 @@ pub(super) fn windows(horizon: usize, w: usize) -> Vec<(usize, usize)> {
 }
 
 /// The best schedule that differs from `(path, cost)` only in slots
-/// `a..b`, found by a nested search of at most [`WINDOW_NODES`] expansions
-/// stopped at `time_limit` seconds: `Some` when it is cheaper than `cost`,
+/// `a..b`, found by a nested search of at most `limits.0` expansions stopped
+/// at `limits.1` seconds: `Some` when it is cheaper than `cost`,
 /// with its cost summed on `problem` as the tree sums it. The nested
 /// search's expansions are added to `nodes`.
 pub(super) fn reoptimise(
@@ -71,7 +73,7 @@ pub(super) fn reoptimise(
     rules: &Rules,
     (path, cost): (&[usize], f64),
     (a, b): (usize, usize),
-    time_limit: Option<f64>,
+    limits: (u64, Option<f64>),
     nodes: &mut u64,
 ) -> Option<(Vec<usize>, f64)> {
     let fixed: Vec<Option<Selection>> = (0..problem.horizon())
@@ -90,7 +92,7 @@ pub(super) fn reoptimise(
         neighbourhood: false,
         ..rules.clone()
     };
-    let mut nested = Optimal::new(WINDOW_NODES, time_limit).with_rules(nested_rules.clone());
+    let mut nested = Optimal::new(limits.0, limits.1).with_rules(nested_rules.clone());
     nested.interruptible = opt.interruptible;
     let out = search::run_nested(&nested, &m, nested_rules, (&start, start_cost));
     *nodes += out.stats.expanded;
@@ -155,7 +157,7 @@ mod tests {
                     &Rules::default(),
                     (&start, cost),
                     win,
-                    None,
+                    (u64::MAX, None),
                     &mut nodes,
                 );
                 match got {

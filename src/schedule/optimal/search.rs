@@ -1119,9 +1119,9 @@ impl<'a> Search<'a> {
 
     /// The large-neighbourhood search ([`neighbourhood`]) between passes:
     /// the next windows of the incumbent, in turn, while the nested searches
-    /// have expanded at most as many nodes as the main one (plus one
-    /// window's budget), so they take about half the work at most; it ends
-    /// once a whole round of windows has improved nothing.
+    /// have expanded fewer than a quarter of the main one's nodes, so they
+    /// take about a fifth of the work at most (the first window runs at
+    /// once); it ends once a whole round of windows has improved nothing.
     fn neighbourhood(&mut self) {
         let horizon = self.p.horizon();
         let w = neighbourhood::window_len(self.p);
@@ -1129,8 +1129,10 @@ impl<'a> Search<'a> {
             return;
         }
         let wins = neighbourhood::windows(horizon, w);
+        let (lo, hi) = neighbourhood::WINDOW_NODES;
         while self.lns_idle < wins.len()
-            && self.stats.neighbourhood_nodes <= self.stats.expanded + neighbourhood::WINDOW_NODES
+            && (self.stats.neighbourhood_windows == 0
+                || 4 * self.stats.neighbourhood_nodes < self.stats.expanded)
         {
             if self.past_time() || self.interrupted() {
                 return;
@@ -1145,7 +1147,7 @@ impl<'a> Search<'a> {
                 &self.rules,
                 (&path, cost),
                 win,
-                self.remaining(),
+                (self.stats.expanded.clamp(lo, hi), self.remaining()),
                 &mut self.stats.neighbourhood_nodes,
             );
             match found {
