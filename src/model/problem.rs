@@ -396,6 +396,54 @@ impl Problem {
         }
     }
 
+    /// The same problem with some slots' selections fixed: at slot index `k`
+    /// with `fixed[k] = Some(sel)` only `sel`'s sensors are available, so
+    /// `sel` is that slot's one admissible choice (`sel` must have
+    /// `slots_per_step` sensors). What a large-neighbourhood search
+    /// re-optimises the free slots of; a schedule costs the same bits here as
+    /// in `self` (the same steps with the same selections).
+    pub fn with_fixed_slots(&self, fixed: &[Option<Selection>]) -> Problem {
+        let t = &self.tables;
+        let mut available = t.available.clone();
+        for (k, sel) in fixed.iter().enumerate().take(self.horizon) {
+            if let Some(sel) = sel {
+                debug_assert_eq!(sel.len(), self.slots_per_step, "a whole selection");
+                for (i, a) in available[self.root_slot(k)].iter_mut().enumerate() {
+                    *a = sel.contains(&i);
+                }
+            }
+        }
+        let n_sensors = self.n_sensors();
+        let mut patterns: Vec<&Vec<bool>> = Vec::new();
+        let mut choice_sets = Vec::new();
+        let mut slot_pattern = Vec::with_capacity(available.len());
+        for avail in &available {
+            let idx = match patterns.iter().position(|p| *p == avail) {
+                Some(i) => i,
+                None => {
+                    patterns.push(avail);
+                    let ids: Vec<usize> = (0..n_sensors).filter(|&i| avail[i]).collect();
+                    choice_sets.push(combinations(&ids, self.slots_per_step));
+                    patterns.len() - 1
+                }
+            };
+            slot_pattern.push(idx);
+        }
+        let tables = Tables {
+            available,
+            choice_sets,
+            slot_pattern,
+            regimes: t.regimes.clone(),
+            regime_of: t.regime_of.clone(),
+            loss: t.loss.clone(),
+            loss_planning: t.loss_planning,
+            load_steps: t.load_steps.clone(),
+        };
+        let mut p = self.clone();
+        p.tables = Arc::new(tables);
+        p
+    }
+
     /// [`Problem::tail`] from a whole planning state (`P`, or `[P, P̃]` for
     /// the lqg objective), so the tail's [`Problem::initial_state`] is that
     /// state: what a search solves from one of its nodes.
@@ -645,6 +693,10 @@ impl Problem {
     /// One slot: `P_k = update(A P_{k−1} Aᵀ + Q)` with every sensor of `sel`,
     /// written into `out` (and `P̃_k` with the same gains when the state
     /// carries it); returns the objective's slot cost `trace(W_k P_k)`.
+    ///
+    /// The same numbers as [`Problem::predict_state`] followed by
+    /// [`Problem::update_state`], which a search uses to predict a parent once
+    /// for all its children.
     pub fn step(
         &self,
         ws: &mut CovWorkspace,
@@ -653,21 +705,69 @@ impl Problem {
         sel: &[usize],
         out: &mut [f64],
     ) -> f64 {
+        self.predict_state(ws, slot, p_prev, out);
+        self.update_in_place(ws, slot, sel, out)
+    }
+
+    /// The prediction half of [`Problem::step`]: `A P Aᵀ + Q` of the state's
+    /// covariance (and of `P̃` when the state carries it) into `out`. It does
+    /// not depend on the selection, so the children of one node share it.
+    pub fn predict_state(
+        &self,
+        ws: &mut CovWorkspace,
+        slot: usize,
+        p_prev: &[f64],
+        out: &mut [f64],
+    ) {
         let nn = self.n() * self.n();
-        let (q, rows) = (self.q_at(slot), self.rows_at(slot));
+        let q = self.q_at(slot);
+        if self.objective.needs_true_error() {
+            let (p, pt) = out.split_at_mut(nn);
+            ws.predict(&self.model.a, q, &p_prev[..nn], p);
+            ws.predict(&self.model.a, q, &p_prev[nn..2 * nn], pt);
+        } else {
+            ws.predict(&self.model.a, q, p_prev, out);
+        }
+    }
+
+    /// The update half of [`Problem::step`]: the state after slot `slot`
+    /// with selection `sel`, from the predicted state `prior` of
+    /// [`Problem::predict_state`], into `out`; returns the slot cost. Bit
+    /// for bit what `step` gives from the state `prior` was predicted from.
+    pub fn update_state(
+        &self,
+        ws: &mut CovWorkspace,
+        slot: usize,
+        prior: &[f64],
+        sel: &[usize],
+        out: &mut [f64],
+    ) -> f64 {
+        let len = self.state_len();
+        out[..len].copy_from_slice(&prior[..len]);
+        self.update_in_place(ws, slot, sel, out)
+    }
+
+    /// The measurement updates of `sel` at slot `slot` on a predicted state
+    /// in `out`, and the slot cost.
+    fn update_in_place(
+        &self,
+        ws: &mut CovWorkspace,
+        slot: usize,
+        sel: &[usize],
+        out: &mut [f64],
+    ) -> f64 {
+        let nn = self.n() * self.n();
+        let rows = self.rows_at(slot);
         if self.objective.needs_true_error() {
             // Validation keeps packet loss away from this objective: P̃ under
             // random arrivals is not a function of the schedule alone.
             let (p, pt) = out.split_at_mut(nn);
-            ws.predict(&self.model.a, q, &p_prev[..nn], p);
-            ws.predict(&self.model.a, q, &p_prev[nn..2 * nn], pt);
             for &i in sel {
                 for row in rows.of(i) {
                     ws.update_row_pair(row, p, pt);
                 }
             }
         } else {
-            ws.predict(&self.model.a, q, p_prev, out);
             for &i in sel {
                 let arrive = self.delivery(slot, i);
                 for row in rows.of(i) {
