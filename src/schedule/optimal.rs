@@ -39,7 +39,7 @@
 //! rounding every solved node's tail relaxation and, on trees too large for
 //! the exact pass, by a large-neighbourhood search between passes (windows
 //! of the incumbent re-optimised exactly with the rest fixed, module
-//! `neighbourhood`).
+//! `search::neighbourhood`).
 //!
 //! **Anytime.** The search runs in passes (module `search`): the exact one first,
 //! under a node budget, then — on trees too large for it — passes that prove
@@ -57,7 +57,6 @@ pub mod convex_dominance;
 pub mod dominance;
 mod incumbent;
 mod level;
-mod neighbourhood;
 pub mod progress;
 pub mod resume;
 mod search;

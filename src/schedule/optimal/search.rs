@@ -50,9 +50,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 mod expand;
+mod neighbourhood;
 mod tighten;
-
-use super::neighbourhood;
 
 use tighten::seed_from_relaxation;
 
@@ -1115,51 +1114,6 @@ impl<'a> Search<'a> {
         v.finished = true;
         v.passes = self.passes_done.clone();
         self.emit(v);
-    }
-
-    /// The large-neighbourhood search ([`neighbourhood`]) between passes:
-    /// the next windows of the incumbent, in turn, while the nested searches
-    /// have expanded fewer than a quarter of the main one's nodes, so they
-    /// take about a fifth of the work at most (the first window runs at
-    /// once); it ends once a whole round of windows has improved nothing.
-    fn neighbourhood(&mut self) {
-        let horizon = self.p.horizon();
-        let w = neighbourhood::window_len(self.p);
-        if !self.rules.neighbourhood || w == 0 || self.inc.path.len() != horizon {
-            return;
-        }
-        let wins = neighbourhood::windows(horizon, w);
-        let (lo, hi) = neighbourhood::WINDOW_NODES;
-        while self.lns_idle < wins.len()
-            && (self.stats.neighbourhood_windows == 0
-                || 4 * self.stats.neighbourhood_nodes < self.stats.expanded)
-        {
-            if self.past_time() || self.interrupted() {
-                return;
-            }
-            let win = wins[self.lns_next % wins.len()];
-            self.lns_next += 1;
-            self.stats.neighbourhood_windows += 1;
-            let (path, cost) = (self.inc.path.clone(), self.inc.cost);
-            let found = neighbourhood::reoptimise(
-                self.opt,
-                self.p,
-                &self.rules,
-                (&path, cost),
-                win,
-                (self.stats.expanded.clamp(lo, hi), self.remaining()),
-                &mut self.stats.neighbourhood_nodes,
-            );
-            match found {
-                Some((path, cost)) => {
-                    self.stats.neighbourhood_improvements += 1;
-                    self.offer(&path, cost, "neighbourhood");
-                    self.record(0);
-                    self.lns_idle = 0;
-                }
-                None => self.lns_idle += 1,
-            }
-        }
     }
 
     /// Records the bound of a pass stopped with `level` open (and, for

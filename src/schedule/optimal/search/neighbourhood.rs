@@ -12,9 +12,9 @@
 //! is the same on every machine and thread count (only a time limit or
 //! Ctrl-C, which stop the whole search, make it depend on the clock).
 
-use super::incumbent;
-use super::search;
-use super::{Optimal, Rules};
+use super::super::incumbent;
+use super::super::{Optimal, Rules};
+use super::{run_nested, Search};
 use crate::model::problem::{Problem, Selection};
 
 /// Leaves a window's tree may have (`C^w ≤ 2^30`: 10 slots of 8 choices).
@@ -23,12 +23,12 @@ const WINDOW_LEAVES: f64 = (1u64 << 30) as f64;
 /// Expansions one window's nested search may take: as many as the main
 /// search has expanded, within these bounds (so the first windows, tried
 /// while the main search's passes are short, are short too).
-pub(super) const WINDOW_NODES: (u64, u64) = (2_000, 20_000);
+const WINDOW_NODES: (u64, u64) = (2_000, 20_000);
 
 /// Slots of a window: the most whose tree has at most [`WINDOW_LEAVES`]
 /// leaves, at least 2; `0` when a window would be the whole horizon (the
 /// main search is that window).
-pub(super) fn window_len(problem: &Problem) -> usize {
+fn window_len(problem: &Problem) -> usize {
     let horizon = problem.horizon();
     let c = (0..horizon)
         .map(|k| problem.choices(k).len())
@@ -47,7 +47,7 @@ pub(super) fn window_len(problem: &Problem) -> usize {
 
 /// The windows `[a, b)` of `w` slots, one every `w / 2` slots, the last one
 /// ending at the horizon.
-pub(super) fn windows(horizon: usize, w: usize) -> Vec<(usize, usize)> {
+fn windows(horizon: usize, w: usize) -> Vec<(usize, usize)> {
     let stride = (w / 2).max(1);
     let mut out = Vec::new();
     let mut a = 0;
@@ -67,7 +67,7 @@ pub(super) fn windows(horizon: usize, w: usize) -> Vec<(usize, usize)> {
 /// at `limits.1` seconds: `Some` when it is cheaper than `cost`,
 /// with its cost summed on `problem` as the tree sums it. The nested
 /// search's expansions are added to `nodes`.
-pub(super) fn reoptimise(
+fn reoptimise(
     opt: &Optimal,
     problem: &Problem,
     rules: &Rules,
@@ -94,7 +94,7 @@ pub(super) fn reoptimise(
     };
     let mut nested = Optimal::new(limits.0, limits.1).with_rules(nested_rules.clone());
     nested.interruptible = opt.interruptible;
-    let out = search::run_nested(&nested, &m, nested_rules, (&start, start_cost));
+    let out = run_nested(&nested, &m, nested_rules, (&start, start_cost));
     *nodes += out.stats.expanded;
     if out.inc.cost >= start_cost {
         return None;
@@ -110,6 +110,53 @@ pub(super) fn reoptimise(
         .collect();
     let c = incumbent::path_cost(problem, &found);
     (c < cost).then_some((found, c))
+}
+
+impl<'a> Search<'a> {
+    /// The large-neighbourhood search between passes: the next windows of
+    /// the incumbent, in turn, while the nested searches
+    /// have expanded fewer than a quarter of the main one's nodes, so they
+    /// take about a fifth of the work at most (the first window runs at
+    /// once); it ends once a whole round of windows has improved nothing.
+    pub(super) fn neighbourhood(&mut self) {
+        let horizon = self.p.horizon();
+        let w = window_len(self.p);
+        if !self.rules.neighbourhood || w == 0 || self.inc.path.len() != horizon {
+            return;
+        }
+        let wins = windows(horizon, w);
+        let (lo, hi) = WINDOW_NODES;
+        while self.lns_idle < wins.len()
+            && (self.stats.neighbourhood_windows == 0
+                || 4 * self.stats.neighbourhood_nodes < self.stats.expanded)
+        {
+            if self.past_time() || self.interrupted() {
+                return;
+            }
+            let win = wins[self.lns_next % wins.len()];
+            self.lns_next += 1;
+            self.stats.neighbourhood_windows += 1;
+            let (path, cost) = (self.inc.path.clone(), self.inc.cost);
+            let found = reoptimise(
+                self.opt,
+                self.p,
+                &self.rules,
+                (&path, cost),
+                win,
+                (self.stats.expanded.clamp(lo, hi), self.remaining()),
+                &mut self.stats.neighbourhood_nodes,
+            );
+            match found {
+                Some((path, cost)) => {
+                    self.stats.neighbourhood_improvements += 1;
+                    self.offer(&path, cost, "neighbourhood");
+                    self.record(0);
+                    self.lns_idle = 0;
+                }
+                None => self.lns_idle += 1,
+            }
+        }
+    }
 }
 
 #[cfg(test)]
