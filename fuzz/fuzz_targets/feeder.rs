@@ -171,16 +171,8 @@ fuzz_target!(|data: &[u8]| {
         Ok(m) => m,
         Err(e) => return one_line(&e.to_string()),
     };
-    let wide = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
-    let raw_counts = gridpoll::scenario::Counts {
-        horizon: wide(counts.horizon as u64),
-        window: wide(counts.window as u64),
-        slots_per_step: wide(counts.slots_per_step as u64),
-        runs: wide(counts.runs as u64),
-        seed: wide(counts.seed),
-    };
     if let Err((field, message)) =
-        gridpoll::scenario::check_counts(&raw_counts, model.sensors.len())
+        gridpoll::scenario::check_counts(&(&counts).into(), model.sensors.len())
     {
         return one_line(&format!("{field}: {message}"));
     }

@@ -303,15 +303,7 @@ fn counts_of(a: &FeederArgs, mut c: ScenarioCounts) -> ScenarioCounts {
 /// The scenario loader's check of the counts ([`crate::scenario::check_counts`]),
 /// its field named by the flag that sets it.
 fn check_counts(c: &ScenarioCounts, n_sensors: usize) -> Result<(), String> {
-    let wide = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
-    let counts = crate::scenario::Counts {
-        horizon: wide(c.horizon as u64),
-        window: wide(c.window as u64),
-        slots_per_step: wide(c.slots_per_step as u64),
-        runs: wide(c.runs as u64),
-        seed: wide(c.seed),
-    };
-    crate::scenario::check_counts(&counts, n_sensors).map_err(|(field, message)| {
+    crate::scenario::check_counts(&c.into(), n_sensors).map_err(|(field, message)| {
         let key = field.rsplit('.').next().unwrap_or(field);
         format!("gridpoll: feeder: --{}: {message}", key.replace('_', "-"))
     })

@@ -15,6 +15,21 @@ pub struct Counts {
     pub seed: i64,
 }
 
+impl From<&crate::feeder::ScenarioCounts> for Counts {
+    /// The counts a generated scenario will write, as the loader reads them
+    /// (values past `i64::MAX` saturate, so the check still refuses them).
+    fn from(c: &crate::feeder::ScenarioCounts) -> Counts {
+        let wide = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
+        Counts {
+            horizon: wide(c.horizon as u64),
+            window: wide(c.window as u64),
+            slots_per_step: wide(c.slots_per_step as u64),
+            runs: wide(c.runs as u64),
+            seed: wide(c.seed),
+        }
+    }
+}
+
 /// Most Monte Carlo runs a scenario may ask for.
 pub const MAX_RUNS: i64 = 100_000_000;
 
