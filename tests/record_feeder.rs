@@ -683,4 +683,10 @@ fn a_day_recording_counts_what_the_comparison_counts() {
             "Scenario"
         ],
     );
+    assert!(
+        d.tabs
+            .iter()
+            .all(|t| gridpoll::output::record::TAB_NAMES.contains(&t.as_str())),
+        "every tab is one the command line accepts"
+    );
 }

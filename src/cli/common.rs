@@ -65,26 +65,17 @@ impl RecordArgs {
     ) -> Result<Option<crate::output::record::Recorder>, Failure> {
         use crate::output::record::{Recorder, RecordingMeta, Sink};
         if let Some(t) = &self.open_tab {
-            const TABS: [&str; 7] = [
-                "compare",
-                "estimation",
-                "monte-carlo",
-                "details",
-                "search",
-                "feeder",
-                "scenario",
-            ];
-            let key = |s: &str| s.to_lowercase().replace([' ', '_'], "-");
+            use crate::output::record::{same_tab, TAB_NAMES};
             if self.record.is_none() && self.connect.is_none() {
                 return Err(Failure::input(
                     "gridpoll: --open-tab: says which tab a recording opens on; give --record FILE.rrd or --connect too",
                 ));
             }
-            if !TABS.contains(&key(t).as_str()) {
+            if !TAB_NAMES.iter().any(|n| same_tab(n, t)) {
                 return Err(Failure::input(format!(
                     "gridpoll: --open-tab {}: not a tab (one of {})",
                     crate::util::text::one_line(t),
-                    TABS.join(", ")
+                    TAB_NAMES.join(", ")
                 )));
             }
         }

@@ -11,7 +11,7 @@ mod search;
 
 impl Recorder {
     /// The blueprint of `plan`, its view properties and the names of its tabs
-    /// in the order shown.
+    /// (in [`TAB_NAMES`]' order, before the one asked for moves first).
     pub(super) fn blueprint(&self, plan: &layout::Plan) -> (Blueprint, Props, Vec<String>) {
         let scheds = &plan.scheds;
         let n_sensors = self.sensor_names.len();
@@ -588,9 +588,22 @@ fn feeder_tab(f: &super::feeder::FeederTab, props: &mut Props) -> ContainerLike 
     .into()
 }
 
-/// Whether `want` names tab `name`: case, spaces and hyphens do not count
-/// (`monte-carlo` is "Monte Carlo").
-pub(super) fn same_tab(name: &str, want: &str) -> bool {
+/// Every tab a recording can have, in the order shown (each recording has
+/// those its data asks for).
+pub const TAB_NAMES: [&str; 8] = [
+    "Sweep",
+    "Compare",
+    "Estimation",
+    "Monte Carlo",
+    "Details",
+    "Search",
+    "Feeder",
+    "Scenario",
+];
+
+/// Whether `want` names tab `name`: case, spaces, hyphens and underscores
+/// do not count (`monte-carlo` is "Monte Carlo").
+pub fn same_tab(name: &str, want: &str) -> bool {
     let key = |s: &str| -> String {
         s.chars()
             .filter(|c| !matches!(c, ' ' | '-' | '_'))

@@ -125,6 +125,7 @@ use logging::*;
 use palette::*;
 use validate::*;
 
+pub use blueprint::{same_tab, TAB_NAMES};
 pub use feeder::{branch_strips, deviation_color, tree_layout, FeederLayout, FeederSeries};
 pub use feeder_band::VoltageBand;
 pub use layout::{RecordingLayout, FEEDER_SCALE, WORST_BUSES};
