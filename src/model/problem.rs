@@ -199,9 +199,6 @@ impl Problem {
         let n_sensors = model.n_sensors();
         let horizon = model.horizon;
         let available = available.unwrap_or_else(|| vec![vec![true; n_sensors]; horizon]);
-        let mut patterns: Vec<Vec<bool>> = Vec::new();
-        let mut choice_sets = Vec::new();
-        let mut slot_pattern = Vec::with_capacity(horizon);
         for (k, avail) in available.iter().enumerate() {
             let count = avail.iter().filter(|&&a| a).count();
             if count < slots_per_step {
@@ -211,17 +208,8 @@ impl Problem {
                     needed: slots_per_step,
                 });
             }
-            let idx = match patterns.iter().position(|p| p == avail) {
-                Some(i) => i,
-                None => {
-                    patterns.push(avail.clone());
-                    let ids: Vec<usize> = (0..n_sensors).filter(|&i| avail[i]).collect();
-                    choice_sets.push(combinations(&ids, slots_per_step));
-                    patterns.len() - 1
-                }
-            };
-            slot_pattern.push(idx);
         }
+        let (choice_sets, slot_pattern) = choice_tables(&available, n_sensors, slots_per_step);
         let rows = SensorRows::new(&model.sensors, model.n());
         Ok(Problem {
             model,
@@ -413,22 +401,8 @@ impl Problem {
                 }
             }
         }
-        let n_sensors = self.n_sensors();
-        let mut patterns: Vec<&Vec<bool>> = Vec::new();
-        let mut choice_sets = Vec::new();
-        let mut slot_pattern = Vec::with_capacity(available.len());
-        for avail in &available {
-            let idx = match patterns.iter().position(|p| *p == avail) {
-                Some(i) => i,
-                None => {
-                    patterns.push(avail);
-                    let ids: Vec<usize> = (0..n_sensors).filter(|&i| avail[i]).collect();
-                    choice_sets.push(combinations(&ids, self.slots_per_step));
-                    patterns.len() - 1
-                }
-            };
-            slot_pattern.push(idx);
-        }
+        let (choice_sets, slot_pattern) =
+            choice_tables(&available, self.n_sensors(), self.slots_per_step);
         let tables = Tables {
             available,
             choice_sets,
@@ -803,6 +777,32 @@ impl Problem {
     pub fn cost_of(&self, slots: &[Selection]) -> f64 {
         self.evaluate(slots).1
     }
+}
+
+/// The admissible choices of every slot, shared between slots with the same
+/// availability: the distinct patterns' `s`-subsets of available sensors,
+/// and each slot's index into them.
+fn choice_tables(
+    available: &[Vec<bool>],
+    n_sensors: usize,
+    s: usize,
+) -> (Vec<Vec<Selection>>, Vec<usize>) {
+    let mut patterns: Vec<&Vec<bool>> = Vec::new();
+    let mut choice_sets = Vec::new();
+    let mut slot_pattern = Vec::with_capacity(available.len());
+    for avail in available {
+        let idx = match patterns.iter().position(|p| *p == avail) {
+            Some(i) => i,
+            None => {
+                patterns.push(avail);
+                let ids: Vec<usize> = (0..n_sensors).filter(|&i| avail[i]).collect();
+                choice_sets.push(combinations(&ids, s));
+                patterns.len() - 1
+            }
+        };
+        slot_pattern.push(idx);
+    }
+    (choice_sets, slot_pattern)
 }
 
 /// All `s`-subsets of `ids` in lexicographic order.
