@@ -719,6 +719,28 @@ fn a_gap_tolerance_stops_with_a_proven_gap_within_it() {
     }
 }
 
+/// At `--gap-tol 0` the search stops only once its bound reaches the
+/// incumbent, which proves the incumbent optimal: it says so.
+#[test]
+fn a_zero_gap_tolerance_reports_a_proven_optimum() {
+    for seed in 0..6u64 {
+        let p = random_problem(9100 + seed, 3, 3, 8);
+        let (_, opt) = brute(&p);
+        let s = Optimal::new(u64::MAX, None)
+            .with_gap_tol(Some(0.0))
+            .schedule(&p)
+            .expect("solves");
+        assert_eq!(s.info["optimal"], true, "seed {seed}");
+        assert!(s.info["stopped_by"].is_null(), "seed {seed}");
+        let inc = p.cost_of(&s.slots);
+        assert!(
+            (inc - opt).abs() <= 1e-12 * opt,
+            "seed {seed}: {inc} against {opt}"
+        );
+        assert_eq!(s.lower_bound, Some(s.info["cost"].as_f64().unwrap()));
+    }
+}
+
 #[test]
 fn an_external_node_bound_is_used_and_counted() {
     use gridpoll::schedule::optimal::bounds::NodeBound;

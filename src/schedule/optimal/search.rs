@@ -721,6 +721,11 @@ fn run_with(
     if s.gap_reached() && !proven && s.stop.is_none() {
         s.stop = Some(StopReason::GapTol);
     }
+    // A bound that reached the incumbent proves it optimal, even when the
+    // gap tolerance is what stopped the search (`--gap-tol 0`).
+    if !proven && s.stop == Some(StopReason::GapTol) && s.lb >= s.inc.cost {
+        proven = true;
+    }
     let lower_bound = if proven {
         s.inc.cost
     } else {
