@@ -7,8 +7,14 @@
 //! ```text
 //! cargo run --release --example certified -- [--reps R] [--trace] CASE...
 //! CASE = SCENARIO:K:LIMIT      optimal on SCENARIO with horizon K, LIMIT s ("none")
+//!      | miqp:SCENARIO:K:LIMIT  Dutta et al.'s mixed-integer program, big-M relaxations
+//!      | miqp-perspective:SCENARIO:K:LIMIT  the same with perspective relaxations
 //!      | sliding:SCENARIO:K:D  the sliding window of depth D (time and cost only)
 //! ```
+//!
+//! `root_bound` and `root_s` are the first bound the search proves and when;
+//! `nodes` is `optimal`'s expanded nodes or the mixed-integer search's
+//! relaxations.
 //!
 //! `--trace` prints every `(seconds, incumbent, bound)` point of the median
 //! run as CSV lines prefixed `trace,<case>,` (for papers/certified.md's
@@ -16,6 +22,8 @@
 //! is shared and timings swing 2–3× with load.
 
 use gridpoll::scenario::Scenario;
+use gridpoll::schedule::miqp::formulation::Form;
+use gridpoll::schedule::miqp::Miqp;
 use gridpoll::schedule::optimal::Optimal;
 use gridpoll::schedule::sliding_window::SlidingWindow;
 use gridpoll::schedule::{gap_pct, Scheduler};
@@ -63,7 +71,7 @@ fn main() {
     }
     println!(
         "case,n,N,K,reps,median_s,min_s,max_s,optimal,stopped_by,incumbent,bound,gap_pct,\
-         t_gap5_s,t_gap2_s,t_gap1_s,gap_1s,gap_10s,gap_60s,gap_120s,gap_600s,nodes_expanded"
+         t_gap5_s,t_gap2_s,t_gap1_s,gap_1s,gap_10s,gap_60s,gap_120s,gap_600s,nodes,root_bound,root_s"
     );
     for case in &cases {
         let parts: Vec<&str> = case.split(':').collect();
@@ -88,14 +96,19 @@ fn main() {
                 secs.iter().copied().fold(0.0, f64::max),
             );
             println!(
-                "{case},{},{},{k},{reps},{:.4},{lo:.4},{hi:.4},,,{cost:.6},,,,,,,,,,,",
+                "{case},{},{},{k},{reps},{:.4},{lo:.4},{hi:.4},,,{cost:.6},,,,,,,,,,,,,",
                 p.n(),
                 p.n_sensors(),
                 median(secs)
             );
             continue;
         }
-        let [scenario, k, limit] = parts[..] else {
+        let (form, rest) = match parts.first() {
+            Some(&"miqp") => (Some(Form::BigM), &parts[1..]),
+            Some(&"miqp-perspective") => (Some(Form::Perspective), &parts[1..]),
+            _ => (None, &parts[..]),
+        };
+        let [scenario, k, limit] = rest[..] else {
             usage()
         };
         let k: usize = k.parse().unwrap_or_else(|_| usage());
@@ -107,9 +120,11 @@ fn main() {
         let mut runs = Vec::new();
         for _ in 0..reps {
             let t = Instant::now();
-            let s = Optimal::new(u64::MAX, limit)
-                .schedule(&p)
-                .unwrap_or_else(|e| panic!("{case}: {e}"));
+            let s = match form {
+                None => Optimal::new(u64::MAX, limit).schedule(&p),
+                Some(f) => Miqp::new(f, u64::MAX, limit).schedule(&p),
+            }
+            .unwrap_or_else(|e| panic!("{case}: {e}"));
             runs.push((t.elapsed().as_secs_f64(), s));
         }
         runs.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -145,7 +160,7 @@ fn main() {
         let lb = s.lower_bound.expect("optimal reports its bound");
         let cost = p.cost_of(&s.slots);
         println!(
-            "{case},{},{},{k},{reps},{med:.3},{lo:.3},{hi:.3},{},{},{cost:.6},{lb:.6},{:.4},{},{},{},{},{},{},{},{},{}",
+            "{case},{},{},{k},{reps},{med:.3},{lo:.3},{hi:.3},{},{},{cost:.6},{lb:.6},{:.4},{},{},{},{},{},{},{},{},{},{:.6},{:.3}",
             p.n(),
             p.n_sensors(),
             s.info["optimal"],
@@ -159,7 +174,9 @@ fn main() {
             gap_at(60.0),
             gap_at(120.0),
             gap_at(600.0),
-            s.info["nodes_expanded"],
+            s.info.get("nodes_expanded").or(s.info.get("relaxations")).unwrap_or(&serde_json::Value::Null),
+            trace.first().map_or(f64::NAN, |pt| pt.2),
+            trace.first().map_or(f64::NAN, |pt| pt.0),
         );
         if print_trace {
             for (t, inc, lb) in &trace {

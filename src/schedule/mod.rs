@@ -10,6 +10,7 @@ use serde_json::{Map, Value};
 
 pub mod brute_force;
 pub mod greedy;
+pub mod miqp;
 pub mod optimal;
 pub mod relaxed;
 pub mod round_robin;
@@ -61,7 +62,7 @@ pub enum ScheduleError {
     /// The name is not a known strategy.
     #[error(
         "unknown scheduler '{0}' (known: round-robin, greedy, sliding, sliding-dN, brute-force, optimal, \
-         optimal-gP (stop at a proven gap of P %), \
+         optimal-gP (stop at a proven gap of P %), miqp[-perspective][-gP], \
          relaxed[-sdp|-fo][-{{argmax|sigma-delta|random|receding|best}}][-polish])"
     )]
     Unknown(String),
@@ -151,6 +152,9 @@ pub fn from_name(name: &str, opts: &SchedulerOptions) -> Result<Box<dyn Schedule
                     .interruptible(),
             ))
         }
+        other if other.starts_with("miqp") => miqp::from_name(other, opts)
+            .map(|m| Box::new(m) as Box<dyn Scheduler>)
+            .ok_or_else(|| ScheduleError::Unknown(name.to_string())),
         other if other == "relaxed" || other.starts_with("relaxed-") => {
             relaxed::from_name(other, opts)
         }
@@ -217,6 +221,9 @@ pub fn with_gap_tol(name: &str, gap_tol: Option<f64>) -> String {
     match gap_tol {
         Some(g) if matches!(lower.as_str(), "optimal" | "branch-and-bound" | "bnb") => {
             format!("optimal-g{}", format!("{g}").replace('.', "p"))
+        }
+        Some(g) if matches!(lower.as_str(), "miqp" | "miqp-big-m" | "miqp-perspective") => {
+            format!("{lower}-g{}", format!("{g}").replace('.', "p"))
         }
         _ => name.to_string(),
     }
