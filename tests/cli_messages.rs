@@ -342,6 +342,44 @@ fn progress_goes_to_a_terminal_only_and_progress_gives_the_final_line() {
 }
 
 #[test]
+fn miqp_reports_its_search_on_the_same_progress_line() {
+    // The paper over 8 slots, stopped after 5 relaxations: quick, unfinished.
+    let dir = tempfile::tempdir().expect("temp dir");
+    let text = std::fs::read_to_string(common::root().join(P)).expect("paper scenario");
+    let path = dir.path().join("paper-8.toml");
+    std::fs::write(&path, text.replacen("horizon = 40", "horizon = 8", 1)).expect("write");
+    let path = path.display().to_string();
+    let o = gridpoll(&[
+        "schedule",
+        &path,
+        "--scheduler",
+        "miqp-perspective",
+        "--max-nodes",
+        "5",
+        "--json",
+        "--no-timing",
+        "--progress",
+    ]);
+    let v = json(&o);
+    assert_eq!(v["stopped_by"], "max_nodes", "{v}");
+    let err = stderr(&o);
+    let lines: Vec<&str> = err.lines().collect();
+    // No passes, so off a terminal only the final line is printed, and it
+    // is the search's end state as the JSON reports it.
+    assert_eq!(lines.len(), 1, "{err}");
+    let last = lines[0];
+    assert!(last.starts_with("miqp:") && !last.contains("pass"), "{err}");
+    let want = format!(
+        "incumbent {:.6}",
+        v["objective_cost"].as_f64().expect("cost")
+    );
+    assert!(last.contains(&want), "{err} / {want}");
+    let bound = format!("bound {:.6}", v["lower_bound"].as_f64().expect("bound"));
+    assert!(last.contains(&bound), "{err} / {bound}");
+    assert!(last.contains("5 nodes"), "{err}");
+}
+
+#[test]
 fn a_time_limit_that_stops_the_search_is_said_in_the_text() {
     let o = gridpoll(&[
         "schedule",

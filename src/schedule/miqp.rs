@@ -21,7 +21,9 @@
 //! evaluated exactly for the incumbent, which starts from greedy's schedule.
 //! It stops when no open node can beat the incumbent, at `--gap-tol`,
 //! `--time-limit`, or after `max_nodes` relaxations, and reports the lowest
-//! open bound.
+//! open bound. After each node it branches on it reports to the same
+//! observer as `optimal` (the CLI's progress line, `--checkpoint`'s
+//! certificate so far).
 
 pub mod formulation;
 
@@ -264,6 +266,25 @@ impl Scheduler for Miqp {
             &mut trace,
         );
         let mut last_lb = root_bound;
+        // The CLI's progress line (and --checkpoint's certificate so far).
+        let observer = super::optimal::progress::global_observer();
+        let report = |relaxations: u64, incumbent: f64, bound: f64, depth: usize| {
+            if let Some(obs) = &observer {
+                let seconds = start.elapsed().as_secs_f64();
+                obs(&super::optimal::progress::Progress {
+                    search: "miqp",
+                    seconds,
+                    incumbent,
+                    bound: bound.min(incumbent),
+                    nodes_expanded: relaxations,
+                    nodes_per_second: relaxations as f64 / seconds.max(1e-9),
+                    pass: 0,
+                    depth,
+                });
+            }
+        };
+        let mut depth = 0;
+        report(relaxations, best_cost, root_bound, depth);
         while let Some(node) = heap.pop() {
             if node.bound >= best_cost {
                 pruned_min = pruned_min.min(node.bound);
@@ -357,10 +378,13 @@ impl Scheduler for Miqp {
                 });
                 next_id += 1;
             }
+            depth = node.fixed.iter().filter(|f| f.is_some()).count() + 1;
+            report(relaxations, best_cost, last_lb, depth);
         }
         let open_min = heap.peek().map_or(f64::INFINITY, |o| o.bound);
         let lower_bound = best_cost.min(open_min).min(pruned_min);
         let proven = stopped_by.is_none();
+        report(relaxations, best_cost, lower_bound, depth);
         point(
             start.elapsed().as_secs_f64(),
             best_cost,

@@ -9,19 +9,23 @@ use std::sync::{Arc, Mutex};
 /// One report of a running search.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Progress {
+    /// Which search reports (`optimal`, `miqp`): the line's first word.
+    pub search: &'static str,
     /// Seconds since the search started.
     pub seconds: f64,
     /// Objective of the best schedule known.
     pub incumbent: f64,
     /// Proven lower bound on the optimum.
     pub bound: f64,
-    /// Nodes expanded so far.
+    /// Nodes expanded (relaxations solved, for `miqp`) so far.
     pub nodes_expanded: u64,
     /// Nodes generated per second so far.
     pub nodes_per_second: f64,
-    /// Pass of the search (1 = the first; see the module doc of `optimal`).
+    /// Pass of the search (1 = the first; see the module doc of `optimal`);
+    /// 0 for a search without passes (`miqp`, best first).
     pub pass: u32,
-    /// Depth reached in the current pass.
+    /// Depth reached in the current pass (`miqp`: selections fixed at the
+    /// node just solved).
     pub depth: usize,
 }
 
@@ -33,23 +37,29 @@ impl Progress {
 
     /// The progress line: incumbent, bound, gap and nodes/s.
     pub fn line(&self) -> String {
-        format!(
-            "optimal: {:.1} s  incumbent {:.6}  bound {:.6}  gap {}  {} nodes ({:.3e}/s)  pass {} depth {}",
+        let gap = self
+            .gap_pct()
+            .map_or("n/a".to_string(), |g| format!("{g:.3} %"));
+        let head = format!(
+            "{}: {:.1} s  incumbent {:.6}  bound {:.6}  gap {gap}  {} nodes ({:.3e}/s)",
+            self.search,
             self.seconds,
             self.incumbent,
             self.bound,
-            self.gap_pct()
-                .map_or("n/a".to_string(), |g| format!("{g:.3} %")),
             self.nodes_expanded,
             self.nodes_per_second,
-            self.pass,
-            self.depth
-        )
+        );
+        if self.pass == 0 {
+            format!("{head}  depth {}", self.depth)
+        } else {
+            format!("{head}  pass {} depth {}", self.pass, self.depth)
+        }
     }
 }
 
 /// A callback the search calls after each level it completes (and at the
-/// end); it must be cheap (the CLI redraws one line).
+/// end; `miqp` after each node it branches on); it must be cheap (the CLI
+/// redraws one line).
 pub type Observer = Arc<dyn Fn(&Progress) + Send + Sync>;
 
 static GLOBAL: Mutex<Option<Observer>> = Mutex::new(None);
@@ -62,7 +72,7 @@ pub fn set_global_observer(observer: Option<Observer>) {
 }
 
 /// The observer of [`set_global_observer`], if any.
-pub(super) fn global_observer() -> Option<Observer> {
+pub(crate) fn global_observer() -> Option<Observer> {
     GLOBAL.lock().unwrap_or_else(|e| e.into_inner()).clone()
 }
 

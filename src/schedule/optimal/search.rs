@@ -375,6 +375,7 @@ impl<'a> Search<'a> {
             .flatten()
         {
             obs(&Progress {
+                search: "optimal",
                 seconds: s,
                 incumbent: self.inc.cost,
                 bound: self.lb,
