@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{random_model, random_psd_of_rank};
+use common::{alternating_outages, lqg_objective, random_model, random_psd_of_rank};
 use gridpoll::model::events::{LossPlanning, Timeline};
 use gridpoll::model::problem::Problem;
 use gridpoll::model::Objective;
@@ -47,21 +47,10 @@ fn problem(seed: u64, obj: Obj, s: usize, events: Events) -> Problem {
     let objective = match obj {
         Obj::Trace => Objective::Trace,
         Obj::Weighted => Objective::Weighted(random_psd_of_rank(seed, n, 1)),
-        Obj::Lqg | Obj::LqgConsistent => {
-            let lqr =
-                gridpoll::model::lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k)
-                    .expect("finite horizon LQR");
-            Objective::Lqg(gridpoll::model::lqr::lqg_weights(&model, &lqr))
-        }
+        Obj::Lqg | Obj::LqgConsistent => lqg_objective(&model, k),
     };
     // Sensor (slot mod 4) is down in every other slot.
-    let outages = (0..k)
-        .map(|j| {
-            (0..SENSORS)
-                .map(|i| j % 2 == 1 || i != j % SENSORS)
-                .collect()
-        })
-        .collect();
+    let outages = alternating_outages(k, SENSORS);
     // Loss probabilities between 0 and 0.6, different per sensor and slot.
     let loss = (0..k)
         .map(|j| {

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{paper, random_model, random_psd_of_rank};
+use common::{alternating_outages, lqg_objective, paper, random_model, random_psd_of_rank};
 use gridpoll::model::events::Timeline;
 use gridpoll::model::problem::Problem;
 use gridpoll::model::Objective;
@@ -36,21 +36,11 @@ fn problem(seed: u64, obj: Obj, s: usize, outages: bool) -> Problem {
         Obj::LqgConsistent => {
             let e = &model.x0 - &model.x0_hat;
             model.p0 = &e * e.transpose();
-            let lqr =
-                gridpoll::model::lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k)
-                    .expect("finite horizon LQR");
-            Objective::Lqg(gridpoll::model::lqr::lqg_weights(&model, &lqr))
+            lqg_objective(&model, k)
         }
     };
-    let availability = (0..k)
-        .map(|j| {
-            (0..SENSORS)
-                .map(|i| j % 2 == 1 || i != j % SENSORS)
-                .collect()
-        })
-        .collect();
     let timeline = Timeline {
-        availability: outages.then_some(availability),
+        availability: outages.then_some(alternating_outages(k, SENSORS)),
         ..Timeline::default()
     };
     Problem::with_timeline(model, objective, s, (0..SENSORS).collect(), &timeline)

@@ -932,11 +932,9 @@ fn lqg_problem(
         let e = &model.x0 - &model.x0_hat;
         model.p0 = &e * e.transpose();
     }
-    let lqr = gridpoll::model::lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k)
-        .expect("finite horizon LQR");
-    let ws = gridpoll::model::lqr::lqg_weights(&model, &lqr);
+    let objective = common::lqg_objective(&model, k);
     let order = (0..sensors).collect();
-    Problem::new(model, Objective::Lqg(ws), s, order, None).expect("valid")
+    Problem::new(model, objective, s, order, None).expect("valid")
 }
 
 #[test]

@@ -172,3 +172,22 @@ pub fn enumerated_optimum(problem: &Problem) -> f64 {
     rec(problem, 0, &mut Vec::new(), &mut best);
     best
 }
+
+/// The lqg objective of `model` over `k` slots, from its finite-horizon LQR.
+pub fn lqg_objective(model: &Model, k: usize) -> Objective {
+    let lqr = gridpoll::model::lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k)
+        .expect("finite horizon LQR");
+    Objective::Lqg(gridpoll::model::lqr::lqg_weights(model, &lqr))
+}
+
+/// An availability timeline where sensor `slot mod sensors` is down in
+/// every even slot: every slot keeps at least `sensors − 1` sensors.
+pub fn alternating_outages(k: usize, sensors: usize) -> Vec<Vec<bool>> {
+    (0..k)
+        .map(|j| {
+            (0..sensors)
+                .map(|i| j % 2 == 1 || i != j % sensors)
+                .collect()
+        })
+        .collect()
+}
