@@ -135,20 +135,20 @@ fn planning_problem(problem: &Problem) -> Result<Problem, ScheduleError> {
 }
 
 /// Per slot, the admissible selection with the largest total `z` that keeps
-/// the node's fixings (ties to the first in lexicographic order).
+/// the node's fixings (ties to the first in lexicographic order); `None`
+/// when some slot has no admissible selection that keeps them.
 fn round(
     problem: &Problem,
     data: &Estimation,
     z: &[f64],
     fixed: &[Option<bool>],
-) -> Vec<Selection> {
+) -> Option<Vec<Selection>> {
     let mut by_slot: Vec<Vec<(usize, usize)>> = vec![Vec::new(); problem.horizon()];
     for (p, &(t, i)) in data.pairs.iter().enumerate() {
         by_slot[t].push((i, p));
     }
     (0..problem.horizon())
         .map(|t| {
-            let pair = |i: usize| by_slot[t].iter().find(|e| e.0 == i).map(|e| e.1);
             let mut best: Option<(f64, &Selection)> = None;
             for sel in problem.choices(t) {
                 let keeps = by_slot[t].iter().all(|&(i, p)| match fixed[p] {
@@ -158,12 +158,16 @@ fn round(
                 if !keeps {
                     continue;
                 }
-                let score: f64 = sel.iter().filter_map(|&i| pair(i)).map(|p| z[p]).sum();
+                let score: f64 = sel
+                    .iter()
+                    .filter_map(|&i| data.pair(t, i))
+                    .map(|p| z[p])
+                    .sum();
                 if best.is_none_or(|(b, _)| score > b + 1e-12) {
                     best = Some((score, sel));
                 }
             }
-            best.map_or_else(|| problem.choices(t)[0].clone(), |(_, s)| s.clone())
+            best.map(|(_, s)| s.clone())
         })
         .collect()
 }
@@ -234,7 +238,10 @@ impl Scheduler for Miqp {
         let root_bound = root.bound;
         let root_seconds = start.elapsed().as_secs_f64();
         let consider =
-            |slots: Vec<Selection>, best_cost: &mut f64, incumbent: &mut Vec<Selection>| {
+            |slots: Option<Vec<Selection>>, best_cost: &mut f64, incumbent: &mut Vec<Selection>| {
+                let Some(slots) = slots else {
+                    return false;
+                };
                 let c = problem.cost_of(&slots);
                 if c < *best_cost {
                     *best_cost = c;
@@ -323,14 +330,7 @@ impl Scheduler for Miqp {
                     // A leaf needs no relaxation (and is infeasible when a
                     // slot is left without an admissible selection).
                     let slots = round(&plan, &data, &node.z, &fixed);
-                    let feasible = (0..plan.horizon()).all(|t| {
-                        data.pairs
-                            .iter()
-                            .enumerate()
-                            .filter(|(_, &(tt, _))| tt == t)
-                            .all(|(q, &(_, i))| slots[t].contains(&i) == fixed[q].unwrap_or(false))
-                    });
-                    if feasible && consider(slots, &mut best_cost, &mut incumbent) {
+                    if consider(slots, &mut best_cost, &mut incumbent) {
                         improvements += 1;
                     }
                     continue;
@@ -339,7 +339,7 @@ impl Scheduler for Miqp {
                     relaxations += 1;
                     // Infeasible fixings close the branch; a failed solve
                     // keeps the parent's bound, valid for every child.
-                    if fixings_feasible(&data, &fixed, plan.slots_per_step, plan.horizon()) {
+                    if data.fixings_feasible(&fixed) {
                         heap.push(Open {
                             bound: node.bound,
                             id: next_id,
@@ -422,21 +422,4 @@ impl Scheduler for Miqp {
 /// One `(seconds, incumbent, bound)` point of the search's trace.
 fn point(t: f64, incumbent: f64, bound: f64, trace: &mut Vec<Value>) {
     trace.push(serde_json::json!([t, incumbent, bound]));
-}
-
-/// Whether every slot can still get an admissible selection under `fixed`.
-fn fixings_feasible(data: &Estimation, fixed: &[Option<bool>], s: usize, horizon: usize) -> bool {
-    (0..horizon).all(|t| {
-        let (mut on, mut free) = (0, 0);
-        for (p, &(tt, _)) in data.pairs.iter().enumerate() {
-            if tt == t {
-                match fixed[p] {
-                    Some(true) => on += 1,
-                    None => free += 1,
-                    Some(false) => {}
-                }
-            }
-        }
-        on <= s && on + free >= s
-    })
 }

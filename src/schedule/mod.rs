@@ -210,22 +210,23 @@ fn parse_gap_tol(text: &str) -> Option<f64> {
     (v.is_finite() && v >= 0.0).then_some(v)
 }
 
-/// The name of the branch and bound with a gap tolerance, as `from_name`
-/// reads it: `optimal` (and its aliases) becomes `optimal-gP`, with `P`
-/// written with a `p` for the decimal point so the label stays an entity
-/// path of letters, digits and dashes; other names are returned unchanged.
+/// The name of an exact search with a gap tolerance, as `from_name` reads
+/// it: `optimal` (and its aliases) becomes `optimal-gP`, `miqp`,
+/// `miqp-big-m` and `miqp-perspective` get the same `-gP`, with `P` written
+/// with a `p` for the decimal point so the label stays an entity path of
+/// letters, digits and dashes; other names are returned unchanged.
 /// The scheduler is built by name wherever the CLI plans (`compare`,
 /// `study`, `sweep`), so this is how `--gap-tol` reaches it.
 pub fn with_gap_tol(name: &str, gap_tol: Option<f64>) -> String {
     let lower = name.trim().to_ascii_lowercase();
+    let base = match lower.as_str() {
+        "optimal" | "branch-and-bound" | "bnb" => "optimal",
+        "miqp" | "miqp-big-m" | "miqp-perspective" => lower.as_str(),
+        _ => return name.to_string(),
+    };
     match gap_tol {
-        Some(g) if matches!(lower.as_str(), "optimal" | "branch-and-bound" | "bnb") => {
-            format!("optimal-g{}", format!("{g}").replace('.', "p"))
-        }
-        Some(g) if matches!(lower.as_str(), "miqp" | "miqp-big-m" | "miqp-perspective") => {
-            format!("{lower}-g{}", format!("{g}").replace('.', "p"))
-        }
-        _ => name.to_string(),
+        Some(g) => format!("{base}-g{}", format!("{g}").replace('.', "p")),
+        None => name.to_string(),
     }
 }
 

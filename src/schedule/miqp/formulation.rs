@@ -103,6 +103,9 @@ struct Direction {
 pub struct Estimation {
     /// The `(slot, sensor)` of every available sensor, by slot then sensor.
     pub pairs: Vec<(usize, usize)>,
+    /// `pair_of[t][i]`: index into `pairs` of `(t, i)`, `None` when `i` is
+    /// unavailable at `t`.
+    pair_of: Vec<Vec<Option<usize>>>,
     meas: Vec<Meas>,
     /// `meas_upto[k]`: measurements of slots `< k` (`k = 0..=K`).
     meas_upto: Vec<usize>,
@@ -155,6 +158,10 @@ impl Estimation {
                 }
             }
             meas_upto.push(meas.len());
+        }
+        let mut pair_of = vec![vec![None; problem.n_sensors()]; horizon];
+        for (p, &(t, i)) in pairs.iter().enumerate() {
+            pair_of[t][i] = Some(p);
         }
         let mm = meas.len();
         // Per slot: the unconditional moment S_k and the directions of W_k.
@@ -217,18 +224,13 @@ impl Estimation {
                     per_pair[meas[m].pair] += cm * cm;
                 }
                 let mut m2 = 0.0;
-                for t in 0..=k {
+                for (t, slot_pairs) in pair_of.iter().enumerate().take(k + 1) {
                     let best = problem
                         .choices(t)
                         .iter()
                         .map(|sel| {
                             sel.iter()
-                                .map(|&i| {
-                                    pairs
-                                        .iter()
-                                        .position(|&p| p == (t, i))
-                                        .map_or(0.0, |p| per_pair[p])
-                                })
+                                .map(|&i| slot_pairs[i].map_or(0.0, |p| per_pair[p]))
                                 .sum::<f64>()
                         })
                         .fold(0.0, f64::max);
@@ -252,6 +254,7 @@ impl Estimation {
         }
         Ok(Estimation {
             pairs,
+            pair_of,
             meas,
             meas_upto,
             gram,
@@ -259,6 +262,37 @@ impl Estimation {
             s: problem.slots_per_step,
             horizon,
         })
+    }
+
+    /// Index into [`Estimation::pairs`] of sensor `i` at slot `t`, `None`
+    /// when it is unavailable there.
+    pub fn pair(&self, t: usize, i: usize) -> Option<usize> {
+        self.pair_of[t][i]
+    }
+
+    /// Per slot, the free pairs and the number of pairs fixed on.
+    fn slot_fixings(&self, fixed: &[Option<bool>]) -> (Vec<Vec<usize>>, Vec<usize>) {
+        let mut slot_free: Vec<Vec<usize>> = vec![Vec::new(); self.horizon];
+        let mut slot_on = vec![0usize; self.horizon];
+        for (p, &(t, _)) in self.pairs.iter().enumerate() {
+            match fixed[p] {
+                None => slot_free[t].push(p),
+                Some(true) => slot_on[t] += 1,
+                Some(false) => {}
+            }
+        }
+        (slot_free, slot_on)
+    }
+
+    /// Whether every slot can still get an admissible selection under
+    /// `fixed`: at most `s` pairs on and at least `s` not off.
+    pub fn fixings_feasible(&self, fixed: &[Option<bool>]) -> bool {
+        let (slot_free, slot_on) = self.slot_fixings(fixed);
+        self.admissible(&slot_free, &slot_on)
+    }
+
+    fn admissible(&self, slot_free: &[Vec<usize>], slot_on: &[usize]) -> bool {
+        (0..self.horizon).all(|t| slot_on[t] <= self.s && slot_on[t] + slot_free[t].len() >= self.s)
     }
 
     /// Nonzeros of the node quadratic's upper triangle at the root.
@@ -279,23 +313,14 @@ impl Estimation {
 
     /// Solves the relaxation `form` at the node that fixes `fixed[p]` (per
     /// pair: `None` free, `Some(on)`). `None` when the fixings leave some
-    /// slot without an admissible selection, or the solver fails.
+    /// slot without an admissible selection, when every selection is fixed
+    /// (the value is the schedule's cost, which the caller evaluates
+    /// exactly), or when the solver fails.
     pub fn solve(&self, form: Form, fixed: &[Option<bool>]) -> Option<NodeSolve> {
         let npairs = self.pairs.len();
-        // Feasibility of the fixings per slot and the count left to choose.
-        let mut slot_free: Vec<Vec<usize>> = vec![Vec::new(); self.horizon];
-        let mut slot_on = vec![0usize; self.horizon];
-        for (p, &(t, _)) in self.pairs.iter().enumerate() {
-            match fixed[p] {
-                None => slot_free[t].push(p),
-                Some(true) => slot_on[t] += 1,
-                Some(false) => {}
-            }
-        }
-        for t in 0..self.horizon {
-            if slot_on[t] > self.s || slot_on[t] + slot_free[t].len() < self.s {
-                return None;
-            }
+        let (slot_free, slot_on) = self.slot_fixings(fixed);
+        if !self.admissible(&slot_free, &slot_on) || fixed.iter().all(Option::is_some) {
+            return None;
         }
         // Retained measurements (their pair not fixed off), in order.
         let kept: Vec<usize> = (0..self.meas.len())
@@ -446,12 +471,13 @@ impl Estimation {
                 cones.push(SecondOrderConeT(dim));
             }
         }
-        let a_mat = csc_from_triplets(rows, nv, trip);
-        if rows == 0 {
-            // Every selection is fixed: the value is the schedule's cost,
-            // which the caller evaluates exactly.
-            return None;
-        }
+        let a_mat = CscMatrix::new_from_triplets(
+            rows,
+            nv,
+            trip.iter().map(|e| e.0).collect(),
+            trip.iter().map(|e| e.1).collect(),
+            trip.iter().map(|e| e.2).collect(),
+        );
         let settings = DefaultSettings {
             verbose: false,
             max_iter: 200,
@@ -501,23 +527,4 @@ fn directions(w: &DMatrix<f64>) -> (Vec<f64>, Vec<Vec<f64>>) {
         }
     }
     (lams, us)
-}
-
-/// A CSC matrix from `(row, column, value)` triplets (no duplicates).
-fn csc_from_triplets(
-    rows: usize,
-    cols: usize,
-    mut trip: Vec<(usize, usize, f64)>,
-) -> CscMatrix<f64> {
-    trip.sort_by_key(|&(r, c, _)| (c, r));
-    let mut colptr = vec![0usize; cols + 1];
-    for &(_, c, _) in &trip {
-        colptr[c + 1] += 1;
-    }
-    for c in 0..cols {
-        colptr[c + 1] += colptr[c];
-    }
-    let rowval = trip.iter().map(|t| t.0).collect();
-    let nzval = trip.iter().map(|t| t.2).collect();
-    CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
