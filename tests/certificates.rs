@@ -8,10 +8,9 @@
 
 mod common;
 
-use common::{alternating_outages, lqg_objective, random_model, random_psd_of_rank};
+use common::{alternating_outages, objective, random_model, Obj};
 use gridpoll::model::events::{LossPlanning, Timeline};
 use gridpoll::model::problem::Problem;
-use gridpoll::model::Objective;
 use gridpoll::schedule::brute_force::BruteForce;
 use gridpoll::schedule::optimal::{Optimal, Rules};
 use gridpoll::schedule::Scheduler;
@@ -26,29 +25,11 @@ enum Events {
     Both,
 }
 
-#[derive(Clone, Copy, Debug)]
-enum Obj {
-    Trace,
-    Weighted,
-    /// lqg with `x̂0 ≠ x0` and a random `P0`.
-    Lqg,
-    /// lqg with `P0 = (x0 − x̂0)(x0 − x̂0)ᵀ` (dominance stays on).
-    LqgConsistent,
-}
-
 fn problem(seed: u64, obj: Obj, s: usize, events: Events) -> Problem {
     let n = 2 + (seed % 2) as usize;
     let k = 5;
     let mut model = random_model(seed, n, SENSORS, k);
-    if matches!(obj, Obj::LqgConsistent) {
-        let e = &model.x0 - &model.x0_hat;
-        model.p0 = &e * e.transpose();
-    }
-    let objective = match obj {
-        Obj::Trace => Objective::Trace,
-        Obj::Weighted => Objective::Weighted(random_psd_of_rank(seed, n, 1)),
-        Obj::Lqg | Obj::LqgConsistent => lqg_objective(&model, k),
-    };
+    let objective = objective(obj, &mut model, seed, k);
     // Sensor (slot mod 4) is down in every other slot.
     let outages = alternating_outages(k, SENSORS);
     // Loss probabilities between 0 and 0.6, different per sensor and slot.

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{alternating_outages, lqg_objective, paper, random_model, random_psd_of_rank};
+use common::{alternating_outages, objective, paper, random_model, Obj};
 use gridpoll::model::events::Timeline;
 use gridpoll::model::problem::Problem;
 use gridpoll::model::Objective;
@@ -19,26 +19,11 @@ use gridpoll::schedule::{from_name, Scheduler, SchedulerOptions};
 
 const SENSORS: usize = 4;
 
-#[derive(Clone, Copy, Debug)]
-enum Obj {
-    Trace,
-    Weighted,
-    LqgConsistent,
-}
-
 fn problem(seed: u64, obj: Obj, s: usize, outages: bool) -> Problem {
     let n = 2 + (seed % 2) as usize;
     let k = 4;
     let mut model = random_model(seed, n, SENSORS, k);
-    let objective = match obj {
-        Obj::Trace => Objective::Trace,
-        Obj::Weighted => Objective::Weighted(random_psd_of_rank(seed, n, 1)),
-        Obj::LqgConsistent => {
-            let e = &model.x0 - &model.x0_hat;
-            model.p0 = &e * e.transpose();
-            lqg_objective(&model, k)
-        }
-    };
+    let objective = objective(obj, &mut model, seed, k);
     let timeline = Timeline {
         availability: outages.then_some(alternating_outages(k, SENSORS)),
         ..Timeline::default()

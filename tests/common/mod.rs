@@ -173,6 +173,33 @@ pub fn enumerated_optimum(problem: &Problem) -> f64 {
     best
 }
 
+/// The objectives the certificate tests run on random problems.
+#[derive(Clone, Copy, Debug)]
+pub enum Obj {
+    Trace,
+    /// A random rank-one weight.
+    Weighted,
+    /// lqg with `x̂0 ≠ x0` and a random `P0`.
+    Lqg,
+    /// lqg with `P0 = (x0 − x̂0)(x0 − x̂0)ᵀ`, the prior consistent with `Δx0`.
+    LqgConsistent,
+}
+
+/// The objective `obj` on `model` over `k` slots (seeded like
+/// [`random_model`]); for [`Obj::LqgConsistent`] it first sets `model.p0`
+/// to the prior consistent with `Δx0`.
+pub fn objective(obj: Obj, model: &mut Model, seed: u64, k: usize) -> Objective {
+    if matches!(obj, Obj::LqgConsistent) {
+        let e = &model.x0 - &model.x0_hat;
+        model.p0 = &e * e.transpose();
+    }
+    match obj {
+        Obj::Trace => Objective::Trace,
+        Obj::Weighted => Objective::Weighted(random_psd_of_rank(seed, model.a.nrows(), 1)),
+        Obj::Lqg | Obj::LqgConsistent => lqg_objective(model, k),
+    }
+}
+
 /// The lqg objective of `model` over `k` slots, from its finite-horizon LQR.
 pub fn lqg_objective(model: &Model, k: usize) -> Objective {
     let lqr = gridpoll::model::lqr::finite_horizon(&model.a, &model.b, &model.d, &model.e, k)
