@@ -23,7 +23,7 @@ fn power_flow(c: &mut Criterion) {
     let nominal = Operating::default();
     let stepped = Operating {
         load_scale: vec![1.02; net.loads.len()],
-        injection: Vec::new(),
+        ..Operating::default()
     };
     let mut g = c.benchmark_group("phased ieee123");
     g.bench_function("power flow from the no-load start", |b| {

@@ -10,10 +10,7 @@
 mod common;
 
 use gridpoll::feeder::opendss::{network, parse_script, DssSource};
-use gridpoll::feeder::phased::{
-    line_yprim, source_thevenin, BranchKind, Builder, Conductor, LoadModel, Operating, PfSettings,
-    PhasedNetwork, C,
-};
+use gridpoll::feeder::phased::{Operating, PfSettings, PhasedNetwork, C};
 use gridpoll::feeder::{feeder_from_case, read_case, AcPowerFlow};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -296,7 +293,7 @@ fn load_multipliers_match_the_doubled_script() {
     let doubled = net_of(&(String::from(STIFF) + &line("s", "r") + &loads(2.0)));
     let op = Operating {
         load_scale: vec![2.0, 2.0],
-        injection: Vec::new(),
+        ..Operating::default()
     };
     let (a, b) = (solve(&base, &op), solve(&doubled, &Operating::default()));
     for k in 0..a.len() {
@@ -306,7 +303,7 @@ fn load_multipliers_match_the_doubled_script() {
         .solve(
             &Operating {
                 load_scale: vec![1.0],
-                injection: vec![]
+                ..Operating::default()
             },
             &mut Vec::new(),
             &PfSettings::default()
@@ -357,59 +354,8 @@ fn balanced_three_phase_copy_of_case33bw_matches_the_single_phase_power_flow() {
     assert!(rep.converged);
     let single: Vec<f64> = pf.voltages().iter().map(|v| v.norm()).collect();
 
-    let (kv, mva) = (feeder.base_kv, feeder.base_mva);
-    let zb = kv * kv / mva;
-    let v0 = kv * 1000.0 / 3f64.sqrt();
-    let mut b = Builder::new("case33bw x3");
-    let ids: Vec<usize> = feeder
-        .bus_ids
-        .iter()
-        .map(|id| b.bus(&id.to_string()))
-        .collect();
-    let three = |bus: usize| {
-        (1..=3)
-            .map(|p| Conductor { bus, node: p })
-            .collect::<Vec<_>>()
-    };
-    for k in 0..feeder.n_buses() {
-        if let Some(p) = feeder.parent[k] {
-            let (r, x) = (feeder.r_pu[k] * zb, feeder.x_pu[k] * zb);
-            let diag = |s: f64| {
-                (0..9)
-                    .map(|i| if i % 4 == 0 { s } else { 0.0 })
-                    .collect::<Vec<_>>()
-            };
-            let y = line_yprim(&diag(r), &diag(x), &[0.0; 9], 3, 0.0).unwrap();
-            let mut cs = three(ids[p]);
-            cs.extend(three(ids[k]));
-            b.branch(&format!("Line.{k}"), BranchKind::Line, cs, y);
-        }
-        let s = C::new(feeder.p_load_pu[k], feeder.q_load_pu[k]) * (mva * 1e6 / 3.0);
-        if s.norm() > 0.0 {
-            let model = LoadModel::opendss(1, (1.0, 2.0), 0.0, 100.0, 0.0);
-            let els = (1..=3)
-                .map(|p| {
-                    (
-                        Conductor {
-                            bus: ids[k],
-                            node: p,
-                        },
-                        Conductor {
-                            bus: ids[k],
-                            node: 0,
-                        },
-                        s,
-                        v0,
-                    )
-                })
-                .collect();
-            b.load(&format!("Load.{k}"), ids[k], false, model, els);
-        }
-    }
-    let z = C::new(1e-9, 0.0);
-    let (y, e) = source_thevenin(z, z, kv, feeder.slack_voltage, 0.0).unwrap();
-    b.source(ids[0], [1, 2, 3], y, e);
-    let net = b.finish(&[kv]).unwrap();
+    let v0 = feeder.base_kv * 1000.0 / 3f64.sqrt();
+    let net = common::balanced::balanced_copy(&feeder);
     let mut v = Vec::new();
     let out = net
         .solve(&Operating::default(), &mut v, &PfSettings::default())

@@ -2,6 +2,7 @@
 //! seeded RNG and the paper scenario.
 #![allow(dead_code)]
 
+pub mod balanced;
 pub mod grid;
 pub mod kalman;
 

@@ -76,8 +76,17 @@ impl LoadElement {
     /// The current the element draws (from `a` to `b`) at voltage `v`
     /// across it, with its power scaled by `scale`.
     pub fn current(&self, model: &LoadModel, v: C, scale: f64) -> C {
+        self.current_pq(model, v, scale, scale)
+    }
+
+    /// [`LoadElement::current`] with the active and the reactive power
+    /// scaled apart (`P₀·sp + j Q₀·sq`): the load walk moves them
+    /// independently. The current is linear in `(sp, sq)` in every piece of
+    /// the model (which piece applies depends on `|V|` only), so
+    /// `current_pq(v, 1, 0)` and `current_pq(v, 0, 1)` are its derivatives.
+    pub fn current_pq(&self, model: &LoadModel, v: C, sp: f64, sq: f64) -> C {
         let vm = v.norm();
-        let y0 = self.y0(scale);
+        let y0 = C::new(self.s0.re * sp, -self.s0.im * sq) / (self.v0 * self.v0);
         let r = vm / self.v0;
         let constant_current = model.number == 5;
         if model.number == 2 || r <= model.vlow {
@@ -103,15 +112,113 @@ impl LoadElement {
             };
             return y0 / d * v;
         }
-        let s = self.s0 * scale;
-        let s = C::new(s.re * r.powf(model.p_exp), s.im * r.powf(model.q_exp));
+        let s = C::new(
+            self.s0.re * sp * r.powf(model.p_exp),
+            self.s0.im * sq * r.powf(model.q_exp),
+        );
         (s / v).conj()
+    }
+
+    /// The real Jacobian of [`LoadElement::current_pq`] in the voltage
+    /// across the element: `[[∂Re i/∂Re v, ∂Re i/∂Im v], [∂Im i/∂Re v,
+    /// ∂Im i/∂Im v]]`. A constant-power current `(S/v)*` is not analytic in
+    /// `v` (it depends on `v*`), so the linearisation needs both columns.
+    pub fn voltage_jacobian(&self, model: &LoadModel, v: C, sp: f64, sq: f64) -> [[f64; 2]; 2] {
+        let vm = v.norm();
+        let y0 = C::new(self.s0.re * sp, -self.s0.im * sq) / (self.v0 * self.v0);
+        let r = vm / self.v0;
+        // ∂r/∂Re v and ∂r/∂Im v.
+        let dr = [v.re / (vm * self.v0), v.im / (vm * self.v0)];
+        let linear = |c: C| [[c.re, -c.im], [c.im, c.re]];
+        let constant_current = model.number == 5;
+        if model.number == 2 || r <= model.vlow {
+            return linear(y0);
+        }
+        if r <= model.vmin {
+            // i = y0 g(r) v, g = k(r)/r with k linear in r.
+            let at_vmin = if constant_current {
+                1.0
+            } else {
+                1.0 / model.vmin
+            };
+            let slope = (at_vmin - model.vlow) / (model.vmin - model.vlow);
+            let k = model.vlow + slope * (r - model.vlow);
+            let g = k / r;
+            let dg = (slope * r - k) / (r * r);
+            let mut j = linear(y0 * g);
+            let w = y0 * v * dg;
+            for (c, d) in dr.iter().enumerate() {
+                j[0][c] += w.re * d;
+                j[1][c] += w.im * d;
+            }
+            return j;
+        }
+        if r > model.vmax {
+            let d = if constant_current {
+                model.vmax
+            } else {
+                model.vmax * model.vmax
+            };
+            return linear(y0 / d);
+        }
+        // i = S(r)* / v*, S(r) = P₀ sp r^a + j Q₀ sq r^b.
+        let (a, b) = (model.p_exp, model.q_exp);
+        let s = C::new(self.s0.re * sp * r.powf(a), self.s0.im * sq * r.powf(b));
+        let ds = C::new(
+            self.s0.re * sp * a * r.powf(a - 1.0),
+            self.s0.im * sq * b * r.powf(b - 1.0),
+        );
+        let w = v.conj();
+        let w2 = w * w;
+        // ∂/∂Re v: dv = 1, dv* = 1; ∂/∂Im v: dv = j, dv* = −j.
+        let col0 = ds.conj() * dr[0] / w - s.conj() / w2;
+        let col1 = ds.conj() * dr[1] / w + C::new(0.0, 1.0) * s.conj() / w2;
+        [[col0.re, col1.re], [col0.im, col1.im]]
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Oracle: central finite differences of `current_pq` in the real and
+    /// imaginary parts of the voltage, in every piece of every model (in
+    /// band, between vlow and vmin, above vmax, below vlow), and the
+    /// linearity of the current in its two power multipliers.
+    #[test]
+    fn the_voltage_jacobian_is_the_derivative_of_the_current() {
+        let e = LoadElement {
+            a: 0,
+            b: None,
+            s0: C::new(1000.0, 500.0),
+            v0: 2400.0,
+        };
+        for number in [1u8, 2, 4, 5] {
+            let model = LoadModel::opendss(number, (0.8, 2.5), 0.95, 1.05, 0.5);
+            for pu in [1.0, 0.97, 0.7, 1.2, 0.3] {
+                let v = C::from_polar(2400.0 * pu, -0.4);
+                let (sp, sq) = (0.7, 1.3);
+                let j = e.voltage_jacobian(&model, v, sp, sq);
+                let h = 1e-4;
+                for (c, dv) in [C::new(h, 0.0), C::new(0.0, h)].into_iter().enumerate() {
+                    let d = (e.current_pq(&model, v + dv, sp, sq)
+                        - e.current_pq(&model, v - dv, sp, sq))
+                        / (2.0 * h);
+                    let scale = e.current_pq(&model, v, sp, sq).norm() / v.norm();
+                    assert!(
+                        (d.re - j[0][c]).abs() < 1e-7 * scale
+                            && (d.im - j[1][c]).abs() < 1e-7 * scale,
+                        "model {number} at {pu} pu, column {c}: {d} vs {:?}",
+                        j
+                    );
+                }
+                let i = e.current_pq(&model, v, sp, sq);
+                let parts =
+                    e.current_pq(&model, v, 1.0, 0.0) * sp + e.current_pq(&model, v, 0.0, 1.0) * sq;
+                assert!((i - parts).norm() < 1e-12 * i.norm());
+            }
+        }
+    }
 
     /// Oracle: the closed forms of each model — constant power draws S₀ at
     /// any voltage in band, constant current |S₀|/V₀, constant impedance

@@ -35,12 +35,20 @@
 //! from the voltages it is given (the previous slot's, for a closed loop),
 //! so a slot costs a handful of triangular solves.
 //!
+//! **The model** (`linearise.rs`, `model.rs`): the power flow's exact
+//! first-order response at its operating point (a real `2n × 2n` Jacobian,
+//! since constant-power currents depend on `V*`), and the closed-loop model
+//! built on it — per-node voltage states, per-phase DERs and meters, the
+//! load walk per load element.
+//!
 //! `papers/three-phase.md` derives the element models and compares the
 //! IEEE feeders with the published results and with OpenDSS.
 
 mod elements;
 mod factor;
+mod linearise;
 mod load;
+mod model;
 mod network;
 mod powerflow;
 
@@ -48,7 +56,12 @@ pub use elements::{
     capacitor_yprim, invert as invert_matrix, line_yprim, source_thevenin, transformer_yprim,
     TransformerData, WindingData,
 };
+pub use linearise::Linearisation;
 pub use load::{LoadElement, LoadModel};
+pub use model::{
+    default_der_nodes, leaf_nodes, resolve_nodes, PhasedModel, PhasedSensor, PhasedSpec,
+    FLOATING_PU_PER_KVAR,
+};
 pub use network::{
     Branch, BranchKind, Builder, Bus, Conductor, Load, NetworkError, Node, PhasedNetwork, Shunt,
     Source,

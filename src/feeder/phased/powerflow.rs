@@ -40,6 +40,12 @@ pub struct Operating {
     /// A multiplier per load (in the network's load order) on its nominal
     /// power; empty means 1 for every load.
     pub load_scale: Vec<f64>,
+    /// Per load element (loads in order, each load's elements in order: the
+    /// order of [`PhasedNetwork::load_elements`]), multipliers of its active
+    /// and of its reactive power on top of `load_scale`; empty means 1 for
+    /// every element. The closed loop's load walk moves each phase's P and Q
+    /// apart through these.
+    pub element_scale: Vec<(f64, f64)>,
     /// Power injected at each node, W + j var, generation positive (a DER
     /// on phase `p` of a bus injects at that node, to ground); empty means
     /// none.
@@ -51,7 +57,7 @@ impl Operating {
     pub fn no_load(net: &PhasedNetwork) -> Operating {
         Operating {
             load_scale: vec![0.0; net.loads.len()],
-            injection: Vec::new(),
+            ..Operating::default()
         }
     }
 }
@@ -133,6 +139,14 @@ impl PhasedNetwork {
                 want: self.loads.len(),
             });
         }
+        let elements = self.loads.iter().map(|l| l.elements.len()).sum::<usize>();
+        if !op.element_scale.is_empty() && op.element_scale.len() != elements {
+            return Err(PowerFlowError::Size {
+                what: "element_scale",
+                got: op.element_scale.len(),
+                want: elements,
+            });
+        }
         if !op.injection.is_empty() && op.injection.len() != n {
             return Err(PowerFlowError::Size {
                 what: "injection",
@@ -151,15 +165,12 @@ impl PhasedNetwork {
         };
         for it in 1..=settings.max_iterations {
             rhs.copy_from_slice(&self.norton);
-            for (k, l) in self.loads.iter().enumerate() {
-                let scale = op.load_scale.get(k).copied().unwrap_or(1.0);
-                for e in &l.elements {
-                    let ve = v[e.a] - e.b.map_or(C::new(0.0, 0.0), |b| v[b]);
-                    let comp = e.y0(1.0) * ve - e.current(&l.model, ve, scale);
-                    rhs[e.a] += comp;
-                    if let Some(b) = e.b {
-                        rhs[b] -= comp;
-                    }
+            for (l, e, (sp, sq)) in self.scaled_elements(op) {
+                let ve = v[e.a] - e.b.map_or(C::new(0.0, 0.0), |b| v[b]);
+                let comp = e.y0(1.0) * ve - e.current_pq(&l.model, ve, sp, sq);
+                rhs[e.a] += comp;
+                if let Some(b) = e.b {
+                    rhs[b] -= comp;
                 }
             }
             for (k, s) in op.injection.iter().enumerate() {
@@ -187,6 +198,32 @@ impl PhasedNetwork {
             }
         }
         Ok(outcome)
+    }
+
+    /// Every load element with its load, in load order.
+    pub fn load_elements(&self) -> impl Iterator<Item = (&super::Load, &super::LoadElement)> {
+        self.loads
+            .iter()
+            .flat_map(|l| l.elements.iter().map(move |e| (l, e)))
+    }
+
+    /// Every load element with the multipliers of its P and Q at `op`.
+    pub(super) fn scaled_elements<'a>(
+        &'a self,
+        op: &'a Operating,
+    ) -> impl Iterator<Item = (&'a super::Load, &'a super::LoadElement, (f64, f64))> + 'a {
+        self.loads
+            .iter()
+            .enumerate()
+            .flat_map(|(k, l)| {
+                let scale = op.load_scale.get(k).copied().unwrap_or(1.0);
+                l.elements.iter().map(move |e| (l, e, scale))
+            })
+            .enumerate()
+            .map(|(i, (l, e, scale))| {
+                let (ep, eq) = op.element_scale.get(i).copied().unwrap_or((1.0, 1.0));
+                (l, e, (scale * ep, scale * eq))
+            })
     }
 
     /// Every node's voltage in per unit and degrees.
@@ -220,12 +257,9 @@ impl PhasedNetwork {
         let losses = self.branches.iter().map(|b| absorbed(&b.terms, &b.y)).sum();
         let shunts = self.shunts.iter().map(|s| absorbed(&s.terms, &s.y)).sum();
         let mut loads = zero;
-        for (k, l) in self.loads.iter().enumerate() {
-            let scale = op.load_scale.get(k).copied().unwrap_or(1.0);
-            for e in &l.elements {
-                let ve = v[e.a] - e.b.map_or(zero, |b| v[b]);
-                loads += ve * e.current(&l.model, ve, scale).conj();
-            }
+        for (l, e, (sp, sq)) in self.scaled_elements(op) {
+            let ve = v[e.a] - e.b.map_or(zero, |b| v[b]);
+            loads += ve * e.current_pq(&l.model, ve, sp, sq).conj();
         }
         let s = &self.source;
         let mut source = zero;
