@@ -70,7 +70,7 @@ pub(super) fn command(a: &FeederArgs, script: &Path) -> Result<(), Failure> {
         // script found from where it is written.
         let label = out.display().to_string();
         let dir = out.parent().map(Path::to_path_buf).unwrap_or_default();
-        crate::scenario::Scenario::parse_for_check(&label, &text, &dir)
+        crate::scenario::Scenario::parse_in(&label, &text, &dir)
             .map_err(|e| Failure::input(e.to_string()))?;
         crate::output::atomic::write(out, text.as_bytes())
             .map_err(|m| Failure::input(m.replacen("gridpoll: ", "gridpoll: --out: ", 1)))?;

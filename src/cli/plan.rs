@@ -22,18 +22,7 @@ pub(super) struct CheckArgs {
 /// `gridpoll check`.
 pub(super) fn check(a: CheckArgs) -> Result<(), Failure> {
     let CheckArgs { scenario, json } = a;
-    let s = match crate::scenario::Scenario::load_for_check(&scenario)
-        .map_err(|e| Failure::input(e.to_string()))?
-    {
-        crate::scenario::Checked::Scenario(s) => *s,
-        crate::scenario::Checked::ThreePhase(t) => {
-            return if json {
-                emit(&json_text(&report::three_phase::check_json(&t)))
-            } else {
-                emit(&report::three_phase::check_text(&t))
-            };
-        }
-    };
+    let s = crate::scenario::Scenario::load(&scenario).map_err(|e| Failure::input(e.to_string()))?;
     s.problem()
         .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
     // Every closed loop needs the gains: a recursion that breaks down is

@@ -35,6 +35,12 @@ pub(super) fn feeder_model(
             )),
         }
     };
+    if f.der_nodes.is_some() {
+        return Err(err(
+            "feeder.der_nodes",
+            "applies to a three-phase feeder (opendss); a MATPOWER feeder takes der_buses".into(),
+        ));
+    }
     let dynamics = f.dynamics.as_deref().unwrap_or("load-walk");
     let (walk_keys, stylised_keys) = (
         [
@@ -172,6 +178,14 @@ pub(super) fn feeder_model(
                     return Err(err(
                         &key("buses"),
                         format!("must be a list of bus numbers, \"all\" or \"leaves\" (\"{w}\")"),
+                    ))
+                }
+                RawBuses::Names(_) => {
+                    return Err(err(
+                        &key("buses"),
+                        "must be a list of bus numbers, \"all\" or \"leaves\" (names and \
+                         \"bus.phase\" nodes are for a three-phase feeder)"
+                            .into(),
                     ))
                 }
                 RawBuses::List(list) => {

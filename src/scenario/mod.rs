@@ -11,9 +11,9 @@
 //! `[cost]` and `[[sensors]]`, which are then derived from the case file
 //! when the scenario is loaded (`crate::feeder`), deterministically; an
 //! error names the section's field or the case file's line. A `[feeder]`
-//! that names a three-phase OpenDSS script instead (`opendss = "…"`) is
-//! read and solved for `gridpoll check` ([`Scenario::load_for_check`]);
-//! it has no closed-loop model yet, so [`Scenario::load`] refuses it.
+//! that names a three-phase OpenDSS script instead (`opendss = "…"`)
+//! derives them from the unbalanced power flow's linearisation at its
+//! operating point (`three_phase`), with per-phase DERs and meters.
 //!
 //! The files follow the way in: `raw` is the schema as written (serde),
 //! `validate` turns it into a [`Scenario`] with one check per field,
@@ -39,7 +39,7 @@ use events::*;
 pub use feeder_section::V_REF_RANGE;
 use feeder_section::*;
 use raw::*;
-pub use three_phase::{Checked, ThreePhaseScenario};
+pub use three_phase::{DEFAULT_PHASE_DER_STEP_MVAR, DEFAULT_PHASE_Q_MAX_MVAR};
 use validate::*;
 pub use validate::{check_counts, check_horizon, Counts, MAX_RUNS};
 
@@ -143,6 +143,9 @@ pub struct Scenario {
     /// The feeder a `[feeder]` section named: its tree, loads and
     /// impedances (for an AC power flow), bus numbers, DER and meter buses.
     pub feeder: Option<crate::feeder::FeederInfo>,
+    /// The three-phase feeder the model was derived from (`[feeder]
+    /// opendss`), if any.
+    pub phased: Option<Box<crate::feeder::opendss::PhasedInfo>>,
     /// `[simulation] truth`: what the closed loop's plant is
     /// (the simulation stage builds the plant from it).
     pub truth: TruthKind,
@@ -156,7 +159,7 @@ impl Scenario {
     /// comparison.
     pub fn compared_by_default(&self) -> Vec<String> {
         let mut names = self.compare.clone();
-        if self.feeder.is_some() {
+        if self.feeder.is_some() || self.phased.is_some() {
             let named =
                 |names: &[String], n: &str| names.iter().any(|x| x.trim().eq_ignore_ascii_case(n));
             if !named(&names, "uncontrolled") {
@@ -194,31 +197,6 @@ impl Scenario {
     /// scenario (`feeder.matpower`) start from.
     pub fn parse_in(file: &str, text: &str, dir: &Path) -> Result<Scenario, ScenarioError> {
         validate(file, text, raw_scenario(file, text)?, dir)
-    }
-
-    /// What `gridpoll check` reads: the scenario, or — when its `[feeder]`
-    /// names a three-phase OpenDSS script — that feeder read and solved
-    /// (such a scenario has no closed-loop model yet, and
-    /// [`Scenario::load`] refuses it).
-    pub fn load_for_check(path: &Path) -> Result<Checked, ScenarioError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: file.clone(),
-            field: "(file)".into(),
-            message: format!("cannot read: {e}"),
-        })?;
-        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        Scenario::parse_for_check(&file, &text, &dir)
-    }
-
-    /// [`Scenario::load_for_check`] on text, relative paths from `dir`.
-    pub fn parse_for_check(file: &str, text: &str, dir: &Path) -> Result<Checked, ScenarioError> {
-        let raw = raw_scenario(file, text)?;
-        if raw.feeder.as_ref().is_some_and(|f| f.opendss.is_some()) {
-            return three_phase::three_phase(file, raw, dir)
-                .map(|s| Checked::ThreePhase(Box::new(s)));
-        }
-        validate(file, text, raw, dir).map(|s| Checked::Scenario(Box::new(s)))
     }
 
     /// The planning problem (objective weights resolved).

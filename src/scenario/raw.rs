@@ -38,6 +38,9 @@ pub(super) struct RawFeeder {
     pub(super) a_coupling: Option<f64>,
     pub(super) load_fluctuation: Option<f64>,
     pub(super) der_buses: Option<Vec<i64>>,
+    /// DERs of a three-phase feeder: nodes `"bus.phase"`, or buses (all
+    /// their phases).
+    pub(super) der_nodes: Option<Vec<RawName>>,
     pub(super) der_step_mvar: Option<f64>,
     pub(super) meters: Option<Vec<RawMeterClass>>,
     pub(super) voltage_unit_pu: Option<f64>,
@@ -90,12 +93,32 @@ pub(super) struct RawMeterClass {
     pub(super) buses: RawBuses,
 }
 
-/// A list of bus numbers, or `"all"` / `"leaves"`.
+/// A list of bus numbers, of names (a three-phase feeder's `"bus.phase"`
+/// nodes or buses), or `"all"` / `"leaves"`.
 #[derive(Deserialize)]
 #[serde(untagged)]
 pub(super) enum RawBuses {
     List(Vec<i64>),
+    Names(Vec<RawName>),
     Word(String),
+}
+
+/// A bus or node of a three-phase feeder: its name, or a bus number
+/// written as a number.
+#[derive(Deserialize, Clone)]
+#[serde(untagged)]
+pub(super) enum RawName {
+    Number(i64),
+    Text(String),
+}
+
+impl RawName {
+    pub(super) fn text(&self) -> String {
+        match self {
+            RawName::Number(n) => n.to_string(),
+            RawName::Text(t) => t.clone(),
+        }
+    }
 }
 
 /// One `[[events]]` entry; which fields apply depends on `kind`

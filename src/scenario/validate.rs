@@ -95,7 +95,7 @@ pub(super) fn validate(
         message: one_line(&message),
     };
     let horizon = check_horizon(raw.horizon).map_err(|(f, m)| err(f, m))?;
-    let (parts, feeder) = match &raw.feeder {
+    let (parts, feeder, phased) = match &raw.feeder {
         Some(f) => {
             for (given, key) in [
                 (raw.model.is_some(), "model"),
@@ -113,13 +113,12 @@ pub(super) fn validate(
                 }
             }
             if f.opendss.is_some() {
-                return Err(err(
-                    "feeder.opendss",
-                    super::three_phase::NO_MODEL_YET.into(),
-                ));
+                let (parts, info) = super::three_phase::three_phase_model(&err, f, dir)?;
+                (parts, None, Some(Box::new(info)))
+            } else {
+                let (parts, info) = feeder_model(&err, f, dir, horizon)?;
+                (parts, info, None)
             }
-            let (parts, info) = feeder_model(&err, f, dir, horizon)?;
-            (parts, info)
         }
         None => {
             let missing = |key: &str| {
@@ -134,7 +133,7 @@ pub(super) fn validate(
             let m = raw.model.as_ref().ok_or_else(|| missing("model"))?;
             let c = raw.cost.as_ref().ok_or_else(|| missing("cost"))?;
             let parts = explicit_model(&err, m, c, raw.sensors.as_deref().unwrap_or(&[]), horizon)?;
-            (parts, None)
+            (parts, None, None)
         }
     };
     let ModelParts {
@@ -274,6 +273,7 @@ pub(super) fn validate(
     };
     if truth == TruthKind::Ac {
         match &feeder {
+            None if phased.is_some() => {}
             None => {
                 return Err(err(
                     "simulation.truth",
@@ -361,6 +361,7 @@ pub(super) fn validate(
         seed: sim.seed as u64,
         timeline,
         feeder,
+        phased,
         truth,
     })
 }

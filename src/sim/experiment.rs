@@ -631,8 +631,10 @@ pub struct TruthCompare {
     /// `runs·K·m` pairs).
     pub horizon: usize,
     pub ders: usize,
-    /// DER buses and limits `(q_min, q_max)` in MVAr.
+    /// DER buses (or, on a three-phase feeder, nodes) and limits `(q_min,
+    /// q_max)` in MVAr.
     pub der_buses: Vec<usize>,
+    pub der_nodes: Vec<String>,
     pub limits_mvar: Vec<(f64, f64)>,
     /// In the comparison's row order.
     pub rows: Vec<TruthRow>,
@@ -765,6 +767,7 @@ fn truth_compare(
         horizon: problem.horizon(),
         ders: problem.model.m(),
         der_buses: plant.der_buses.clone(),
+        der_nodes: plant.der_nodes.clone(),
         limits_mvar: plant.limits_mvar.clone(),
         rows: out_rows,
         baseline: fold.baseline,

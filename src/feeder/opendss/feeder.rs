@@ -1,5 +1,6 @@
 //! A script read, imported and solved at its nominal loads: what
-//! `gridpoll feeder --opendss` and `gridpoll check` report.
+//! `gridpoll feeder --opendss` and `gridpoll check` report, and
+//! [`PhasedInfo`], what a scenario keeps of it beside its model.
 
 use super::{network, read_script, DssCircuit, DssError, Imported};
 use crate::feeder::phased::{Operating, PfOutcome, PfSettings, Totals, C};
@@ -40,6 +41,43 @@ impl ThreePhaseFeeder {
     }
 }
 
+/// What a scenario on a three-phase feeder keeps of its network beside the
+/// model: the solved feeder, the model's choices and states, the DERs'
+/// limits and the voltage the controller regulates toward.
+#[derive(Debug, Clone)]
+pub struct PhasedInfo {
+    /// The script, as resolved from the scenario.
+    pub path: std::path::PathBuf,
+    pub feeder: ThreePhaseFeeder,
+    pub spec: crate::feeder::phased::PhasedSpec,
+    /// Node of every state and its label (`bus.phase`), state order.
+    pub state_nodes: Vec<usize>,
+    pub labels: Vec<String>,
+    /// `|V|` of every state at the nominal loads, p.u.
+    pub v_op: Vec<f64>,
+    /// Reactive capability `(q_min, q_max)` of every DER, MVAr of
+    /// injection, input order.
+    pub der_q_limits_mvar: Vec<(f64, f64)>,
+    /// Whether the DER nodes came from the default rule.
+    pub default_ders: bool,
+    pub v_ref: crate::feeder::VoltageTarget,
+    /// Hours per slot for the reactive energy.
+    pub slot_hours: f64,
+}
+
+impl PhasedInfo {
+    /// The network.
+    pub fn network(&self) -> &crate::feeder::phased::PhasedNetwork {
+        &self.feeder.imported.network
+    }
+
+    /// Label of every DER's node, input order.
+    pub fn der_labels(&self) -> Vec<String> {
+        let net = self.network();
+        self.spec.der_nodes.iter().map(|&k| net.label(k)).collect()
+    }
+}
+
 /// Reads, imports and solves the script at `path`.
 pub fn load_feeder(path: &Path) -> Result<ThreePhaseFeeder, DssError> {
     let circuit = read_script(path)?;
@@ -53,9 +91,10 @@ pub fn scenario_toml(name: &str, script: &str, horizon: usize) -> String {
     let q = |s: &str| serde_json::Value::from(s).to_string();
     format!(
         "# A three-phase feeder read from an OpenDSS script (gridpoll feeder --opendss).\n\
-         # `gridpoll check` reads and solves it and summarises the network; the closed-loop\n\
-         # model on a three-phase feeder is not built yet, so schedule, run and compare\n\
-         # refuse this scenario.\n\
+         # The model is the unbalanced power flow's linearisation at the nominal loads: one\n\
+         # state per node off the source bus, the load walk per load element. Defaults:\n\
+         # DERs on every phase of the six largest loads (der_nodes = [\"675.1\", \"692\"] names\n\
+         # nodes or buses), meters at the laterals' ends ([[feeder.meters]] buses = [...]).\n\
          name = {}\n\
          description = {}\n\
          horizon = {horizon}\n\

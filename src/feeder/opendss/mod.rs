@@ -33,7 +33,7 @@ pub use circuit::{BusSpec, DssCircuit, Opened, Origin, Skipped, Units};
 pub use classes::{
     Capacitor, Line, LineCode, Load, LoadConn, RegControl, Transformer, Vsource, Winding, ZSpec,
 };
-pub use feeder::{load_feeder, scenario_toml, ThreePhaseFeeder};
+pub use feeder::{load_feeder, scenario_toml, PhasedInfo, ThreePhaseFeeder};
 pub use import::{network, Imported};
 
 use std::path::Path;

@@ -157,8 +157,9 @@ pub fn resolve_nodes(net: &PhasedNetwork, names: &[String]) -> Result<Vec<usize>
     Ok(out)
 }
 
-/// Every node of the buses with no child bus (the laterals' ends), in
-/// network order.
+/// Every node of the buses with no child bus that carry a load (the
+/// laterals' ends where a customer's meter is: an open switch's stub or a
+/// transformer's unloaded secondary has none), in network order.
 pub fn leaf_nodes(net: &PhasedNetwork) -> Vec<usize> {
     let mut has_child = vec![false; net.buses.len()];
     for b in &net.buses {
@@ -166,10 +167,14 @@ pub fn leaf_nodes(net: &PhasedNetwork) -> Vec<usize> {
             has_child[p] = true;
         }
     }
+    let mut loaded = vec![false; net.buses.len()];
+    for l in &net.loads {
+        loaded[l.bus] = true;
+    }
     net.buses
         .iter()
         .enumerate()
-        .filter(|(k, _)| !has_child[*k] && *k != net.source.bus)
+        .filter(|(k, _)| !has_child[*k] && loaded[*k] && *k != net.source.bus)
         .flat_map(|(_, b)| b.first_node..b.first_node + b.phases.len())
         .collect()
 }

@@ -702,6 +702,9 @@ pub fn check_json(s: &Scenario) -> Value {
     if let Some(f) = s.feeder.as_ref().filter(|f| stated_target(f)) {
         o["feeder"]["v_ref"] = v_ref_json(&f.v_ref);
     }
+    if let Some(p) = &s.phased {
+        o["three_phase"] = three_phase::check_json(p);
+    }
     o
 }
 
@@ -773,6 +776,17 @@ fn plant_text(s: &Scenario) -> String {
         crate::scenario::TruthKind::Linear => "linear (the model itself)",
         crate::scenario::TruthKind::Ac => "ac (the AC power flow of the feeder)",
     };
+    if let Some(p) = &s.phased {
+        let truth = match s.truth {
+            crate::scenario::TruthKind::Linear => truth,
+            crate::scenario::TruthKind::Ac => "ac (the three-phase power flow of the feeder)",
+        };
+        return format!(
+            "  plant: {truth}; three-phase feeder {} ({} nodes), DER limits below\n",
+            p.path.display(),
+            p.network().nodes.len()
+        );
+    }
     let Some(f) = &s.feeder else {
         return format!("  plant: {truth}; no feeder, no DER limits\n");
     };
@@ -896,7 +910,8 @@ pub fn check_text(s: &Scenario) -> String {
         s.runs,
         s.seed
     );
-    head + &plant_text(s) + &events
+    let phased = s.phased.as_deref().map_or(String::new(), three_phase::check_text);
+    head + &plant_text(s) + &events + &phased
 }
 
 /// `ρ(A)`, computed as `s·ρ(A/s)` with `s = max |a_ij|` so that entries

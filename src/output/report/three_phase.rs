@@ -424,26 +424,56 @@ pub fn node_voltage_table(f: &ThreePhaseFeeder) -> String {
     s
 }
 
-/// `gridpoll check` on a scenario naming a three-phase feeder.
-pub fn check_text(s: &crate::scenario::ThreePhaseScenario) -> String {
+/// What `gridpoll check` adds for a scenario on a three-phase feeder: the
+/// network and its power flow, then the model's states, DERs and meters.
+pub fn check_text(p: &crate::feeder::opendss::PhasedInfo) -> String {
+    let ders: Vec<String> = p
+        .der_labels()
+        .iter()
+        .zip(&p.der_q_limits_mvar)
+        .map(|(l, q)| format!("{l} ±{}", q.1))
+        .collect();
+    let lo = p.v_op.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = p.v_op.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     format!(
-        "{}: valid scenario '{}' on a three-phase feeder, horizon K = {}\n  no closed-loop model \
-         on a three-phase feeder yet: schedule, run and compare refuse this scenario\n{}",
-        s.file,
-        s.name,
-        s.horizon,
-        three_phase_text(&s.feeder, &s.path.display().to_string())
+        "  three-phase model: {} states (the nodes off the source bus), |V| at the operating \
+         point {lo:.4}–{hi:.4} p.u.; load walk rho = {}, step {} per element's P and Q\n  \
+         DERs{} ({} MVAr a step, limits MVAr): {}\n  zero state: {}\n{}",
+        p.labels.len(),
+        p.spec.rho,
+        p.spec.walk_step,
+        if p.default_ders {
+            " (default: every phase of the largest loads)"
+        } else {
+            ""
+        },
+        p.spec.der_step_mvar,
+        ders.join(", "),
+        match p.v_ref.reference() {
+            None => "the operating point (v_ref = \"operating-point\")".to_string(),
+            Some(v) if v.iter().all(|x| *x == v[0]) => format!("v_ref = {} p.u. at every node", v[0]),
+            Some(_) => "v_ref per node".to_string(),
+        },
+        three_phase_text(&p.feeder, &p.path.display().to_string())
     )
 }
 
-/// `gridpoll check --json` on a scenario naming a three-phase feeder.
-pub fn check_json(s: &crate::scenario::ThreePhaseScenario) -> Value {
+/// The JSON `check` adds under `three_phase` for a three-phase feeder.
+pub fn check_json(p: &crate::feeder::opendss::PhasedInfo) -> Value {
     json!({
-        "file": s.file,
-        "name": s.name,
-        "description": s.description,
-        "horizon": s.horizon,
-        "closed_loop_model": false,
-        "feeder": three_phase_json(&s.feeder, &s.path.display().to_string(), false),
+        "states": p.labels,
+        "ders": p.der_labels().iter().zip(&p.der_q_limits_mvar).map(|(l, q)| json!({
+            "node": l, "q_min_mvar": q.0, "q_max_mvar": q.1,
+        })).collect::<Vec<_>>(),
+        "default_ders": p.default_ders,
+        "der_step_mvar": p.spec.der_step_mvar,
+        "rho": p.spec.rho,
+        "walk_step": p.spec.walk_step,
+        "v_ref": match p.v_ref.reference() {
+            None => json!("operating-point"),
+            Some(v) if v.iter().all(|x| *x == v[0]) => json!(v[0]),
+            Some(v) => json!(v),
+        },
+        "feeder": three_phase_json(&p.feeder, &p.path.display().to_string(), false),
     })
 }

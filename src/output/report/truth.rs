@@ -148,9 +148,15 @@ pub fn truth_json(tc: &TruthCompare, timing: bool) -> Value {
         "runs": tc.runs,
         "seed": tc.seed,
         "paired_runs": tc.paired_runs,
-        "ders": tc.der_buses.iter().zip(&tc.limits_mvar).map(|(b, l)| json!({
-            "bus": b, "q_min_mvar": l.0, "q_max_mvar": l.1,
-        })).collect::<Vec<_>>(),
+        "ders": if tc.der_nodes.is_empty() {
+            tc.der_buses.iter().zip(&tc.limits_mvar).map(|(b, l)| json!({
+                "bus": b, "q_min_mvar": l.0, "q_max_mvar": l.1,
+            })).collect::<Vec<_>>()
+        } else {
+            tc.der_nodes.iter().zip(&tc.limits_mvar).map(|(n, l)| json!({
+                "node": n, "q_min_mvar": l.0, "q_max_mvar": l.1,
+            })).collect::<Vec<_>>()
+        },
         "exact_cost_label": "exact E[J] of the linear model without DER limits",
         "schedulers": schedulers,
         "ranking_linear": tc.ranking_linear.iter().map(|&i| label(i)).collect::<Vec<_>>(),
@@ -176,8 +182,12 @@ pub fn truth_table(tc: &TruthCompare) -> String {
     let pairs = (tc.runs * tc.horizon * tc.ders).max(1) as f64;
     let truth = tc.kind.name();
     let mut out = String::new();
-    let limits: Vec<String> = tc
-        .der_buses
+    let names: Vec<String> = if tc.der_nodes.is_empty() {
+        tc.der_buses.iter().map(|b| b.to_string()).collect()
+    } else {
+        tc.der_nodes.clone()
+    };
+    let limits: Vec<String> = names
         .iter()
         .zip(&tc.limits_mvar)
         .map(|(b, l)| format!("{b}: [{}, {}]", fmt_mvar(l.0), fmt_mvar(l.1)))

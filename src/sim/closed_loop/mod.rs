@@ -55,7 +55,7 @@ use crate::model::problem::{Problem, Selection};
 use crate::schedule::{Online, ScheduleError, Scheduler};
 use crate::sim::day::UtilityCounts;
 use crate::sim::stats;
-use crate::sim::truth::{AcTruth, DerLimits, PfFailure, Plant, Truth};
+use crate::sim::truth::{AcModel, DerLimits, PfFailure, Plant, Truth};
 use bands::{BandAccumulator, BAND_BYTES};
 use rayon::prelude::*;
 
@@ -318,7 +318,7 @@ enum Runner<'a> {
     /// the AC power flow, with DER limits.
     OnPlant {
         cl: ClosedLoop,
-        ac: Option<&'a AcTruth>,
+        ac: Option<&'a AcModel>,
         limits: std::borrow::Cow<'a, DerLimits>,
     },
     /// Reports may be lost: a per-run filter.

@@ -8,7 +8,10 @@
 //! - [`ac`] — the feeder's AC power flow: the bus loads walk as the
 //!   load-walk dynamics state, the DERs inject their (saturated) set-points,
 //!   and the state is the AC voltage-magnitude deviation; its first-order
-//!   expansion is the linear truth (`papers/ac-truth.md`).
+//!   expansion is the linear truth (`papers/ac-truth.md`);
+//! - [`phased`] — a three-phase feeder's unbalanced power flow: every load
+//!   element's P and Q walk, the DERs inject on their phases
+//!   (`papers/three-phase.md`).
 //!
 //! The filter and the LQR always keep the linear model; only the plant
 //! changes. The DER limits ([`DerLimits`]) are applied by the simulator with
@@ -21,11 +24,13 @@
 
 pub mod ac;
 pub mod linear;
+pub mod phased;
 #[cfg(test)]
 mod tests;
 
 pub use ac::AcTruth;
 pub use linear::LinearTruth;
+pub use phased::PhasedTruth;
 
 use crate::feeder::PfReport;
 use crate::scenario::{Scenario, TruthKind};
@@ -148,6 +153,55 @@ pub trait Truth: Sync {
     ) -> Result<(), PfReport>;
 }
 
+/// The AC truth of a scenario: the radial power flow of a MATPOWER feeder,
+/// or the unbalanced one of a three-phase feeder.
+#[derive(Clone, Debug)]
+pub enum AcModel {
+    Radial(AcTruth),
+    Phased(Box<PhasedTruth>),
+}
+
+/// Per-run state of an [`AcModel`].
+pub enum AcModelPlant {
+    Radial(ac::AcPlant),
+    Phased(phased::PhasedPlant),
+}
+
+impl Truth for AcModel {
+    type Plant = AcModelPlant;
+
+    fn plant(&self) -> AcModelPlant {
+        match self {
+            AcModel::Radial(t) => AcModelPlant::Radial(t.plant()),
+            AcModel::Phased(t) => AcModelPlant::Phased(t.plant()),
+        }
+    }
+
+    fn start(&self, plant: &mut AcModelPlant, x: &mut [f64]) -> Result<(), PfReport> {
+        match (self, plant) {
+            (AcModel::Radial(t), AcModelPlant::Radial(p)) => t.start(p, x),
+            (AcModel::Phased(t), AcModelPlant::Phased(p)) => t.start(p, x),
+            _ => unreachable!("a plant comes from its own truth"),
+        }
+    }
+
+    fn advance(
+        &self,
+        plant: &mut AcModelPlant,
+        rng: &mut ChaCha8Rng,
+        k: usize,
+        u: &[f64],
+        c: &[f64],
+        x: &mut [f64],
+    ) -> Result<(), PfReport> {
+        match (self, plant) {
+            (AcModel::Radial(t), AcModelPlant::Radial(p)) => t.advance(p, rng, k, u, c, x),
+            (AcModel::Phased(t), AcModelPlant::Phased(p)) => t.advance(p, rng, k, u, c, x),
+            _ => unreachable!("a plant comes from its own truth"),
+        }
+    }
+}
+
 /// What a closed loop runs on: the truth and the DER limits, with what the
 /// results need to name them.
 #[derive(Clone, Debug)]
@@ -156,9 +210,12 @@ pub struct Plant {
     /// `None`: no limits, the model's own closed loop.
     pub limits: Option<DerLimits>,
     /// The AC truth (for `kind == Ac`).
-    pub ac: Option<AcTruth>,
-    /// DER buses and their limits in MVAr (`(q_min, q_max)`), input order.
+    pub ac: Option<AcModel>,
+    /// DER buses and their limits in MVAr (`(q_min, q_max)`), input order;
+    /// on a three-phase feeder the DERs' nodes (`bus.phase`) in `der_nodes`
+    /// and no buses.
     pub der_buses: Vec<usize>,
+    pub der_nodes: Vec<String>,
     pub limits_mvar: Vec<(f64, f64)>,
     /// Per-unit voltage of one state unit, and the `|V|` a zero state stands
     /// for at every state's bus (p.u.: the operating point's, or the
@@ -204,6 +261,7 @@ impl Plant {
             limits: None,
             ac: None,
             der_buses: Vec::new(),
+            der_nodes: Vec::new(),
             limits_mvar: Vec::new(),
             voltage_unit_pu: 1.0,
             v_zero: Vec::new(),
@@ -217,6 +275,9 @@ impl Plant {
     /// `FILE: simulation.truth: …`) if the feeder's operating point has no
     /// AC solution.
     pub fn of(s: &Scenario) -> Result<Plant, String> {
+        if let Some(p) = &s.phased {
+            return Plant::of_phased(s, p);
+        }
         let Some(info) = &s.feeder else {
             return Ok(Plant::model());
         };
@@ -314,10 +375,74 @@ impl Plant {
             day,
             limits: Some(limits),
             v_zero: reference.map_or(v_op, |v| v.to_vec()),
-            ac: ac.filter(|_| s.truth == TruthKind::Ac),
+            ac: ac
+                .filter(|_| s.truth == TruthKind::Ac)
+                .map(AcModel::Radial),
             der_buses: spec.der_buses.clone(),
+            der_nodes: Vec::new(),
             limits_mvar: info.der_q_limits_mvar.clone(),
             voltage_unit_pu: spec.voltage_unit_pu,
+        })
+    }
+
+    /// The plant of a scenario on a three-phase feeder: the DER limits per
+    /// phase, the reference voltage's constant offset, and for `truth =
+    /// "ac"` the unbalanced power flow ([`PhasedTruth`]).
+    fn of_phased(s: &Scenario, p: &crate::feeder::opendss::PhasedInfo) -> Result<Plant, String> {
+        let spec = &p.spec;
+        let step = spec.der_step_mvar;
+        let limits = DerLimits {
+            rho: spec.rho,
+            lo: p.der_q_limits_mvar.iter().map(|l| l.0 / step).collect(),
+            hi: p.der_q_limits_mvar.iter().map(|l| l.1 / step).collect(),
+            headroom: Vec::new(),
+        };
+        let unit = spec.voltage_unit_pu;
+        let reference = p.v_ref.reference();
+        let day = reference.map(|v| {
+            let r: Vec<f64> = p.v_op.iter().zip(v).map(|(op, v)| (op - v) / unit).collect();
+            PlantDay {
+                offsets: vec![r; s.model.horizon + 1],
+                step_mvarh: step * p.slot_hours,
+                profile: false,
+            }
+        });
+        let ac = if s.truth == TruthKind::Ac {
+            let walk = phased::PhasedWalk {
+                rho: spec.rho,
+                walk_step: spec.walk_step,
+                load_step: spec.load_step,
+                noise_floor_std_pu: spec.noise_floor_std_pu,
+                voltage_unit_pu: unit,
+                state_nodes: p.state_nodes.clone(),
+                der_nodes: spec.der_nodes.clone(),
+                var_per_step: step * 1e6,
+            };
+            let t = PhasedTruth::new(
+                p.network(),
+                &p.feeder.voltages,
+                walk,
+                s.timeline.load_steps.clone(),
+            )
+            .map_err(|m| format!("{}: simulation.truth: {m}", s.file))?;
+            let t = match reference {
+                Some(v) => t.with_reference(v),
+                None => t,
+            };
+            Some(AcModel::Phased(Box::new(t)))
+        } else {
+            None
+        };
+        Ok(Plant {
+            kind: s.truth,
+            limits: Some(limits),
+            ac,
+            der_buses: Vec::new(),
+            der_nodes: p.der_labels(),
+            limits_mvar: p.der_q_limits_mvar.clone(),
+            voltage_unit_pu: unit,
+            v_zero: reference.map_or_else(|| p.v_op.clone(), |v| v.to_vec()),
+            day,
         })
     }
 
