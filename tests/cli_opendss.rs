@@ -115,10 +115,12 @@ fn feeder_opendss_json_has_the_documented_keys_and_repeats_byte_for_byte() {
     assert!((kw - 110.4875).abs() < 1e-3, "{kw}");
 }
 
-/// The scenario `--out` writes names the script relative to itself; check
-/// reads and solves it; run refuses it with the reason.
+/// Oracle: the scenario text `--out` writes (read back here) and the
+/// feeder's counts in the OpenDSS script (41 nodes, 3 of them on the source
+/// bus). The scenario names the script relative to itself; check reads it
+/// and builds the three-phase model; run simulates it.
 #[test]
-fn out_writes_a_scenario_that_check_reads_and_run_refuses() {
+fn out_writes_a_scenario_that_check_reads_and_run_simulates() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ieee13.toml");
     let out_s = out.to_str().unwrap();
@@ -142,24 +144,21 @@ fn out_writes_a_scenario_that_check_reads_and_run_refuses() {
     assert!(o.status.success(), "{}", stderr(&o));
     let t = stdout(&o);
     assert!(
-        t.starts_with(&format!(
-            "{out_s}: valid scenario 'ieee13nodeckt' on a three-phase feeder, horizon K = 48"
-        )),
+        t.starts_with(&format!("{out_s}: valid scenario 'ieee13nodeckt'")),
+        "{t}"
+    );
+    assert!(
+        t.contains("state n = 38,") && t.contains("horizon K = 48"),
         "{t}"
     );
     assert!(t.contains("nodes 41"), "{t}");
     let o = gridpoll(&["check", out_s, "--json"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(v["closed_loop_model"], false);
-    assert_eq!(v["feeder"]["nodes"], 41);
-    assert!(v["feeder"].get("node_voltages").is_none());
-    let o = gridpoll(&["run", out_s, "--scheduler", "greedy"]);
-    refused(
-        &o,
-        &format!(
-            "{out_s}: feeder.opendss: a three-phase OpenDSS feeder has no closed-loop model yet"
-        ),
-    );
+    assert_eq!(v["three_phase"]["states"].as_array().unwrap().len(), 38);
+    assert_eq!(v["three_phase"]["feeder"]["nodes"], 41);
+    assert!(v["three_phase"]["feeder"].get("node_voltages").is_none());
+    let o = gridpoll(&["run", out_s, "--scheduler", "greedy", "--runs", "4"]);
+    assert!(o.status.success(), "{}", stderr(&o));
     // An existing --out is not overwritten without --force.
     let o = gridpoll(&["feeder", "--opendss", IEEE13, "--out", out_s]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
@@ -214,7 +213,52 @@ fn bad_scripts_and_flags_are_one_line_with_exit_2_and_nothing_written() {
     refused(
         &o,
         &format!(
-            "{}: feeder.der_buses: applies to MATPOWER feeders only",
+            "{}: feeder.der_buses: a three-phase feeder names its DERs by node",
+            sc.display()
+        ),
+    );
+    // A DER or a meter on a phase its bus lacks is refused, naming the node.
+    let with = |extra: &str| {
+        std::fs::write(
+            &sc,
+            format!(
+                "name = \"x\"\nhorizon = 4\n[feeder]\nopendss = {:?}\n{extra}",
+                script.display().to_string()
+            ),
+        )
+        .unwrap();
+        gridpoll(&["check", sc.to_str().unwrap()])
+    };
+    let o = with("der_nodes = [\"675\", \"611.1\"]\n");
+    refused(
+        &o,
+        &format!(
+            "{}: feeder.der_nodes[1]: \"611.1\": bus 611 has no phase 1 (its phases: 3)",
+            sc.display()
+        ),
+    );
+    let o = with("[[feeder.meters]]\nstd = 0.005\nbuses = [\"632\", \"652.2\"]\n");
+    refused(
+        &o,
+        &format!(
+            "{}: feeder.meters[0].buses[1]: \"652.2\": bus 652 has no phase 2 (its phases: 1)",
+            sc.display()
+        ),
+    );
+    let o = with("der_nodes = [\"sourcebus.1\"]\n");
+    refused(
+        &o,
+        &format!(
+            "{}: feeder.der_nodes[0]: \"sourcebus.1\": bus sourcebus is the source bus",
+            sc.display()
+        ),
+    );
+    let o = with("profile = \"day.csv\"\n");
+    refused(
+        &o,
+        &format!(
+            "{}: feeder.profile: a day (profile, profile_start, pv_buses, pv_mw, s_rating_mva) \
+             is not modelled on a three-phase feeder",
             sc.display()
         ),
     );

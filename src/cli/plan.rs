@@ -22,7 +22,8 @@ pub(super) struct CheckArgs {
 /// `gridpoll check`.
 pub(super) fn check(a: CheckArgs) -> Result<(), Failure> {
     let CheckArgs { scenario, json } = a;
-    let s = crate::scenario::Scenario::load(&scenario).map_err(|e| Failure::input(e.to_string()))?;
+    let s =
+        crate::scenario::Scenario::load(&scenario).map_err(|e| Failure::input(e.to_string()))?;
     s.problem()
         .map_err(|e| Failure::input(format!("{}: schedule: {e}", s.file)))?;
     // Every closed loop needs the gains: a recursion that breaks down is

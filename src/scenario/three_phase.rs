@@ -34,7 +34,11 @@ pub(super) fn three_phase_model(
     dir: &Path,
 ) -> Result<(ModelParts, PhasedInfo), ScenarioError> {
     let refused = [
-        (f.matpower.is_some(), "matpower", "give either matpower or opendss, not both"),
+        (
+            f.matpower.is_some(),
+            "matpower",
+            "give either matpower or opendss, not both",
+        ),
         (
             f.der_buses.is_some(),
             "der_buses",
@@ -145,16 +149,28 @@ pub(super) fn three_phase_model(
         rho,
         walk_step: non_negative("walk_step", f.walk_step, crate::feeder::DEFAULT_WALK_STEP)?,
         der_nodes,
-        der_step_mvar: positive("der_step_mvar", f.der_step_mvar, DEFAULT_PHASE_DER_STEP_MVAR)?,
+        der_step_mvar: positive(
+            "der_step_mvar",
+            f.der_step_mvar,
+            DEFAULT_PHASE_DER_STEP_MVAR,
+        )?,
         meters,
-        voltage_unit_pu: positive("voltage_unit_pu", f.voltage_unit_pu, defaults.voltage_unit_pu)?,
+        voltage_unit_pu: positive(
+            "voltage_unit_pu",
+            f.voltage_unit_pu,
+            defaults.voltage_unit_pu,
+        )?,
         noise_floor_std_pu: positive(
             "noise_floor_std_pu",
             f.noise_floor_std_pu,
             defaults.noise_floor_std_pu,
         )?,
         load_step: non_negative("load_step", f.load_step, defaults.load_step)?,
-        deviation_weight: positive("deviation_weight", f.deviation_weight, defaults.deviation_weight)?,
+        deviation_weight: positive(
+            "deviation_weight",
+            f.deviation_weight,
+            defaults.deviation_weight,
+        )?,
         der_cost: positive("der_cost", f.der_cost, defaults.der_cost)?,
     };
     let model = PhasedModel::build(net, &Operating::default(), &feeder.voltages, &spec)
@@ -167,7 +183,10 @@ pub(super) fn three_phase_model(
         Some(RawNumbers::Many(v)) => {
             return Err(err(
                 "feeder.q_max_mvar",
-                format!("{} values for {m} DERs (give one number, or one per DER)", v.len()),
+                format!(
+                    "{} values for {m} DERs (give one number, or one per DER)",
+                    v.len()
+                ),
             ))
         }
     };
@@ -204,12 +223,17 @@ pub(super) fn three_phase_model(
     };
     let mut sensors = Vec::with_capacity(model.sensors.len());
     for s in &model.sensors {
-        sensors.push(Sensor::new(s.name.clone(), s.h.clone(), s.r.clone()).ok_or_else(|| {
-            err(
-                "feeder.meters",
-                format!("the noise of the meter at {} gives R = 0", net.label(s.node)),
-            )
-        })?);
+        sensors.push(
+            Sensor::new(s.name.clone(), s.h.clone(), s.r.clone()).ok_or_else(|| {
+                err(
+                    "feeder.meters",
+                    format!(
+                        "the noise of the meter at {} gives R = 0",
+                        net.label(s.node)
+                    ),
+                )
+            })?,
+        );
     }
     let info = PhasedInfo {
         path,
@@ -313,35 +337,36 @@ fn v_ref(
     path: &Path,
 ) -> Result<VoltageTarget, ScenarioError> {
     let n = labels.len();
-    let values = match &f.v_ref {
-        None => return Ok(VoltageTarget::OperatingPoint),
-        Some(RawVRef::Word(w)) if w == "operating-point" => {
-            return Ok(VoltageTarget::OperatingPoint)
-        }
-        Some(RawVRef::Word(w)) => {
-            return Err(err(
-                "feeder.v_ref",
-                format!(
-                    "must be a voltage in p.u., one per node off the source bus, or \
+    let values =
+        match &f.v_ref {
+            None => return Ok(VoltageTarget::OperatingPoint),
+            Some(RawVRef::Word(w)) if w == "operating-point" => {
+                return Ok(VoltageTarget::OperatingPoint)
+            }
+            Some(RawVRef::Word(w)) => {
+                return Err(err(
+                    "feeder.v_ref",
+                    format!(
+                        "must be a voltage in p.u., one per node off the source bus, or \
                      \"operating-point\" (\"{w}\")"
-                ),
-            ))
-        }
-        Some(RawVRef::One(v)) => vec![*v; n],
-        Some(RawVRef::Many(list)) if list.len() == n => list.clone(),
-        Some(RawVRef::Many(list)) => {
-            return Err(err(
-                "feeder.v_ref",
-                format!(
+                    ),
+                ))
+            }
+            Some(RawVRef::One(v)) => vec![*v; n],
+            Some(RawVRef::Many(list)) if list.len() == n => list.clone(),
+            Some(RawVRef::Many(list)) => {
+                return Err(err(
+                    "feeder.v_ref",
+                    format!(
                     "{} values for the {n} nodes off the source bus of {} (give one number, or \
                      one per node in network order: {} …)",
                     list.len(),
                     path.display(),
                     labels.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
                 ),
-            ))
-        }
-    };
+                ))
+            }
+        };
     let (lo, hi) = V_REF_RANGE;
     if let Some((i, v)) = values
         .iter()

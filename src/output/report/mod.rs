@@ -910,7 +910,10 @@ pub fn check_text(s: &Scenario) -> String {
         s.runs,
         s.seed
     );
-    let phased = s.phased.as_deref().map_or(String::new(), three_phase::check_text);
+    let phased = s
+        .phased
+        .as_deref()
+        .map_or(String::new(), three_phase::check_text);
     head + &plant_text(s) + &events + &phased
 }
 

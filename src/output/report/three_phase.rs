@@ -451,7 +451,8 @@ pub fn check_text(p: &crate::feeder::opendss::PhasedInfo) -> String {
         ders.join(", "),
         match p.v_ref.reference() {
             None => "the operating point (v_ref = \"operating-point\")".to_string(),
-            Some(v) if v.iter().all(|x| *x == v[0]) => format!("v_ref = {} p.u. at every node", v[0]),
+            Some(v) if v.iter().all(|x| *x == v[0]) =>
+                format!("v_ref = {} p.u. at every node", v[0]),
             Some(_) => "v_ref per node".to_string(),
         },
         three_phase_text(&p.feeder, &p.path.display().to_string())

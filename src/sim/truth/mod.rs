@@ -375,9 +375,7 @@ impl Plant {
             day,
             limits: Some(limits),
             v_zero: reference.map_or(v_op, |v| v.to_vec()),
-            ac: ac
-                .filter(|_| s.truth == TruthKind::Ac)
-                .map(AcModel::Radial),
+            ac: ac.filter(|_| s.truth == TruthKind::Ac).map(AcModel::Radial),
             der_buses: spec.der_buses.clone(),
             der_nodes: Vec::new(),
             limits_mvar: info.der_q_limits_mvar.clone(),
@@ -400,7 +398,12 @@ impl Plant {
         let unit = spec.voltage_unit_pu;
         let reference = p.v_ref.reference();
         let day = reference.map(|v| {
-            let r: Vec<f64> = p.v_op.iter().zip(v).map(|(op, v)| (op - v) / unit).collect();
+            let r: Vec<f64> = p
+                .v_op
+                .iter()
+                .zip(v)
+                .map(|(op, v)| (op - v) / unit)
+                .collect();
             PlantDay {
                 offsets: vec![r; s.model.horizon + 1],
                 step_mvarh: step * p.slot_hours,

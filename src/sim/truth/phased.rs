@@ -245,8 +245,8 @@ impl Truth for PhasedTruth {
         let base = self.net.base_volts();
         for (i, xi) in x.iter_mut().enumerate() {
             let node = w.state_nodes[i];
-            *xi =
-                (plant.v[node].norm() / base[node] - self.v_zero[i]) / w.voltage_unit_pu + plant.f[i];
+            *xi = (plant.v[node].norm() / base[node] - self.v_zero[i]) / w.voltage_unit_pu
+                + plant.f[i];
         }
         Ok(())
     }
