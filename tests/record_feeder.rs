@@ -74,6 +74,8 @@ struct Decoded {
     /// entity → (step, scalar values).
     scalars: BTreeMap<String, Vec<(i64, Vec<f64>)>>,
     blueprint_bytes: Vec<u8>,
+    /// Every entity path with recording data (not the blueprint's).
+    entities: std::collections::BTreeSet<String>,
     /// The tab names in the order the viewer shows them.
     tabs: Vec<String>,
 }
@@ -125,6 +127,9 @@ fn decode(path: &Path) -> Decoded {
             .to_string()
             .trim_start_matches('/')
             .to_owned();
+        if !entity.starts_with("__") {
+            out.entities.insert(entity.clone());
+        }
         if !entity.starts_with("feeder/") {
             continue;
         }
@@ -486,6 +491,51 @@ fn compare_records_the_feeder_tab_for_feeder_scenarios_only() {
         .chain(plain.positions.keys())
         .all(|e| !e.starts_with("feeder/")));
     assert!(!String::from_utf8_lossy(&plain.blueprint_bytes).contains("Feeder"));
+}
+
+/// Oracle: the IEEE 123-node script's node count (278 nodes, three on the
+/// source bus) and the shipped scenario's DERs and meters, against what a
+/// viewer decodes from the recording of a comparison on the three-phase
+/// feeder: one vertex per node plus the source bus, every node coloured at
+/// every step, the scenario's DERs and meters marked, the Feeder tab laid
+/// out — within 10 MB and 400 entity paths.
+#[test]
+fn a_three_phase_comparison_records_every_node_within_its_budget() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let out = dir.path().join("ieee123.rrd");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args([
+            "compare",
+            "scenarios/ieee123.toml",
+            "--schedulers",
+            "round-robin,greedy",
+            "--runs",
+            "10",
+            "--quiet",
+            "--record",
+        ])
+        .arg(&out)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = fs::metadata(&out).unwrap().len();
+    assert!(bytes <= 10 << 20, "{bytes} bytes");
+    let d = decode(&out);
+    eprintln!("{bytes} bytes, {} entity paths", d.entities.len());
+    assert!(d.entities.len() <= 400, "{} entity paths", d.entities.len());
+    assert!(d.tabs.iter().any(|t| t == "Feeder"), "tabs {:?}", d.tabs);
+    assert_eq!(d.positions["feeder/meters"], vec![(-1, 12 + 46)]);
+    let rows: Vec<&String> = d.colors.keys().filter(|e| e.ends_with("/true")).collect();
+    assert_eq!(rows.len(), 2, "round-robin and greedy: {rows:?}");
+    for e in rows {
+        let steps = &d.colors[e];
+        assert_eq!(steps.len(), 97, "{e}: a colouring per step 0..K");
+        assert!(
+            steps.iter().all(|(_, c)| c.len() == 278 - 3 + 1),
+            "{e}: every node and the source bus coloured"
+        );
+    }
 }
 
 /// With the bus voltages known ([`VoltageBand`]) the tab draws, per slot of

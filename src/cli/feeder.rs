@@ -559,7 +559,7 @@ pub(super) fn record_feeder(
     traces: &[SchedulerTrace],
     truth: Option<&TruthCompare>,
 ) -> Result<(), Failure> {
-    let Some(info) = &s.feeder else {
+    let Some(mut layout) = crate::output::views::feeder_layout(s) else {
         return Ok(());
     };
     let ac = truth.filter(|tc| tc.kind == TruthKind::Ac);
@@ -589,7 +589,6 @@ pub(super) fn record_feeder(
     if series.is_empty() {
         return Ok(());
     }
-    let mut layout = info.recording_layout();
     layout.band = plant.voltage_band();
     r.log_feeder(&layout, &series).map_err(record_err)
 }

@@ -40,7 +40,7 @@ pub fn layout_of(
             labels.insert(0, b);
         }
     }
-    let feeder = scenario.feeder.as_ref().map(|f| f.recording_layout());
+    let feeder = feeder_layout(scenario);
     let n = problem.n();
     let state_names = feeder
         .as_ref()
@@ -48,7 +48,12 @@ pub fn layout_of(
             let mut names = vec![String::new(); n];
             for (b, s) in f.state_of_bus.iter().enumerate() {
                 if let Some(i) = s.filter(|&i| i < n) {
-                    names[i] = format!("bus {}", f.bus_names[b]);
+                    let what = if scenario.phased.is_some() {
+                        "node"
+                    } else {
+                        "bus"
+                    };
+                    names[i] = format!("{what} {}", f.bus_names[b]);
                 }
             }
             names
@@ -217,4 +222,14 @@ pub fn figures_of(
         truth_note: (scenario.truth == crate::scenario::TruthKind::Ac)
             .then(|| "linear truth with the DER limits (the AC truth: report's table)".into()),
     }
+}
+
+/// The Feeder tab's network of a scenario on a feeder (MATPOWER or three
+/// phase), `None` for an explicit model.
+pub fn feeder_layout(scenario: &Scenario) -> Option<crate::output::record::FeederLayout> {
+    scenario
+        .feeder
+        .as_ref()
+        .map(|f| f.recording_layout())
+        .or_else(|| scenario.phased.as_ref().map(|p| p.recording_layout()))
 }

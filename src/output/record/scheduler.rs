@@ -531,14 +531,14 @@ impl Recorder {
 /// and heat map already show every P_k(i,i).
 const MATRIX_BUDGET: usize = 1 << 17;
 
-/// Every how many slots P_k is logged: every slot while the matrices fit the budget.
+/// Every how many slots P_k is logged: every slot while the matrices fit the budget, else
+/// as many as fit (at least one: a matrix larger than the budget alone is logged once).
 pub(super) fn matrix_stride(n: usize, k_len: usize) -> usize {
     if n <= FEEDER_SCALE {
         return 1;
     }
-    (k_len * n * n)
-        .div_ceil(MATRIX_BUDGET)
-        .clamp(1, k_len.max(1))
+    let fit = (MATRIX_BUDGET / (n * n)).max(1);
+    k_len.div_ceil(fit).clamp(1, k_len.max(1))
 }
 
 /// The `count` instances with the largest `score` (ties: the lower index), as a mask.
