@@ -109,6 +109,7 @@ fn the_ac_truth_follows_its_first_order_expansion_on_the_same_draws() {
         der_nodes: ders.clone(),
         der_step_mvar: 0.01,
         meters: vec![(ders[0], 0.005)],
+        pv_nodes: Vec::new(),
         voltage_unit_pu: 0.01,
         noise_floor_std_pu: 1e-4,
         load_step: 0.0,

@@ -35,6 +35,7 @@ fn spec(der_nodes: Vec<usize>, meters: Vec<(usize, f64)>) -> PhasedSpec {
         der_nodes,
         der_step_mvar: 0.05,
         meters,
+        pv_nodes: Vec::new(),
         voltage_unit_pu: 0.01,
         noise_floor_std_pu: 1e-4,
         load_step: 0.2,

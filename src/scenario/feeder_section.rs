@@ -35,11 +35,18 @@ pub(super) fn feeder_model(
             )),
         }
     };
-    if f.der_nodes.is_some() {
-        return Err(err(
-            "feeder.der_nodes",
-            "applies to a three-phase feeder (opendss); a MATPOWER feeder takes der_buses".into(),
-        ));
+    for (given, key, instead) in [
+        (f.der_nodes.is_some(), "der_nodes", "der_buses"),
+        (f.pv_nodes.is_some(), "pv_nodes", "pv_buses"),
+    ] {
+        if given {
+            return Err(err(
+                &format!("feeder.{key}"),
+                format!(
+                    "applies to a three-phase feeder (opendss); a MATPOWER feeder takes {instead}"
+                ),
+            ));
+        }
     }
     let dynamics = f.dynamics.as_deref().unwrap_or("load-walk");
     let (walk_keys, stylised_keys) = (

@@ -58,6 +58,8 @@ pub(super) struct RawFeeder {
     pub(super) slot_minutes: Option<f64>,
     /// PV sites: buses, and rating in MW (one number or one per site).
     pub(super) pv_buses: Option<Vec<i64>>,
+    /// PV sites of a three-phase feeder: nodes or buses (all their phases).
+    pub(super) pv_nodes: Option<Vec<RawName>>,
     pub(super) pv_mw: Option<RawNumbers>,
     /// DER inverter rating in MVA (one number or one per DER): the
     /// headroom `√(S² − P(t)²)` replaces `q_max_mvar`.

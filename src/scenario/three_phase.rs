@@ -10,13 +10,16 @@
 //! with a `v_ref`), with DERs and meters named by node: `der_nodes =
 //! ["675.1", "611.3", "692"]` (a bus meaning all its phases) and
 //! `[[feeder.meters]] buses = [...]` of the same names, `"all"` or
-//! `"leaves"`. A day's keys are refused: a profile on a three-phase feeder
-//! is not modelled.
+//! `"leaves"`. A day: `profile` (one `load` and one `pv` column),
+//! `profile_start`, `slot_minutes`, PV plants at `pv_nodes` of `pv_mw` each
+//! (one number, or one per node), and `s_rating_mva` for inverter DERs whose
+//! headroom the PV at their node narrows (PV at the DER nodes, as large as
+//! the inverter, when `pv_nodes` is not given).
 
 use super::*;
 use crate::feeder::opendss::PhasedInfo;
 use crate::feeder::phased::{
-    default_der_nodes, leaf_nodes, resolve_nodes, Operating, PhasedModel, PhasedSpec,
+    default_der_nodes, leaf_nodes, resolve_nodes, Operating, PhasedDay, PhasedModel, PhasedSpec,
 };
 use crate::feeder::VoltageTarget;
 
@@ -32,6 +35,7 @@ pub(super) fn three_phase_model(
     err: &ErrFn,
     f: &RawFeeder,
     dir: &Path,
+    horizon: usize,
 ) -> Result<(ModelParts, PhasedInfo), ScenarioError> {
     let refused = [
         (
@@ -50,14 +54,9 @@ pub(super) fn three_phase_model(
             "a three-phase feeder has the load-walk dynamics only (rho, walk_step)",
         ),
         (
-            f.profile.is_some()
-                || f.profile_start.is_some()
-                || f.pv_buses.is_some()
-                || f.pv_mw.is_some()
-                || f.s_rating_mva.is_some(),
-            "profile",
-            "a day (profile, profile_start, pv_buses, pv_mw, s_rating_mva) is not modelled on a \
-             three-phase feeder; remove it",
+            f.pv_buses.is_some(),
+            "pv_buses",
+            "a three-phase feeder names its PV by node: pv_nodes = [\"675.1\", \"692\"]",
         ),
     ];
     if let Some((_, key, what)) = refused.iter().find(|r| r.0) {
@@ -67,16 +66,6 @@ pub(super) fn three_phase_model(
                 .zip([&f.a_self, &f.a_coupling, &f.load_fluctuation])
                 .find(|(_, v)| v.is_some())
                 .map_or("dynamics", |(k, _)| k),
-            "profile" => [
-                ("profile", f.profile.is_some()),
-                ("profile_start", f.profile_start.is_some()),
-                ("pv_buses", f.pv_buses.is_some()),
-                ("pv_mw", f.pv_mw.is_some()),
-                ("s_rating_mva", f.s_rating_mva.is_some()),
-            ]
-            .into_iter()
-            .find(|(_, g)| *g)
-            .map_or("profile", |(k, _)| k),
             k => k,
         };
         return Err(err(&format!("feeder.{key}"), what.to_string()));
@@ -155,6 +144,7 @@ pub(super) fn three_phase_model(
             DEFAULT_PHASE_DER_STEP_MVAR,
         )?,
         meters,
+        pv_nodes: Vec::new(),
         voltage_unit_pu: positive(
             "voltage_unit_pu",
             f.voltage_unit_pu,
@@ -173,11 +163,27 @@ pub(super) fn three_phase_model(
         )?,
         der_cost: positive("der_cost", f.der_cost, defaults.der_cost)?,
     };
+    let m = spec.der_nodes.len();
+    let mut spec = spec;
+    let plan = day_plan(err, f, dir, &spec.der_nodes, &names)?;
+    if let Some(p) = &plan {
+        spec.pv_nodes = p.pv.iter().map(|s| s.0).collect();
+    }
     let model = PhasedModel::build(net, &Operating::default(), &feeder.voltages, &spec)
         .map_err(|m| err("feeder", m))?;
-    let m = spec.der_nodes.len();
+    if f.s_rating_mva.is_some() && f.q_max_mvar.is_some() {
+        return Err(err(
+            "feeder.s_rating_mva",
+            "give s_rating_mva (an inverter's headroom follows its PV) or q_max_mvar (fixed \
+             limits), not both"
+                .into(),
+        ));
+    }
     let q_max = match &f.q_max_mvar {
-        None => vec![DEFAULT_PHASE_Q_MAX_MVAR; m],
+        None => match plan.as_ref().map(|p| &p.ratings) {
+            Some(Some(r)) => r.clone(),
+            _ => vec![DEFAULT_PHASE_Q_MAX_MVAR; m],
+        },
         Some(RawNumbers::One(v)) => vec![*v; m],
         Some(RawNumbers::Many(v)) if v.len() == m => v.clone(),
         Some(RawNumbers::Many(v)) => {
@@ -204,12 +210,14 @@ pub(super) fn three_phase_model(
             ),
         ));
     }
-    let v_ref = v_ref(err, f, &model.labels, &path)?;
+    let v_ref = v_ref(err, f, &model.labels, &path, plan.is_some())?;
     let slot_hours = match f.slot_minutes {
-        Some(_) if f.v_ref.is_none() => {
+        Some(_) if f.v_ref.is_none() && plan.is_none() => {
             return Err(err(
                 "feeder.slot_minutes",
-                "applies to a reference voltage only: give feeder.v_ref".into(),
+                "applies to a day or a reference voltage only: give feeder.profile or \
+                 feeder.v_ref"
+                    .into(),
             ))
         }
         Some(x) if x > 0.0 && x.is_finite() => x / 60.0,
@@ -235,6 +243,23 @@ pub(super) fn three_phase_model(
             })?,
         );
     }
+    let day = match plan {
+        None => None,
+        Some(p) => {
+            let ders: Vec<(usize, Option<f64>)> = spec
+                .der_nodes
+                .iter()
+                .enumerate()
+                .map(|(j, &k)| (k, p.ratings.as_ref().map(|r| r[j])))
+                .collect();
+            let d = PhasedDay::new(&p.profile, p.start, horizon, slot_hours, &p.pv, &ders)
+                .map_err(|m| err("feeder.profile", m))?;
+            Some(d)
+        }
+    };
+    let day_offsets_pu = day.as_ref().map_or_else(Vec::new, |d| {
+        (0..d.slots).map(|k| d.offset_pu(&model, k)).collect()
+    });
     let info = PhasedInfo {
         path,
         spec,
@@ -245,6 +270,8 @@ pub(super) fn three_phase_model(
         default_ders,
         v_ref,
         slot_hours,
+        day,
+        day_offsets_pu,
         feeder,
     };
     Ok((
@@ -329,16 +356,19 @@ fn meters(
 }
 
 /// `v_ref` on a three-phase feeder: one value for every state node, one
-/// per state node in state order, or `"operating-point"` (the default).
+/// per state node in state order, or `"operating-point"` (the default
+/// without a day; over a day 1.0 p.u., a utility's target).
 fn v_ref(
     err: &ErrFn,
     f: &RawFeeder,
     labels: &[String],
     path: &Path,
+    day: bool,
 ) -> Result<VoltageTarget, ScenarioError> {
     let n = labels.len();
     let values =
         match &f.v_ref {
+            None if day => vec![1.0; n],
             None => return Ok(VoltageTarget::OperatingPoint),
             Some(RawVRef::Word(w)) if w == "operating-point" => {
                 return Ok(VoltageTarget::OperatingPoint)
@@ -383,4 +413,111 @@ fn v_ref(
         ));
     }
     Ok(VoltageTarget::Reference(values))
+}
+
+/// What a day's keys ask for, before the model exists: the profile and its
+/// first row, the PV plants (node, MW) and the DERs' inverter ratings.
+struct DayPlan {
+    profile: crate::feeder::Profile,
+    start: usize,
+    pv: Vec<(usize, f64)>,
+    ratings: Option<Vec<f64>>,
+}
+
+/// The `[feeder]` keys of a day on a three-phase feeder, checked; `None`
+/// without a `profile` (its other keys are then refused).
+fn day_plan(
+    err: &ErrFn,
+    f: &RawFeeder,
+    dir: &Path,
+    der_nodes: &[usize],
+    names: &dyn Fn(&str, &[RawName]) -> Result<Vec<usize>, ScenarioError>,
+) -> Result<Option<DayPlan>, ScenarioError> {
+    let Some(file) = &f.profile else {
+        for (given, key) in [
+            (f.profile_start.is_some(), "profile_start"),
+            (f.pv_nodes.is_some(), "pv_nodes"),
+            (f.pv_mw.is_some(), "pv_mw"),
+            (f.s_rating_mva.is_some(), "s_rating_mva"),
+        ] {
+            if given {
+                return Err(err(
+                    &format!("feeder.{key}"),
+                    "applies to a day only: give feeder.profile".into(),
+                ));
+            }
+        }
+        return Ok(None);
+    };
+    let profile = crate::feeder::Profile::read(&dir.join(file))
+        .map_err(|e| err("feeder.profile", e.to_string()))?;
+    let start = match f.profile_start {
+        None => 0,
+        Some(v) if v >= 0 && (v as u64) < profile.slots as u64 => v as usize,
+        Some(v) => {
+            return Err(err(
+                "feeder.profile_start",
+                format!(
+                    "must be a row of the profile, 0..{} ({v})",
+                    profile.slots.saturating_sub(1)
+                ),
+            ))
+        }
+    };
+    let numbers = |key: &str, v: &RawNumbers, count: usize, what: &str| {
+        let list = match v {
+            RawNumbers::One(x) => vec![*x; count],
+            RawNumbers::Many(v) => v.clone(),
+        };
+        if list.len() != count {
+            return Err(err(
+                &format!("feeder.{key}"),
+                format!(
+                    "{} values for {count} {what} (give one number, or one per {what})",
+                    list.len()
+                ),
+            ));
+        }
+        if let Some(x) = list.iter().find(|x| !(**x > 0.0 && x.is_finite())) {
+            return Err(err(
+                &format!("feeder.{key}"),
+                format!("must be positive and finite ({x})"),
+            ));
+        }
+        Ok(list)
+    };
+    let ratings = match &f.s_rating_mva {
+        Some(v) => Some(numbers("s_rating_mva", v, der_nodes.len(), "DERs")?),
+        None => None,
+    };
+    let pv_nodes: Vec<usize> = match (&f.pv_nodes, &ratings) {
+        (Some(list), _) => names("feeder.pv_nodes", list)?,
+        (None, Some(_)) => der_nodes.to_vec(),
+        (None, None) => {
+            if f.pv_mw.is_some() {
+                return Err(err(
+                    "feeder.pv_mw",
+                    "needs feeder.pv_nodes (or s_rating_mva: PV at the DER nodes)".into(),
+                ));
+            }
+            Vec::new()
+        }
+    };
+    let pv_mw = match (&f.pv_mw, &f.pv_nodes, &ratings) {
+        (Some(v), _, _) => numbers("pv_mw", v, pv_nodes.len(), "PV nodes")?,
+        (None, None, Some(r)) => r.clone(),
+        (None, _, _) if pv_nodes.is_empty() => Vec::new(),
+        (None, _, _) => {
+            return Err(err(
+                "feeder.pv_mw",
+                "missing: the rating of the PV at pv_nodes (MW a node, one or one per node)".into(),
+            ))
+        }
+    };
+    Ok(Some(DayPlan {
+        profile,
+        start,
+        pv: pv_nodes.into_iter().zip(pv_mw).collect(),
+        ratings,
+    }))
 }

@@ -113,7 +113,7 @@ pub(super) fn validate(
                 }
             }
             if f.opendss.is_some() {
-                let (parts, info) = super::three_phase::three_phase_model(&err, f, dir)?;
+                let (parts, info) = super::three_phase::three_phase_model(&err, f, dir, horizon)?;
                 (parts, None, Some(Box::new(info)))
             } else {
                 let (parts, info) = feeder_model(&err, f, dir, horizon)?;

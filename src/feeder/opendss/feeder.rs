@@ -61,8 +61,12 @@ pub struct PhasedInfo {
     /// Whether the DER nodes came from the default rule.
     pub default_ders: bool,
     pub v_ref: crate::feeder::VoltageTarget,
-    /// Hours per slot for the reactive energy.
+    /// Hours per slot for the reactive energy (a day's own, with one).
     pub slot_hours: f64,
+    /// The scenario's day (`[feeder] profile`), if it has one, and its
+    /// known offset per slot and state (p.u., `slots × states`).
+    pub day: Option<crate::feeder::phased::PhasedDay>,
+    pub day_offsets_pu: Vec<Vec<f64>>,
 }
 
 impl PhasedInfo {

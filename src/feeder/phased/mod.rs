@@ -44,6 +44,7 @@
 //! `papers/three-phase.md` derives the element models and compares the
 //! IEEE feeders with the published results and with OpenDSS.
 
+mod day;
 mod elements;
 mod factor;
 mod linearise;
@@ -52,6 +53,7 @@ mod model;
 mod network;
 mod powerflow;
 
+pub use day::PhasedDay;
 pub use elements::{
     capacitor_yprim, invert as invert_matrix, line_yprim, source_thevenin, transformer_yprim,
     TransformerData, WindingData,

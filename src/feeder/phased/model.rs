@@ -50,6 +50,9 @@ pub struct PhasedSpec {
     pub der_step_mvar: f64,
     /// Node and noise standard deviation (p.u.) of every meter.
     pub meters: Vec<(usize, f64)>,
+    /// Nodes of the PV plants of a day (their responses per watt are kept
+    /// for the day's offset); empty without one.
+    pub pv_nodes: Vec<usize>,
     pub voltage_unit_pu: f64,
     pub noise_floor_std_pu: f64,
     pub load_step: f64,
@@ -90,6 +93,9 @@ pub struct PhasedModel {
     /// element's active and reactive multiplier, states × elements.
     pub s_p: DMatrix<f64>,
     pub s_q: DMatrix<f64>,
+    /// Magnitude response (p.u. per W) of every state to each PV node's
+    /// injection, states × `pv_nodes`.
+    pub s_w: DMatrix<f64>,
 }
 
 /// The nodes named by `names` (`bus.phase`, or `bus` for all its phases),
@@ -255,6 +261,10 @@ impl PhasedModel {
             s_p.set_column(e, &pick(lin.per_element(e, false)));
             s_q.set_column(e, &pick(lin.per_element(e, true)));
         }
+        let mut s_w = DMatrix::zeros(n, spec.pv_nodes.len());
+        for (c, &k) in spec.pv_nodes.iter().enumerate() {
+            s_w.set_column(c, &pick(lin.per_watt(k)));
+        }
         let spread = |sd: f64| (&s_p * s_p.transpose() + &s_q * s_q.transpose()) * (sd * sd);
         let floor = (spec.noise_floor_std_pu * unit).powi(2);
         let mut q = spread(spec.walk_step) * (unit * unit);
@@ -310,6 +320,7 @@ impl PhasedModel {
             v_op,
             s_p,
             s_q,
+            s_w,
         })
     }
 }

@@ -438,7 +438,7 @@ pub fn check_text(p: &crate::feeder::opendss::PhasedInfo) -> String {
     format!(
         "  three-phase model: {} states (the nodes off the source bus), |V| at the operating \
          point {lo:.4}–{hi:.4} p.u.; load walk rho = {}, step {} per element's P and Q\n  \
-         DERs{} ({} MVAr a step, limits MVAr): {}\n  zero state: {}\n{}",
+         DERs{} ({} MVAr a step, limits MVAr): {}\n  zero state: {}\n{}{}",
         p.labels.len(),
         p.spec.rho,
         p.spec.walk_step,
@@ -455,7 +455,42 @@ pub fn check_text(p: &crate::feeder::opendss::PhasedInfo) -> String {
                 format!("v_ref = {} p.u. at every node", v[0]),
             Some(_) => "v_ref per node".to_string(),
         },
+        p.day.as_ref().map_or(String::new(), |d| day_text(p, d)),
         three_phase_text(&p.feeder, &p.path.display().to_string())
+    )
+}
+
+/// A day's line of `check` on a three-phase feeder: the profile's rows, the
+/// PV placed and the inverters' least headroom.
+fn day_text(
+    p: &crate::feeder::opendss::PhasedInfo,
+    d: &crate::feeder::phased::PhasedDay,
+) -> String {
+    let (lo, hi) = d
+        .load
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), m| {
+            (a.min(*m), b.max(*m))
+        });
+    let pv: f64 = d.pv_sites.iter().map(|s| s.1).sum();
+    let least = (0..d.slots)
+        .flat_map(|k| {
+            (0..d.ders.len()).filter_map(move |j| d.q_headroom_mvar(k, j).map(|q| (q, k, j)))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    let labels = p.der_labels();
+    format!(
+        "  day: {} rows {}..{} ({} min slots), load multiplier {lo:.3}–{hi:.3}; PV {pv:.3} MW at {} \
+         nodes{}\n",
+        d.source,
+        d.start,
+        d.start + d.slots,
+        d.slot_hours * 60.0,
+        d.pv_sites.len(),
+        least.map_or(String::new(), |(q, k, j)| format!(
+            "; least inverter headroom {q:.4} MVAr ({} in slot {k})",
+            labels[j]
+        ))
     )
 }
 

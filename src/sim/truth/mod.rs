@@ -389,27 +389,55 @@ impl Plant {
     fn of_phased(s: &Scenario, p: &crate::feeder::opendss::PhasedInfo) -> Result<Plant, String> {
         let spec = &p.spec;
         let step = spec.der_step_mvar;
+        let moving = p.day.as_ref().filter(|d| !d.is_flat());
+        let m = spec.der_nodes.len();
         let limits = DerLimits {
             rho: spec.rho,
             lo: p.der_q_limits_mvar.iter().map(|l| l.0 / step).collect(),
             hi: p.der_q_limits_mvar.iter().map(|l| l.1 / step).collect(),
-            headroom: Vec::new(),
+            headroom: moving.map_or_else(Vec::new, |d| {
+                (0..d.slots)
+                    .flat_map(|k| {
+                        (0..m).map(move |j| d.q_headroom_mvar(k, j).map_or(f64::NAN, |q| q / step))
+                    })
+                    .collect()
+            }),
         };
         let unit = spec.voltage_unit_pu;
         let reference = p.v_ref.reference();
-        let day = reference.map(|v| {
-            let r: Vec<f64> = p
+        let r: Vec<f64> = match reference {
+            Some(v) => p
                 .v_op
                 .iter()
                 .zip(v)
                 .map(|(op, v)| (op - v) / unit)
-                .collect();
-            PlantDay {
-                offsets: vec![r; s.model.horizon + 1],
+                .collect(),
+            None => vec![0.0; p.v_op.len()],
+        };
+        let day = match moving {
+            Some(d) => {
+                let of_slot = |k: usize| -> Vec<f64> {
+                    p.day_offsets_pu[k]
+                        .iter()
+                        .zip(&r)
+                        .map(|(o, ri)| o / unit + ri)
+                        .collect()
+                };
+                let mut offsets = Vec::with_capacity(d.slots + 1);
+                offsets.push(of_slot(0));
+                offsets.extend((0..d.slots).map(of_slot));
+                Some(PlantDay {
+                    offsets,
+                    step_mvarh: step * d.slot_hours,
+                    profile: true,
+                })
+            }
+            None => reference.map(|_| PlantDay {
+                offsets: vec![r.clone(); s.model.horizon + 1],
                 step_mvarh: step * p.slot_hours,
                 profile: false,
-            }
-        });
+            }),
+        };
         let ac = if s.truth == TruthKind::Ac {
             let walk = phased::PhasedWalk {
                 rho: spec.rho,
@@ -428,6 +456,12 @@ impl Plant {
                 s.timeline.load_steps.clone(),
             )
             .map_err(|m| format!("{}: simulation.truth: {m}", s.file))?;
+            let t = match moving {
+                Some(d) => t
+                    .with_day(d)
+                    .map_err(|m| format!("{}: simulation.truth: {m}", s.file))?,
+                None => t,
+            };
             let t = match reference {
                 Some(v) => t.with_reference(v),
                 None => t,

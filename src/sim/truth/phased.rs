@@ -18,7 +18,9 @@
 //! A run starts with every element at `1 + load_step` (`f = 0`), solved once
 //! and kept, so a run never depends on which runs its thread did before;
 //! each slot's power flow is warm-started from the previous slot's
-//! voltages. `v_zero` is the operating point's `|V|`, or the reference
+//! voltages. Over a day ([`PhasedTruth::with_day`]) the elements walk
+//! around each slot's profile multiplier and the PV plants inject their
+//! output. `v_zero` is the operating point's `|V|`, or the reference
 //! voltage the controller regulates toward. The linear model is this
 //! experiment's first-order expansion, so on the model's own map the states
 //! follow `x_{k+1} = ρ x_k + B u_k + w_k` with `Cov w = Q`.
@@ -60,6 +62,10 @@ pub struct PhasedTruth {
     v_op: Vec<f64>,
     v_zero: Vec<f64>,
     load_steps: Vec<LoadStep>,
+    /// A day: every slot's load multiplier and PV injections per node
+    /// (W); empty without one (multiplier 1, no PV).
+    day_load: Vec<f64>,
+    day_injection: Vec<Vec<C>>,
 }
 
 /// Per-run state of [`PhasedTruth`].
@@ -142,7 +148,52 @@ impl PhasedTruth {
             v_op: op_mag,
             walk,
             load_steps,
+            day_load: Vec::new(),
+            day_injection: Vec::new(),
         })
+    }
+
+    /// The same truth over a day: slot `k`'s elements walk around the
+    /// profile's multiplier `m_k` (`m_k + δa`, `m_k + δb`), the PV plants
+    /// inject their output, and a run starts at slot 0's loads plus the load
+    /// step. `v_zero` stays the nominal point's, so the state includes the
+    /// day's own voltage change. `Err` if the start has no solution.
+    pub fn with_day(
+        mut self,
+        day: &crate::feeder::phased::PhasedDay,
+    ) -> Result<PhasedTruth, String> {
+        let nodes = self.net.nodes.len();
+        self.day_load = day.load.clone();
+        self.day_injection = (0..day.slots).map(|k| day.injection(k, nodes)).collect();
+        let m0 = self.day_load[0] + self.walk.load_step;
+        let start = Operating {
+            element_scale: vec![(m0, m0); self.elements],
+            injection: self.day_injection[0].clone(),
+            ..Operating::default()
+        };
+        let mut v = self.v_start.clone();
+        let out = self
+            .net
+            .solve(&start, &mut v, &self.settings)
+            .map_err(|e| format!("the three-phase power flow at the day's first slot: {e}"))?;
+        if !out.converged {
+            return Err(format!(
+                "the three-phase power flow at the day's first slot does not converge (largest \
+                 change {:.3e} p.u. after {} iterations)",
+                out.max_change_pu, out.iterations
+            ));
+        }
+        let base = self.net.base_volts();
+        let unit = self.walk.voltage_unit_pu;
+        self.x0 = self
+            .walk
+            .state_nodes
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| (v[k].norm() / base[k] - self.v_zero[i]) / unit)
+            .collect();
+        self.v_start = v;
+        Ok(self)
     }
 
     /// The state measured from a reference voltage, `(|V| − v_ref)/unit +
@@ -224,16 +275,21 @@ impl Truth for PhasedTruth {
                 *fi += di;
             }
         }
+        let m = self.day_load.get(k).copied().unwrap_or(1.0);
         for (s, (a, b)) in plant
             .op
             .element_scale
             .iter_mut()
             .zip(plant.da.iter().zip(&plant.db))
         {
-            *s = (1.0 + a, 1.0 + b);
+            *s = (m + a, m + b);
+        }
+        match self.day_injection.get(k) {
+            Some(pv) => plant.op.injection.copy_from_slice(pv),
+            None => plant.op.injection.fill(C::new(0.0, 0.0)),
         }
         for (&node, cj) in w.der_nodes.iter().zip(c) {
-            plant.op.injection[node] = C::new(0.0, cj * w.var_per_step);
+            plant.op.injection[node] += C::new(0.0, cj * w.var_per_step);
         }
         let out = self
             .net
