@@ -388,3 +388,86 @@ fn a_balanced_feeder_reduces_to_the_single_phase_model() {
         }
     }
 }
+
+/// Oracle: central differences of the unbalanced power flow in the load
+/// multiplier and in a PV plant's output, a second route to the day's known
+/// offset: a profile of multiplier `1 − h` (no PV) has the offset
+/// `−(|V(1+h)| − |V(1−h)|)/2` at every node, and a PV plant of `P` at a
+/// node (multiplier 1) the offset `(|V(+P)| − |V(−P)|)/2`, within 1e-9 p.u.
+/// (1e-8 for the 10 kW plant, whose difference carries its third-order term);
+/// the inverter at the PV node has the headroom `√(S² − P²)` of its rating.
+#[test]
+fn a_day_s_offset_is_the_power_flow_s_first_order_change() {
+    use gridpoll::feeder::phased::PhasedDay;
+    use gridpoll::feeder::Profile;
+    let f = load_feeder(&common::root().join("scenarios/data/opendss/ieee13-published-taps.dss"))
+        .unwrap();
+    let net = &f.imported.network;
+    let pv_node = net.node("675", 2).unwrap();
+    let der = net.node("611", 3).unwrap();
+    let mut sp = spec(vec![der, pv_node], vec![(der, 0.005)]);
+    sp.pv_nodes = vec![pv_node];
+    let op = Operating::default();
+    let v = solve(net, &op);
+    let model = PhasedModel::build(net, &op, &v, &sp).unwrap();
+    let (h, pv_mw) = (1e-3, 0.02);
+    // Slot 0: the load down by h; slot 1: PV at half its rating.
+    let text = format!("slot,load,pv\n0,{},0\n1,1,0.5\n", 1.0 - h);
+    let profile = Profile::parse(&text, "t.csv").unwrap();
+    let day = PhasedDay::new(
+        &profile,
+        0,
+        2,
+        0.25,
+        &[(pv_node, pv_mw)],
+        &[(der, None), (pv_node, Some(0.05))],
+    )
+    .unwrap();
+    let mags = |op: &Operating| -> Vec<f64> {
+        let w = solve(net, op);
+        model
+            .state_nodes
+            .iter()
+            .map(|&k| w[k].norm() / net.base_volts()[k])
+            .collect()
+    };
+    let elements = net.load_elements().count();
+    let scaled = |m: f64| Operating {
+        element_scale: vec![(m, m); elements],
+        ..Operating::default()
+    };
+    let (up, down) = (mags(&scaled(1.0 + h)), mags(&scaled(1.0 - h)));
+    let offset = day.offset_pu(&model, 0);
+    let p = pv_mw * 0.5 * 1e6;
+    let injected = |sign: f64| {
+        let mut inj = vec![C::new(0.0, 0.0); net.nodes.len()];
+        inj[pv_node] = C::new(sign * p, 0.0);
+        Operating {
+            injection: inj,
+            ..Operating::default()
+        }
+    };
+    let (plus, minus) = (mags(&injected(1.0)), mags(&injected(-1.0)));
+    let with_pv = day.offset_pu(&model, 1);
+    for i in 0..model.state_nodes.len() {
+        let fd = -(up[i] - down[i]) / 2.0;
+        assert!((offset[i] - fd).abs() < 1e-9, "load: {} vs {fd}", offset[i]);
+        let fd = (plus[i] - minus[i]) / 2.0;
+        assert!((with_pv[i] - fd).abs() < 1e-8, "PV: {} vs {fd}", with_pv[i]);
+    }
+    assert!(
+        offset.iter().any(|o| o.abs() > 1e-6),
+        "the load moved the voltages"
+    );
+    assert!(
+        with_pv.iter().any(|o| o.abs() > 1e-5),
+        "the PV moved the voltages"
+    );
+    assert_eq!(day.q_headroom_mvar(0, 0), None);
+    let q = day.q_headroom_mvar(1, 1).unwrap();
+    assert!(
+        (q - (0.05f64.powi(2) - 0.01f64.powi(2)).sqrt()).abs() < 1e-12,
+        "{q}"
+    );
+    assert_eq!(day.q_headroom_mvar(0, 1), Some(0.05));
+}
