@@ -51,6 +51,7 @@ mod load;
 mod model;
 mod network;
 mod powerflow;
+mod sequence;
 
 pub use elements::{
     capacitor_yprim, invert as invert_matrix, line_yprim, source_thevenin, transformer_yprim,
@@ -67,6 +68,10 @@ pub use network::{
     Source,
 };
 pub use powerflow::{NodeVoltage, Operating, PfOutcome, PfSettings, PowerFlowError, Totals};
+pub use sequence::{
+    matpower_name, matpower_text, positive_sequence, PositiveSequence, SequenceBranch, SequenceBus,
+    TapColumn,
+};
 
 /// Complex numbers of the three-phase model (volts, amperes, siemens, VA).
 pub type C = nalgebra::Complex<f64>;
