@@ -27,6 +27,10 @@ pub(super) struct FeederArgs {
     /// summary and node voltages (--out writes a scenario naming it).
     #[arg(long, value_name = "FILE.dss", conflicts_with_all = ["data", "matpower"])]
     pub(super) opendss: Option<PathBuf>,
+    /// With --opendss: write the feeder's balanced single-phase
+    /// (positive-sequence) equivalent here, as a MATPOWER case.
+    #[arg(long, value_name = "OUT.m", requires = "opendss")]
+    pub(super) positive_sequence: Option<PathBuf>,
     /// Write the scenario here (default: standard output).
     #[arg(long, value_name = "FILE.toml")]
     pub(super) out: Option<PathBuf>,

@@ -1,7 +1,9 @@
 //! `gridpoll feeder --opendss FILE.dss`: read a three-phase feeder from an
 //! OpenDSS script, solve its power flow at the nominal loads, print the
 //! summary and every node's voltage (or `--json`), and with `--out` write a
-//! scenario whose `[feeder]` names the script.
+//! scenario whose `[feeder]` names the script; with `--positive-sequence`
+//! write its balanced single-phase equivalent as a MATPOWER case
+//! (`crate::feeder::phased::positive_sequence`).
 
 use super::common::{emit, json_text, Failure};
 use super::feeder::{case_path_from, FeederArgs};
@@ -45,6 +47,17 @@ pub(super) fn command(a: &FeederArgs, script: &Path) -> Result<(), Failure> {
     if let Some(p) = &a.out {
         crate::output::atomic::check(p, a.force, &[script], "--out").map_err(Failure::input)?;
     }
+    if let Some(p) = &a.positive_sequence {
+        check_case_name(p)?;
+        crate::output::atomic::check(p, a.force, &[script], "--positive-sequence")
+            .map_err(Failure::input)?;
+        if a.out.as_deref() == Some(p.as_path()) {
+            return Err(Failure::input(format!(
+                "gridpoll: --positive-sequence {}: is also --out; name two files",
+                p.display()
+            )));
+        }
+    }
     if let Some(n) = &a.name {
         if n.trim().is_empty() || n.contains(['\n', '\r']) {
             return Err(Failure::input(format!(
@@ -75,6 +88,9 @@ pub(super) fn command(a: &FeederArgs, script: &Path) -> Result<(), Failure> {
         crate::output::atomic::write(out, text.as_bytes())
             .map_err(|m| Failure::input(m.replacen("gridpoll: ", "gridpoll: --out: ", 1)))?;
     }
+    if let Some(out) = &a.positive_sequence {
+        write_positive_sequence(&f, script, out)?;
+    }
     if a.json {
         let mut v = three_phase::three_phase_json(&f, &file, true);
         v["out"] = a
@@ -88,4 +104,60 @@ pub(super) fn command(a: &FeederArgs, script: &Path) -> Result<(), Failure> {
         three_phase::three_phase_text(&f, &file),
         three_phase::node_voltage_table(&f)
     ))
+}
+
+/// The system base of the written equivalent: the order of a distribution
+/// feeder's load (IEEE 123 draws 3.5 MW), as MATPOWER's distribution cases use.
+const SEQUENCE_BASE_MVA: f64 = 10.0;
+
+/// A MATPOWER case is a `.m` file: MATPOWER and Octave find a case by that
+/// name, so another extension is refused before any work.
+fn check_case_name(p: &Path) -> Result<(), Failure> {
+    let got = p.extension().and_then(|e| e.to_str()).unwrap_or("");
+    if got == "m" {
+        return Ok(());
+    }
+    let named = if got.is_empty() {
+        "has no extension".to_string()
+    } else {
+        format!("ends in .{got}")
+    };
+    Err(Failure::input(format!(
+        "gridpoll: --positive-sequence {}: writes a MATPOWER case, and the name {named}; name it .m",
+        p.display()
+    )))
+}
+
+/// Writes the balanced single-phase equivalent of `f` to `out`, after
+/// checking that gridpoll's own MATPOWER reader takes it as a radial feeder.
+fn write_positive_sequence(
+    f: &crate::feeder::opendss::ThreePhaseFeeder,
+    script: &Path,
+    out: &Path,
+) -> Result<(), Failure> {
+    use crate::feeder::phased::{matpower_name, matpower_text, positive_sequence, TapColumn};
+    let fail = |m: String| Failure::input(format!("gridpoll: --positive-sequence: {m}"));
+    let ps = positive_sequence(&f.imported.network, SEQUENCE_BASE_MVA).map_err(fail)?;
+    let stem = out.file_stem().and_then(|s| s.to_str()).unwrap_or("case");
+    let file_name = out.file_name().and_then(|s| s.to_str()).unwrap_or(stem);
+    let notes = [
+        format!(
+            "Written by `gridpoll feeder --opendss {} --positive-sequence {file_name}`.",
+            script.display()
+        ),
+        "The reduction is documented in src/feeder/phased/sequence.rs: loads, capacitors and \
+         line charging are totals over phases; a line is its z1 (mean self minus mean mutual), \
+         a k-phase lateral (3/k^2) a'Za; transformers and regulators are projected on balanced \
+         base voltages."
+            .to_string(),
+        "Loads are the nominal P and Q at constant power (the script's load models are not \
+         kept); the source is an ideal slack."
+            .to_string(),
+    ];
+    let text = matpower_text(&ps, &matpower_name(stem), &notes, TapColumn::Nominal);
+    let label = out.display().to_string();
+    let case = crate::feeder::parse_case(&text, &label).map_err(|e| fail(e.to_string()))?;
+    crate::feeder::feeder_from_case(&case).map_err(|e| fail(e.to_string()))?;
+    crate::output::atomic::write(out, text.as_bytes())
+        .map_err(|m| Failure::input(m.replacen("gridpoll: ", "gridpoll: --positive-sequence: ", 1)))
 }
