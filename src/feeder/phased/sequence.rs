@@ -387,7 +387,7 @@ fn line_piece(
 ) -> Result<Piece, String> {
     let m = br.terms.len();
     let n = m / 2;
-    if m % 2 != 0 || pc.len() != n || cc.len() != n {
+    if !m.is_multiple_of(2) || pc.len() != n || cc.len() != n {
         return Err(format!(
             "{}: a line must have its phases on both buses and none on ground",
             br.name
@@ -453,8 +453,9 @@ fn transformer_piece(
             br.name
         ));
     }
-    // y_pp = y/τ² and y_cc = y up to the small shunts (the same anti-float
-    // shunt per unit on both windings), so their ratio is τ².
+    // y_pp = y/τ² and y_cc = y but for the no-load and anti-float shunts
+    // (parts per million of the rating against a leakage of a few percent),
+    // so their ratio is τ² to that order; the shunts then go to the buses.
     let tau = (ycc.norm() / ypp.norm()).sqrt();
     let theta = ((-ypc).arg() - (-ycp).arg()) / 2.0;
     let y_series = -ypc * tau * C::from_polar(1.0, -theta);
