@@ -52,6 +52,14 @@ fn bad_value(cmd: &str, flag: &str) -> Option<(Vec<&'static str>, String, String
             Some((vec![], "/nonexistent.dss".into(), "/nonexistent.dss".into()))
         }
         ("feeder", "--out") => plain("/proc/gridpoll-x.toml"),
+        ("feeder", "--positive-sequence") => Some((
+            vec![
+                "--opendss",
+                "scenarios/data/opendss/ieee13-published-taps.dss",
+            ],
+            "gridpoll-x.txt".into(),
+            flag.into(),
+        )),
         // Bus numbers that are not on the feeder: the message names the bus.
         ("feeder", "--der-buses") => Some((vec![], "999".into(), "999".into())),
         ("feeder", "--sensors") => Some((vec![], "999:0.1".into(), "999".into())),
