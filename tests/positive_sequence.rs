@@ -168,7 +168,8 @@ fn largest_lateral_drop_error(
 /// its phases: 7.5·10⁻⁵ p.u. (at bus 109); with a lateral at its self
 /// impedance per phase instead of `(3/k²) a'Za` it is 2.8·10⁻³, so that
 /// bound catches the lateral rule. The bounds are the measurements rounded
-/// up.
+/// up. Folding the ratios into the bus bases (what the command writes)
+/// gives the ratio-ful feeder's voltages to 1e-9, in the scaled bases.
 #[test]
 fn ieee123_against_its_three_phase_power_flow() {
     let f3 = load_feeder(&common::root().join(IEEE123)).unwrap();
@@ -199,6 +200,30 @@ fn ieee123_against_its_three_phase_power_flow() {
     assert!(d_taps < 0.019, "{d_taps} at {at_taps}");
     assert!(d_nominal < 0.084, "{d_nominal} at {at_nominal}");
     assert!(d_nominal > 0.05, "the taps matter: {d_nominal}");
+    // As the command writes it, the ratios folded into the voltage bases:
+    // the same network, so its voltages times each bus's scale are the
+    // ratio-ful feeder's (a second formulation of the ideal transformer).
+    let mut folded = ps.clone();
+    let scale = folded.fold_ratios();
+    assert!(folded.branches.iter().all(|b| b.ratio == 1.0));
+    let f = reread(&folded, TapColumn::Ratio);
+    let v_folded = f.ac_power_flow(&f.p_load_pu, &f.q_load_pu).unwrap();
+    let v_taps = with_taps
+        .ac_power_flow(&with_taps.p_load_pu, &with_taps.q_load_pu)
+        .unwrap();
+    for (k, s) in scale.iter().enumerate() {
+        let at = |g: &Feeder| g.bus_ids.iter().position(|&id| id == k + 1).unwrap();
+        let (a, b) = (v_folded[at(&f)].norm() * s, v_taps[at(&with_taps)].norm());
+        assert!(
+            (a - b).abs() < 1e-9,
+            "bus {}: {a} folded vs {b} with taps",
+            k + 1
+        );
+    }
+    assert!(
+        scale.iter().any(|s| (s - 1.0).abs() > 0.02),
+        "the regulators boost"
+    );
 }
 
 /// `(kW, kvar)` summed over the `New Load` lines of a script, read here.

@@ -137,23 +137,42 @@ fn write_positive_sequence(
 ) -> Result<(), Failure> {
     use crate::feeder::phased::{matpower_name, matpower_text, positive_sequence, TapColumn};
     let fail = |m: String| Failure::input(format!("gridpoll: --positive-sequence: {m}"));
-    let ps = positive_sequence(&f.imported.network, SEQUENCE_BASE_MVA).map_err(fail)?;
+    let mut ps = positive_sequence(&f.imported.network, SEQUENCE_BASE_MVA).map_err(fail)?;
+    let ratios: Vec<String> = ps
+        .branches
+        .iter()
+        .filter(|b| b.ratio != 1.0)
+        .map(|b| format!("{}-{} t = {}", b.from + 1, b.to + 1, 1.0 / b.ratio))
+        .collect();
+    // The regulators' taps become voltage bases: the reader takes nominal
+    // ratios only, and an ideal ratio is a change of base.
+    let scale = ps.fold_ratios();
+    let targets: Vec<String> = scale[1..].iter().map(|s| format!("{}", 1.0 / s)).collect();
     let stem = out.file_stem().and_then(|s| s.to_str()).unwrap_or("case");
     let file_name = out.file_name().and_then(|s| s.to_str()).unwrap_or(stem);
-    let notes = [
-        format!(
-            "Written by `gridpoll feeder --opendss {} --positive-sequence {file_name}`.",
-            script.display()
-        ),
-        "The reduction is documented in src/feeder/phased/sequence.rs: loads, capacitors and \
+    let notes =
+        [
+            format!(
+                "Written by `gridpoll feeder --opendss {} --positive-sequence {file_name}`.",
+                script.display()
+            ),
+            "The reduction is documented in src/feeder/phased/sequence.rs: loads, capacitors and \
          line charging are totals over phases; a line is its z1 (mean self minus mean mutual), \
          a k-phase lateral (3/k^2) a'Za; transformers and regulators are projected on balanced \
          base voltages."
-            .to_string(),
-        "Loads are the nominal P and Q at constant power (the script's load models are not \
+                .to_string(),
+            "Loads are the nominal P and Q at constant power (the script's load models are not \
          kept); the source is an ideal slack."
-            .to_string(),
-    ];
+                .to_string(),
+            format!(
+            "The regulators' ratios ({}) are folded into the buses' voltage bases (baseKV below \
+             is the nominal base times the boosts on the bus's path, every TAP 1): the same \
+             network, in per unit of those bases. A voltage of 1.0 p.u. of the nominal base is, \
+             per non-slack bus in bus order, v_ref = [{}].",
+            if ratios.is_empty() { "none".to_string() } else { ratios.join(", ") },
+            targets.join(", ")
+        ),
+        ];
     let text = matpower_text(&ps, &matpower_name(stem), &notes, TapColumn::Nominal);
     let label = out.display().to_string();
     let case = crate::feeder::parse_case(&text, &label).map_err(|e| fail(e.to_string()))?;

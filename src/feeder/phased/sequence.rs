@@ -116,6 +116,45 @@ pub struct PositiveSequence {
 }
 
 impl PositiveSequence {
+    /// Absorbs every off-nominal ratio into the voltage bases: an ideal
+    /// transformer `V_child = t V_parent` is a change of base, so each
+    /// bus's base is scaled by the product `s` of the boosts on its path,
+    /// every ratio becomes 1, the series impedances and charging are
+    /// re-expressed on the scaled bases (`z / s²`, `b s²`) and the bus shunts
+    /// at 1 p.u. of them (`× s²`); loads are powers and stay. The network is
+    /// the same one, exactly, in a per-unit system where a reader that
+    /// takes nominal ratios only can solve it. Returns `s` per bus: a
+    /// voltage of `v` p.u. of the nominal base is `v / s` p.u. of the scaled
+    /// one (so a target of 1.0 p.u. nominal is `1/s`).
+    pub fn fold_ratios(&mut self) -> Vec<f64> {
+        let mut scale = vec![1.0; self.buses.len()];
+        // Buses are in tree order: a parent's scale is known before its
+        // children's.
+        let mut branch_of = vec![None; self.buses.len()];
+        for (i, b) in self.branches.iter().enumerate() {
+            branch_of[b.to] = Some(i);
+        }
+        for k in 0..self.buses.len() {
+            if let (Some(p), Some(i)) = (self.buses[k].parent, branch_of[k]) {
+                scale[k] = scale[p] / self.branches[i].ratio;
+            }
+        }
+        for b in &mut self.branches {
+            let s2 = scale[b.to] * scale[b.to];
+            b.r /= s2;
+            b.x /= s2;
+            b.b *= s2;
+            b.ratio = 1.0;
+        }
+        for (k, b) in self.buses.iter_mut().enumerate() {
+            let s2 = scale[k] * scale[k];
+            b.gs_mw *= s2;
+            b.bs_mvar *= s2;
+            b.kv_base *= scale[k];
+        }
+        scale
+    }
+
     /// Total nominal load, MW and MVAr.
     pub fn total_load(&self) -> (f64, f64) {
         self.buses
