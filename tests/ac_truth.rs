@@ -12,7 +12,7 @@ use gridpoll::scenario::TruthKind;
 use gridpoll::schedule::SchedulerOptions;
 use gridpoll::sim::closed_loop::{self, ClosedLoop, FilterPlan, SimConfig};
 use gridpoll::sim::experiment::{self, TruthCompare};
-use gridpoll::sim::truth::{AcTruth, DerLimits, Plant, Truth};
+use gridpoll::sim::truth::{AcModel, AcTruth, DerLimits, Plant, Truth};
 use std::path::PathBuf;
 
 fn dir() -> PathBuf {
@@ -145,11 +145,12 @@ fn linearised_experiment_has_the_exact_expected_cost() {
     let lin = plant
         .ac
         .as_ref()
-        .expect("an AC truth")
+        .and_then(AcModel::radial)
+        .expect("a radial AC truth")
         .linearised(&info.feeder);
     let twin = Plant {
         limits: Some(DerLimits::unlimited(info.spec.der_buses.len(), 1.0)),
-        ac: Some(lin),
+        ac: Some(AcModel::Radial(lin)),
         ..plant.clone()
     };
     let problem = s.problem().expect("problem");
@@ -365,7 +366,8 @@ fn an_unsolvable_initial_state_fails_every_run_at_slot_0() {
         &[("walk_step = 0.02", "walk_step = 0.02\nload_step = 30.0")],
     );
     let plant = Plant::of(&s).expect("the case's own loads still solve");
-    assert!(!plant.ac.as_ref().expect("ac").start_report().converged);
+    let ac = plant.ac.as_ref().and_then(AcModel::radial).expect("ac");
+    assert!(!ac.start_report().converged);
     let problem = s.problem().expect("problem");
     let lqr = s.lqr().expect("lqr");
     let planned = experiment::plan(&problem, "round-robin", &opts(&s)).expect("plans");

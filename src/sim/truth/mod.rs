@@ -161,6 +161,16 @@ pub enum AcModel {
     Phased(Box<PhasedTruth>),
 }
 
+impl AcModel {
+    /// The radial single-phase truth, if this is one.
+    pub fn radial(&self) -> Option<&AcTruth> {
+        match self {
+            AcModel::Radial(t) => Some(t),
+            AcModel::Phased(_) => None,
+        }
+    }
+}
+
 /// Per-run state of an [`AcModel`].
 pub enum AcModelPlant {
     Radial(ac::AcPlant),
