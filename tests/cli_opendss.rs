@@ -253,13 +253,21 @@ fn bad_scripts_and_flags_are_one_line_with_exit_2_and_nothing_written() {
             sc.display()
         ),
     );
+    let o = with("pv_buses = [675]\n");
+    refused(
+        &o,
+        &format!(
+            "{}: feeder.pv_buses: a three-phase feeder names its PV by node",
+            sc.display()
+        ),
+    );
     let o = with("profile = \"day.csv\"\n");
     refused(
         &o,
         &format!(
-            "{}: feeder.profile: a day (profile, profile_start, pv_buses, pv_mw, s_rating_mva) \
-             is not modelled on a three-phase feeder",
-            sc.display()
+            "{}: feeder.profile: {}: cannot read",
+            sc.display(),
+            dir.path().join("day.csv").display()
         ),
     );
     std::fs::write(

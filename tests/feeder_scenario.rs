@@ -285,9 +285,9 @@ fn every_bad_feeder_field_is_one_line_naming_it() {
             "",
             "DIR/x.toml: feeder.rh: unknown field `rh`, expected one of `matpower`, `opendss`, \
              `dynamics`, `rho`, `walk_step`, `a_self`, `a_coupling`, `load_fluctuation`, `der_buses`, \
-             `der_step_mvar`, `meters`, `voltage_unit_pu`, `noise_floor_std_pu`, `load_step`, \
+             `der_nodes`, `der_step_mvar`, `meters`, `voltage_unit_pu`, `noise_floor_std_pu`, `load_step`, \
              `deviation_weight`, `der_cost`, `q_max_mvar`, `profile`, `profile_start`, \
-             `slot_minutes`, `pv_buses`, `pv_mw`, `s_rating_mva`, `v_ref` (line 6)",
+             `slot_minutes`, `pv_buses`, `pv_nodes`, `pv_mw`, `s_rating_mva`, `v_ref` (line 6)",
         ),
         (
             m.into(),

@@ -3,20 +3,7 @@
 //! each element with the file and line of its definition.
 
 use super::classes::{Capacitor, Line, Load, RegControl, Transformer, Vsource};
-
-/// Where something was written: the file as the caller named it (or as a
-/// `Redirect` resolved it) and the 1-based line.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Origin {
-    pub file: String,
-    pub line: usize,
-}
-
-impl std::fmt::Display for Origin {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}:{}", self.file, self.line)
-    }
-}
+pub use super::origin::Origin;
 
 /// A terminal's connection, `bus.n1.n2…`: the bus name (lower case, as
 /// OpenDSS compares them) and the nodes written after it (0 is ground).

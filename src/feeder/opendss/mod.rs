@@ -26,6 +26,7 @@ mod classes;
 mod feeder;
 mod import;
 mod lex;
+mod origin;
 mod script;
 mod value;
 

@@ -27,8 +27,8 @@ pub use regcontrol::RegControl;
 pub use transformer::{Transformer, Winding};
 pub use vsource::{Vsource, ZSpec};
 
-use super::circuit::Origin;
 use super::lex::Param;
+use super::origin::Origin;
 use std::collections::HashMap;
 
 /// What an edit may look at besides the element itself.
