@@ -498,7 +498,8 @@ fn compare_records_the_feeder_tab_for_feeder_scenarios_only() {
 /// viewer decodes from the recording of a comparison on the three-phase
 /// feeder: one vertex per node plus the source bus, every node coloured at
 /// every step, the scenario's DERs and meters marked, the Feeder tab laid
-/// out — within 10 MB and 400 entity paths.
+/// out — within a third of 10 MB for two of the six rows the shipped
+/// comparison has, and 400 entity paths.
 #[test]
 fn a_three_phase_comparison_records_every_node_within_its_budget() {
     let dir = tempfile::tempdir().expect("a temporary directory");
@@ -519,8 +520,10 @@ fn a_three_phase_comparison_records_every_node_within_its_budget() {
         .output()
         .expect("the binary runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The budget is 10 MB for the shipped comparison's six rows: a third of it
+    // for two.
     let bytes = fs::metadata(&out).unwrap().len();
-    assert!(bytes <= 10 << 20, "{bytes} bytes");
+    assert!(bytes <= (10 << 20) / 3, "{bytes} bytes for two rows");
     let d = decode(&out);
     eprintln!("{bytes} bytes, {} entity paths", d.entities.len());
     assert!(d.entities.len() <= 400, "{} entity paths", d.entities.len());

@@ -30,6 +30,9 @@ pub const DEFAULT_PHASE_DER_STEP_MVAR: f64 = 0.01;
 /// 100 kVA single-phase inverter.
 pub const DEFAULT_PHASE_Q_MAX_MVAR: f64 = 0.1;
 
+/// Resolves a list of node or bus names under a field's key.
+type NamesFn<'a> = dyn Fn(&str, &[RawName]) -> Result<Vec<usize>, ScenarioError> + 'a;
+
 /// A `[feeder]` with `opendss`: the model parts and what the scenario keeps.
 pub(super) fn three_phase_model(
     err: &ErrFn,
@@ -297,7 +300,7 @@ fn meters(
     err: &ErrFn,
     f: &RawFeeder,
     net: &crate::feeder::phased::PhasedNetwork,
-    names: &dyn Fn(&str, &[RawName]) -> Result<Vec<usize>, ScenarioError>,
+    names: &NamesFn,
 ) -> Result<Vec<(usize, f64)>, ScenarioError> {
     let Some(classes) = &f.meters else {
         return Ok(leaf_nodes(net)
@@ -431,7 +434,7 @@ fn day_plan(
     f: &RawFeeder,
     dir: &Path,
     der_nodes: &[usize],
-    names: &dyn Fn(&str, &[RawName]) -> Result<Vec<usize>, ScenarioError>,
+    names: &NamesFn,
 ) -> Result<Option<DayPlan>, ScenarioError> {
     let Some(file) = &f.profile else {
         for (given, key) in [

@@ -13,6 +13,11 @@ pub const FEEDER_SCALE: usize = 10;
 /// Buses drawn by default at feeder scale (the others stay in the legend, hidden).
 pub const WORST_BUSES: usize = 5;
 
+/// Above this many states (a three-phase feeder's nodes, the largest MATPOWER cases) the
+/// per-state families keep only the states drawn by default: each family of a few hundred
+/// hidden lines would be most of the file, and the heat maps hold every state.
+pub const NETWORK_SCALE: usize = 200;
+
 /// The layout of a recording, declared before any data ([`Recorder::declare_layout`]).
 #[derive(Debug, Clone, Default)]
 pub struct RecordingLayout {

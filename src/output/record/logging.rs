@@ -33,7 +33,8 @@ impl Recorder {
     /// A family of series in one entity: `rows[r]` (one value per instance) at step
     /// `from + r`, drawn as lines named `names` with one colour each and width `width`;
     /// only the instances where `visible` is true are drawn at first (all when `None`),
-    /// the others stay in the legend.
+    /// the others stay in the legend — up to [`NETWORK_SCALE`] instances: above it only the
+    /// visible ones are logged (a heat map or the JSON holds every state).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn family<'r>(
         &self,
@@ -45,6 +46,21 @@ impl Recorder {
         from: usize,
         rows: impl ExactSizeIterator<Item = &'r [f64]>,
     ) -> Result<(), RecordError> {
+        if let Some(v) = visible.filter(|_| names.len() > NETWORK_SCALE) {
+            let keep: Vec<usize> = (0..names.len()).filter(|&i| v[i]).collect();
+            let names = keep.iter().map(|&i| names[i].clone()).collect();
+            let colors = keep.iter().map(|&i| colors[i]).collect();
+            let rows: Vec<Vec<f64>> = rows.map(|r| keep.iter().map(|&i| r[i]).collect()).collect();
+            return self.family(
+                path,
+                names,
+                colors,
+                width,
+                None,
+                from,
+                rows.iter().map(Vec::as_slice),
+            );
+        }
         let n = names.len();
         let mut style = rerun::SeriesLines::new()
             .with_names(names)

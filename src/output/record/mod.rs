@@ -131,7 +131,7 @@ use validate::*;
 pub use blueprint::{same_tab, TAB_NAMES};
 pub use feeder::{branch_strips, deviation_color, tree_layout, FeederLayout, FeederSeries};
 pub use feeder_band::VoltageBand;
-pub use layout::{RecordingLayout, FEEDER_SCALE, WORST_BUSES};
+pub use layout::{RecordingLayout, FEEDER_SCALE, NETWORK_SCALE, WORST_BUSES};
 
 /// The timeline every temporal value is logged on: slot k.
 pub const TIMELINE: &str = "step";

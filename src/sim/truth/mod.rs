@@ -155,10 +155,12 @@ pub trait Truth: Sync {
 
 /// The AC truth of a scenario: the radial power flow of a MATPOWER feeder,
 /// or the unbalanced one of a three-phase feeder.
+// One value per scenario: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum AcModel {
     Radial(AcTruth),
-    Phased(Box<PhasedTruth>),
+    Phased(PhasedTruth),
 }
 
 impl AcModel {
@@ -171,7 +173,9 @@ impl AcModel {
     }
 }
 
-/// Per-run state of an [`AcModel`].
+/// Per-run state of an [`AcModel`] (one per thread: its size does not
+/// matter either).
+#[allow(clippy::large_enum_variant)]
 pub enum AcModelPlant {
     Radial(ac::AcPlant),
     Phased(phased::PhasedPlant),
@@ -476,7 +480,7 @@ impl Plant {
                 Some(v) => t.with_reference(v),
                 None => t,
             };
-            Some(AcModel::Phased(Box::new(t)))
+            Some(AcModel::Phased(t))
         } else {
             None
         };
