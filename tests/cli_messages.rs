@@ -782,3 +782,28 @@ fn a_realised_plan_table_says_its_sequences_are_offline_plans() {
     assert!(run(&path).contains("not what the runs polled"));
     assert!(!run(P).contains("not what the runs polled"));
 }
+
+/// Oracle: the documented rule of brute force's refusal (no second route
+/// exists for what a message suggests): it points to `optimal` only where
+/// the branch and bound finishes — the paper's K = 40 — and not at a horizon
+/// past `OPTIMAL_SUGGESTED_HORIZON` (60), where it would run for ever; greedy
+/// is always offered. Exit 2, one line, nothing on stdout.
+#[test]
+fn brute_force_suggests_optimal_only_where_it_finishes() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(common::root().join("scenarios/paper.toml")).unwrap();
+    let long = dir.path().join("paper-k200.toml");
+    std::fs::write(&long, text.replace("horizon = 40", "horizon = 200")).unwrap();
+    for (scenario, optimal) in [
+        ("scenarios/paper.toml", true),
+        (long.to_str().unwrap(), false),
+    ] {
+        let o = gridpoll(&["schedule", scenario, "--scheduler", "brute-force"]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let e = stderr(&o);
+        assert_eq!(e.lines().count(), 1, "{e}");
+        assert!(o.stdout.is_empty());
+        assert!(e.contains("plan with greedy"), "{e}");
+        assert_eq!(e.contains("optimal"), optimal, "{scenario}: {e}");
+    }
+}

@@ -7,6 +7,11 @@ use crate::model::kalman::CovWorkspace;
 use crate::model::problem::Problem;
 use crate::util::text::fmt_count;
 
+/// Longest horizon at which brute force's refusal points to `optimal`: the
+/// shipped searches finish well inside it (the paper's K = 40), and past it
+/// a branch and bound over C^K schedules is not an answer to give.
+pub const OPTIMAL_SUGGESTED_HORIZON: usize = 60;
+
 /// Exhaustive search with a limit on covariance evaluations.
 #[derive(Clone, Debug)]
 pub struct BruteForce {
@@ -38,8 +43,12 @@ impl Scheduler for BruteForce {
         if nodes > self.max_nodes {
             let c = problem.choices(0).len();
             // Suggest only what runs here: greedy always does, the branch
-            // and bound only if its levels fit in memory.
-            let also = if super::optimal::Optimal::check_size(problem).is_ok() {
+            // and bound only if its levels fit in memory and the horizon is
+            // one its search has been seen to finish (its tree grows like
+            // C^K; the paper's K = 40 takes about a second, K = 100 000 never
+            // ends).
+            let exact_reach = horizon <= OPTIMAL_SUGGESTED_HORIZON;
+            let also = if exact_reach && super::optimal::Optimal::check_size(problem).is_ok() {
                 ", sliding with a small --window, or optimal"
             } else {
                 " or sliding with a small --window"

@@ -109,7 +109,13 @@ impl PhasedTruth {
         load_steps: Vec<LoadStep>,
     ) -> Result<PhasedTruth, String> {
         let elements = net.load_elements().count();
-        let settings = PfSettings::default();
+        // 1e-9 p.u. is 1e-7 of a state unit (0.01 p.u.): far below what
+        // the meters or the cost see, and a few iterations a slot fewer
+        // than the 1e-10 a standalone solve uses.
+        let settings = PfSettings {
+            tolerance_pu: 1e-9,
+            ..PfSettings::default()
+        };
         let mag = |v: &[C]| -> Vec<f64> {
             walk.state_nodes
                 .iter()
