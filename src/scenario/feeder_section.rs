@@ -287,7 +287,7 @@ fn day(
     horizon: usize,
     info: &crate::feeder::FeederInfo,
 ) -> Result<Option<crate::feeder::Day>, ScenarioError> {
-    use crate::feeder::{Day, Profile, PvSite};
+    use crate::feeder::{Day, PvSite};
     let Some(file) = &f.profile else {
         // A reference voltage counts the reactive energy too, per slot.
         let energy = f.v_ref.is_some();
@@ -313,46 +313,12 @@ fn day(
         }
         return Ok(None);
     };
-    let path = dir.join(file);
-    let profile = Profile::read(&path).map_err(|e| err("feeder.profile", e.to_string()))?;
-    let start = match f.profile_start {
-        None => 0,
-        Some(v) if v >= 0 && (v as u64) < profile.slots as u64 => v as usize,
-        Some(v) => {
-            return Err(err(
-                "feeder.profile_start",
-                format!(
-                    "must be a row of the profile, 0..{} ({v})",
-                    profile.slots.saturating_sub(1)
-                ),
-            ))
-        }
-    };
+    let (profile, start) = read_profile(err, f, dir, file)?;
     let minutes = slot_minutes(err, f.slot_minutes.unwrap_or(15.0))?;
     let tree = &info.feeder;
     let ders = info.der_buses();
-    let numbers = |key: &str, v: &RawNumbers, count: usize| -> Result<Vec<f64>, ScenarioError> {
-        let list = match v {
-            RawNumbers::One(x) => vec![*x; count],
-            RawNumbers::Many(v) => v.clone(),
-        };
-        if list.len() != count {
-            return Err(err(
-                &format!("feeder.{key}"),
-                format!(
-                    "{} values for {count} sites (give one number, or one per site)",
-                    list.len()
-                ),
-            ));
-        }
-        if let Some(x) = list.iter().find(|x| !(**x > 0.0 && x.is_finite())) {
-            return Err(err(
-                &format!("feeder.{key}"),
-                format!("must be positive and finite ({x})"),
-            ));
-        }
-        Ok(list)
-    };
+    let numbers =
+        |key: &str, v: &RawNumbers, count: usize| per_site(err, key, v, count, ("sites", "site"));
     if f.s_rating_mva.is_some() && f.q_max_mvar.is_some() {
         return Err(err(
             "feeder.s_rating_mva",
@@ -443,6 +409,65 @@ fn day(
     Ok(Some(day))
 }
 
+/// A day's profile file (relative to `dir`) read, and its first row
+/// (`profile_start`, default 0) checked against it.
+pub(super) fn read_profile(
+    err: &ErrFn,
+    f: &RawFeeder,
+    dir: &Path,
+    file: &str,
+) -> Result<(crate::feeder::Profile, usize), ScenarioError> {
+    let profile = crate::feeder::Profile::read(&dir.join(file))
+        .map_err(|e| err("feeder.profile", e.to_string()))?;
+    let start = match f.profile_start {
+        None => 0,
+        Some(v) if v >= 0 && (v as u64) < profile.slots as u64 => v as usize,
+        Some(v) => {
+            return Err(err(
+                "feeder.profile_start",
+                format!(
+                    "must be a row of the profile, 0..{} ({v})",
+                    profile.slots.saturating_sub(1)
+                ),
+            ))
+        }
+    };
+    Ok((profile, start))
+}
+
+/// `feeder.{key}` as one positive number for each of `count` sites, or one
+/// per site; `what` names them (plural, singular) in the message.
+pub(super) fn per_site(
+    err: &ErrFn,
+    key: &str,
+    v: &RawNumbers,
+    count: usize,
+    what: (&str, &str),
+) -> Result<Vec<f64>, ScenarioError> {
+    let list = match v {
+        RawNumbers::One(x) => vec![*x; count],
+        RawNumbers::Many(v) => v.clone(),
+    };
+    if list.len() != count {
+        return Err(err(
+            &format!("feeder.{key}"),
+            format!(
+                "{} values for {count} {} (give one number, or one per {})",
+                list.len(),
+                what.0,
+                what.1
+            ),
+        ));
+    }
+    if let Some(x) = list.iter().find(|x| !(**x > 0.0 && x.is_finite())) {
+        return Err(err(
+            &format!("feeder.{key}"),
+            format!("must be positive and finite ({x})"),
+        ));
+    }
+    Ok(list)
+}
+
 /// `slot_minutes`, checked.
 fn slot_minutes(err: &ErrFn, minutes: f64) -> Result<f64, ScenarioError> {
     if minutes > 0.0 && minutes.is_finite() {
@@ -500,6 +525,17 @@ fn v_ref(
             list.clone()
         }
     };
+    reference_in_range(err, f, values)
+}
+
+/// A reference voltage per state, each inside [`V_REF_RANGE`]; the error
+/// names the entry of a list.
+pub(super) fn reference_in_range(
+    err: &ErrFn,
+    f: &RawFeeder,
+    values: Vec<f64>,
+) -> Result<crate::feeder::VoltageTarget, ScenarioError> {
+    use crate::feeder::VoltageTarget;
     let (lo, hi) = V_REF_RANGE;
     if let Some((i, v)) = values
         .iter()

@@ -400,22 +400,7 @@ fn v_ref(
                 ))
             }
         };
-    let (lo, hi) = V_REF_RANGE;
-    if let Some((i, v)) = values
-        .iter()
-        .enumerate()
-        .find(|(_, v)| !(**v >= lo && **v <= hi))
-    {
-        let at = match &f.v_ref {
-            Some(RawVRef::Many(_)) => format!("feeder.v_ref[{i}]"),
-            _ => "feeder.v_ref".to_string(),
-        };
-        return Err(err(
-            &at,
-            format!("must be a per-unit voltage in [{lo}, {hi}] ({v})"),
-        ));
-    }
-    Ok(VoltageTarget::Reference(values))
+    reference_in_range(err, f, values)
 }
 
 /// What a day's keys ask for, before the model exists: the profile and its
@@ -452,45 +437,15 @@ fn day_plan(
         }
         return Ok(None);
     };
-    let profile = crate::feeder::Profile::read(&dir.join(file))
-        .map_err(|e| err("feeder.profile", e.to_string()))?;
-    let start = match f.profile_start {
-        None => 0,
-        Some(v) if v >= 0 && (v as u64) < profile.slots as u64 => v as usize,
-        Some(v) => {
-            return Err(err(
-                "feeder.profile_start",
-                format!(
-                    "must be a row of the profile, 0..{} ({v})",
-                    profile.slots.saturating_sub(1)
-                ),
-            ))
-        }
-    };
-    let numbers = |key: &str, v: &RawNumbers, count: usize, what: &str| {
-        let list = match v {
-            RawNumbers::One(x) => vec![*x; count],
-            RawNumbers::Many(v) => v.clone(),
-        };
-        if list.len() != count {
-            return Err(err(
-                &format!("feeder.{key}"),
-                format!(
-                    "{} values for {count} {what} (give one number, or one per {what})",
-                    list.len()
-                ),
-            ));
-        }
-        if let Some(x) = list.iter().find(|x| !(**x > 0.0 && x.is_finite())) {
-            return Err(err(
-                &format!("feeder.{key}"),
-                format!("must be positive and finite ({x})"),
-            ));
-        }
-        Ok(list)
-    };
+    let (profile, start) = read_profile(err, f, dir, file)?;
     let ratings = match &f.s_rating_mva {
-        Some(v) => Some(numbers("s_rating_mva", v, der_nodes.len(), "DERs")?),
+        Some(v) => Some(per_site(
+            err,
+            "s_rating_mva",
+            v,
+            der_nodes.len(),
+            ("DERs", "DER"),
+        )?),
         None => None,
     };
     let pv_nodes: Vec<usize> = match (&f.pv_nodes, &ratings) {
@@ -507,7 +462,7 @@ fn day_plan(
         }
     };
     let pv_mw = match (&f.pv_mw, &f.pv_nodes, &ratings) {
-        (Some(v), _, _) => numbers("pv_mw", v, pv_nodes.len(), "PV nodes")?,
+        (Some(v), _, _) => per_site(err, "pv_mw", v, pv_nodes.len(), ("PV nodes", "PV node"))?,
         (None, None, Some(r)) => r.clone(),
         (None, _, _) if pv_nodes.is_empty() => Vec::new(),
         (None, _, _) => {

@@ -11,7 +11,6 @@
 //! (`V_b = D_b⁻¹ I_b − W_b V_p`).
 
 use super::elements::invert;
-use super::network::PhasedNetwork;
 use super::C;
 
 /// The factors, bus by bus in the network's (tree) order.
@@ -37,20 +36,24 @@ impl TreeLu {
         }
     }
 
-    /// Factors the network's `Y` (loads at their nominal admittance times
-    /// `load_scale`). Fails with the bus whose block is singular.
-    pub(crate) fn factor(net: &PhasedNetwork, load_scale: f64) -> Result<TreeLu, usize> {
-        let nb = net.buses.len();
-        let first: Vec<usize> = net.buses.iter().map(|b| b.first_node).collect();
-        let size: Vec<usize> = net.buses.iter().map(|b| b.phases.len()).collect();
-        let parent: Vec<Option<usize>> = net.buses.iter().map(|b| b.parent).collect();
+    /// Factors `Y`, given as its `(u, v, y)` entries (duplicates add) over
+    /// a tree of buses: each bus's first node, node count and parent, and
+    /// the bus of every node. Fails with the bus whose block is singular.
+    pub(crate) fn factor(
+        first: Vec<usize>,
+        size: Vec<usize>,
+        parent: Vec<Option<usize>>,
+        node_bus: &[usize],
+        entries: Vec<(usize, usize, C)>,
+    ) -> Result<TreeLu, usize> {
+        let nb = size.len();
         let zero = C::new(0.0, 0.0);
         let mut d: Vec<Vec<C>> = size.iter().map(|&n| vec![zero; n * n]).collect();
         let mut bmat: Vec<Vec<C>> = (0..nb)
             .map(|b| vec![zero; size[b] * parent[b].map_or(0, |p| size[p])])
             .collect();
-        for (u, v, y) in net.y_entries(load_scale) {
-            let (bu, bv) = (net.nodes[u].bus, net.nodes[v].bus);
+        for (u, v, y) in entries {
+            let (bu, bv) = (node_bus[u], node_bus[v]);
             let (lu, lv) = (u - first[bu], v - first[bv]);
             if bu == bv {
                 d[bu][lu * size[bu] + lv] += y;

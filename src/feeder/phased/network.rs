@@ -461,7 +461,14 @@ impl Builder {
             norton: Vec::new(),
             v_base: Vec::new(),
         };
-        net.lu = TreeLu::factor(&net, 1.0).map_err(|bus| NetworkError::Singular {
+        net.lu = TreeLu::factor(
+            net.buses.iter().map(|b| b.first_node).collect(),
+            net.buses.iter().map(|b| b.phases.len()).collect(),
+            net.buses.iter().map(|b| b.parent).collect(),
+            &net.nodes.iter().map(|n| n.bus).collect::<Vec<_>>(),
+            net.y_entries(1.0),
+        )
+        .map_err(|bus| NetworkError::Singular {
             bus: net.buses[bus].name.clone(),
         })?;
         net.norton = net.norton_currents();
