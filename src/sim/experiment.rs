@@ -250,16 +250,8 @@ fn compare_rows_on(
     if !labels.contains(&base_label) {
         order.insert(0, baseline.to_string());
     }
-    let mut planned: Vec<Planned> = Vec::with_capacity(order.len());
-    for name in &order {
-        progress(name);
-        planned.push(plan(problem, name, opts)?);
-        // After Ctrl-C the rows planned so far are simulated (and their
-        // first runs printed); the others are not started.
-        if crate::util::interrupt::interrupted() {
-            break;
-        }
-    }
+    progress(&order.join(", "));
+    let planned = plan_rows(problem, &order, opts)?;
     let base_idx = planned
         .iter()
         .position(|p| p.schedule.scheduler == base_label)
@@ -270,6 +262,44 @@ fn compare_rows_on(
         })?;
     progress("simulating");
     side_by_side(plant, problem, lqr, planned, base_idx, cfg, &mut progress)
+}
+
+/// Plans every row of `order` at once, one row a task on the worker pool,
+/// so a comparison waits for its slowest planner rather than for their sum
+/// (on IEEE 123 the sliding window and the relaxation take half a minute
+/// each). Each plan is deterministic on its own, so the rows are those of
+/// planning them one after the other, in `order`. After Ctrl-C the rows
+/// planned so far are kept (and simulated); the others are not started.
+/// After a refusal no further row starts, and the first refusal in `order`
+/// is returned.
+fn plan_rows(
+    problem: &Problem,
+    order: &[String],
+    opts: &SchedulerOptions,
+) -> Result<Vec<Planned>, ScheduleError> {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let refused = AtomicBool::new(false);
+    let rows: Vec<Option<Result<Planned, ScheduleError>>> = order
+        .par_iter()
+        // One row a task: the slow rows must not queue behind each other.
+        .with_max_len(1)
+        .map(|name| {
+            if refused.load(Ordering::Relaxed) || crate::util::interrupt::interrupted() {
+                return None;
+            }
+            let row = plan(problem, name, opts);
+            if row.is_err() {
+                refused.store(true, Ordering::Relaxed);
+            }
+            Some(row)
+        })
+        .collect();
+    let mut planned = Vec::with_capacity(rows.len());
+    for row in rows.into_iter().flatten() {
+        planned.push(row?);
+    }
+    Ok(planned)
 }
 
 /// How `planned` runs on the linear truth of `plant` with its DER limits,
