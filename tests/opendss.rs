@@ -412,3 +412,82 @@ mod mutated {
         }
     }
 }
+
+/// `bus, x, y` rows of a coordinates file as a plain split of its text
+/// (commas or blanks): the oracle for what `BusCoords` keeps.
+fn coordinate_rows(rel: &str) -> Vec<(String, [f64; 2])> {
+    std::fs::read_to_string(shipped(rel))
+        .unwrap()
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l
+                .split(|c: char| c == ',' || c.is_whitespace())
+                .filter(|f| !f.is_empty())
+                .collect();
+            (f.len() >= 3).then(|| {
+                (
+                    f[0].to_ascii_lowercase(),
+                    [f[1].parse().unwrap(), f[2].parse().unwrap()],
+                )
+            })
+        })
+        .collect()
+}
+
+/// Oracle: the coordinates files' own rows (comma-separated for the 13-node
+/// feeder, blank-separated for the 123-node one, which reads them after its
+/// `Clear`): `BusCoords` keeps every row, in order, and the 34-node run
+/// script, which compiles its master again after reading them, keeps none
+/// (OpenDSS's `Clear` forgets them too).
+#[test]
+fn bus_coordinates_are_the_files_own_rows() {
+    for (script, xy) in [
+        (
+            "ieee13-published-taps.dss",
+            "IEEETestCases/13Bus/IEEE13Node_BusXY.csv",
+        ),
+        (
+            "IEEETestCases/123Bus/Run_IEEE123Bus.DSS",
+            "IEEETestCases/123Bus/BusCoords.dat",
+        ),
+    ] {
+        let c = read_script(&shipped(script)).unwrap();
+        let got: Vec<(String, [f64; 2])> =
+            c.bus_coords.iter().map(|b| (b.bus.clone(), b.xy)).collect();
+        let want = coordinate_rows(xy);
+        assert!(want.len() > 10, "{xy}");
+        assert_eq!(got, want, "{script}");
+    }
+    let c = read_script(&shipped("IEEETestCases/34Bus/Run_IEEE34Mod1.dss")).unwrap();
+    assert!(c.bus_coords.is_empty(), "{:?}", c.bus_coords.first());
+}
+
+/// Oracle: the files and lines written in the test. A coordinates file that
+/// cannot be read is refused at the command naming it; a row without two
+/// numbers at its own line; `Clear` forgets what was read.
+#[test]
+fn bad_coordinates_are_refused_where_they_are_written() {
+    let text = format!("{HEAD}New Line.l bus1=s bus2=x\nBusCoords xy.csv\n");
+    let e = read(&[("main.dss", &text)]).unwrap_err().to_string();
+    assert!(
+        e.starts_with("main.dss:4: BusCoords: cannot read `xy.csv`"),
+        "{e}"
+    );
+    let e = read(&[("main.dss", &text), ("xy.csv", "s, 0, 0\nx, 1\n")])
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, "xy.csv:2: bus `x` has no y");
+    let e = read(&[("main.dss", &text), ("xy.csv", "s 0 0\nx 1 1e999\n")])
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, "xy.csv:2: bus `x`: y `1e999` is not a finite number");
+    let c = read(&[("main.dss", &text), ("xy.csv", "S 0 0\nx 1 2\n")]).unwrap();
+    assert_eq!(c.bus_coords.len(), 2);
+    assert_eq!(
+        (c.bus_coords[0].bus.as_str(), c.bus_coords[1].xy),
+        ("s", [1.0, 2.0])
+    );
+    let cleared = format!("{text}Clear\n{HEAD}New Line.l bus1=s bus2=x\n");
+    let c = read(&[("main.dss", &cleared), ("xy.csv", "s 0 0\n")]).unwrap();
+    assert!(c.bus_coords.is_empty());
+}

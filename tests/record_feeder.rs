@@ -28,6 +28,7 @@ fn layout() -> FeederLayout {
         meter_buses: vec![3, 5, 6],
         state_unit: "0.01 p.u.".into(),
         band: None,
+        positions: None,
     }
 }
 
@@ -359,6 +360,28 @@ fn bad_layouts_and_series_are_refused() {
             },
             "state index 9",
         ),
+        (
+            FeederLayout {
+                positions: Some(vec![[0.0, 0.0]; 6]),
+                ..layout()
+            },
+            "6 positions for 7 buses",
+        ),
+        (
+            FeederLayout {
+                positions: Some(vec![
+                    [0.0, 0.0],
+                    [1.0, f32::NAN],
+                    [0.0, 0.0],
+                    [0.0, 0.0],
+                    [0.0, 0.0],
+                    [0.0, 0.0],
+                    [0.0, 0.0],
+                ]),
+                ..layout()
+            },
+            "bus index 1 has no finite position",
+        ),
     ];
     for (i, (bad, needle)) in cases.into_iter().enumerate() {
         let path = dir.path().join(format!("bad{i}.rrd"));
@@ -423,6 +446,92 @@ fn a_feeder_scenario_maps_onto_the_tab_consistently_with_its_model() {
             l.bus_names[bus]
         );
     }
+}
+
+/// Oracle: the 13-node feeder's coordinates file, read here. Its Feeder tab
+/// draws every node where the file places its bus: one scale for x and y
+/// (y flipped: the file's y is up, the view's down), the phases of a bus on
+/// one row in phase order, equally spaced with room between the dots, and
+/// the source bus at its own coordinates.
+#[test]
+fn a_three_phase_feeder_is_drawn_at_its_scripts_bus_coordinates() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/ieee13.toml");
+    let s = gridpoll::scenario::Scenario::load(Path::new(root)).expect("ieee13 loads");
+    let l = s.phased.as_ref().expect("three-phase").recording_layout();
+    let pos = l
+        .positions
+        .clone()
+        .expect("drawn at the file's coordinates");
+    assert_eq!(pos.len(), l.bus_names.len());
+    let xy_file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/data/opendss/IEEETestCases/13Bus/IEEE13Node_BusXY.csv"
+    );
+    let file: BTreeMap<String, [f64; 2]> = fs::read_to_string(xy_file)
+        .unwrap()
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').map(str::trim).collect();
+            (f.len() == 3).then(|| {
+                (
+                    f[0].to_lowercase(),
+                    [f[1].parse().unwrap(), f[2].parse().unwrap()],
+                )
+            })
+        })
+        .collect();
+    // Vertex 0 is the source bus; the others are named `bus.phase`.
+    let node = |v: usize| -> (String, f64) {
+        match l.bus_names[v].rsplit_once('.') {
+            Some((b, p)) if v > 0 => (b.to_lowercase(), p.parse().unwrap()),
+            _ => (l.bus_names[v].to_lowercase(), 2.0),
+        }
+    };
+    let at = |bus: &str, phase: f64| {
+        (0..pos.len())
+            .find(|&v| node(v) == (bus.to_string(), phase))
+            .unwrap_or_else(|| panic!("no vertex {bus}.{phase}"))
+    };
+    let (p1, p2, p3) = (
+        pos[at("632", 1.0)],
+        pos[at("632", 2.0)],
+        pos[at("632", 3.0)],
+    );
+    let spacing = p2[0] - p1[0];
+    assert!(spacing > 0.56, "the dots (radius 0.28) overlap: {spacing}");
+    assert!((p3[0] - p2[0] - spacing).abs() < 1e-4 && p1[1] == p2[1] && p2[1] == p3[1]);
+    // The drawn centre of each bus against the file: x' = a x + c, y' = −a y + d.
+    let centre = |v: usize| {
+        let (_, phase) = node(v);
+        let phase = if v == 0 { 2.0 } else { phase };
+        [
+            f64::from(pos[v][0]) - (phase - 2.0) * f64::from(spacing),
+            f64::from(pos[v][1]),
+        ]
+    };
+    let (v632, v611) = (at("632", 2.0), at("611", 3.0));
+    let (f632, f611) = (file["632"], file["611"]);
+    let a = (centre(v632)[0] - centre(v611)[0]) / (f632[0] - f611[0]);
+    assert!(a > 0.0);
+    let c = centre(v632)[0] - a * f632[0];
+    let d = centre(v632)[1] + a * f632[1];
+    let mut checked = 0;
+    for v in 0..pos.len() {
+        let (bus, _) = node(v);
+        let Some(f) = file.get(&bus) else { continue };
+        let [x, y] = centre(v);
+        assert!(
+            (x - (a * f[0] + c)).abs() < 1e-3 && (y - (-a * f[1] + d)).abs() < 1e-3,
+            "{}: drawn at ({x}, {y}), the file's ({}, {}) maps to ({}, {})",
+            l.bus_names[v],
+            f[0],
+            f[1],
+            a * f[0] + c,
+            -a * f[1] + d
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, pos.len(), "every bus of IEEE 13 is in its file");
 }
 
 /// `compare --record` on a scenario that names its feeder draws the Feeder

@@ -3,6 +3,7 @@
 //! each element with the file and line of its definition.
 
 use super::classes::{Capacitor, Line, Load, RegControl, Transformer, Vsource};
+pub use super::coords::BusCoord;
 pub use super::origin::Origin;
 
 /// A terminal's connection, `bus.n1.n2…`: the bus name (lower case, as
@@ -195,6 +196,9 @@ pub struct DssCircuit {
     pub skipped: Vec<Skipped>,
     /// Terminals opened by `Open`, still open at the end.
     pub opened: Vec<Opened>,
+    /// `BusCoords` of the circuit, in reading order (a bus named twice:
+    /// the later wins); the drawing's, not the network's.
+    pub bus_coords: Vec<BusCoord>,
     /// Every file read, in order (the first is the one named by the caller).
     pub files: Vec<String>,
 }

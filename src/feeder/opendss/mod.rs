@@ -11,7 +11,8 @@
 //! Coverage (`papers/three-phase.md` has the full list): `New`, `Edit`,
 //! `~`, `Class.name.prop=value`, `Redirect`, `Compile`, `Clear`, `Set`
 //! (`VoltageBases`, `DefaultBaseFrequency`, `LoadMult`, the solver and
-//! display options), `Open`/`Close` of a line terminal; positional and
+//! display options), `Open`/`Close` of a line terminal, `BusCoords` (for
+//! the drawing); positional and
 //! abbreviated properties, `like=`; comments `!`, `//`, `/* … */`; RPN
 //! arithmetic `( … )`, lists `[ … ]`, matrices `( … | … )`; length units.
 //! Elements: `Circuit`/`Vsource`, `LineCode`, `Line` (with `Switch=y`),
@@ -23,6 +24,7 @@
 
 mod circuit;
 mod classes;
+mod coords;
 mod feeder;
 mod import;
 mod lex;
@@ -30,7 +32,7 @@ mod origin;
 mod script;
 mod value;
 
-pub use circuit::{BusSpec, DssCircuit, Opened, Origin, Skipped, Units};
+pub use circuit::{BusCoord, BusSpec, DssCircuit, Opened, Origin, Skipped, Units};
 pub use classes::{
     Capacitor, Line, LineCode, Load, LoadConn, RegControl, Transformer, Vsource, Winding, ZSpec,
 };

@@ -8,8 +8,8 @@
 //! `Set` (`VoltageBases`, `DefaultBaseFrequency`, `LoadMult`, `ControlMode`
 //! and the options that only steer OpenDSS's solver or displays), `Open` and
 //! `Close` of a line's terminal. Commands that do not change the network
-//! (`Solve`, `Show`, `Plot`, `BusCoords`, `CalcVoltageBases`, …) are
-//! skipped and listed; any other command, and any other `Set` option, is
+//! (`Solve`, `Show`, `Plot`, `CalcVoltageBases`, …) are skipped and
+//! listed; `BusCoords` is read for the drawing (module `coords`); any other command, and any other `Set` option, is
 //! refused with its file and line: it might change the network.
 
 use super::circuit::{DssCircuit, Opened, Origin, Skipped};
@@ -79,6 +79,7 @@ enum Cmd {
     More,
     Redirect,
     Compile,
+    BusCoords,
     Set,
     Clear,
     Open,
@@ -147,7 +148,7 @@ const COMMANDS: &[(&str, Cmd)] = &[
     ("makebuslist", Cmd::Skip),
     ("summary", Cmd::Skip),
     ("visualize", Cmd::Skip),
-    ("buscoords", Cmd::Skip),
+    ("buscoords", Cmd::BusCoords),
     ("latlongcoords", Cmd::Skip),
     ("setbusxy", Cmd::Skip),
     ("interpolate", Cmd::Skip),
@@ -263,6 +264,8 @@ struct Ckt {
     control_mode: Option<String>,
     /// Open terminals: (line index, terminal, where).
     opened: Vec<(usize, usize, Origin)>,
+    /// `BusCoords`, in reading order (a later one wins).
+    bus_coords: Vec<super::coords::BusCoord>,
     /// What `~` continues: a built element, or a skipped definition.
     active: Option<Active>,
 }
@@ -329,6 +332,7 @@ pub(super) fn run(root: &Path, src: &dyn DssSource) -> Result<DssCircuit, DssErr
         control_mode: ckt.control_mode,
         skipped: s.skipped,
         opened,
+        bus_coords: ckt.bus_coords,
         files: s.files,
     })
 }
@@ -428,12 +432,14 @@ impl Script<'_> {
                 self.ckt = None;
                 Ok(())
             }
+            Cmd::BusCoords => {
+                let path = self.named_file(&word, rest)?;
+                let coords = super::coords::read(self.src, &path, at).map_err(Fail::Located)?;
+                self.ckt_mut()?.bus_coords.extend(coords);
+                Ok(())
+            }
             Cmd::Redirect | Cmd::Compile => {
-                let ps = params(rest).map_err(Fail::msg)?;
-                let Some(p) = ps.first() else {
-                    return Err(Fail::msg(format!("`{word}` needs a file name")));
-                };
-                let path = normalize(&self.cwd.join(p.value.trim()));
+                let path = self.named_file(&word, rest)?;
                 let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
                 let saved = std::mem::replace(&mut self.cwd, dir);
                 self.file(&path, depth + 1, Some(at))
@@ -472,6 +478,15 @@ impl Script<'_> {
 
     /// Lists a skipped command under `what` (the command in OpenDSS's
     /// spelling, `Set Option` or `New Class`).
+    /// The file a command names first, relative to where relative paths start.
+    fn named_file(&self, word: &str, rest: &str) -> Result<PathBuf, Fail> {
+        let ps = params(rest).map_err(Fail::msg)?;
+        let Some(p) = ps.first() else {
+            return Err(Fail::msg(format!("`{word}` needs a file name")));
+        };
+        Ok(normalize(&self.cwd.join(p.value.trim())))
+    }
+
     fn skip(&mut self, what: &str, line: &str, at: &Origin) {
         self.skipped.push(Skipped {
             at: at.clone(),
@@ -533,6 +548,7 @@ impl Script<'_> {
                 load_mult: 1.0,
                 control_mode: None,
                 opened: Vec::new(),
+                bus_coords: Vec::new(),
                 active: Some(Active::Built(Kind::Vsource, 0)),
             });
             return self.edit(Kind::Vsource, 0, props);

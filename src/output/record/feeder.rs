@@ -47,6 +47,20 @@ pub struct FeederLayout {
     /// tab then draws the extremes, the buses outside and the reactive
     /// energy per slot ([`super::feeder_band`]); `None`: the network only.
     pub band: Option<VoltageBand>,
+    /// Where each bus is drawn (x right, y down, from 0; units as the tree
+    /// layout's, a bus dot 0.28 across); `None`: [`tree_layout`].
+    pub positions: Option<Vec<[f32; 2]>>,
+}
+
+impl FeederLayout {
+    /// Where each bus is drawn: [`FeederLayout::positions`], or the tree
+    /// layout of `parent`.
+    pub fn drawn_positions(&self) -> Result<Vec<[f32; 2]>, RecordError> {
+        match &self.positions {
+            Some(p) => Ok(p.clone()),
+            None => tree_layout(&self.parent).map_err(|r| invalid("feeder", r)),
+        }
+    }
 }
 
 /// One scheduler's run on the feeder (the trajectories of its example episode).
@@ -307,7 +321,7 @@ impl FeederTab {
     /// The tab for `names` on `layout`, before anything is logged.
     pub(super) fn of(layout: &FeederLayout, names: &[String]) -> Result<FeederTab, RecordError> {
         check_layout(layout, None)?;
-        let pos = tree_layout(&layout.parent).map_err(|r| invalid("feeder", r))?;
+        let pos = layout.drawn_positions()?;
         Ok(FeederTab {
             names: names.to_vec(),
             extent: extent(&pos),
@@ -315,6 +329,28 @@ impl FeederTab {
             energy: layout.band.as_ref().is_some_and(|b| b.step_mvarh.is_some()),
         })
     }
+}
+
+/// Where each meter's name is drawn: just below the meter; drawn at bus
+/// coordinates, where the phases of a bus sit side by side and neighbours
+/// can be close, a name goes one line lower for every earlier meter within
+/// two units to either side on its row, so the names do not cover each other.
+fn meter_name_positions(layout: &FeederLayout, pos: &[[f32; 2]]) -> Vec<[f32; 2]> {
+    let at: Vec<[f32; 2]> = layout.meter_buses.iter().map(|&b| pos[b]).collect();
+    at.iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let below = if layout.positions.is_some() {
+                at[..i]
+                    .iter()
+                    .filter(|q| (q[0] - p[0]).abs() < 2.0 && (q[1] - p[1]).abs() < 0.3)
+                    .count()
+            } else {
+                0
+            };
+            [p[0], p[1] + 0.62 + 0.5 * below as f32]
+        })
+        .collect()
 }
 
 fn extent(pos: &[[f32; 2]]) -> [f32; 2] {
@@ -341,6 +377,17 @@ fn check_layout(layout: &FeederLayout, n_state: Option<usize>) -> Result<(), Rec
     {
         return bad(format!("DER or meter at bus index {b} of {buses}"));
     }
+    if let Some(p) = &layout.positions {
+        if p.len() != buses {
+            return bad(format!("{} positions for {buses} buses", p.len()));
+        }
+        if let Some(b) = p
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
+            return bad(format!("bus index {b} has no finite position"));
+        }
+    }
     if let Some(n) = n_state {
         if let Some(i) = layout.state_of_bus.iter().flatten().find(|&&i| i >= n) {
             return bad(format!("state index {i} but the state has {n} entries"));
@@ -366,7 +413,7 @@ impl Recorder {
     ) -> Result<(), RecordError> {
         let n_state = series.first().and_then(|s| s.state.first()).map(Vec::len);
         check_layout(layout, n_state)?;
-        let pos = tree_layout(&layout.parent).map_err(|r| invalid("feeder", r))?;
+        let pos = layout.drawn_positions()?;
         for s in series {
             let k_plus_1 = s.sequence.len() + 1;
             if s.state.len() != k_plus_1 || s.estimate.len() != k_plus_1 {
@@ -457,16 +504,11 @@ impl Recorder {
             // own position would be hidden under the bus dot.
             rec.log_static(
                 "feeder/meters/names",
-                &rerun::Points2D::new(
-                    layout
-                        .meter_buses
-                        .iter()
-                        .map(|&b| [pos[b][0], pos[b][1] + 0.62]),
-                )
-                .with_radii([0.01])
-                .with_colors([rerun::Color::from_rgb(190, 190, 190)])
-                .with_labels((0..layout.meter_buses.len()).map(|i| self.sensor_label(i)))
-                .with_draw_order(30.0),
+                &rerun::Points2D::new(meter_name_positions(layout, &pos))
+                    .with_radii([0.01])
+                    .with_colors([rerun::Color::from_rgb(190, 190, 190)])
+                    .with_labels((0..layout.meter_buses.len()).map(|i| self.sensor_label(i)))
+                    .with_draw_order(30.0),
             )
             .map_err(err)?;
         }
@@ -550,9 +592,16 @@ impl Recorder {
             )
             .map_err(err)?;
         }
+        let drawing = if layout.positions.is_some() {
+            "Each dot is a node (bus.phase), drawn where the feeder's script places its bus \
+             (`BusCoords`), the phases of a bus side by side (1, 2, 3 from the left); a line \
+             joins each node to the same phase of the bus it hangs from."
+        } else {
+            "Each dot is a bus, drawn as a one-line diagram: the longest feeder runs left to \
+             right from the substation, laterals branch downwards."
+        };
         let mut legend = format!(
-            "# Feeder\n\nEach dot is a bus, drawn as a one-line diagram: the longest feeder \
-             runs left to right from the substation, laterals branch downwards.\n\n\
+            "# Feeder\n\n{drawing}\n\n\
              * colour: voltage deviation at the time cursor — **blue** below nominal, \
              **white** nominal, **red** above; full colour at ±{scale:.3} state units \
              (1 unit = {unit}), the largest deviation of the recording\n\

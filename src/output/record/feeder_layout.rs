@@ -29,6 +29,7 @@ impl FeederInfo {
             meter_buses: self.meter_buses().into_iter().map(index).collect(),
             state_unit: format!("{} p.u.", self.spec.voltage_unit_pu),
             band: None,
+            positions: None,
         }
     }
 }
@@ -76,9 +77,106 @@ impl PhasedInfo {
             meter_buses: self.spec.meters.iter().map(|m| vertex[m.0]).collect(),
             state_unit: format!("{} p.u.", self.spec.voltage_unit_pu),
             band: None,
+            positions: self.coordinate_positions(),
         }
     }
+
+    /// Where the Feeder tab draws each vertex of [`Self::recording_layout`]
+    /// when the script gave bus coordinates (`BusCoords`) for at least half
+    /// the buses drawn: the file's x, y (y up, as OpenDSS plots them),
+    /// scaled so the median branch is [`BRANCH_UNITS`] long, the phases of
+    /// a bus side by side ([`PHASE_SPACING`] apart, phase 1 on the left) so
+    /// every phase shows. A bus the file leaves out sits half a unit right
+    /// of its parent (a regulator's far side, typically). `None`: the tree
+    /// layout.
+    fn coordinate_positions(&self) -> Option<Vec<[f32; 2]>> {
+        let net = self.network();
+        let given: std::collections::HashMap<&str, [f64; 2]> = self
+            .feeder
+            .circuit
+            .bus_coords
+            .iter()
+            .map(|c| (c.bus.as_str(), c.xy))
+            .collect();
+        let mut xy: Vec<Option<[f64; 2]>> = net
+            .buses
+            .iter()
+            .map(|b| given.get(b.name.to_ascii_lowercase().as_str()).copied())
+            .collect();
+        let drawn: Vec<usize> = std::iter::once(net.source.bus)
+            .chain(self.state_nodes.iter().map(|&k| net.nodes[k].bus))
+            .collect();
+        let known = drawn.iter().filter(|&&b| xy[b].is_some()).count();
+        if 2 * known < drawn.len() {
+            return None;
+        }
+        // The scale, from the branches whose two ends the file places apart.
+        let mut lengths: Vec<f64> = (0..net.buses.len())
+            .filter_map(|b| {
+                let (a, p) = (xy[b]?, xy[net.buses[b].parent?]?);
+                let d = (a[0] - p[0]).hypot(a[1] - p[1]);
+                (d > 0.0).then_some(d)
+            })
+            .collect();
+        lengths.sort_by(f64::total_cmp);
+        let scale = match lengths.get(lengths.len() / 2) {
+            Some(&d) => f64::from(BRANCH_UNITS) / d,
+            None => 1.0,
+        };
+        // Buses the file leaves out, from their parents (a parent before its
+        // children after at most depth passes; the root, if missing, at the
+        // centre of the others).
+        if xy[net.source.bus].is_none() {
+            let (sum, n) = xy.iter().flatten().fold(([0.0, 0.0], 0.0), |(s, n), p| {
+                ([s[0] + p[0], s[1] + p[1]], n + 1.0)
+            });
+            xy[net.source.bus] = Some([sum[0] / n, sum[1] / n]);
+        }
+        let stub = 0.5 / scale;
+        loop {
+            let mut moved = false;
+            for b in 0..net.buses.len() {
+                if xy[b].is_none() {
+                    if let Some(p) = net.buses[b].parent.and_then(|p| xy[p]) {
+                        xy[b] = Some([p[0] + stub, p[1]]);
+                        moved = true;
+                    }
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+        let bus_xy = |b: usize| xy[b].unwrap_or([0.0, 0.0]);
+        let mut pos: Vec<[f64; 2]> = vec![bus_xy(net.source.bus)];
+        for &k in &self.state_nodes {
+            let node = net.nodes[k];
+            let [x, y] = bus_xy(node.bus);
+            let offset = (f64::from(node.phase) - 2.0) * f64::from(PHASE_SPACING) / scale;
+            pos.push([x + offset, y]);
+        }
+        let min_x = pos.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+        let max_y = pos.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
+        Some(
+            pos.iter()
+                .map(|p| {
+                    [
+                        ((p[0] - min_x) * scale) as f32,
+                        ((max_y - p[1]) * scale) as f32,
+                    ]
+                })
+                .collect(),
+        )
+    }
 }
+
+/// The median branch's length on a feeder drawn from its bus coordinates,
+/// in the units the tree layout spaces buses by: room for three phases.
+pub const BRANCH_UNITS: f32 = 3.0;
+
+/// Distance between the phases of one bus on a feeder drawn from its bus
+/// coordinates: the dots (radius 0.28) just apart.
+pub const PHASE_SPACING: f32 = 0.65;
 
 impl Plant {
     /// How the Feeder tab reads this plant's states as bus voltages and

@@ -66,6 +66,22 @@ fn extremes(v: &[NodeVoltage]) -> (usize, usize) {
     (lo, hi)
 }
 
+/// Buses of the network the script's `BusCoords` place.
+fn placed_buses(f: &ThreePhaseFeeder) -> usize {
+    let given: std::collections::HashSet<&str> = f
+        .circuit
+        .bus_coords
+        .iter()
+        .map(|c| c.bus.as_str())
+        .collect();
+    f.imported
+        .network
+        .buses
+        .iter()
+        .filter(|b| given.contains(b.name.to_ascii_lowercase().as_str()))
+        .count()
+}
+
 fn conn_word(delta: bool) -> &'static str {
     if delta {
         "delta"
@@ -209,6 +225,7 @@ pub fn three_phase_json(f: &ThreePhaseFeeder, file: &str, nodes: bool) -> Value 
         "disabled": f.imported.disabled,
         "capacitors_out": f.imported.capacitors_out,
         "skipped": skipped,
+        "bus_coordinates": {"given": c.bus_coords.len(), "buses_placed": placed_buses(f)},
         "power_flow": {
             "converged": f.outcome.converged,
             "iterations": f.outcome.iterations,
@@ -365,6 +382,13 @@ pub fn three_phase_text(f: &ThreePhaseFeeder, file: &str) -> String {
     }
     for d in &f.imported.disabled {
         s += &format!("  disabled, left out: {d}\n");
+    }
+    if !c.bus_coords.is_empty() {
+        s += &format!(
+            "  bus coordinates (BusCoords): {} of {} buses placed, for the recording's drawing\n",
+            placed_buses(f),
+            f.imported.network.buses.len()
+        );
     }
     let groups = skipped_groups(c);
     if !groups.is_empty() {
