@@ -247,11 +247,15 @@ fn compare_rows_on(
             order.push(name.clone());
         }
     }
-    if !labels.contains(&base_label) {
-        order.insert(0, baseline.to_string());
-    }
+    let base = match labels.iter().position(|l| *l == base_label) {
+        Some(i) => i,
+        None => {
+            order.insert(0, baseline.to_string());
+            0
+        }
+    };
     progress(&order.join(", "));
-    let planned = plan_rows(problem, &order, opts)?;
+    let planned = plan_rows(problem, &order, base, opts)?;
     let base_idx = planned
         .iter()
         .position(|p| p.schedule.scheduler == base_label)
@@ -268,31 +272,39 @@ fn compare_rows_on(
 /// so a comparison waits for its slowest planner rather than for their sum
 /// (on IEEE 123 the sliding window and the relaxation take half a minute
 /// each). Each plan is deterministic on its own, so the rows are those of
-/// planning them one after the other, in `order`. After Ctrl-C the rows
-/// planned so far are kept (and simulated); the others are not started.
-/// After a refusal no further row starts, and the first refusal in `order`
-/// is returned.
+/// planning them one after the other, in `order`.
+///
+/// After Ctrl-C only rows whose plan finished before it are kept (a search
+/// the flag stopped early is not passed on as planned), with the row
+/// `base` (the baseline), which is always planned, as the comparison needs
+/// it; rows not yet started are not started. After a refusal no further row
+/// starts, and the first refusal in `order` is returned.
 fn plan_rows(
     problem: &Problem,
     order: &[String],
+    base: usize,
     opts: &SchedulerOptions,
 ) -> Result<Vec<Planned>, ScheduleError> {
+    use crate::util::interrupt::interrupted;
     use rayon::prelude::*;
     use std::sync::atomic::{AtomicBool, Ordering};
     let refused = AtomicBool::new(false);
     let rows: Vec<Option<Result<Planned, ScheduleError>>> = order
         .par_iter()
+        .enumerate()
         // One row a task: the slow rows must not queue behind each other.
         .with_max_len(1)
-        .map(|name| {
-            if refused.load(Ordering::Relaxed) || crate::util::interrupt::interrupted() {
+        .map(|(i, name)| {
+            if refused.load(Ordering::Relaxed) || (i != base && interrupted()) {
                 return None;
             }
             let row = plan(problem, name, opts);
             if row.is_err() {
                 refused.store(true, Ordering::Relaxed);
             }
-            Some(row)
+            // Read after the plan returned: a row that finished before the
+            // flag rose is whole.
+            (i == base || row.is_err() || !interrupted()).then_some(row)
         })
         .collect();
     let mut planned = Vec::with_capacity(rows.len());
