@@ -219,6 +219,16 @@ mod tests {
         }
     }
 
+    /// Oracle: the closed form, the largest `w` with `3^w ≤ 2^30` (the
+    /// paper's three sensors): 3^18 = 387 420 489 ≤ 2^30 = 1 073 741 824 <
+    /// 3^19; and `0` once a window would be the whole horizon.
+    #[test]
+    fn a_window_is_as_long_as_its_tree_allows() {
+        assert_eq!(window_len(&paper(40)), 18);
+        assert_eq!(window_len(&paper(19)), 18);
+        assert_eq!(window_len(&paper(18)), 0);
+    }
+
     #[test]
     fn the_windows_cover_the_horizon_with_half_overlaps() {
         assert_eq!(windows(40, 10).first(), Some(&(0, 10)));
