@@ -219,14 +219,26 @@ mod tests {
         }
     }
 
-    /// Oracle: the closed form, the largest `w` with `3^w ≤ 2^30` (the
-    /// paper's three sensors): 3^18 = 387 420 489 ≤ 2^30 = 1 073 741 824 <
-    /// 3^19; and `0` once a window would be the whole horizon.
+    /// Oracle: the closed form, the largest `w` with `c^w ≤ 2^30`: 18 for the
+    /// paper's three sensors (3^18 = 387 420 489 ≤ 2^30 = 1 073 741 824 <
+    /// 3^19), 30 for two of them; `0` once a window would be the whole
+    /// horizon.
     #[test]
     fn a_window_is_as_long_as_its_tree_allows() {
         assert_eq!(window_len(&paper(40)), 18);
         assert_eq!(window_len(&paper(19)), 18);
         assert_eq!(window_len(&paper(18)), 0);
+        // Two sensors: 2^30 leaves are exactly 30 slots.
+        let two = |k: usize| {
+            let path =
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper.toml");
+            let mut sc = crate::scenario::Scenario::load(&path).expect("loads");
+            sc.model.horizon = k;
+            sc.model.sensors.truncate(2);
+            sc.problem().expect("two sensors")
+        };
+        assert_eq!(window_len(&two(40)), 30);
+        assert_eq!(window_len(&two(30)), 0);
     }
 
     #[test]
