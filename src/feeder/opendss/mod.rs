@@ -12,9 +12,9 @@
 //! `~`, `Class.name.prop=value`, `Redirect`, `Compile`, `Clear`, `Set`
 //! (`VoltageBases`, `DefaultBaseFrequency`, `LoadMult`, the solver and
 //! display options), `Open`/`Close` of a line terminal, `BusCoords` (for
-//! the drawing); positional and
-//! abbreviated properties, `like=`; comments `!`, `//`, `/* … */`; RPN
-//! arithmetic `( … )`, lists `[ … ]`, matrices `( … | … )`; length units.
+//! the drawing); positional and abbreviated properties, `like=`; comments
+//! `!`, `//`, `/* … */`; RPN arithmetic `( … )`, lists `[ … ]`, matrices
+//! `( … | … )`; length units.
 //! Elements: `Circuit`/`Vsource`, `LineCode`, `Line` (with `Switch=y`),
 //! `Load` (models 1, 2, 4, 5; wye and delta), two-winding `Transformer`
 //! (fixed taps), `Capacitor`, `RegControl` (read and reported; its taps

@@ -9,8 +9,9 @@
 //! and the options that only steer OpenDSS's solver or displays), `Open` and
 //! `Close` of a line's terminal. Commands that do not change the network
 //! (`Solve`, `Show`, `Plot`, `CalcVoltageBases`, …) are skipped and
-//! listed; `BusCoords` is read for the drawing (module `coords`); any other command, and any other `Set` option, is
-//! refused with its file and line: it might change the network.
+//! listed; `BusCoords` is read for the drawing (module `coords`); any other
+//! command, and any other `Set` option, is refused with its file and line:
+//! it might change the network.
 
 use super::circuit::{DssCircuit, Opened, Origin, Skipped};
 use super::classes::{
@@ -476,8 +477,6 @@ impl Script<'_> {
         }
     }
 
-    /// Lists a skipped command under `what` (the command in OpenDSS's
-    /// spelling, `Set Option` or `New Class`).
     /// The file a command names first, relative to where relative paths start.
     fn named_file(&self, word: &str, rest: &str) -> Result<PathBuf, Fail> {
         let ps = params(rest).map_err(Fail::msg)?;
@@ -487,6 +486,8 @@ impl Script<'_> {
         Ok(normalize(&self.cwd.join(p.value.trim())))
     }
 
+    /// Lists a skipped command under `what` (the command in OpenDSS's
+    /// spelling, `Set Option` or `New Class`).
     fn skip(&mut self, what: &str, line: &str, at: &Origin) {
         self.skipped.push(Skipped {
             at: at.clone(),
