@@ -41,6 +41,25 @@ impl ThreePhaseFeeder {
     }
 }
 
+impl ThreePhaseFeeder {
+    /// Each network bus's position as the script's `BusCoords` give it (a
+    /// bus named twice: the later), `None` where they leave it out.
+    pub fn bus_xy(&self) -> Vec<Option<[f64; 2]>> {
+        let given: std::collections::HashMap<&str, [f64; 2]> = self
+            .circuit
+            .bus_coords
+            .iter()
+            .map(|c| (c.bus.as_str(), c.xy))
+            .collect();
+        self.imported
+            .network
+            .buses
+            .iter()
+            .map(|b| given.get(b.name.to_ascii_lowercase().as_str()).copied())
+            .collect()
+    }
+}
+
 /// What a scenario on a three-phase feeder keeps of its network beside the
 /// model: the solved feeder, the model's choices and states, the DERs'
 /// limits and the voltage the controller regulates toward.

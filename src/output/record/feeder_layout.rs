@@ -91,18 +91,7 @@ impl PhasedInfo {
     /// layout.
     fn coordinate_positions(&self) -> Option<Vec<[f32; 2]>> {
         let net = self.network();
-        let given: std::collections::HashMap<&str, [f64; 2]> = self
-            .feeder
-            .circuit
-            .bus_coords
-            .iter()
-            .map(|c| (c.bus.as_str(), c.xy))
-            .collect();
-        let mut xy: Vec<Option<[f64; 2]>> = net
-            .buses
-            .iter()
-            .map(|b| given.get(b.name.to_ascii_lowercase().as_str()).copied())
-            .collect();
+        let mut xy = self.feeder.bus_xy();
         let drawn: Vec<usize> = std::iter::once(net.source.bus)
             .chain(self.state_nodes.iter().map(|&k| net.nodes[k].bus))
             .collect();

@@ -68,18 +68,7 @@ fn extremes(v: &[NodeVoltage]) -> (usize, usize) {
 
 /// Buses of the network the script's `BusCoords` place.
 fn placed_buses(f: &ThreePhaseFeeder) -> usize {
-    let given: std::collections::HashSet<&str> = f
-        .circuit
-        .bus_coords
-        .iter()
-        .map(|c| c.bus.as_str())
-        .collect();
-    f.imported
-        .network
-        .buses
-        .iter()
-        .filter(|b| given.contains(b.name.to_ascii_lowercase().as_str()))
-        .count()
+    f.bus_xy().iter().flatten().count()
 }
 
 fn conn_word(delta: bool) -> &'static str {
