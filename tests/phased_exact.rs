@@ -26,26 +26,18 @@ fn variant(dir: &std::path::Path, walk_step: &str) -> std::path::PathBuf {
     path
 }
 
-/// The textbook filter's covariance step (Joseph form):
-/// `M = A P Aᵀ + Q`, `K = M Hᵀ (H M Hᵀ + R)⁻¹`,
-/// `P⁺ = (I − K H) M (I − K H)ᵀ + K R Kᵀ`.
-fn kalman_step(
-    a: &DMatrix<f64>,
-    q: &DMatrix<f64>,
-    h: &DMatrix<f64>,
-    r: &DMatrix<f64>,
-    p: &DMatrix<f64>,
-) -> DMatrix<f64> {
-    let m = a * p * a.transpose() + q;
-    let s = h * &m * h.transpose() + r;
-    let k = &m * h.transpose() * s.try_inverse().expect("S invertible");
-    let i_kh = DMatrix::identity(p.nrows(), p.nrows()) - &k * h;
-    &i_kh * &m * i_kh.transpose() + &k * r * k.transpose()
+/// The binary, run from the project root.
+fn gridpoll(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+        .args(args)
+        .current_dir(common::root())
+        .output()
+        .expect("runs")
 }
 
-/// Every schedule of the scenario by depth-first enumeration with
-/// [`kalman_step`]: `(least Σ_k trace P_k, cost of each sequence by its
-/// sensor numbers)`.
+/// Every schedule of the scenario by depth-first enumeration with the
+/// textbook filter of `common::kalman`: `(least Σ_k trace P_k, cost of each
+/// sequence by its sensor numbers)`.
 struct Enumeration {
     best: f64,
     costs: std::collections::HashMap<Vec<usize>, f64>,
@@ -72,8 +64,8 @@ fn enumerate(s: &Scenario) -> Enumeration {
             out.costs.insert(path.clone(), cost);
             return;
         }
-        for (i, sensor) in m.sensors.iter().enumerate() {
-            let next = kalman_step(&m.a, &m.q, &sensor.h, &sensor.r, p);
+        for i in 0..m.sensors.len() {
+            let next = common::kalman::update(m, &common::kalman::predict(m, p), &[i]);
             path.push(i);
             walk(m, k_max, &next, path, cost + next.trace(), out);
             path.pop();
@@ -87,8 +79,8 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
     (a - b).abs() <= rel * b.abs()
 }
 
-/// Oracle: the enumeration above (all 15 625 schedules, the filter written
-/// here, independent of `Problem`'s covariance code). Brute force, optimal
+/// Oracle: the enumeration above (all 15 625 schedules, the tests' own
+/// filter, independent of `Problem`'s covariance code). Brute force, optimal
 /// and miqp all plan a schedule of the least cost, and optimal's proven
 /// bound is below it; greedy pays more (the case was picked so: were the
 /// exact schedulers to stop at their greedy start, the test fails).
@@ -146,22 +138,19 @@ fn a_sweep_of_a_three_phase_scenario_has_the_enumeration_s_costs_at_each_point()
     let dir = tempfile::tempdir().unwrap();
     let sc = variant(dir.path(), "0.02");
     let json = dir.path().join("sweep.json");
-    let o = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
-        .args([
-            "sweep",
-            sc.to_str().unwrap(),
-            "--set",
-            "feeder.walk_step=0.01,0.03",
-            "--schedulers",
-            "round-robin,optimal",
-            "--runs",
-            "8",
-            "--quiet",
-            "--json",
-            json.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = gridpoll(&[
+        "sweep",
+        sc.to_str().unwrap(),
+        "--set",
+        "feeder.walk_step=0.01,0.03",
+        "--schedulers",
+        "round-robin,optimal",
+        "--runs",
+        "8",
+        "--quiet",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let points = v["points"].as_array().unwrap();
@@ -197,20 +186,16 @@ fn a_sweep_of_a_three_phase_scenario_has_the_enumeration_s_costs_at_each_point()
 fn compare_on_the_shipped_scenario_prints_the_least_cost_for_every_exact_row() {
     let dir = tempfile::tempdir().unwrap();
     let e = enumerate(&Scenario::load(&variant(dir.path(), "0.02")).unwrap());
-    let o = Command::new(env!("CARGO_BIN_EXE_gridpoll"))
-        .args([
-            "compare",
-            "scenarios/ieee13_exact.toml",
-            "--runs",
-            "8",
-            "--format",
-            "json",
-            "--no-timing",
-            "--quiet",
-        ])
-        .current_dir(common::root())
-        .output()
-        .unwrap();
+    let o = gridpoll(&[
+        "compare",
+        "scenarios/ieee13_exact.toml",
+        "--runs",
+        "8",
+        "--format",
+        "json",
+        "--no-timing",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rows = v["schedulers"].as_array().expect("rows");
