@@ -82,8 +82,8 @@ impl PhasedInfo {
     }
 
     /// Where the Feeder tab draws each vertex of [`Self::recording_layout`]
-    /// when the script gave bus coordinates (`BusCoords`) for at least half
-    /// the buses drawn: the file's x, y (y up, as OpenDSS plots them),
+    /// when the script gave bus coordinates (`BusCoords`) to the buses of at
+    /// least half the vertices drawn (nodes, and the source bus): the file's x, y (y up, as OpenDSS plots them),
     /// scaled so the median branch is [`BRANCH_UNITS`] long, the phases of
     /// a bus side by side ([`PHASE_SPACING`] apart, phase 1 on the left) so
     /// every phase shows. A bus the file leaves out sits half a unit right
