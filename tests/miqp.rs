@@ -490,3 +490,53 @@ fn the_names_build_both_forms_and_packet_loss_is_refused() {
     let err = from_name("miqp", &opts).unwrap().schedule(&p).unwrap_err();
     assert!(err.to_string().contains("packet loss"), "{err}");
 }
+
+/// Three sensors that see the same `H`, the middle one with a tenth of the
+/// first one's noise and the last with three times it, on random `A`, `Q`.
+fn one_sensor_dominates(seed: u64) -> Problem {
+    let (_, mut model, objective) = case(seed, Obj::Trace, 3, 3, 1, false);
+    let h = model.sensors[0].h.clone();
+    let r = model.sensors[0].r.clone();
+    model.sensors = [1.0, 0.1, 3.0]
+        .iter()
+        .enumerate()
+        .map(|(i, &f)| {
+            gridpoll::model::Sensor::new(format!("S{}", i + 1), h.clone(), &r * f).expect("PD")
+        })
+        .collect();
+    Problem::with_timeline(model, objective, 1, vec![0, 1, 2], &Timeline::default())
+        .expect("valid problem")
+}
+
+/// Oracle: Loewner order and enumeration. When one sensor's information
+/// `HᵀR⁻¹H` dominates every other's, each slot is best served by it, so its
+/// schedule is the optimum (checked here by enumeration), and the perspective
+/// root, the SDP relaxation, puts every slot's weight on it. The root's
+/// rounding, the largest weight per slot, must then find that schedule: the
+/// first point of the search's trace, the incumbent after the root, is the
+/// optimum although the search starts from the worst schedule. Fails when the
+/// rounding takes the first, the last or the smallest weight of a slot.
+#[test]
+fn the_roots_rounding_finds_the_dominant_sensors_schedule() {
+    for seed in 0..4 {
+        let p = one_sensor_dominates(seed);
+        let all = all_schedules(&p);
+        let (best, worst) = (
+            all.iter().min_by(|a, b| a.1.total_cmp(&b.1)).expect("some"),
+            all.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("some"),
+        );
+        assert!(
+            best.0.iter().all(|s| s == &vec![1]),
+            "seed {seed}: the dominant sensor's schedule is not the optimum"
+        );
+        let mut m = Miqp::new(Form::Perspective, 1, None);
+        m.start = Some(worst.0.clone());
+        let s = m.schedule(&p).expect("miqp plans");
+        let first = s.info["trace"][0][1].as_f64().expect("a trace point");
+        assert!(
+            close(first, best.1),
+            "seed {seed}: after the root {first}, the optimum {}",
+            best.1
+        );
+    }
+}

@@ -491,6 +491,35 @@ fn polish_never_raises_the_cost_and_stops_at_a_local_optimum() {
     }
 }
 
+/// Oracle: counting by hand. A sensor that sees every state with noise
+/// `1e-9·I` and one that sees the same with noise `1e9·I`: the first one's
+/// schedule is optimal, and a move to the second is abandoned after its
+/// first step, whose cost alone (about `trace Q`) exceeds the whole
+/// remaining schedule's (about `1e-9` a slot). Started at the optimum, the
+/// polish fills its cache (K steps), evaluates one replacement a slot (one
+/// step each), takes no move and ends after one pass: `2K` steps. Fails
+/// when either count is dropped.
+#[test]
+fn a_polish_that_finds_nothing_takes_the_steps_counted_by_hand() {
+    for (seed, k) in [(1u64, 3usize), (2, 5), (3, 8)] {
+        let mut model = common::random_model(seed, 2, 2, k);
+        let eye = DMatrix::<f64>::identity(2, 2);
+        model.sensors = [1e-9, 1e9]
+            .iter()
+            .enumerate()
+            .map(|(i, &r)| {
+                gridpoll::model::Sensor::new(format!("S{}", i + 1), eye.clone(), &eye * r)
+                    .expect("PD")
+            })
+            .collect();
+        let p = Problem::new(model, Objective::Trace, 1, vec![0, 1], None).expect("valid");
+        let out = polish(&p, vec![vec![0]; k], 10);
+        assert_eq!(out.slots, vec![vec![0]; k], "K = {k}");
+        assert_eq!((out.passes, out.replaces, out.swaps), (1, 0, 0), "K = {k}");
+        assert_eq!(out.steps, 2 * k as u64, "K = {k}");
+    }
+}
+
 #[test]
 fn every_relaxed_schedule_reports_the_documented_info() {
     let p = common::random_problem(2400, 2, 3, 5);
