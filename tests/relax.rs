@@ -520,6 +520,32 @@ fn a_polish_that_finds_nothing_takes_the_steps_counted_by_hand() {
     }
 }
 
+/// Oracle: the documented contract of `polish_until`, against the plain
+/// `polish` of the same start. A deadline an hour away changes nothing (the
+/// same moves, the same schedule, not `stopped`); a deadline already past
+/// stops it before its first move (the start back, `stopped`). Fails when
+/// the clock's comparison is turned round.
+#[test]
+fn a_polish_deadline_stops_it_only_once_it_has_passed() {
+    use gridpoll::relax::polish::polish_until;
+    use std::time::{Duration, Instant};
+    for seed in 0..3u64 {
+        let p = common::random_problem(2300 + seed, 3, 3, 6);
+        let start = random_schedule(&p, 7 + seed);
+        let plain = polish(&p, start.clone(), 100);
+        assert!(plain.replaces + plain.swaps > 0, "seed {seed}: no move to stop");
+        let later = Instant::now() + Duration::from_secs(3600);
+        let timed = polish_until(&p, start.clone(), 100, Some(later), None);
+        assert!(!timed.stopped, "seed {seed}");
+        assert_eq!(timed.slots, plain.slots, "seed {seed}");
+        assert_eq!((timed.replaces, timed.swaps), (plain.replaces, plain.swaps));
+        let past = polish_until(&p, start.clone(), 100, Some(Instant::now()), None);
+        assert!(past.stopped, "seed {seed}");
+        assert_eq!(past.slots, start, "seed {seed}");
+        assert_eq!((past.replaces, past.swaps), (0, 0), "seed {seed}");
+    }
+}
+
 #[test]
 fn every_relaxed_schedule_reports_the_documented_info() {
     let p = common::random_problem(2400, 2, 3, 5);
