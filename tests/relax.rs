@@ -533,7 +533,10 @@ fn a_polish_deadline_stops_it_only_once_it_has_passed() {
         let p = common::random_problem(2300 + seed, 3, 3, 6);
         let start = random_schedule(&p, 7 + seed);
         let plain = polish(&p, start.clone(), 100);
-        assert!(plain.replaces + plain.swaps > 0, "seed {seed}: no move to stop");
+        assert!(
+            plain.replaces + plain.swaps > 0,
+            "seed {seed}: no move to stop"
+        );
         let later = Instant::now() + Duration::from_secs(3600);
         let timed = polish_until(&p, start.clone(), 100, Some(later), None);
         assert!(!timed.stopped, "seed {seed}");
@@ -544,6 +547,88 @@ fn a_polish_deadline_stops_it_only_once_it_has_passed() {
         assert_eq!(past.slots, start, "seed {seed}");
         assert_eq!((past.replaces, past.swaps), (0, 0), "seed {seed}");
     }
+}
+
+/// Two sensors that see every state, the second with its noise lowered by
+/// `factor` (`1.0`: the same sensor twice), on a system whose costs are
+/// about `1e7`, from a random seed.
+fn near_twins(seed: u64, k: usize, factor: f64) -> Problem {
+    let mut model = common::random_model(seed, 2, 2, k);
+    model.q *= 1e7;
+    model.p0 *= 1e7;
+    let eye = DMatrix::<f64>::identity(2, 2);
+    let r = &model.sensors[0].r.clone_owned();
+    let r = if r.nrows() == 2 {
+        r.clone()
+    } else {
+        &eye * r[(0, 0)]
+    };
+    model.sensors = [1.0, factor]
+        .iter()
+        .enumerate()
+        .map(|(i, &f)| {
+            gridpoll::model::Sensor::new(format!("S{}", i + 1), eye.clone(), &r * (1e7 * f))
+                .expect("PD")
+        })
+        .collect();
+    Problem::new(model, Objective::Trace, 1, vec![0, 1], None).expect("valid")
+}
+
+/// Oracle: the module's contract, a move is taken only when it lowers the
+/// cost by more than `1e-12` of it. With the same sensor twice every
+/// replacement costs exactly what it replaces; with the second's noise
+/// lowered by `1e-13` a replacement gains about `1e-14` of the cost (checked
+/// here with `Problem::cost_of`): neither is taken, and the start comes back
+/// after one pass. Fails when the threshold lets equal or barely better
+/// moves through (its sign or its scale changed).
+#[test]
+fn a_polish_takes_no_move_that_gains_less_than_its_threshold() {
+    for (seed, factor) in [(4u64, 1.0), (5, 1.0 - 1e-13), (6, 1.0 - 1e-13)] {
+        let k = 4;
+        let p = near_twins(seed, k, factor);
+        let start = vec![vec![0]; k];
+        let base = p.cost_of(&start);
+        let mut moved = start.clone();
+        moved[0] = vec![1];
+        let gain = (base - p.cost_of(&moved)) / base;
+        assert!(
+            (0.0..1e-12).contains(&gain) && base > 1e6,
+            "seed {seed}: gain {gain}, cost {base}"
+        );
+        if factor < 1.0 {
+            assert!(gain > 0.0, "seed {seed}: the better twin gains nothing");
+        }
+        let out = polish(&p, start.clone(), 10);
+        assert_eq!(out.slots, start, "seed {seed}: gain {gain}");
+        assert_eq!(
+            (out.passes, out.replaces, out.swaps),
+            (1, 0, 0),
+            "seed {seed}"
+        );
+    }
+}
+
+/// Oracle: the contract of `max_passes`. Random starts that take moves in
+/// each of several passes, polished with at most 1, 2 and 3 passes, use no
+/// more than allowed, and at least one.
+#[test]
+fn a_polish_makes_at_most_the_passes_it_is_given() {
+    let mut capped = 0;
+    for seed in 0..6u64 {
+        let p = common::random_problem(2300 + seed, 3, 3, 6);
+        let start = random_schedule(&p, 7 + seed);
+        let free = polish(&p, start.clone(), 100).passes;
+        for max in 1..=3 {
+            let out = polish(&p, start.clone(), max);
+            assert!(
+                (1..=max).contains(&out.passes),
+                "seed {seed}: {} of {max}",
+                out.passes
+            );
+            capped += usize::from(free > max);
+        }
+    }
+    assert!(capped > 0, "no search needed more passes than it was given");
 }
 
 #[test]
