@@ -768,8 +768,14 @@ fn the_eigenbasis_problem_costs_every_schedule_as_the_problem_does() {
 
 /// The polish's move order (module docs of `relax::polish`) written plainly:
 /// every move's cost recomputed from scratch in the problem's own
-/// coordinates, taken when it is below the incumbent by more than `1e-12`.
-fn plain_polish(problem: &Problem, mut slots: Vec<Selection>, max_passes: usize) -> Vec<Selection> {
+/// coordinates, taken when it is below the incumbent by more than `1e-12`;
+/// with the replacements and the swaps it took.
+fn plain_polish(
+    problem: &Problem,
+    mut slots: Vec<Selection>,
+    max_passes: usize,
+) -> (Vec<Selection>, usize, usize) {
+    let (mut replaces, mut swaps) = (0, 0);
     let better = |alt: &[Selection], cost: f64| problem.cost_of(alt) < cost - 1e-12 * cost.abs();
     let admissible = |k: usize, sel: &Selection| sel.iter().all(|&i| problem.is_available(k, i));
     for _ in 0..max_passes {
@@ -780,6 +786,7 @@ fn plain_polish(problem: &Problem, mut slots: Vec<Selection>, max_passes: usize)
                 alt[k] = cand.clone();
                 if *cand != slots[k] && better(&alt, problem.cost_of(&slots)) {
                     slots = alt;
+                    replaces += 1;
                     improved = true;
                 }
             }
@@ -791,6 +798,7 @@ fn plain_polish(problem: &Problem, mut slots: Vec<Selection>, max_passes: usize)
                 alt.swap(k, l);
                 if better(&alt, problem.cost_of(&slots)) {
                     slots = alt;
+                    swaps += 1;
                     improved = true;
                 }
             }
@@ -799,7 +807,29 @@ fn plain_polish(problem: &Problem, mut slots: Vec<Selection>, max_passes: usize)
             break;
         }
     }
-    slots
+    (slots, replaces, swaps)
+}
+
+/// Oracle: [`plain_polish`], the move order written plainly. On random
+/// systems (judged in their own coordinates) the polish takes the same moves,
+/// as many replacements and swaps, to the same schedule.
+#[test]
+fn the_polish_takes_the_moves_of_the_plain_search() {
+    let (mut replaces, mut swaps) = (0, 0);
+    for seed in 0..6u64 {
+        let p = common::random_problem(2300 + seed, 3, 3, 6);
+        assert!(p.in_eigenbasis().is_none());
+        let start = random_schedule(&p, 7 + seed);
+        let out = polish(&p, start.clone(), 100);
+        let plain = plain_polish(&p, start, 100);
+        assert_eq!((out.slots, out.replaces, out.swaps), plain, "seed {seed}");
+        replaces += plain.1;
+        swaps += plain.2;
+    }
+    assert!(
+        replaces > 0 && swaps > 0,
+        "{replaces} replacements, {swaps} swaps"
+    );
 }
 
 #[test]
@@ -814,8 +844,9 @@ fn the_polish_judged_in_the_eigenbasis_takes_the_moves_of_the_plain_search() {
             assert!(p.in_eigenbasis().is_some());
             let start = random_schedule(&p, 40 + seed);
             let out = polish(&p, start.clone(), 100);
-            let plain = plain_polish(&p, start.clone(), 100);
+            let (plain, replaces, swaps) = plain_polish(&p, start.clone(), 100);
             assert_eq!(out.slots, plain, "seed {seed}");
+            assert_eq!((out.replaces, out.swaps), (replaces, swaps), "seed {seed}");
             // The costs are reported in the problem's coordinates.
             assert_eq!(out.cost.to_bits(), p.cost_of(&out.slots).to_bits());
             assert_eq!(out.start_cost.to_bits(), p.cost_of(&start).to_bits());
