@@ -608,6 +608,40 @@ fn a_polish_takes_no_move_that_gains_less_than_its_threshold() {
     }
 }
 
+/// Oracle: the contracts of `max_passes` and `max_steps` together. A step
+/// budget of at most two thirds of what the first pass alone takes (measured
+/// by a polish capped at one pass; its last moves, one slot's, take a few
+/// steps) ends the search inside that pass, in most cases after it has taken
+/// a move: one pass, `out_of_steps`, and no more steps than the budget plus
+/// one move's evaluation and the refresh of the cache after it (at most `K`
+/// steps each). Fails when a pass cut short by the budget lets another begin.
+#[test]
+fn a_step_budget_spent_in_the_first_pass_ends_the_polish_there() {
+    use gridpoll::relax::polish::polish_until;
+    let mut cut = 0;
+    for seed in 0..6u64 {
+        let p = common::random_problem(2300 + seed, 3, 3, 6);
+        let start = random_schedule(&p, 7 + seed);
+        let first = polish(&p, start.clone(), 1);
+        for budget in [first.steps / 4, first.steps / 2, first.steps * 2 / 3] {
+            let out = polish_until(&p, start.clone(), 100, None, Some(budget));
+            assert!(out.out_of_steps, "seed {seed}: budget {budget}");
+            assert_eq!(out.passes, 1, "seed {seed}: budget {budget}");
+            let k = p.horizon() as u64;
+            assert!(
+                out.steps < budget + 2 * k,
+                "seed {seed}: {} > {budget}",
+                out.steps
+            );
+            cut += usize::from(out.replaces + out.swaps > 0);
+        }
+    }
+    assert!(
+        cut > 3,
+        "only {cut} budgets cut a pass that had taken a move"
+    );
+}
+
 /// Oracle: the contract of `max_passes`. Random starts that take moves in
 /// each of several passes, polished with at most 1, 2 and 3 passes, use no
 /// more than allowed, and at least one.
