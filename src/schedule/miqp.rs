@@ -192,8 +192,9 @@ fn round(
         .collect()
 }
 
-/// The free pair to branch on: `z` nearest ½, `None` when every free `z` is
-/// within `1e-6` of 0 or 1.
+/// The free pair to branch on: `z` nearest ½ (the first of ties); `None`
+/// only when no pair is free. A node whose free `z` are all 0 or 1 is still
+/// branched, on the same rule, so that the search closes.
 fn branch_pair(z: &[f64], fixed: &[Option<bool>]) -> Option<usize> {
     let mut best: Option<(f64, usize)> = None;
     for (p, f) in fixed.iter().enumerate() {
@@ -204,12 +205,7 @@ fn branch_pair(z: &[f64], fixed: &[Option<bool>]) -> Option<usize> {
             }
         }
     }
-    match best {
-        Some((frac, p)) if frac > 1e-6 => Some(p),
-        // Integral: branch on any free pair so the search still closes.
-        Some((_, p)) => Some(p),
-        None => None,
-    }
+    best.map(|(_, p)| p)
 }
 
 impl Scheduler for Miqp {
@@ -466,4 +462,32 @@ impl Scheduler for Miqp {
 /// One `(seconds, incumbent, bound)` point of the search's trace.
 fn point(t: f64, incumbent: f64, bound: f64, trace: &mut Vec<Value>) {
     trace.push(serde_json::json!([t, incumbent, bound]));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::branch_pair;
+
+    /// Oracle: the rule as documented, worked by hand. The free pair whose
+    /// weight is nearest ½ (0.45 here, 0.05 from it; 0.6 is 0.1 away),
+    /// fixed pairs passed over whatever their weight, the first of two
+    /// equally near, the same rule when every free weight is nearly 0 or 1,
+    /// and none when all are fixed.
+    #[test]
+    fn the_branching_pair_is_the_free_weight_nearest_a_half() {
+        let z = [0.9, 0.45, 0.2, 0.6, 0.5];
+        let none = [None; 5];
+        assert_eq!(branch_pair(&z, &none[..4]), Some(1));
+        let fixed = [None, None, None, None, Some(true)];
+        assert_eq!(branch_pair(&z, &fixed), Some(1));
+        assert_eq!(branch_pair(&z, &none), Some(4));
+        let some_fixed = [Some(false), Some(true), None, None, Some(true)];
+        assert_eq!(branch_pair(&z, &some_fixed), Some(3));
+        let ties = [0.4, 0.6, 0.4, 0.5, 0.6];
+        assert_eq!(branch_pair(&ties, &none[..3]), Some(0));
+        let integral = [1.0, 0.0, 2e-9, 1.0 - 1e-9, 0.3];
+        let last_fixed = [Some(true), None, None, None, Some(false)];
+        assert_eq!(branch_pair(&integral, &last_fixed), Some(2));
+        assert_eq!(branch_pair(&z, &[Some(true); 5]), None);
+    }
 }
