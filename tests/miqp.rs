@@ -540,3 +540,183 @@ fn the_roots_rounding_finds_the_dominant_sensors_schedule() {
         );
     }
 }
+
+/// The search's trace as `(incumbent, bound)` points.
+fn trace_points(s: &Schedule) -> Vec<(f64, f64)> {
+    s.info["trace"]
+        .as_array()
+        .expect("a trace")
+        .iter()
+        .map(|p| {
+            (
+                p[1].as_f64().expect("incumbent"),
+                p[2].as_f64().expect("bound"),
+            )
+        })
+        .collect()
+}
+
+/// Oracle: the documented contracts of the search's limits and counters, on
+/// problems where greedy is not optimal, searched from the worst schedule.
+/// One relaxation allowed is the root alone (one relaxation solved, one node
+/// left open, at least one interior-point iteration per relaxation); a time
+/// limit an hour away or a zero gap tolerance changes nothing, a zero time
+/// limit or a gap tolerance no gap exceeds stops at the first node; the
+/// scheduler built from its name (which listens for Ctrl-C) finishes; a
+/// start that is not a schedule of the problem is refused; a start at the
+/// enumerated optimum is never improved. Fails when a limit's comparison is
+/// turned round, when the root's relaxation or iterations go uncounted, or
+/// when an incumbent of equal cost counts as an improvement.
+#[test]
+fn the_search_keeps_its_limits_and_counts_its_work() {
+    for (what, p, best, worst) in greedy_is_not_optimal().iter().take(4) {
+        let run = |edit: &dyn Fn(&mut Miqp)| {
+            let mut m = Miqp::new(Form::Perspective, 1_000_000, None);
+            m.start = Some(worst.clone());
+            edit(&mut m);
+            m.schedule(p).expect("miqp plans")
+        };
+        let full = run(&|_| {});
+        let relaxations = full.info["relaxations"].as_u64().expect("count");
+        assert!(relaxations > 1, "{what}: the root closed the search");
+        assert!(
+            full.info["interior_point_iterations"]
+                .as_u64()
+                .expect("count")
+                >= relaxations,
+            "{what}"
+        );
+
+        let root = run(&|m| m.max_nodes = 1);
+        assert_eq!(root.info["relaxations"], 1, "{what}");
+        assert_eq!(root.info["open_nodes"], 1, "{what}");
+        assert_eq!(root.info["stopped_by"], "max_nodes", "{what}");
+        assert!(
+            root.info["interior_point_iterations"]
+                .as_u64()
+                .expect("count")
+                >= 1
+        );
+
+        for (edit, stopped) in [
+            (
+                &(|m: &mut Miqp| m.time_limit = Some(3600.0)) as &dyn Fn(&mut Miqp),
+                None,
+            ),
+            (&|m: &mut Miqp| m.gap_tol = Some(0.0), None),
+            (&|m: &mut Miqp| m.interruptible = true, None),
+            (&|m: &mut Miqp| m.time_limit = Some(0.0), Some("time_limit")),
+            (&|m: &mut Miqp| m.gap_tol = Some(1e9), Some("gap_tol")),
+        ] {
+            let s = run(edit);
+            match stopped {
+                None => {
+                    assert_eq!(s.info["optimal"], true, "{what}");
+                    assert!(s.info["stopped_by"].is_null(), "{what}");
+                    assert!(close(p.cost_of(&s.slots), *best), "{what}");
+                    assert_eq!(s.info["relaxations"], relaxations, "{what}");
+                }
+                Some(why) => {
+                    assert_eq!(s.info["optimal"], false, "{what}");
+                    assert_eq!(s.info["stopped_by"], why, "{what}");
+                    assert_eq!(s.info["relaxations"], 1, "{what}: {why}");
+                }
+            }
+        }
+
+        let optimum = all_schedules(p)
+            .into_iter()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("some")
+            .0;
+        let mut m = Miqp::new(Form::Perspective, 1_000_000, None);
+        m.start = Some(optimum.clone());
+        let s = m.schedule(p).expect("plans");
+        assert_eq!(improvements(&s), 0, "{what}: the optimum improved");
+        assert_eq!(s.slots, optimum, "{what}");
+        for bad in [worst[1..].to_vec(), {
+            let mut b = worst.clone();
+            b[0] = vec![SENSORS + 1];
+            b
+        }] {
+            let mut m = Miqp::new(Form::Perspective, 10, None);
+            m.start = Some(bad);
+            let err = m.schedule(p).unwrap_err();
+            assert!(
+                err.to_string().contains("not an admissible schedule"),
+                "{what}: {err}"
+            );
+        }
+    }
+}
+
+/// Oracle: what the trace is documented to hold, the incumbent and the bound
+/// as they change. Along a search that closes after many nodes the bounds
+/// never fall and the incumbents never rise; the bound is recorded as it
+/// rises (some point lies strictly between the root's bound and the last);
+/// and no point but the closing one repeats its predecessor. Fails when the
+/// bound's rise is recorded on the wrong comparison.
+#[test]
+fn the_trace_records_the_bound_as_it_rises() {
+    let mut between = 0;
+    for (what, p, _, worst) in greedy_is_not_optimal() {
+        let mut m = Miqp::new(Form::BigM, 1_000_000, None);
+        m.start = Some(worst.clone());
+        let s = m.schedule(&p).expect("plans");
+        let t = trace_points(&s);
+        let root = s.info["root_bound"].as_f64().expect("root bound");
+        let last = t.last().expect("points").1;
+        for w in t.windows(2) {
+            assert!(w[1].1 >= w[0].1 && w[1].0 <= w[0].0, "{what}: {w:?}");
+        }
+        for w in t[..t.len() - 1].windows(2) {
+            assert_ne!(w[0], w[1], "{what}: a repeated point");
+        }
+        between += usize::from(t.iter().any(|&(_, b)| b > root && b < last));
+    }
+    assert!(
+        between > 3,
+        "only {between} traces recorded the bound between root and end"
+    );
+}
+
+/// Oracle: the CLI's contract for search flags, that a flag no named
+/// scheduler acts on is refused and one that some scheduler acts on is
+/// passed to it. `miqp` takes `--max-nodes`, `--time-limit`, `--gap-tol`
+/// and `--progress` (the JSON says it stopped at the node limit, the
+/// progress line is on stderr); greedy, the control, refuses them (exit 2).
+#[test]
+fn the_binary_passes_the_search_flags_to_miqp() {
+    let paper = common::root().join("scenarios/paper.toml");
+    let flags = [
+        "--max-nodes",
+        "2",
+        "--time-limit",
+        "600",
+        "--gap-tol",
+        "0",
+        "--progress",
+        "--json",
+    ];
+    let run = |scheduler: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_gridpoll"))
+            .arg("schedule")
+            .arg(&paper)
+            .args(["--scheduler", scheduler])
+            .args(flags)
+            .output()
+            .expect("runs")
+    };
+    let out = run("miqp");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(json["stopped_by"], "max_nodes");
+    assert_eq!(json["gap_tol_pct"], 0.0);
+    let relaxations = json["relaxations"].as_u64().expect("count");
+    assert!((2..=3).contains(&relaxations), "{relaxations}");
+    assert!(err.lines().any(|l| l.starts_with("miqp: ")), "{err}");
+    let greedy = run("greedy");
+    assert_eq!(greedy.status.code(), Some(2));
+    assert!(greedy.stdout.is_empty());
+}
