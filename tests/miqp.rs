@@ -720,3 +720,45 @@ fn the_binary_passes_the_search_flags_to_miqp() {
     assert_eq!(greedy.status.code(), Some(2));
     assert!(greedy.stdout.is_empty());
 }
+
+/// Oracle: the documented fields of a progress report. A search from the
+/// worst schedule reports the root (one relaxation, nothing fixed), then
+/// the root's branching (depth 1: its children fix one selection), and at
+/// the end what its JSON says (relaxations, incumbent, bound); every report's
+/// rate is its nodes over its seconds. Reports are taken from this test's
+/// thread only, as other tests' searches share the observer.
+#[test]
+fn the_progress_reports_count_the_nodes_and_the_depth() {
+    use gridpoll::schedule::optimal::progress::{set_global_observer, Progress};
+    use std::sync::{Arc, Mutex};
+    let (what, p, _, worst) = greedy_is_not_optimal().swap_remove(0);
+    let me = std::thread::current().id();
+    let seen: Arc<Mutex<Vec<Progress>>> = Arc::default();
+    let sink = seen.clone();
+    set_global_observer(Some(Arc::new(move |r: &Progress| {
+        if std::thread::current().id() == me {
+            sink.lock().expect("lock").push(*r);
+        }
+    })));
+    let mut m = Miqp::new(Form::BigM, 1_000_000, None);
+    m.start = Some(worst);
+    let s = m.schedule(&p);
+    set_global_observer(None);
+    let s = s.expect("plans");
+    let seen = seen.lock().expect("lock").clone();
+    assert!(seen.len() > 2, "{what}: {} reports", seen.len());
+    assert_eq!((seen[0].nodes_expanded, seen[0].depth), (1, 0), "{what}");
+    assert_eq!(seen[1].depth, 1, "{what}");
+    for r in &seen {
+        assert_eq!(r.search, "miqp");
+        let rate = r.nodes_expanded as f64 / r.seconds;
+        assert!(
+            (r.nodes_per_second - rate).abs() <= 1e-9 * rate,
+            "{what}: {r:?}"
+        );
+    }
+    let last = seen.last().expect("reports");
+    assert_eq!(s.info["relaxations"], last.nodes_expanded, "{what}");
+    assert_eq!(last.incumbent, p.cost_of(&s.slots), "{what}");
+    assert_eq!(last.bound, solver_bound(&s), "{what}");
+}
