@@ -559,7 +559,8 @@ fn trace_points(s: &Schedule) -> Vec<(f64, f64)> {
 /// Oracle: the documented contracts of the search's limits and counters, on
 /// problems where greedy is not optimal, searched from the worst schedule.
 /// One relaxation allowed is the root alone (one relaxation solved, one node
-/// left open, at least one interior-point iteration per relaxation); a time
+/// left open); each relaxation takes from one to the 200 interior-point
+/// iterations the formulation allows Clarabel; a time
 /// limit an hour away or a zero gap tolerance changes nothing, a zero time
 /// limit or a gap tolerance no gap exceeds stops at the first node; the
 /// scheduler built from its name (which listens for Ctrl-C) finishes; a
@@ -579,12 +580,14 @@ fn the_search_keeps_its_limits_and_counts_its_work() {
         let full = run(&|_| {});
         let relaxations = full.info["relaxations"].as_u64().expect("count");
         assert!(relaxations > 1, "{what}: the root closed the search");
+        // Each solve takes at least one interior-point iteration and at most
+        // the 200 the formulation allows Clarabel.
+        let iterations = full.info["interior_point_iterations"]
+            .as_u64()
+            .expect("count");
         assert!(
-            full.info["interior_point_iterations"]
-                .as_u64()
-                .expect("count")
-                >= relaxations,
-            "{what}"
+            (relaxations..=200 * relaxations).contains(&iterations),
+            "{what}: {iterations} iterations in {relaxations} relaxations"
         );
 
         let root = run(&|m| m.max_nodes = 1);
