@@ -462,7 +462,8 @@ fn the_perspective_root_is_the_sdp_relaxation() {
     }
 }
 
-/// Oracle: the names and the refusal the module documents (packet loss).
+/// Oracle: the names, the formulation each reports and the refusal the
+/// module documents (packet loss).
 #[test]
 fn the_names_build_both_forms_and_packet_loss_is_refused() {
     let opts = SchedulerOptions::default();
@@ -474,6 +475,14 @@ fn the_names_build_both_forms_and_packet_loss_is_refused() {
     let mut sc = paper();
     sc.model.horizon = 4;
     let mut p = sc.problem().expect("paper problem");
+    for (name, form) in [
+        ("miqp", "big-m"),
+        ("miqp-big-m", "big-m"),
+        ("miqp-perspective", "perspective"),
+    ] {
+        let s = from_name(name, &opts).unwrap().schedule(&p).expect("plans");
+        assert_eq!(s.info["formulation"], form, "{name}");
+    }
     let loss = vec![vec![0.2; p.n_sensors()]; 4];
     let timeline = Timeline {
         loss: Some(loss),
