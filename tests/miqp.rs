@@ -774,3 +774,50 @@ fn the_progress_reports_count_the_nodes_and_the_depth() {
     assert_eq!(last.incumbent, p.cost_of(&s.slots), "{what}");
     assert_eq!(last.bound, solver_bound(&s), "{what}");
 }
+
+/// Oracle: enumeration of the schedules. For every fixing of every pair
+/// (free, on, off) on K = 2 problems (one and two sensors a slot, with and
+/// without outages), the fixings are called feasible exactly when some
+/// schedule of the problem keeps them: turns every pair fixed on on and
+/// every pair fixed off off.
+#[test]
+fn fixings_are_feasible_exactly_when_some_schedule_keeps_them() {
+    for (seed, s, outages) in [
+        (1u64, 1usize, false),
+        (2, 2, false),
+        (3, 1, true),
+        (4, 2, true),
+    ] {
+        let (p, _, _) = case(seed, Obj::Trace, SENSORS, 2, s, outages);
+        let data = Estimation::new(&p).expect("small");
+        let schedules = all_schedules(&p);
+        let npairs = data.pairs.len();
+        let (mut feasible, mut infeasible) = (0, 0);
+        for code in 0..3usize.pow(npairs as u32) {
+            let fixed: Vec<Option<bool>> = (0..npairs)
+                .map(|q| match code / 3usize.pow(q as u32) % 3 {
+                    0 => None,
+                    1 => Some(true),
+                    _ => Some(false),
+                })
+                .collect();
+            let kept = schedules.iter().any(|(slots, _)| {
+                data.pairs.iter().zip(&fixed).all(|(&(t, i), f)| match f {
+                    Some(on) => slots[t].contains(&i) == *on,
+                    None => true,
+                })
+            });
+            assert_eq!(
+                data.fixings_feasible(&fixed),
+                kept,
+                "seed {seed} s={s} outages={outages}: {fixed:?}"
+            );
+            if kept {
+                feasible += 1;
+            } else {
+                infeasible += 1;
+            }
+        }
+        assert!(feasible > 0 && infeasible > 0, "seed {seed}");
+    }
+}
