@@ -418,10 +418,11 @@ fn ctrl_c_stops_the_sweep_and_keeps_the_completed_points() {
     assert_eq!(v["points"][0]["rows"][0]["status"], "ok");
 }
 
-/// Waits until process `pid` catches SIGINT, i.e. gridpoll's Ctrl-C handler
-/// is installed: bit 2 − 1 of `SigCgt` in `/proc/PID/status`. An observable
-/// event instead of a fixed sleep, which on a loaded machine may end before
-/// the handler is there (and the SIGINT then kills the process).
+/// Waits until gridpoll's Ctrl-C handler is installed: SIGINT caught (bit
+/// 2 − 1 of `SigCgt` in `/proc/PID/status`) and the ctrlc crate's thread
+/// running. An observable event instead of a fixed sleep, which on a loaded
+/// machine may end before the handler is there (and the SIGINT then kills
+/// the process).
 #[cfg(target_os = "linux")]
 fn wait_for_sigint_handler(child: &mut std::process::Child) {
     let status = format!("/proc/{}/status", child.id());
@@ -436,7 +437,18 @@ fn wait_for_sigint_handler(child: &mut std::process::Child) {
             .find_map(|l| l.strip_prefix("SigCgt:"))
             .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
             .expect("SigCgt in /proc/PID/status");
-        if caught & (1 << (2 - 1)) != 0 {
+        // SIGINT caught is not enough: the cleanup handler, installed first,
+        // catches it too and ends the process by it. The Ctrl-C handler is
+        // there once the ctrlc crate's thread ("ctrl-c") is.
+        let ctrlc_thread = std::fs::read_dir(format!("/proc/{}/task", child.id()))
+            .map(|tasks| {
+                tasks.flatten().any(|t| {
+                    std::fs::read_to_string(t.path().join("comm"))
+                        .is_ok_and(|c| c.trim_end() == "ctrl-c")
+                })
+            })
+            .unwrap_or(false);
+        if caught & (1 << (2 - 1)) != 0 && ctrlc_thread {
             return;
         }
         // Polling an event, not timing one: any period works.
