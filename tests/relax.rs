@@ -462,11 +462,18 @@ fn receding_rounding_is_admissible_and_above_the_bound() {
     }
 }
 
+/// The polish tests' case `seed`: a random 3-state, 3-sensor problem over
+/// six slots and a random start on it.
+fn polish_case(seed: u64) -> (Problem, Vec<Selection>) {
+    let p = common::random_problem(2300 + seed, 3, 3, 6);
+    let start = random_schedule(&p, 7 + seed);
+    (p, start)
+}
+
 #[test]
 fn polish_never_raises_the_cost_and_stops_at_a_local_optimum() {
     for seed in 0..6u64 {
-        let p = common::random_problem(2300 + seed, 3, 3, 6);
-        let start = random_schedule(&p, 7 + seed);
+        let (p, start) = polish_case(seed);
         let start_cost = p.cost_of(&start);
         let out = polish(&p, start.clone(), 100);
         assert_admissible(&p, &out.slots, "polish");
@@ -530,8 +537,7 @@ fn a_polish_deadline_stops_it_only_once_it_has_passed() {
     use gridpoll::relax::polish::polish_until;
     use std::time::{Duration, Instant};
     for seed in 0..3u64 {
-        let p = common::random_problem(2300 + seed, 3, 3, 6);
-        let start = random_schedule(&p, 7 + seed);
+        let (p, start) = polish_case(seed);
         let plain = polish(&p, start.clone(), 100);
         assert!(
             plain.replaces + plain.swaps > 0,
@@ -620,8 +626,7 @@ fn a_step_budget_spent_in_the_first_pass_ends_the_polish_there() {
     use gridpoll::relax::polish::polish_until;
     let mut cut = 0;
     for seed in 0..6u64 {
-        let p = common::random_problem(2300 + seed, 3, 3, 6);
-        let start = random_schedule(&p, 7 + seed);
+        let (p, start) = polish_case(seed);
         let first = polish(&p, start.clone(), 1);
         for budget in [first.steps / 4, first.steps / 2, first.steps * 2 / 3] {
             let out = polish_until(&p, start.clone(), 100, None, Some(budget));
@@ -649,8 +654,7 @@ fn a_step_budget_spent_in_the_first_pass_ends_the_polish_there() {
 fn a_polish_makes_at_most_the_passes_it_is_given() {
     let mut capped = 0;
     for seed in 0..6u64 {
-        let p = common::random_problem(2300 + seed, 3, 3, 6);
-        let start = random_schedule(&p, 7 + seed);
+        let (p, start) = polish_case(seed);
         let free = polish(&p, start.clone(), 100).passes;
         for max in 1..=3 {
             let out = polish(&p, start.clone(), max);
@@ -851,9 +855,8 @@ fn plain_polish(
 fn the_polish_takes_the_moves_of_the_plain_search() {
     let (mut replaces, mut swaps) = (0, 0);
     for seed in 0..6u64 {
-        let p = common::random_problem(2300 + seed, 3, 3, 6);
+        let (p, start) = polish_case(seed);
         assert!(p.in_eigenbasis().is_none());
-        let start = random_schedule(&p, 7 + seed);
         let out = polish(&p, start.clone(), 100);
         let plain = plain_polish(&p, start, 100);
         assert_eq!((out.slots, out.replaces, out.swaps), plain, "seed {seed}");
